@@ -1,0 +1,32 @@
+"""uavbench: threat-aware, energy-efficient UAV deployment benchmark.
+
+Core API (see docs/architecture.md). Importing this package pulls in numpy,
+scipy and PyYAML only; methods, their solvers and torch load lazily.
+"""
+
+from .deploy import Deployment, DeploymentError, deploy
+from .evaluator import Metrics, SlotMetrics, evaluate, evaluate_batch, reward_eq22, slot_metrics
+from .methods import MethodSpec, Problem, Result, Solution, make_problem, run_method
+from .params import SystemParams
+from .plan import Plan, PlanError
+from .registry import MethodError, methods
+from .scenario import Scenario, ScenarioError, Threat, available_scenarios, load_scenario
+
+
+def parallel_env(scenario, seed: int | None = None, **kwargs):
+    """PettingZoo ParallelEnv on the shared evaluator (imports pettingzoo lazily)."""
+    from .env import parallel_env as _parallel_env
+
+    return _parallel_env(scenario, seed=seed, **kwargs)
+
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Deployment", "DeploymentError", "MethodError", "MethodSpec", "Metrics", "Plan",
+    "PlanError", "Problem", "Result", "Scenario", "Solution", "make_problem", "methods",
+    "parallel_env", "run_method",
+    "ScenarioError", "SlotMetrics", "SystemParams", "Threat", "available_scenarios",
+    "deploy", "evaluate", "evaluate_batch", "load_scenario", "reward_eq22", "slot_metrics",
+    "__version__",
+]

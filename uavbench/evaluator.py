@@ -1,0 +1,325 @@
+"""The shared evaluator (SPEC sections 3-7): the only code that scores a plan.
+
+Three layers, all vectorised over a leading batch axis, slots, UAVs and users:
+
+* :func:`slot_metrics` scores N independent slots at once. The environment
+  and the per-slot PSO objective call it directly.
+* :func:`evaluate_batch` scores B whole plans (B, T+1, M, 2) by flattening
+  them into B*T slots, processed in cache-sized chunks.
+* :func:`evaluate` scores one :class:`~uavbench.plan.Plan`.
+
+Decisions where SPEC.md is silent (also in docs/model.md):
+
+* Association ties go to the lowest UAV index (``argmax``). When every UAV of
+  a slot transmits 0 W all users tie and go to UAV 0, with rate 0.
+* Violation tolerance is 1e-6 m for every distance check and 1e-9 W for the
+  power ceiling. The start ``positions[0]`` is not a slot and is not checked.
+* ``dynamics_violations`` counts UAV-slots that break the speed limit plus
+  UAV-slots whose power exceeds P_max. Negative or non-finite inputs are
+  errors (:class:`~uavbench.plan.PlanError`), not violations.
+* A plan may have any T >= 1 and M >= 1; the runner insists on the scenario's T.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from .channel import gain_from_sq_distance
+from .energy import propulsion_power_w
+from .plan import Plan, PlanError, check_plan_arrays
+
+DIST_TOL_M = 1e-6
+POWER_TOL_W = 1e-9
+CHUNK_LINKS = 1 << 16
+"""Links (slot x UAV x user) per chunk in evaluate_batch; keeps buffers in cache."""
+
+
+@dataclass(frozen=True, eq=False)
+class SlotMetrics:
+    """Metrics of N independent slots; every array has leading shape (N,).
+
+    rates_bps (N, K); association (N, K) UAV index of each user;
+    users_per_uav (N, M); speeds_mps, propulsion_w, comm_power_w (N, M);
+    sum_rate_bps, total_power_w, ee, coverage, reward (N,);
+    collision, threat, bounds, safety (N,) bool; n_covered (N,) users >= R_min;
+    speed_violations, power_violations (N,) UAV counts.
+    """
+
+    rates_bps: np.ndarray
+    association: np.ndarray
+    users_per_uav: np.ndarray
+    speeds_mps: np.ndarray
+    propulsion_w: np.ndarray
+    comm_power_w: np.ndarray
+    sum_rate_bps: np.ndarray
+    total_power_w: np.ndarray
+    ee: np.ndarray
+    coverage: np.ndarray
+    collision: np.ndarray
+    threat: np.ndarray
+    bounds: np.ndarray
+    safety: np.ndarray
+    n_covered: np.ndarray
+    speed_violations: np.ndarray
+    power_violations: np.ndarray
+    reward: np.ndarray
+
+
+def slot_metrics(scenario, positions_m, prev_positions_m, tx_power_w) -> SlotMetrics:
+    """Score N slots (SPEC 3-7).
+
+    positions_m, prev_positions_m: (N, M, 2) m, where the UAVs are in the
+    slot and where they were one slot earlier; tx_power_w: (N, M) W.
+    """
+    pos = np.asarray(positions_m, dtype=np.float64)
+    prev = np.asarray(prev_positions_m, dtype=np.float64)
+    pw = np.asarray(tx_power_w, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[-1] != 2 or prev.shape != pos.shape:
+        raise PlanError(
+            f"positions and prev_positions must both be (N, M, 2), got {pos.shape}, {prev.shape}"
+        )
+    if pw.shape != pos.shape[:2]:
+        raise PlanError(f"tx_power_w must be {pos.shape[:2]}, got {pw.shape}")
+    check_plan_arrays(np.stack([prev, pos], axis=1), pw[:, None, :])
+    return _score_slots(scenario, pos, prev, pw)
+
+
+def _score_slots(scenario, pos: np.ndarray, prev: np.ndarray, pw: np.ndarray) -> SlotMetrics:
+    """:func:`slot_metrics` without input checks."""
+    p = scenario.params
+    n, m, _ = pos.shape
+    rates, assoc, counts = _rates(scenario, pos, pw)
+    k = rates.shape[1]
+    speeds = np.linalg.norm(pos - prev, axis=-1) / p.slot_s
+    propulsion = propulsion_power_w(speeds, p)
+    comm = np.where(counts > 0, pw, 0.0)
+    total = (propulsion + comm).sum(axis=1)
+    sum_rate = rates.sum(axis=1)
+    ee = sum_rate / total
+    n_covered = (rates >= p.r_min_bps).sum(axis=1)
+    coverage = n_covered / k
+
+    collision, threat, bounds = _safety_flags(scenario, pos)
+    safety = collision | threat | bounds
+    step_limit = p.v_max_mps * p.slot_s + DIST_TOL_M
+    speed_viol = (speeds * p.slot_s > step_limit).sum(axis=1)
+    power_viol = (pw > p.p_max_w + POWER_TOL_W).sum(axis=1)
+    reward = reward_eq22(ee, coverage, safety, p)
+    return SlotMetrics(
+        rates_bps=rates, association=assoc, users_per_uav=counts, speeds_mps=speeds,
+        propulsion_w=propulsion, comm_power_w=comm, sum_rate_bps=sum_rate,
+        total_power_w=total, ee=ee, coverage=coverage, collision=collision, threat=threat,
+        bounds=bounds, safety=safety, n_covered=n_covered, speed_violations=speed_viol,
+        power_violations=power_viol, reward=reward,
+    )
+
+
+def _rates(scenario, pos: np.ndarray, pw: np.ndarray):
+    """Association and user rates of SPEC 3 for (N, M, 2) positions, (N, M) powers.
+
+    Returns rates (N, K) bit/s, association (N, K) int, users per UAV (N, M).
+    """
+    p = scenario.params
+    users = scenario.users
+    n, m, _ = pos.shape
+    h2 = pos[:, :, 0, None] - users[None, None, :, 0]     # (N, M, K)
+    h2 *= h2
+    dy = pos[:, :, 1, None] - users[None, None, :, 1]
+    dy *= dy
+    h2 += dy
+    gain = gain_from_sq_distance(h2, p, out=dy)           # reuses dy's buffer
+    rx = np.multiply(gain, pw[:, :, None], out=h2)        # received power, reuses h2
+    assoc = rx.argmax(axis=1)                             # ties -> lowest index
+    g_user = np.take_along_axis(gain, assoc[:, None, :], axis=1)[:, 0, :]
+    flat = assoc + (m * np.arange(n))[:, None]
+    counts = np.bincount(flat.ravel(), minlength=n * m).reshape(n, m)
+    n_user = np.take_along_axis(counts, assoc, axis=1)
+    p_user = np.take_along_axis(pw, assoc, axis=1) / n_user
+    snr = g_user * p_user / p.noise_w
+    rates = (p.bandwidth_hz / n_user) * np.log2(1.0 + snr)
+    return rates, assoc, counts
+
+
+def _safety_flags(scenario, pos: np.ndarray):
+    """Per-slot collision, threat and bounds flags (SPEC 6) for (N, M, 2) positions."""
+    p = scenario.params
+    n, m, _ = pos.shape
+    if m > 1:
+        iu, ju = np.triu_indices(m, k=1)
+        pair = np.linalg.norm(pos[:, iu] - pos[:, ju], axis=-1)
+        collision = (pair < p.d_min_m - DIST_TOL_M).any(axis=1)
+    else:
+        collision = np.zeros(n, dtype=bool)
+    centers = scenario.threat_centers_m
+    if len(centers):
+        dist = np.linalg.norm(pos[:, :, None, :] - centers[None, None], axis=-1)
+        threat = (dist < scenario.threat_radii_m + p.d_safe_m - DIST_TOL_M).any(axis=(1, 2))
+    else:
+        threat = np.zeros(n, dtype=bool)
+    x0, x1, y0, y1 = p.area_m
+    x, y = pos[..., 0], pos[..., 1]
+    outside = (x < x0 - DIST_TOL_M) | (x > x1 + DIST_TOL_M)
+    outside |= (y < y0 - DIST_TOL_M) | (y > y1 + DIST_TOL_M)
+    return collision, threat, outside.any(axis=1)
+
+
+def reward_eq22(ee, coverage, safety, params) -> np.ndarray:
+    """Slot reward of paper eq. (22), SPEC 7:
+    ``zeta_e / E_max * EE - zeta_c * (1 - coverage) - zeta_saf * P_saf``."""
+    return (
+        params.zeta_e / params.e_max_bit_per_j * np.asarray(ee)
+        - params.zeta_c * (1.0 - np.asarray(coverage))
+        - params.zeta_saf * np.asarray(safety, dtype=np.float64)
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Metrics:
+    """Every reported metric of a plan (SPEC 4, 6, 7).
+
+    From :func:`evaluate` the scalars are Python numbers and arrays have the
+    shapes below; from :func:`evaluate_batch` every field gains a leading
+    batch axis B, and ``metrics[i]`` gives the metrics of plan i.
+    """
+
+    ee: Any
+    """Plan energy efficiency, mean of ee_per_slot, bit/J (eq. 16)."""
+    ee_per_slot: np.ndarray
+    """(T,) slot EE, bit/J."""
+    rates_bps: np.ndarray
+    """(T, K) user rates, bit/s."""
+    association: np.ndarray
+    """(T, K) serving UAV of each user."""
+    users_per_uav: np.ndarray
+    """(T, M) number of users served by each UAV."""
+    coverage: Any
+    """Mean over slots of the fraction of users with R_k >= R_min."""
+    coverage_per_slot: np.ndarray
+    """(T,) covered fraction per slot."""
+    safety_violation_slots: Any
+    """Slots with any collision, threat or bounds violation."""
+    collision_slots: Any
+    """Slots with two UAVs closer than d_min."""
+    threat_slots: Any
+    """Slots with a UAV inside a threat radius plus d_safe."""
+    bounds_slots: Any
+    """Slots with a UAV outside the area."""
+    safety_violation_pct: Any
+    """safety_violation_slots as % of T."""
+    rate_violations: Any
+    """User-slots with R_k < R_min."""
+    rate_violation_pct: Any
+    """rate_violations as % of K*T."""
+    speed_violations: Any
+    """UAV-slots moving farther than V_max * delta_t."""
+    power_violations: Any
+    """UAV-slots transmitting more than P_max."""
+    dynamics_violations: Any
+    """speed_violations + power_violations; a valid plan has 0."""
+    valid: Any
+    """True when dynamics_violations == 0."""
+    total_power_w: np.ndarray
+    """(T,) fleet consumption sum_m C_m, W."""
+    propulsion_power_w: np.ndarray
+    """(T, M) propulsion power P(v), W."""
+    comm_power_w: np.ndarray
+    """(T, M) transmit power counted in C_m (0 for a UAV without users), W."""
+    speeds_mps: np.ndarray
+    """(T, M) speed of each move, m/s."""
+    reward_per_slot: np.ndarray
+    """(T,) eq. 22 reward."""
+    mean_reward: Any
+    """Mean of reward_per_slot."""
+
+    def __getitem__(self, i: int) -> Metrics:
+        """Metrics of plan i of a batch."""
+        values = {}
+        for f in fields(self):
+            v = getattr(self, f.name)[i]
+            values[f.name] = v.item() if np.ndim(v) == 0 else v
+        return Metrics(**values)
+
+    def summary(self) -> dict[str, Any]:
+        """The scalar metrics of one plan as a JSON-ready dict."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if np.ndim(v) == 0:
+                out[f.name] = v.item() if isinstance(v, np.generic) else v
+        return out
+
+
+def evaluate_batch(scenario, positions_m, tx_power_w) -> Metrics:
+    """Score B plans: positions (B, T+1, M, 2) m, tx_power_w (B, T, M) W.
+
+    Identical to B calls of :func:`evaluate`; the B*T slots are scored in
+    chunks of about ``CHUNK_LINKS`` links.
+    """
+    pos = np.asarray(positions_m, dtype=np.float64)
+    pw = np.asarray(tx_power_w, dtype=np.float64)
+    check_plan_arrays(pos, pw)
+    b, t1, m, _ = pos.shape
+    t = t1 - 1
+    cur = pos[:, 1:].reshape(b * t, m, 2)
+    prev = pos[:, :-1].reshape(b * t, m, 2)
+    flat_pw = pw.reshape(b * t, m)
+    step = max(1, CHUNK_LINKS // (m * scenario.users.shape[0]))
+    parts = [
+        _score_slots(scenario, cur[s : s + step], prev[s : s + step], flat_pw[s : s + step])
+        for s in range(0, b * t, step)
+    ]
+    slots = {f.name: np.concatenate([getattr(x, f.name) for x in parts])
+             for f in fields(SlotMetrics)}
+    return _aggregate(slots, b, t, scenario.users.shape[0])
+
+
+def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int) -> Metrics:
+    """Per-plan metrics from the flat per-slot arrays of B plans of T slots."""
+
+    def per_plan(name):
+        arr = s[name]
+        return arr.reshape((b, t) + arr.shape[1:])
+
+    safety = per_plan("safety")
+    rate_viol = t * k - per_plan("n_covered").sum(axis=1)
+    speed_viol = per_plan("speed_violations").sum(axis=1)
+    power_viol = per_plan("power_violations").sum(axis=1)
+    dyn = speed_viol + power_viol
+    ee_slot = per_plan("ee")
+    reward = per_plan("reward")
+    return Metrics(
+        ee=ee_slot.mean(axis=1),
+        ee_per_slot=ee_slot,
+        rates_bps=per_plan("rates_bps"),
+        association=per_plan("association"),
+        users_per_uav=per_plan("users_per_uav"),
+        coverage=per_plan("coverage").mean(axis=1),
+        coverage_per_slot=per_plan("coverage"),
+        safety_violation_slots=safety.sum(axis=1),
+        collision_slots=per_plan("collision").sum(axis=1),
+        threat_slots=per_plan("threat").sum(axis=1),
+        bounds_slots=per_plan("bounds").sum(axis=1),
+        safety_violation_pct=100.0 * safety.mean(axis=1),
+        rate_violations=rate_viol,
+        rate_violation_pct=100.0 * rate_viol / (t * k),
+        speed_violations=speed_viol,
+        power_violations=power_viol,
+        dynamics_violations=dyn,
+        valid=dyn == 0,
+        total_power_w=per_plan("total_power_w"),
+        propulsion_power_w=per_plan("propulsion_w"),
+        comm_power_w=per_plan("comm_power_w"),
+        speeds_mps=per_plan("speeds_mps"),
+        reward_per_slot=reward,
+        mean_reward=reward.mean(axis=1),
+    )
+
+
+def evaluate(scenario, plan: Plan) -> Metrics:
+    """Score one plan (SPEC 3-7). The single source of every reported metric."""
+    if not isinstance(plan, Plan):
+        raise PlanError(f"evaluate() takes a uavbench.Plan, got {type(plan).__name__}")
+    return evaluate_batch(scenario, plan.positions[None], plan.tx_power_w[None])[0]

@@ -1,0 +1,133 @@
+"""System parameters of the model (SPEC section 1), frozen.
+
+Every default is the paper's value as listed in SPEC.md section 1. A scenario
+file may override any field by name under its ``system:`` key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+SPEED_OF_LIGHT_MPS = 299_792_458.0
+
+
+@dataclass(frozen=True)
+class SystemParams:
+    """Physical, radio and reward constants (SPEC 1, 2, 4, 7). Units in the names."""
+
+    area_m: tuple[float, float, float, float] = (0.0, 4000.0, 0.0, 4000.0)
+    """(x_min, x_max, y_min, y_max) of the service area, m."""
+    altitude_m: float = 300.0
+    """Common fixed flight altitude H, m."""
+    d_safe_m: float = 10.0
+    """Safety margin added to every threat radius, m."""
+    d_min_m: float = 10.0
+    """Minimum UAV separation, m."""
+    v_max_mps: float = 10.0
+    """Maximum horizontal speed, m/s."""
+    slot_s: float = 0.3
+    """Slot length delta_t, s."""
+    n_slots: int = 100
+    """Slots per episode T."""
+    bandwidth_hz: float = 10e6
+    """Bandwidth of each UAV's own orthogonal channel B, Hz."""
+    carrier_hz: float = 1e9
+    """Carrier frequency f_c, Hz."""
+    noise_dbm: float = -111.0
+    """Noise power sigma^2, dBm."""
+    p_max_dbm: float = 33.0
+    """Maximum total transmit power of one UAV, dBm (1.995 W)."""
+    r_min_bps: float = 128e3
+    """Minimum user rate R_min, bit/s."""
+    los_a: float = 9.61
+    """LoS-probability constant a (urban)."""
+    los_b: float = 0.16
+    """LoS-probability constant b (urban)."""
+    loss_los_db: float = 1.0
+    """Excess loss gamma_LoS, dB."""
+    loss_nlos_db: float = 20.0
+    """Excess loss gamma_NLoS, dB."""
+    blade_power_w: float = 9.1827
+    """Blade profile power in hover P0, W."""
+    induced_power_w: float = 11.5274
+    """Induced power in hover Pi, W."""
+    tip_speed_mps: float = 60.0
+    """Rotor blade tip speed U_tip, m/s."""
+    hover_induced_velocity_mps: float = 2.4868
+    """Mean rotor induced velocity in hover v0, m/s."""
+    fuselage_drag_ratio: float = 0.5017
+    """Fuselage drag ratio d0."""
+    air_density_kgpm3: float = 1.205
+    """Air density rho, kg/m^3."""
+    rotor_solidity: float = 0.0832
+    """Rotor solidity s."""
+    rotor_disc_area_m2: float = 0.2827
+    """Rotor disc area A, m^2."""
+    e_max_bit_per_j: float = 1e6
+    """EE normaliser E_max of the reward (eq. 22), bit/J."""
+    zeta_e: float = 1.0
+    """Reward weight of energy efficiency (eq. 22)."""
+    zeta_c: float = 1.0
+    """Reward weight of the coverage shortfall (eq. 22)."""
+    zeta_saf: float = 5.0
+    """Reward weight of the safety flag (eq. 22)."""
+
+    @property
+    def p_max_w(self) -> float:
+        """P_max in W (33 dBm = 1.995 W)."""
+        return dbm_to_w(self.p_max_dbm)
+
+    @property
+    def noise_w(self) -> float:
+        """sigma^2 in W."""
+        return dbm_to_w(self.noise_dbm)
+
+    @property
+    def max_step_m(self) -> float:
+        """Largest allowed move in one slot, V_max * delta_t, m."""
+        return self.v_max_mps * self.slot_s
+
+    def replace(self, **changes) -> SystemParams:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+def dbm_to_w(value_dbm: float) -> float:
+    """Convert dBm to W."""
+    return 10.0 ** ((value_dbm - 30.0) / 10.0)
+
+
+def field_names() -> tuple[str, ...]:
+    """Names a scenario's ``system:`` block may override."""
+    return tuple(f.name for f in dataclasses.fields(SystemParams))
+
+
+def check_params(p: SystemParams) -> None:
+    """Raise ``ValueError`` naming the first non-physical field."""
+    for f in dataclasses.fields(p):
+        value = getattr(p, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise ValueError(f"system.{f.name} must be finite, got {value!r}")
+    x0, x1, y0, y1 = p.area_m
+    if not (x0 < x1 and y0 < y1):
+        raise ValueError(f"area_m must have min < max on both axes, got {p.area_m}")
+    positive = (
+        "altitude_m", "v_max_mps", "slot_s", "n_slots", "bandwidth_hz", "carrier_hz",
+        "r_min_bps", "los_a", "los_b", "tip_speed_mps", "hover_induced_velocity_mps",
+        "air_density_kgpm3", "rotor_solidity", "rotor_disc_area_m2", "e_max_bit_per_j",
+    )
+    for name in positive:
+        if getattr(p, name) <= 0:
+            raise ValueError(f"system.{name} must be > 0, got {getattr(p, name)}")
+    nonneg = (
+        "d_safe_m", "d_min_m", "loss_los_db", "loss_nlos_db", "blade_power_w",
+        "induced_power_w", "fuselage_drag_ratio", "zeta_e", "zeta_c", "zeta_saf",
+    )
+    for name in nonneg:
+        if getattr(p, name) < 0:
+            raise ValueError(f"system.{name} must be >= 0, got {getattr(p, name)}")
+    if not isinstance(p.n_slots, int) or isinstance(p.n_slots, bool):
+        raise ValueError(f"n_slots must be an integer, got {p.n_slots!r}")

@@ -1,0 +1,93 @@
+"""A method's whole decision for one episode (SPEC section 5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class PlanError(ValueError):
+    """A plan that cannot be scored: wrong shape, non-finite or negative values."""
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Positions and transmit powers of every UAV over one episode (SPEC 5).
+
+    positions:   (T+1, M, 2) m; ``positions[0]`` is the start, slot t flies
+                 from ``positions[t-1]`` to ``positions[t]``.
+    tx_power_w:  (T, M) W; ``tx_power_w[t-1]`` is the total power of slot t.
+    """
+
+    positions: np.ndarray
+    tx_power_w: np.ndarray
+
+    def __post_init__(self) -> None:
+        pos = np.array(self.positions, dtype=np.float64)
+        pw = np.array(self.tx_power_w, dtype=np.float64)
+        check_plan_arrays(pos[None], pw[None], batched=False)
+        pos.setflags(write=False)
+        pw.setflags(write=False)
+        object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "tx_power_w", pw)
+
+    @property
+    def n_slots(self) -> int:
+        """T."""
+        return self.tx_power_w.shape[0]
+
+    @property
+    def n_uavs(self) -> int:
+        """M."""
+        return self.tx_power_w.shape[1]
+
+    def save(self, path: str | Path) -> None:
+        """Write ``positions`` and ``tx_power_w`` to an ``.npz`` file atomically."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez(tmp, positions=self.positions, tx_power_w=self.tx_power_w)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Plan:
+        """Read a plan written by :meth:`save` (or any npz with the same two arrays)."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = {"positions", "tx_power_w"} - set(data.files)
+                if missing:
+                    raise PlanError(f"{path}: plan file lacks {sorted(missing)}")
+                return cls(positions=data["positions"], tx_power_w=data["tx_power_w"])
+        except (OSError, ValueError) as exc:
+            if isinstance(exc, PlanError):
+                raise
+            raise PlanError(f"{path}: cannot read plan ({exc})") from exc
+
+
+def check_plan_arrays(positions: np.ndarray, tx_power_w: np.ndarray, batched: bool = True) -> None:
+    """Raise :class:`PlanError` unless positions (B, T+1, M, 2) and powers (B, T, M) fit.
+
+    Checks shapes, finiteness and non-negative power. Speed and power limits are
+    not errors: the evaluator scores such plans and marks them invalid.
+    """
+    lead = "B, " if batched else ""
+    if positions.ndim != 4 or positions.shape[-1] != 2:
+        shape = positions.shape if batched else positions.shape[1:]
+        raise PlanError(f"positions must have shape ({lead}T+1, M, 2), got {shape}")
+    if tx_power_w.ndim != 3:
+        shape = tx_power_w.shape if batched else tx_power_w.shape[1:]
+        raise PlanError(f"tx_power_w must have shape ({lead}T, M), got {shape}")
+    b, t1, m, _ = positions.shape
+    if t1 < 2 or m < 1:
+        raise PlanError(f"a plan needs T >= 1 slots and M >= 1 UAVs, got T={t1 - 1}, M={m}")
+    if tx_power_w.shape != (b, t1 - 1, m):
+        want = (b, t1 - 1, m) if batched else (t1 - 1, m)
+        got = tx_power_w.shape if batched else tx_power_w.shape[1:]
+        raise PlanError(f"tx_power_w must have shape {want} to match positions, got {got}")
+    if not np.isfinite(positions).all():
+        raise PlanError("positions contain NaN or infinite values")
+    if not np.isfinite(tx_power_w).all():
+        raise PlanError("tx_power_w contains NaN or infinite values")
+    if (tx_power_w < 0).any():
+        raise PlanError(f"tx_power_w must be >= 0 W, min is {tx_power_w.min():.6g}")

@@ -1,0 +1,73 @@
+"""A straightforward per-user, per-UAV reference implementation of SPEC 2-7.
+
+Written for clarity, not speed, with the ``math`` module and plain loops and
+the formulas exactly as printed in SPEC.md (including the induced-power term
+in its original nested-root form). The tests check the vectorised evaluator
+against it, and ``benchmarks/bench_evaluator.py`` times both. Never use it to
+score results: :mod:`uavbench.evaluator` is the one scorer.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .params import SPEED_OF_LIGHT_MPS, SystemParams
+
+
+def gain(h_m: float, p: SystemParams) -> float:
+    """SPEC 2 channel gain for one link at horizontal distance h_m."""
+    d = math.sqrt(h_m * h_m + p.altitude_m**2)
+    theta = math.degrees(math.atan2(p.altitude_m, h_m))
+    p_los = 1.0 / (1.0 + p.los_a * math.exp(-p.los_b * (theta - p.los_a)))
+    loss = p_los * 10 ** (p.loss_los_db / 10) + (1 - p_los) * 10 ** (p.loss_nlos_db / 10)
+    return (SPEED_OF_LIGHT_MPS / (4 * math.pi * p.carrier_hz * d)) ** 2 / loss
+
+
+def propulsion(v: float, p: SystemParams) -> float:
+    """SPEC 4 propulsion power, printed form."""
+    v0 = p.hover_induced_velocity_mps
+    return (
+        p.blade_power_w * (1 + 3 * v * v / p.tip_speed_mps**2)
+        + p.induced_power_w * math.sqrt(math.sqrt(1 + v**4 / (4 * v0**4)) - v * v / (2 * v0 * v0))
+        + 0.5 * p.fuselage_drag_ratio * p.air_density_kgpm3 * p.rotor_solidity
+        * p.rotor_disc_area_m2 * v**3
+    )
+
+
+def slot(users, threats, p: SystemParams, pos, prev, power) -> dict:
+    """One slot: users [(x, y)], threats [((x, y), r)], pos/prev [(x, y)] per UAV, power [W]."""
+    m_count = len(pos)
+    assoc, gains = [], []
+    for q in users:
+        best, best_rx, best_g = 0, -1.0, 0.0
+        for m in range(m_count):
+            g = gain(math.dist(pos[m], q), p)
+            if g * power[m] > best_rx:
+                best, best_rx, best_g = m, g * power[m], g
+        assoc.append(best)
+        gains.append(best_g)
+    counts = [assoc.count(m) for m in range(m_count)]
+    rates = []
+    for k in range(len(users)):
+        n = counts[assoc[k]]
+        snr = gains[k] * (power[assoc[k]] / n) / p.noise_w
+        rates.append(p.bandwidth_hz / n * math.log2(1 + snr))
+    speeds = [math.dist(pos[m], prev[m]) / p.slot_s for m in range(m_count)]
+    total = sum(propulsion(v, p) for v in speeds)
+    total += sum(power[m] for m in range(m_count) if counts[m] > 0)
+    ee = sum(rates) / total
+    coverage = sum(r >= p.r_min_bps for r in rates) / len(users)
+    tol = 1e-6
+    collision = any(
+        math.dist(pos[i], pos[j]) < p.d_min_m - tol
+        for i in range(m_count) for j in range(i + 1, m_count)
+    )
+    threat = any(math.dist(u, c) < r + p.d_safe_m - tol for u in pos for c, r in threats)
+    x0, x1, y0, y1 = p.area_m
+    bounds = any(not (x0 - tol <= x <= x1 + tol and y0 - tol <= y <= y1 + tol) for x, y in pos)
+    safety = collision or threat or bounds
+    reward = p.zeta_e / p.e_max_bit_per_j * ee - p.zeta_c * (1 - coverage) - p.zeta_saf * safety
+    return {
+        "rates": rates, "assoc": assoc, "ee": ee, "coverage": coverage, "total_power": total,
+        "collision": collision, "threat": threat, "bounds": bounds, "reward": reward,
+    }

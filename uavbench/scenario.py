@@ -1,0 +1,422 @@
+"""Scenarios: strict YAML -> frozen :class:`Scenario` (SPEC section 1).
+
+A scenario file fixes the area, threats, user generator and its seed, the
+fleet (a fixed count or ``auto`` = Algorithm 2), the episode, overrides of the
+SPEC 1 defaults, and the deployment settings. Loading is strict: unknown keys,
+wrong types, non-finite numbers, negative radii or counts, users or launch
+points outside the area, threats that leave no safe grid point, and a fixed
+fleet larger than K are each a :class:`ScenarioError` naming the field.
+
+User generators (all drawn from one ``numpy.random.Generator`` seeded by the
+file's ``seed`` or by ``load_scenario(..., user_seed=N)``), in this order:
+
+* ``hotspots``: isotropic or axis-aligned Gaussians, truncated to the area by
+  redrawing the points that fall outside;
+* ``trapped``: uniform inside threat discs (split evenly over the threats,
+  or over explicit ``zones`` so that another threat set keeps the same users),
+  truncated to the area the same way;
+* ``uniform``: uniform background over the area;
+* ``points``: explicit positions, for hand-made test scenarios.
+
+YAML 1.1 reads ``10e6`` (no dot) as a string; numeric fields accept such
+strings when they parse as a float, so ``bandwidth_hz: 10e6`` works.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .params import SystemParams, check_params, field_names
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+_NUMERIC_STR = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that is not a valid scenario."""
+
+
+@dataclass(frozen=True)
+class Threat:
+    """A circular threat zone (SPEC 1): keep ``radius_m + d_safe`` away from ``center``."""
+
+    center: tuple[float, float]
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class DeployConfig:
+    """Deployment settings (SPEC 8)."""
+
+    grid_m: float = 10.0
+    """Spacing of TAKM's safe grid, m."""
+    restarts: int = 10
+    """K-means restarts; the lowest within-cluster sum of squares wins."""
+    max_iter: int = 300
+    """I_max, Lloyd iterations per restart."""
+    tol_m: float = 1e-3
+    """epsilon: stop when every centroid moves less than this, m."""
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A loaded scenario. Arrays are read-only; ``hash`` identifies the content."""
+
+    name: str
+    version: int
+    description: str
+    users: np.ndarray
+    """(K, 2) user positions, m."""
+    threats: tuple[Threat, ...]
+    params: SystemParams
+    n_uavs: int | None
+    """Fixed fleet size, or None for Algorithm 2."""
+    max_uavs: int
+    """Cap of Algorithm 2."""
+    launch_m: np.ndarray
+    """(L, 2) launch points; UAV i launches from ``launch_m[i % L]``."""
+    user_seed: int
+    deploy: DeployConfig
+    config: dict
+    """The validated configuration (after overrides), for provenance."""
+    hash: str
+    """sha256 of the configuration, user seed and user positions."""
+
+    @property
+    def n_users(self) -> int:
+        """K."""
+        return self.users.shape[0]
+
+    @property
+    def threat_centers_m(self) -> np.ndarray:
+        """(N, 2) threat centres, m."""
+        return np.array([t.center for t in self.threats], dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def threat_radii_m(self) -> np.ndarray:
+        """(N,) threat radii without the safety margin, m."""
+        return np.array([t.radius_m for t in self.threats], dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def available_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def load_scenario(
+    name_or_path: str | Path, user_seed: int | None = None, overrides: dict | None = None
+) -> Scenario:
+    """Load a shipped scenario by name, or a YAML file by path.
+
+    ``user_seed`` replaces the file's ``seed`` (the paper's unseen-user tests);
+    ``overrides`` is a nested dict merged into the file before validation,
+    e.g. ``{"system": {"zeta_e": 0}}`` or ``{"uavs": {"count": 4}}``.
+    """
+    path = _resolve(name_or_path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: a scenario must be a mapping, got {type(raw).__name__}")
+    if overrides:
+        raw = _merge(raw, overrides)
+    if user_seed is not None:
+        raw["seed"] = user_seed
+    try:
+        return build_scenario(raw)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path.name}: {exc}") from None
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    candidate = Path(name_or_path)
+    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+        if not candidate.is_file():
+            raise ScenarioError(f"scenario file not found: {candidate}")
+        return candidate
+    shipped = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if not shipped.is_file():
+        names = ", ".join(available_scenarios())
+        raise ScenarioError(f"unknown scenario {str(name_or_path)!r}; shipped: {names}")
+    return shipped
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+# --------------------------------------------------------------------------- validation
+
+_TOP_KEYS = {
+    "name", "version", "description", "seed", "area_m", "altitude_m", "threats",
+    "users", "uavs", "episode", "system", "deploy",
+}
+
+
+def build_scenario(raw: dict) -> Scenario:
+    """Validate a scenario mapping and generate its users."""
+    _keys(raw, "scenario", _TOP_KEYS, required={"name", "area_m", "users"})
+    name = _str(raw["name"], "name")
+    version = _int(raw.get("version", 1), "version", minimum=1)
+    description = _str(raw.get("description", ""), "description")
+    seed = _int(raw.get("seed", 0), "seed", minimum=0)
+    params = _params(raw)
+    threats = _threats(raw.get("threats", []))
+    deploy = _deploy(raw.get("deploy", {}))
+    _check_safe_space(params, threats, deploy.grid_m)
+    users = _users(raw["users"], params, threats, seed)
+    n_uavs, max_uavs, launch = _uavs(raw.get("uavs", {}), params, users.shape[0])
+    users.setflags(write=False)
+    launch.setflags(write=False)
+    config = json.loads(json.dumps(raw, default=str))
+    digest = hashlib.sha256()
+    digest.update(json.dumps(config, sort_keys=True).encode())
+    digest.update(users.tobytes())
+    return Scenario(
+        name=name, version=version, description=description, users=users,
+        threats=threats, params=params, n_uavs=n_uavs, max_uavs=max_uavs,
+        launch_m=launch, user_seed=seed, deploy=deploy, config=config,
+        hash=digest.hexdigest()[:16],
+    )
+
+
+def _keys(block: Any, where: str, allowed: set, required: set = frozenset()) -> None:
+    if not isinstance(block, dict):
+        raise ScenarioError(f"{where} must be a mapping, got {type(block).__name__}")
+    unknown = set(block) - allowed
+    if unknown:
+        raise ScenarioError(
+            f"{where}: unknown key(s) {sorted(map(str, unknown))}; allowed: {sorted(allowed)}"
+        )
+    missing = required - set(block)
+    if missing:
+        raise ScenarioError(f"{where}: missing key(s) {sorted(missing)}")
+
+
+def _num(value: Any, where: str, minimum: float | None = None, strict: bool = False) -> float:
+    if isinstance(value, str) and _NUMERIC_STR.match(value.strip()):
+        value = float(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{where} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"{where} must be finite, got {value}")
+    if minimum is not None and (value <= minimum if strict else value < minimum):
+        op = ">" if strict else ">="
+        raise ScenarioError(f"{where} must be {op} {minimum:g}, got {value:g}")
+    return value
+
+
+def _int(value: Any, where: str, minimum: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{where} must be an integer, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ScenarioError(f"{where} must be >= {minimum}, got {value}")
+    return value
+
+
+def _str(value: Any, where: str) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where} must be a string, got {value!r}")
+    return value
+
+
+def _point(value: Any, where: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ScenarioError(f"{where} must be a pair [x, y], got {value!r}")
+    return (_num(value[0], f"{where}[0]"), _num(value[1], f"{where}[1]"))
+
+
+def _in_area(point, params: SystemParams) -> bool:
+    x0, x1, y0, y1 = params.area_m
+    return x0 <= point[0] <= x1 and y0 <= point[1] <= y1
+
+
+def _params(raw: dict) -> SystemParams:
+    area = raw["area_m"]
+    _keys(area, "area_m", {"x", "y"}, required={"x", "y"})
+    x0, x1 = _point(area["x"], "area_m.x")
+    y0, y1 = _point(area["y"], "area_m.y")
+    if not (x0 < x1 and y0 < y1):
+        raise ScenarioError(f"area_m needs min < max, got x={area['x']}, y={area['y']}")
+    values: dict[str, Any] = {"area_m": (x0, x1, y0, y1)}
+    if "altitude_m" in raw:
+        values["altitude_m"] = _num(raw["altitude_m"], "altitude_m", 0.0, strict=True)
+    episode = raw.get("episode", {})
+    _keys(episode, "episode", {"slots", "slot_s"})
+    if "slots" in episode:
+        values["n_slots"] = _int(episode["slots"], "episode.slots", minimum=1)
+    if "slot_s" in episode:
+        values["slot_s"] = _num(episode["slot_s"], "episode.slot_s", 0.0, strict=True)
+    system = raw.get("system", {})
+    owned = {"area_m", "altitude_m", "n_slots", "slot_s"}
+    _keys(system, "system", set(field_names()) - owned)
+    for key, value in system.items():
+        values[key] = _num(value, f"system.{key}")
+    try:
+        params = SystemParams(**values)
+        check_params(params)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    return params
+
+
+def _threats(block: Any, where: str = "threats") -> tuple[Threat, ...]:
+    if not isinstance(block, list):
+        raise ScenarioError(f"{where} must be a list, got {type(block).__name__}")
+    out = []
+    for i, item in enumerate(block):
+        _keys(item, f"{where}[{i}]", {"center", "radius_m"}, required={"center", "radius_m"})
+        center = _point(item["center"], f"{where}[{i}].center")
+        radius = _num(item["radius_m"], f"{where}[{i}].radius_m", 0.0, strict=True)
+        out.append(Threat(center=center, radius_m=radius))
+    return tuple(out)
+
+
+def _deploy(block: Any) -> DeployConfig:
+    _keys(block, "deploy", {"grid_m", "restarts", "max_iter", "tol_m"})
+    d = DeployConfig()
+    return DeployConfig(
+        grid_m=_num(block.get("grid_m", d.grid_m), "deploy.grid_m", 0.0, strict=True),
+        restarts=_int(block.get("restarts", d.restarts), "deploy.restarts", minimum=1),
+        max_iter=_int(block.get("max_iter", d.max_iter), "deploy.max_iter", minimum=1),
+        tol_m=_num(block.get("tol_m", d.tol_m), "deploy.tol_m", 0.0, strict=True),
+    )
+
+
+def _check_safe_space(params: SystemParams, threats, grid_m: float) -> None:
+    from .deploy import safe_grid  # deploy imports this module
+
+    if len(safe_grid(params, threats, grid_m)) == 0:
+        raise ScenarioError(
+            "threats: no safe grid point is left in the area (every point is within "
+            "radius_m + d_safe of a threat)"
+        )
+
+
+def _users(block: Any, params: SystemParams, threats, seed: int) -> np.ndarray:
+    _keys(block, "users", {"hotspots", "trapped", "uniform", "points"})
+    rng = np.random.default_rng(seed)
+    parts = [_hotspot_users(block.get("hotspots", []), params, rng)]
+    parts.append(_trapped_users(block.get("trapped", {"count": 0}), params, threats, rng))
+    uniform = block.get("uniform", {"count": 0})
+    _keys(uniform, "users.uniform", {"count"})
+    n_uniform = _int(uniform.get("count", 0), "users.uniform.count", minimum=0)
+    x0, x1, y0, y1 = params.area_m
+    parts.append(rng.uniform((x0, y0), (x1, y1), size=(n_uniform, 2)))
+    parts.append(_explicit_users(block.get("points", []), params))
+    users = np.concatenate(parts).astype(np.float64)
+    if users.shape[0] == 0:
+        raise ScenarioError("users: the scenario has no users")
+    return users
+
+
+def _hotspot_users(block: Any, params: SystemParams, rng: np.random.Generator) -> np.ndarray:
+    if not isinstance(block, list):
+        raise ScenarioError("users.hotspots must be a list")
+    parts = []
+    for i, spot in enumerate(block):
+        where = f"users.hotspots[{i}]"
+        _keys(spot, where, {"center", "std_m", "count"}, required={"center", "std_m", "count"})
+        center = np.array(_point(spot["center"], f"{where}.center"))
+        if not _in_area(center, params):
+            raise ScenarioError(f"{where}.center {tuple(center)} is outside the area")
+        std = spot["std_m"]
+        if isinstance(std, (list, tuple)):
+            std = np.array(_point(std, f"{where}.std_m"))
+        else:
+            std = np.full(2, _num(std, f"{where}.std_m"))
+        if (std < 0).any():
+            raise ScenarioError(f"{where}.std_m must be >= 0, got {std.tolist()}")
+        count = _int(spot["count"], f"{where}.count", minimum=0)
+        parts.append(_truncated(lambda n, c=center, s=std: rng.normal(c, s, (n, 2)), count, params))
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+def _trapped_users(block: Any, params, threats, rng: np.random.Generator) -> np.ndarray:
+    """Uniform users inside discs: the threats, or explicit ``zones`` (same shape as threats)."""
+    _keys(block, "users.trapped", {"count", "zones"})
+    count = _int(block.get("count", 0), "users.trapped.count", minimum=0)
+    if count == 0:
+        return np.zeros((0, 2))
+    zones = _threats(block["zones"], "users.trapped.zones") if "zones" in block else threats
+    if not zones:
+        raise ScenarioError("users.trapped.count > 0 but there are no threats or zones")
+    per = [count // len(zones) + (i < count % len(zones)) for i in range(len(zones))]
+    parts = []
+    for j, (zone, n) in enumerate(zip(zones, per, strict=True)):
+        c, r = np.array(zone.center), zone.radius_m
+
+        def draw(n_draw, c=c, r=r):
+            radius = r * np.sqrt(rng.uniform(size=n_draw))
+            angle = rng.uniform(0, 2 * np.pi, size=n_draw)
+            return c + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+
+        parts.append(_truncated(draw, n, params, where=f"users.trapped (zone {j})"))
+    return np.concatenate(parts)
+
+
+def _truncated(draw, count: int, params, where: str = "users.hotspots") -> np.ndarray:
+    """Draw ``count`` points, redrawing those outside the area (truncation)."""
+    x0, x1, y0, y1 = params.area_m
+    out = np.zeros((0, 2))
+    for _ in range(1000):
+        if len(out) >= count:
+            break
+        pts = draw(count - len(out))
+        inside = (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+        out = np.concatenate([out, pts[inside]])
+    if len(out) < count:
+        raise ScenarioError(f"{where}: cannot place users inside the area")
+    return out[:count]
+
+
+def _explicit_users(block: Any, params) -> np.ndarray:
+    if not isinstance(block, list):
+        raise ScenarioError("users.points must be a list of [x, y]")
+    pts = [_point(p, f"users.points[{i}]") for i, p in enumerate(block)]
+    for i, p in enumerate(pts):
+        if not _in_area(p, params):
+            raise ScenarioError(f"users.points[{i}] {p} is outside the area")
+    return np.array(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def _uavs(block: Any, params: SystemParams, n_users: int):
+    _keys(block, "uavs", {"count", "max", "launch"})
+    count = block.get("count", "auto")
+    max_uavs = _int(block.get("max", 20), "uavs.max", minimum=1)
+    if count == "auto":
+        n_uavs = None
+    else:
+        n_uavs = _int(count, "uavs.count (an integer or 'auto')", minimum=1)
+        if n_uavs > n_users:
+            raise ScenarioError(f"uavs.count = {n_uavs} is larger than the K = {n_users} users")
+    launch_raw = block.get("launch", [params.area_m[0], params.area_m[2]])
+    if isinstance(launch_raw, list) and launch_raw and isinstance(launch_raw[0], (list, tuple)):
+        points = [_point(p, f"uavs.launch[{i}]") for i, p in enumerate(launch_raw)]
+    else:
+        points = [_point(launch_raw, "uavs.launch")]
+    for p in points:
+        if not _in_area(p, params):
+            raise ScenarioError(f"uavs.launch point {p} is outside the area")
+    return n_uavs, max_uavs, np.array(points, dtype=np.float64)
