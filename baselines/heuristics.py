@@ -1,0 +1,131 @@
+"""Physical heuristics: the floor every optimiser and learner must beat.
+
+* ``hover``: every UAV stays at its TAKM deployment point and transmits P_max.
+* ``loiter``: every UAV flies one closed circle per episode at the minimum-power
+  speed v* of SPEC 4 (about 5.76 m/s, or V_max if that is lower) and transmits
+  P_max. Since P(v*) ~ 15.69 W < P(0) ~ 20.71 W, loitering costs less energy
+  than hovering, at a rate loss of a few metres of displacement.
+
+The circle passes through the deployment point (the plan's start) and its
+centre lies on the side away from the nearest threat, so a TAKM centroid on a
+threat's buffered edge loiters outward. Of 16 candidate directions the first
+whose circle stays clear of every buffered threat, the area edge and the other
+UAVs' circles (by d_min) is used; a UAV with no such direction hovers, and the
+stats say how many did.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from uavbench.energy import min_power_speed_mps
+from uavbench.evaluator import DIST_TOL_M
+from uavbench.methods import MethodSpec, Problem, Solution
+from uavbench.plan import Plan
+
+N_DIRECTIONS = 16
+
+
+def hover_plan(problem: Problem) -> Plan:
+    """UAVs hold their start positions at P_max for the whole episode."""
+    p = problem.scenario.params
+    t, m = p.n_slots, problem.n_uavs
+    positions = np.broadcast_to(problem.start, (t + 1, m, 2)).copy()
+    return Plan(positions=positions, tx_power_w=np.full((t, m), p.p_max_w))
+
+
+def circle_path(start: np.ndarray, direction_rad: float, speed_mps: float, p) -> np.ndarray:
+    """(T+1, 2) closed circle through ``start``, travelled once at exactly ``speed_mps``.
+
+    Radius ``R = v dt / (2 sin(pi / T))`` makes every chord exactly v dt long and
+    the T-th step return to the start.
+    """
+    t = p.n_slots
+    step_m = speed_mps * p.slot_s
+    radius = step_m / (2.0 * np.sin(np.pi / t))
+    centre = start + radius * np.array([np.cos(direction_rad), np.sin(direction_rad)])
+    phase0 = direction_rad + np.pi  # angle of start seen from the centre
+    angles = phase0 + 2.0 * np.pi * np.arange(t + 1) / t
+    path = centre + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    path[0] = path[-1] = start
+    return path
+
+
+def _clear(path: np.ndarray, scenario) -> bool:
+    p = scenario.params
+    x0, x1, y0, y1 = p.area_m
+    inside = (path[:, 0] >= x0) & (path[:, 0] <= x1) & (path[:, 1] >= y0) & (path[:, 1] <= y1)
+    if not inside.all():
+        return False
+    centers, radii = scenario.threat_centers_m, scenario.threat_radii_m + p.d_safe_m
+    if len(centers) == 0:
+        return True
+    dist = np.linalg.norm(path[:, None, :] - centers[None], axis=-1)
+    return bool((dist >= radii - DIST_TOL_M).all())
+
+
+def _directions(start: np.ndarray, scenario) -> np.ndarray:
+    """Candidate circle directions, the one pointing away from the nearest threat first."""
+    base = 0.0
+    if len(scenario.threats):
+        gap = np.linalg.norm(scenario.threat_centers_m - start, axis=1) - scenario.threat_radii_m
+        away = start - scenario.threat_centers_m[int(np.argmin(gap))]
+        base = float(np.arctan2(away[1], away[0]))
+    offsets = np.array([0.0] + [s * k for k in range(1, N_DIRECTIONS // 2 + 1) for s in (1, -1)])
+    return base + offsets[:N_DIRECTIONS] * (2 * np.pi / N_DIRECTIONS)
+
+
+def loiter_plan(problem: Problem) -> tuple[Plan, int]:
+    """Circles at the minimum-power speed; returns the plan and how many UAVs had to hover."""
+    sc = problem.scenario
+    p = sc.params
+    speed = min(min_power_speed_mps(p), p.v_max_mps)
+    paths, hovering = [], 0
+    for start in problem.start:  # one path per UAV; M is small and this is not a hot path
+        chosen = None
+        for direction in _directions(start, sc):
+            path = circle_path(start, direction, speed, p)
+            far = all(
+                (np.linalg.norm(path - other, axis=1) >= p.d_min_m).all() for other in paths
+            )
+            if far and _clear(path, sc):
+                chosen = path
+                break
+        if chosen is None:
+            chosen = np.broadcast_to(start, (p.n_slots + 1, 2)).copy()
+            hovering += 1
+        paths.append(chosen)
+    positions = np.stack(paths, axis=1)
+    power = np.full((p.n_slots, problem.n_uavs), p.p_max_w)
+    return Plan(positions=positions, tx_power_w=power), hovering
+
+
+def _solve_hover(problem: Problem, budget: dict, seed: int) -> Solution:
+    t0 = time.perf_counter()
+    plan = hover_plan(problem)
+    wall = time.perf_counter() - t0
+    return Solution(plan, {"wall_offline_s": 0.0, "wall_online_s": wall,
+                           "online_per_slot_s": wall / plan.n_slots, "status": "ok"})
+
+
+def _solve_loiter(problem: Problem, budget: dict, seed: int) -> Solution:
+    t0 = time.perf_counter()
+    plan, hovering = loiter_plan(problem)
+    wall = time.perf_counter() - t0
+    return Solution(plan, {"wall_offline_s": 0.0, "wall_online_s": wall,
+                           "online_per_slot_s": wall / plan.n_slots, "status": "ok",
+                           "uavs_hovering": hovering,
+                           "speed_mps": min(min_power_speed_mps(problem.scenario.params),
+                                            problem.scenario.params.v_max_mps)})
+
+
+HOVER = MethodSpec(
+    name="hover", solve=_solve_hover, budgets={"quick": {}, "paper": {}},
+    description="UAVs hover at the TAKM deployment at P_max",
+)
+LOITER = MethodSpec(
+    name="loiter", solve=_solve_loiter, budgets={"quick": {}, "paper": {}},
+    description="UAVs circle their TAKM point at the minimum-power speed, P_max",
+)
