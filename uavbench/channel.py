@@ -47,7 +47,7 @@ def gain_from_sq_distance(
     exp_offset = math.log(params.los_a) + params.los_a * params.los_b
     exp_slope = params.los_b * 180.0 / math.pi
 
-    buf = np.sqrt(h2, out=out)                   # h
+    buf = np.sqrt(h2, out=np.empty_like(h2) if out is None else out)  # h
     np.arctan2(height, buf, out=buf)             # theta, rad
     buf *= -exp_slope
     buf += exp_offset

@@ -54,7 +54,10 @@ class Plan:
     def load(cls, path: str | Path) -> Plan:
         """Read a plan written by :meth:`save` (or any npz with the same two arrays)."""
         try:
-            with np.load(path, allow_pickle=False) as data:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise PlanError(f"{path}: cannot read plan (not an .npz archive)")
+            with data:
                 missing = {"positions", "tx_power_w"} - set(data.files)
                 if missing:
                     raise PlanError(f"{path}: plan file lacks {sorted(missing)}")

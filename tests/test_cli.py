@@ -1,0 +1,63 @@
+"""The command line: outputs, JSON, plots, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+from conftest import hover
+
+import uavbench as ub
+from uavbench.cli import main
+
+
+def test_list_json(capsys):
+    assert main(["list", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert "paper" in info["scenarios"] and "hover" in info["methods"]
+
+
+def test_scenario_show_and_csv(tmp_path, capsys):
+    csv = tmp_path / "users.csv"
+    assert main(["scenario", "show", "paper", "--csv", str(csv), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["users"] == 400
+    users = np.loadtxt(csv, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(users, ub.load_scenario("paper").users, atol=1e-3)
+
+
+def test_deploy_json_and_plot(tmp_path, capsys):
+    png = tmp_path / "map.png"
+    assert main(["deploy", "paper", "--json", "--plot", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_uavs"] == 4 and sum(out["takm"]["cluster_sizes"]) == 400
+    assert min(min(row) for row in out["takm"]["threat_margin_m"]) >= 0
+    assert min(min(row) for row in out["ckm"]["threat_margin_m"]) < 0
+    assert png.stat().st_size > 10_000
+
+
+def test_evaluate_plan_file(tmp_path, capsys, tiny):
+    plan = hover(tiny, ub.deploy(tiny).start)
+    plan.save(tmp_path / "plan.npz")
+    assert main(["evaluate", str(tmp_path / "plan.npz"), "--scenario", "tiny", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ee"] == ub.evaluate(tiny, plan).ee
+
+
+def test_user_errors_are_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\narea_m: {x: [0, 10], y: [0, 10]}\nusers: {points: [[50, 5]]}\n")
+    cases = [
+        ["scenario", "show", "nope"],
+        ["deploy", str(bad)],
+        ["evaluate", str(tmp_path / "missing.npz"), "--scenario", "tiny"],
+    ]
+    for argv in cases:
+        proc = subprocess.run([sys.executable, "-m", "uavbench", *argv], capture_output=True,
+                              text=True)
+        assert proc.returncode == 2, (argv, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("uavbench: error:"), proc.stderr
+        assert "Traceback" not in proc.stderr

@@ -1,0 +1,89 @@
+"""Deployment (SPEC 8) and the paper's calibration facts (paper-reference.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import uavbench as ub
+from uavbench.deploy import clustering_rates_bps, match_launch, min_fleet, safe_grid, takm
+
+
+def test_algorithm2_gives_four_uavs_on_paper(paper):
+    m, clustering = min_fleet(paper)
+    assert m == 4
+    rates = clustering_rates_bps(paper, clustering)
+    assert (rates >= paper.params.r_min_bps).all()
+    three = clustering_rates_bps(paper, takm(paper, 3))
+    assert (three < paper.params.r_min_bps).any(), "M = 3 must fail R_min (else Alg. 2 stops early)"
+
+
+def test_takm_cluster_sizes_near_paper(paper):
+    dep = ub.deploy(paper)
+    sizes = sorted(dep.cluster_sizes.tolist())
+    paper_sizes = sorted([65, 198, 55, 82])
+    assert sum(sizes) == 400
+    for ours, theirs in zip(sizes, paper_sizes, strict=True):
+        assert abs(ours - theirs) <= 5, (sizes, paper_sizes)
+
+
+def test_ckm_cluster_inside_threat_1_takm_safe(paper):
+    ckm = ub.deploy(paper, clustering="ckm")
+    takm_dep = ub.deploy(paper)
+    ckm_margin = ckm.threat_margin_m(paper)
+    assert (ckm_margin[:, 0] < -paper.params.d_safe_m).sum() == 1, ckm_margin
+    inside = int(np.argmin(ckm_margin[:, 0]))
+    # the paper's CKM cluster 3 centroid is near (909, 1145), 363 m from threat 1
+    assert np.linalg.norm(ckm.centroids[inside] - [909.04, 1145.0]) < 100
+    assert (takm_dep.threat_margin_m(paper) >= -1e-9).all()
+    # TAKM's cluster 3 sits on the buffered edge of threat 1 (paper: 510 m)
+    assert takm_dep.threat_distance_m[:, 0].min() == pytest.approx(510.0, abs=10.0)
+
+
+def test_ckm_and_takm_agree_away_from_threats(paper):
+    a, b = ub.deploy(paper), ub.deploy(paper, clustering="ckm")
+    dist = np.linalg.norm(a.centroids[:, None] - b.centroids[None], axis=-1).min(axis=1)
+    assert (np.sort(dist)[:3] < 1.0).all(), dist
+
+
+def test_deploy_is_deterministic_and_seeded(paper):
+    a, b = ub.deploy(paper, seed=3), ub.deploy(paper, seed=3)
+    np.testing.assert_array_equal(a.centroids, b.centroids)
+    np.testing.assert_array_equal(a.start, a.centroids)
+
+
+def test_fixed_fleet_and_errors(paper, tiny):
+    assert ub.deploy(paper, n_uavs=6).n_uavs == 6
+    with pytest.raises(ub.DeploymentError, match="exceeds the K = 40 users"):
+        ub.deploy(tiny, n_uavs=41)
+    with pytest.raises(ub.DeploymentError, match="clustering must be"):
+        ub.deploy(tiny, clustering="dbscan")
+    with pytest.raises(ub.DeploymentError, match="positive integer"):
+        ub.deploy(tiny, n_uavs=0)
+
+
+def test_impossible_rate_target_is_a_clear_error():
+    sc = ub.load_scenario("paper", overrides={"system": {"r_min_bps": 1e9}, "uavs": {"max": 3}})
+    with pytest.raises(ub.DeploymentError, match="no fleet of up to 3 UAVs"):
+        ub.deploy(sc)
+
+
+def test_takm_centroids_are_safe_grid_points(paper):
+    result = takm(paper, 4)
+    grid = safe_grid(paper.params, paper.threats, paper.deploy.grid_m)
+    dist = np.linalg.norm(paper.threat_centers_m[None] - result.centroids[:, None], axis=-1)
+    assert (dist >= paper.threat_radii_m + paper.params.d_safe_m).all()
+    assert len(grid) > 0
+
+
+def test_hungarian_matching_minimises_distance():
+    launch = np.array([[0.0, 0.0], [1000.0, 0.0], [0.0, 1000.0]])
+    centroids = np.array([[0.0, 900.0], [10.0, 10.0], [900.0, 0.0]])
+    assert match_launch(launch, centroids).tolist() == [1, 2, 0]
+
+
+def test_deployment_orders_uavs_by_matching(tiny):
+    dep = ub.deploy(tiny)
+    # tiny launches UAV 0 at (0, 0) and UAV 1 at (1000, 1000)
+    assert dep.centroids[0].sum() < dep.centroids[1].sum()
+    assert np.bincount(dep.assignment).tolist() == dep.cluster_sizes.tolist()

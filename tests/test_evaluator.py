@@ -1,0 +1,234 @@
+"""The shared evaluator against the reference loop, invariants and violation checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import hover
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import uavbench as ub
+from uavbench import reference
+
+FAST = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def random_plan(scenario, rng, m, t=None, spread_m=400.0, step_m=None):
+    p = scenario.params
+    t = p.n_slots if t is None else t
+    x0, x1, y0, y1 = p.area_m
+    start = rng.uniform((x0, y0), (x1, y1), size=(m, 2))
+    step = p.max_step_m if step_m is None else step_m
+    angle = rng.uniform(0, 2 * np.pi, size=(t, m))
+    frac = rng.uniform(0, 1, size=(t, m))
+    moves = step * frac[..., None] * np.stack([np.cos(angle), np.sin(angle)], -1)
+    positions = np.concatenate([start[None], start + np.cumsum(moves, axis=0)])
+    power = rng.uniform(0, p.p_max_w, size=(t, m))
+    return ub.Plan(positions=positions, tx_power_w=power)
+
+
+@FAST
+@given(seed=st.integers(0, 2**31 - 1), m=st.integers(1, 4))
+def test_matches_reference_loop(tiny, seed, m):
+    rng = np.random.default_rng(seed)
+    plan = random_plan(tiny, rng, m, t=3)
+    metrics = ub.evaluate(tiny, plan)
+    threats = [(t.center, t.radius_m) for t in tiny.threats]
+    users = [tuple(u) for u in tiny.users]
+    for t in range(plan.n_slots):
+        ref = reference.slot(
+            users, threats, tiny.params, [tuple(x) for x in plan.positions[t + 1]],
+            [tuple(x) for x in plan.positions[t]], list(plan.tx_power_w[t]),
+        )
+        np.testing.assert_allclose(metrics.rates_bps[t], ref["rates"], rtol=1e-10)
+        assert list(metrics.association[t]) == ref["assoc"]
+        assert metrics.ee_per_slot[t] == pytest.approx(ref["ee"], rel=1e-10)
+        assert metrics.total_power_w[t] == pytest.approx(ref["total_power"], rel=1e-12)
+        assert metrics.coverage_per_slot[t] == ref["coverage"]
+        assert metrics.reward_per_slot[t] == pytest.approx(ref["reward"], rel=1e-10, abs=1e-12)
+
+
+@FAST
+@given(seed=st.integers(0, 2**31 - 1), m=st.integers(2, 5))
+def test_permuting_uavs_changes_nothing(tiny, seed, m):
+    rng = np.random.default_rng(seed)
+    # distinct powers so that association has no ties that depend on the index
+    plan = random_plan(tiny, rng, m, t=4)
+    perm = rng.permutation(m)
+    permuted = ub.Plan(positions=plan.positions[:, perm], tx_power_w=plan.tx_power_w[:, perm])
+    a, b = ub.evaluate(tiny, plan), ub.evaluate(tiny, permuted)
+    for name, value in a.summary().items():
+        assert getattr(b, name) == pytest.approx(value, rel=1e-12), name
+    np.testing.assert_allclose(a.ee_per_slot, b.ee_per_slot, rtol=1e-12)
+    np.testing.assert_allclose(a.rates_bps, b.rates_bps, rtol=1e-12)
+    np.testing.assert_array_equal(perm[b.association], a.association)
+
+
+@FAST
+@given(seed=st.integers(0, 2**31 - 1), b=st.integers(1, 6))
+def test_batch_equals_single_calls(tiny, seed, b):
+    rng = np.random.default_rng(seed)
+    plans = [random_plan(tiny, rng, 2) for _ in range(b)]
+    batch = ub.evaluate_batch(
+        tiny, np.stack([p.positions for p in plans]), np.stack([p.tx_power_w for p in plans])
+    )
+    for i, plan in enumerate(plans):
+        single = ub.evaluate(tiny, plan)
+        assert batch[i].summary() == single.summary()
+        np.testing.assert_array_equal(batch[i].rates_bps, single.rates_bps)
+
+
+def test_chunking_does_not_change_results(paper, monkeypatch):
+    rng = np.random.default_rng(0)
+    plan = random_plan(paper, rng, 4)
+    whole = ub.evaluate(paper, plan)
+    import uavbench.evaluator as ev
+
+    monkeypatch.setattr(ev, "CHUNK_LINKS", 1)  # one slot per chunk
+    np.testing.assert_array_equal(ub.evaluate(paper, plan).ee_per_slot, whole.ee_per_slot)
+
+
+@FAST
+@given(seed=st.integers(0, 2**31 - 1))
+def test_safe_plan_has_no_safety_slots(paper, seed):
+    # hover at distinct safe grid points, at least d_min apart, inside the area
+    from uavbench.deploy import safe_grid
+
+    safe = safe_grid(paper.params, paper.threats, 50.0)
+    rng = np.random.default_rng(seed)
+    start = safe[rng.choice(len(safe), size=4, replace=False)]
+    m = ub.evaluate(paper, hover(paper, start))
+    assert m.safety_violation_slots == 0
+    assert m.collision_slots == m.threat_slots == m.bounds_slots == 0
+    assert m.valid
+
+
+def test_deployment_hover_is_valid_and_covers(paper):
+    dep = ub.deploy(paper)
+    m = ub.evaluate(paper, hover(paper, dep.start))
+    assert m.coverage == 1.0, m.coverage
+    assert m.safety_violation_slots == 0 and m.rate_violations == 0
+
+
+def test_each_violation_kind_is_counted(tiny):
+    p = tiny.params
+    # UAV 0 inside the threat at (500, 500), UAV 1 outside the area for one slot
+    plan = hover(tiny, [[500.0, 500.0], [200.0, 200.0]])
+    pos = plan.positions.copy()
+    pos[5, 1] = [-5.0, 200.0]
+    pos[6, 1] = [200.0, 200.0]
+    m = ub.evaluate(tiny, ub.Plan(positions=pos, tx_power_w=plan.tx_power_w))
+    assert m.threat_slots == p.n_slots
+    assert m.bounds_slots == 1
+    assert m.safety_violation_slots == p.n_slots
+    assert m.speed_violations == 2  # 205 m out, 205 m back, limit 3 m
+    assert not m.valid
+    # collision: two UAVs 5 m apart
+    m = ub.evaluate(tiny, hover(tiny, [[200.0, 200.0], [205.0, 200.0]]))
+    assert m.collision_slots == p.n_slots and m.threat_slots == 0
+
+
+def test_threat_boundary_tolerance(tiny):
+    p = tiny.params
+    edge = 150.0 + p.d_safe_m  # threat (500, 500), r = 150
+    on_edge = ub.evaluate(tiny, hover(tiny, [[500.0 + edge, 500.0], [100.0, 100.0]]))
+    assert on_edge.threat_slots == 0
+    inside = ub.evaluate(tiny, hover(tiny, [[500.0 + edge - 1e-3, 500.0], [100.0, 100.0]]))
+    assert inside.threat_slots == p.n_slots
+
+
+def test_speed_limit_exactly_is_allowed(tiny):
+    p = tiny.params
+    plan = hover(tiny, [[200.0, 200.0], [800.0, 800.0]])
+    pos = plan.positions.copy()
+    pos[1:, 0, 0] += p.max_step_m * np.arange(1, p.n_slots + 1)
+    m = ub.evaluate(tiny, ub.Plan(positions=pos, tx_power_w=plan.tx_power_w))
+    assert m.speed_violations == 0
+    np.testing.assert_allclose(m.speeds_mps[:, 0], p.v_max_mps)
+    pos[1:, 0, 0] += 1e-3 * np.arange(1, p.n_slots + 1)
+    m = ub.evaluate(tiny, ub.Plan(positions=pos, tx_power_w=plan.tx_power_w))
+    assert m.speed_violations == p.n_slots and not m.valid
+
+
+def test_power_above_pmax_is_scored_and_invalid(tiny):
+    p = tiny.params
+    m = ub.evaluate(tiny, hover(tiny, [[200.0, 200.0], [800.0, 800.0]], power_w=2 * p.p_max_w))
+    assert m.power_violations == 2 * p.n_slots and not m.valid
+    assert m.ee > 0
+
+
+def test_idle_uav_transmits_nothing(two_users):
+    # UAV 1 far away at low power serves nobody: its power does not count in C_m
+    p = two_users.params
+    plan = hover(two_users, [[500.0, 900.0], [50.0, 50.0]])
+    power = plan.tx_power_w.copy()
+    power[:, 1] = 0.5
+    m = ub.evaluate(two_users, ub.Plan(positions=plan.positions, tx_power_w=power))
+    assert (m.users_per_uav[:, 1] == 0).all()
+    assert (m.comm_power_w[:, 1] == 0).all()
+    np.testing.assert_allclose(m.total_power_w, 2 * 20.7101 + p.p_max_w)
+
+
+def test_all_zero_power_ties_to_uav_zero(two_users):
+    m = ub.evaluate(two_users, hover(two_users, [[0.0, 0.0], [500.0, 900.0]], power_w=0.0))
+    assert (m.association == 0).all()
+    assert (m.rates_bps == 0).all() and m.coverage == 0.0 and m.ee == 0.0
+
+
+def test_rate_violation_pct(two_users):
+    # at r_min = 80 Mbit/s only the user below the UAV (96 Mbit/s) is covered
+    sc = ub.load_scenario(
+        "tiny",
+        overrides={
+            "users": {"hotspots": [], "trapped": {"count": 0}, "points": [[500, 900], [900, 900]]},
+            "threats": [], "uavs": {"count": 1}, "system": {"r_min_bps": 80e6},
+        },
+    )
+    m = ub.evaluate(sc, hover(sc, [[500.0, 900.0]]))
+    assert m.coverage == 0.5 and m.rate_violations == sc.params.n_slots
+    assert m.rate_violation_pct == 50.0
+
+
+@pytest.mark.parametrize(
+    "positions, power, message",
+    [
+        (np.zeros((21, 2)), np.zeros((20, 2)), "positions must have shape"),
+        (np.zeros((21, 2, 2)), np.zeros((21, 2)), "tx_power_w must have shape"),
+        (np.zeros((1, 2, 2)), np.zeros((0, 2)), "T >= 1"),
+        (np.full((21, 2, 2), np.nan), np.zeros((20, 2)), "NaN"),
+        (np.zeros((21, 2, 2)), np.full((20, 2), np.inf), "NaN or infinite"),
+        (np.zeros((21, 2, 2)), np.full((20, 2), -1.0), ">= 0 W"),
+    ],
+)
+def test_bad_plans_are_clear_errors(positions, power, message):
+    with pytest.raises(ub.PlanError, match=message):
+        ub.Plan(positions=positions, tx_power_w=power)
+
+
+def test_evaluate_rejects_non_plans(tiny):
+    with pytest.raises(ub.PlanError, match="takes a uavbench.Plan"):
+        ub.evaluate(tiny, {"positions": 1})
+
+
+def test_slot_metrics_shapes_and_checks(tiny):
+    pos = np.array([[[200.0, 200.0], [800.0, 800.0]]] * 3)
+    s = ub.slot_metrics(tiny, pos, pos, np.ones((3, 2)))
+    assert s.rates_bps.shape == (3, tiny.n_users) and s.reward.shape == (3,)
+    with pytest.raises(ub.PlanError, match="tx_power_w must be"):
+        ub.slot_metrics(tiny, pos, pos, np.ones((3, 3)))
+    with pytest.raises(ub.PlanError, match="NaN"):
+        ub.slot_metrics(tiny, pos * np.nan, pos, np.ones((3, 2)))
+
+
+def test_plan_roundtrip(tmp_path, tiny):
+    plan = random_plan(tiny, np.random.default_rng(1), 2)
+    plan.save(tmp_path / "p.npz")
+    back = ub.Plan.load(tmp_path / "p.npz")
+    np.testing.assert_array_equal(back.positions, plan.positions)
+    np.save(tmp_path / "bad.npy", np.zeros(3))
+    with pytest.raises(ub.PlanError, match="cannot read plan"):
+        ub.Plan.load(tmp_path / "bad.npy")
+    np.savez(tmp_path / "half.npz", positions=plan.positions)
+    with pytest.raises(ub.PlanError, match="lacks"):
+        ub.Plan.load(tmp_path / "half.npz")

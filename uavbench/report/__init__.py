@@ -1,0 +1,1 @@
+"""Reports: tables (Markdown + LaTeX) and figures, built from the results store alone."""
