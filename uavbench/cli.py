@@ -1,26 +1,30 @@
 """Command line: ``python -m uavbench COMMAND`` (see ``--help`` of each command).
 
-User mistakes (a bad scenario, plan, method name or argument) print one line
-on stderr and exit with status 2; no traceback.
+User mistakes (a bad scenario, plan, profile, method name or argument) print one
+line on stderr and exit with status 2; no traceback (set UAVBENCH_DEBUG=1 to see one).
+``run`` and ``run-all`` exit with 1 when a job failed.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .deploy import DeploymentError, deploy
+from .deploy import deploy
 from .evaluator import evaluate
-from .plan import Plan, PlanError
-from .registry import MethodError, methods
-from .scenario import ScenarioError, available_scenarios, load_scenario
+from .plan import Plan
+from .registry import methods
+from .scenario import available_scenarios, load_scenario
 
-USER_ERRORS = (ScenarioError, PlanError, DeploymentError, MethodError, FileNotFoundError)
+USER_ERRORS = (ValueError, FileNotFoundError, RuntimeError)
+"""ScenarioError, PlanError, DeploymentError, MethodError, ProfileError and StoreError
+are ValueErrors; a bad --config or budget raises ValueError too."""
 
 
 def _print_json(obj) -> None:
@@ -115,6 +119,81 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _parse_config(pairs: list[str]) -> dict:
+    """``key=value`` pairs; values parsed as YAML scalars (numbers, booleans, strings)."""
+    import yaml
+
+    out = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise ValueError(f"--config expects key=value, got {pair!r}")
+        key, value = pair.split("=", 1)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def cmd_run(args) -> int:
+    from .runner import Job, run_job, summary_line
+
+    job = Job(experiment="single", method=args.method, label=args.method,
+              config=_parse_config(args.config), budget=args.budget, scenario=args.scenario,
+              scenario_label=args.scenario if args.user_seed is None
+              else f"{args.scenario}-u{args.user_seed}",
+              user_seed=args.user_seed, n_uavs=args.n_uavs, seed=args.seed)
+    from .registry import get_method
+
+    spec = get_method(args.method)  # unknown method or budget: fail before any work
+    spec.resolve_budget(args.budget, job.config)
+    job.load_scenario()
+    summary = run_job(job, args.out)
+    record = json.loads((Path(args.out) / "runs" / job.dirname / "record.json").read_text())
+    if args.json:
+        _print_json({k: record.get(k) for k in ("key", "status", "error", "metrics", "stats")})
+    else:
+        print(summary_line(summary))
+        print(f"record: {Path(args.out) / 'runs' / job.dirname}")
+    return 0 if summary["status"] == "ok" else 1
+
+
+def _csv(value: str | None, cast=str):
+    return None if value is None else [cast(v) for v in value.split(",") if v]
+
+
+def cmd_run_all(args) -> int:
+    import time
+
+    from .report.build import build_report
+    from .runner import expand_jobs, load_profile, run_jobs
+
+    profile = load_profile(args.profile)
+    jobs, notes = expand_jobs(profile, methods=_csv(args.methods),
+                              scenarios=_csv(args.scenarios), seeds=_csv(args.seeds, int))
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    if not jobs:
+        raise ValueError("the profile and filters select no job")
+    out = Path(args.out) if args.out else Path("reports") / profile["name"]
+    print(f"profile {profile['name']}: {len(jobs)} job(s) -> {out}")
+    t0 = time.perf_counter()
+    counts = run_jobs(jobs, out, executor=args.executor, n_workers=args.jobs,
+                      address=args.address, progress=not args.no_progress)
+    print(f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped "
+          f"in {time.perf_counter() - t0:.0f} s")
+    if not args.no_report:
+        written = build_report(out, pdf=args.pdf)
+        print(f"report: {written['report']}")
+    return 1 if counts["failed"] else 0
+
+
+def cmd_report(args) -> int:
+    from .report.build import build_report
+
+    written = build_report(args.results, pdf=args.pdf)
+    print(f"report: {written['report']}\ntables: {written['tables']}\n"
+          f"figures: {len(written['figures'])} file(s) in {Path(args.results) / 'figures'}")
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -154,6 +233,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("run", help="run one method on one scenario and store its record")
+    p.add_argument("method", help="registered method name (see `list`)")
+    p.add_argument("--scenario", default="paper", help="scenario name or YAML path")
+    p.add_argument("--seed", type=int, default=0, help="method seed (default 0)")
+    p.add_argument("--budget", default="quick", help="quick | paper | tuned (default quick)")
+    p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="method settings")
+    p.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
+    p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
+    p.add_argument("--out", default="reports/single", help="results store (default %(default)s)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("run-all", help="run a profile (methods x scenarios x seeds) and report")
+    p.add_argument("--profile", default="quick", help="quick | paper | a YAML path "
+                   "(default quick)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="process pool on this machine, or Ray tasks (default local)")
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    p.add_argument("--jobs", type=int, help="parallel jobs (default: the number of cores)")
+    p.add_argument("--out", help="results store (default reports/<profile>)")
+    p.add_argument("--methods", help="comma-separated method names or labels to keep")
+    p.add_argument("--scenarios", help="comma-separated scenario names or labels to keep")
+    p.add_argument("--seeds", help="comma-separated seeds to keep")
+    p.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run_all)
+
+    p = sub.add_parser("report", help="REPORT.md, tables.tex and figures from a results store")
+    p.add_argument("results", type=Path, help="results store directory (run-all --out)")
+    p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
+    p.set_defaults(func=cmd_report)
     return parser
 
 
@@ -162,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except USER_ERRORS as exc:
+        if os.environ.get("UAVBENCH_DEBUG"):
+            raise
         print(f"uavbench: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from .deploy import Deployment, deploy
@@ -34,6 +35,8 @@ class Problem:
 
     scenario: Any
     deployment: Deployment
+    work_dir: Path | None = None
+    """Where a method may cache artefacts between jobs (e.g. trained policies); None = none."""
 
     @property
     def start(self):
@@ -104,10 +107,12 @@ class MethodSpec:
         return settings
 
 
-def make_problem(scenario, clustering: str = "takm", n_uavs: int | None = None) -> Problem:
+def make_problem(
+    scenario, clustering: str = "takm", n_uavs: int | None = None, work_dir: Path | None = None
+) -> Problem:
     """The shared problem of a scenario: its deployment with :data:`DEPLOY_SEED`."""
-    return Problem(scenario, deploy(scenario, seed=DEPLOY_SEED, clustering=clustering,
-                                    n_uavs=n_uavs))
+    dep = deploy(scenario, seed=DEPLOY_SEED, clustering=clustering, n_uavs=n_uavs)
+    return Problem(scenario, dep, None if work_dir is None else Path(work_dir))
 
 
 def run_method(
@@ -117,6 +122,7 @@ def run_method(
     budget: str | dict = "quick",
     config: dict | None = None,
     n_uavs: int | None = None,
+    work_dir: str | Path | None = None,
 ) -> Result:
     """Solve ``scenario`` with method ``name`` and score the plan with the shared evaluator."""
     spec = get_method(name)
@@ -124,7 +130,7 @@ def run_method(
     clustering = settings.get("init", spec.clustering)
     if clustering not in ("takm", "ckm"):
         clustering = "takm"  # learners' preplace/random variants still need a fleet size
-    problem = make_problem(scenario, clustering=clustering, n_uavs=n_uavs)
+    problem = make_problem(scenario, clustering=clustering, n_uavs=n_uavs, work_dir=work_dir)
     t0 = time.perf_counter()
     solution = spec.solve(problem, settings, seed)
     stats = dict(solution.stats)

@@ -1,12 +1,404 @@
-"""Profiles -> jobs (method x scenario x seed), executed locally or on Ray."""
+"""Profiles -> jobs (method x scenario x seed), run on a process pool or on Ray.
+
+A profile (YAML in ``uavbench/profiles/`` or any path) is a list of
+experiments; each is the product of its methods, scenarios and seeds::
+
+    name: quick
+    budget: quick                 # default budget of every method
+    seeds: [0, 1]
+    experiments:
+      - name: main
+        methods: all              # every installed registered method, or a list:
+        #   - opso
+        #   - {method: matd3, label: matd3-ckm, config: {init: ckm}, budget: paper}
+        scenarios:
+          - paper
+          - {scenario: paper, label: paper-u4, user_seed: 4, n_uavs: 4}
+          #   also: overrides: {system: {zeta_e: 0}}
+        method_config:            # optional: config for a method wherever it appears
+          matd3: {train_scenario: paper}
+
+``--methods``, ``--scenarios`` (labels) and ``--seeds`` narrow a profile. A
+method named by a profile but absent from this installation is skipped with
+a note, so a profile works with any subset of methods.
+
+Each job runs in its own worker process and writes its own record (see
+:mod:`uavbench.store`); a failing job is recorded as failed and the rest go
+on. Records from the local pool and from Ray are identical up to wall times.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from . import store
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
+
+
+class ProfileError(ValueError):
+    """A profile file that is not a valid profile."""
 
 
 def available_profiles() -> list[str]:
     """Names of the shipped run profiles."""
     return sorted(p.stem for p in PROFILE_DIR.glob("*.yaml"))
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: a method (with config and budget) on one scenario with one seed."""
+
+    experiment: str
+    method: str
+    label: str
+    config: dict = field(default_factory=dict)
+    budget: Any = "quick"
+    scenario: str = "paper"
+    scenario_label: str = "paper"
+    user_seed: int | None = None
+    overrides: dict | None = None
+    n_uavs: int | None = None
+    seed: int = 0
+
+    @property
+    def config_hash(self) -> str:
+        """Hash of everything that defines the job."""
+        blob = json.dumps(asdict(self), sort_keys=True, default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:10]
+
+    @property
+    def key(self) -> str:
+        """Readable identity: experiment/label/scenario/seed."""
+        return f"{self.experiment}/{self.label}/{self.scenario_label}/seed{self.seed}"
+
+    @property
+    def dirname(self) -> str:
+        """The job's directory name in the store."""
+        safe = self.key.replace("/", "__")
+        return f"{safe}__{self.config_hash}"
+
+    def load_scenario(self):
+        """The job's scenario, with its user seed and overrides."""
+        from .scenario import load_scenario
+
+        return load_scenario(self.scenario, user_seed=self.user_seed, overrides=self.overrides)
+
+
+# --------------------------------------------------------------------------- profiles
+
+_PROFILE_KEYS = {"name", "description", "budget", "seeds", "experiments"}
+_EXPERIMENT_KEYS = {"name", "methods", "scenarios", "seeds", "budget", "method_config"}
+_METHOD_KEYS = {"method", "label", "config", "budget"}
+_SCENARIO_KEYS = {"scenario", "label", "user_seed", "overrides", "n_uavs"}
+
+
+def load_profile(name_or_path: str | Path) -> dict:
+    """Read and validate a profile (shipped name or path)."""
+    path = Path(name_or_path)
+    if not (path.suffix in (".yaml", ".yml") or path.exists()):
+        path = PROFILE_DIR / f"{name_or_path}.yaml"
+        if not path.is_file():
+            raise ProfileError(f"unknown profile {str(name_or_path)!r}; shipped: "
+                               f"{', '.join(available_profiles())}")
+    if not path.is_file():
+        raise ProfileError(f"profile file not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ProfileError(f"{path}: not valid YAML ({exc})") from exc
+    _check_keys(raw, "profile", _PROFILE_KEYS, {"name", "experiments"})
+    if not isinstance(raw["experiments"], list) or not raw["experiments"]:
+        raise ProfileError("profile: experiments must be a non-empty list")
+    _seeds(raw.get("seeds", [0]), "profile.seeds")
+    for i, exp in enumerate(raw["experiments"]):
+        where = f"experiments[{i}]"
+        _check_keys(exp, where, _EXPERIMENT_KEYS, {"name", "methods", "scenarios"})
+        if exp["methods"] != "all":
+            if not isinstance(exp["methods"], list):
+                raise ProfileError(f"{where}.methods must be 'all' or a list")
+            for j, m in enumerate(exp["methods"]):
+                if isinstance(m, dict):
+                    _check_keys(m, f"{where}.methods[{j}]", _METHOD_KEYS, {"method"})
+                elif not isinstance(m, str):
+                    raise ProfileError(f"{where}.methods[{j}] must be a name or a mapping")
+        if not isinstance(exp["scenarios"], list) or not exp["scenarios"]:
+            raise ProfileError(f"{where}.scenarios must be a non-empty list")
+        for j, s in enumerate(exp["scenarios"]):
+            if isinstance(s, dict):
+                _check_keys(s, f"{where}.scenarios[{j}]", _SCENARIO_KEYS, {"scenario"})
+            elif not isinstance(s, str):
+                raise ProfileError(f"{where}.scenarios[{j}] must be a name or a mapping")
+        if "seeds" in exp:
+            _seeds(exp["seeds"], f"{where}.seeds")
+        if not isinstance(exp.get("method_config", {}), dict):
+            raise ProfileError(f"{where}.method_config must map method names to configs")
+    return raw
+
+
+def _check_keys(block, where, allowed, required) -> None:
+    if not isinstance(block, dict):
+        raise ProfileError(f"{where} must be a mapping")
+    unknown = set(block) - allowed
+    if unknown:
+        raise ProfileError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    missing = set(required) - set(block)
+    if missing:
+        raise ProfileError(f"{where}: missing key(s) {sorted(missing)}")
+
+
+def _seeds(value, where) -> list[int]:
+    if not isinstance(value, list) or not value or not all(
+        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value
+    ):
+        raise ProfileError(f"{where} must be a non-empty list of non-negative integers")
+    return value
+
+
+def expand_jobs(
+    profile: dict,
+    methods: list[str] | None = None,
+    scenarios: list[str] | None = None,
+    seeds: list[int] | None = None,
+) -> tuple[list[Job], list[str]]:
+    """The profile's jobs, narrowed; returns (jobs, notes about skipped methods)."""
+    from .registry import METHODS
+    from .registry import methods as installed_methods
+
+    installed = set(installed_methods())
+    jobs, notes = [], []
+    for exp in profile["experiments"]:
+        budget = exp.get("budget", profile.get("budget", "quick"))
+        exp_seeds = exp.get("seeds", profile.get("seeds", [0]))
+        entries = installed_methods() if exp["methods"] == "all" else exp["methods"]
+        for entry in entries:
+            m = {"method": entry} if isinstance(entry, str) else entry
+            name = m["method"]
+            label = m.get("label", name)
+            if name not in METHODS:
+                raise ProfileError(f"experiment {exp['name']}: unknown method {name!r}")
+            if name not in installed:
+                notes.append(f"skipped {label}: method {name!r} is not installed")
+                continue
+            if methods and name not in methods and label not in methods:
+                continue
+            for s in exp["scenarios"]:
+                sc = {"scenario": s} if isinstance(s, str) else s
+                sc_label = sc.get("label", sc["scenario"])
+                if scenarios and sc_label not in scenarios and sc["scenario"] not in scenarios:
+                    continue
+                for seed in exp_seeds:
+                    if seeds is not None and seed not in seeds:
+                        continue
+                    jobs.append(Job(
+                        experiment=exp["name"], method=name, label=label,
+                        config={**exp.get("method_config", {}).get(name, {}),
+                                **m.get("config", {})},
+                        budget=m.get("budget", budget),
+                        scenario=sc["scenario"], scenario_label=sc_label,
+                        user_seed=sc.get("user_seed"), overrides=sc.get("overrides"),
+                        n_uavs=sc.get("n_uavs"), seed=seed,
+                    ))
+    keys = [j.key for j in jobs]
+    dupes = {k for k in keys if keys.count(k) > 1}
+    if dupes:
+        raise ProfileError(f"profile has duplicate jobs (give them labels): {sorted(dupes)[:3]}")
+    return jobs, sorted(set(notes))
+
+
+# --------------------------------------------------------------------------- one job
+
+
+def run_job(job: Job, root: str | Path) -> dict:
+    """Run one job and write its record; never raises for a failing method."""
+    from .methods import run_method
+
+    root = Path(root)
+    job_dir = root / "runs" / job.dirname
+    job_dir.mkdir(parents=True, exist_ok=True)
+    record: dict[str, Any] = {"job": asdict(job), "key": job.key, "config_hash": job.config_hash}
+    t0 = time.perf_counter()
+    try:
+        scenario = job.load_scenario()
+        record["provenance"] = store.provenance(scenario)
+        config = dict(job.config)
+        result = run_method(job.method, scenario, seed=job.seed, budget=job.budget,
+                            config=config, n_uavs=job.n_uavs, work_dir=root / "policies")
+        if result.plan.n_slots != scenario.params.n_slots:
+            raise ValueError(f"plan has {result.plan.n_slots} slots, scenario "
+                             f"{scenario.name!r} has {scenario.params.n_slots}")
+        store.save_plan(job_dir / store.PLAN, result.plan)
+        if result.curves:
+            store.write_curves(job_dir / store.CURVES, result.curves)
+        m = result.metrics
+        record.update(
+            status="ok",
+            metrics=m.summary(),
+            per_slot={"ee": m.ee_per_slot, "coverage": m.coverage_per_slot,
+                      "total_power_w": m.total_power_w, "reward": m.reward_per_slot},
+            final_rates_bps=m.rates_bps[-1],
+            users_per_uav_final=m.users_per_uav[-1],
+            stats=result.stats,
+            n_users=scenario.n_users,
+            r_min_bps=scenario.params.r_min_bps,
+        )
+    except Exception as exc:  # a failing job is recorded, the others go on
+        record.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc(limit=20))
+    record["wall_s"] = time.perf_counter() - t0
+    store.write_record(job_dir, record)
+    return _summary(record)
+
+
+def _summary(record: dict) -> dict:
+    out = {"key": record["key"], "status": record["status"], "wall_s": record["wall_s"]}
+    if record["status"] == "ok":
+        m = record["metrics"]
+        out.update(ee=m["ee"], coverage=m["coverage"], safety=m["safety_violation_pct"],
+                   valid=m["valid"])
+    else:
+        out["error"] = record["error"]
+    return out
+
+
+def summary_line(s: dict) -> str:
+    """One line per finished job."""
+    if s["status"] == "ok":
+        flag = "" if s["valid"] else "  INVALID"
+        return (f"done   {s['key']}: EE {s['ee']:.4g} bit/J, coverage {100 * s['coverage']:.1f} %, "
+                f"unsafe slots {s['safety']:.1f} % ({s['wall_s']:.1f} s){flag}")
+    return f"FAILED {s['key']}: {s['error']}"
+
+
+# --------------------------------------------------------------------------- executors
+
+
+def _worker_init() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+
+def _run_local(jobs: list[Job], root: Path, n_workers: int, on_done) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
+                             initializer=_worker_init) as pool:
+        futures = {pool.submit(run_job, job, root): job for job in jobs}
+        for fut in as_completed(futures):
+            job = futures[fut]
+            try:
+                on_done(fut.result())
+            except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
+                on_done(_record_crash(job, root, exc))
+            except Exception as exc:
+                on_done(_record_crash(job, root, exc))
+
+
+def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, on_done) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError("--executor ray needs ray: pip install 'uavbench[ray]'") from exc
+    started = False
+    if not ray.is_initialized():
+        kwargs = {"address": address} if address else {"num_cpus": n_workers}
+        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(run_job)
+        pending = {remote.remote(job, str(root)): job for job in jobs}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(done[0])
+            try:
+                on_done(ray.get(done[0]))
+            except Exception as exc:
+                on_done(_record_crash(job, root, exc))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _record_crash(job: Job, root: Path, exc: BaseException) -> dict:
+    record = {"job": asdict(job), "key": job.key, "config_hash": job.config_hash,
+              "status": "failed", "error": f"worker crashed: {type(exc).__name__}: {exc}",
+              "wall_s": float("nan")}
+    store.write_record(root / "runs" / job.dirname, record)
+    return _summary(record)
+
+
+def run_jobs(
+    jobs: list[Job],
+    root: str | Path,
+    executor: str = "local",
+    n_workers: int | None = None,
+    address: str | None = None,
+    progress: bool = True,
+    log=print,
+) -> dict:
+    """Run the jobs not yet finished; returns counts {done, failed, skipped}."""
+    from tqdm import tqdm
+
+    root = Path(root)
+    (root / "runs").mkdir(parents=True, exist_ok=True)
+    store.clean_partial(root)
+    todo, skipped = [], 0
+    for job in jobs:
+        rec = store.read_record(root / "runs" / job.dirname)
+        if rec is not None and rec.get("status") == "ok":
+            skipped += 1
+        else:
+            todo.append(job)
+    counts = {"done": 0, "failed": 0, "skipped": skipped}
+    if skipped:
+        log(f"{skipped} finished job(s) found in {root}, skipped")
+    if not todo:
+        return counts
+    n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo)))
+    bar = tqdm(total=len(todo), desc="jobs", unit="job", disable=not progress)
+
+    def on_done(summary: dict) -> None:
+        counts["done" if summary["status"] == "ok" else "failed"] += 1
+        bar.write(summary_line(summary)) if progress else log(summary_line(summary))
+        bar.update(1)
+
+    try:
+        if executor == "local":
+            _run_local(todo, root, n_workers, on_done)
+        elif executor == "ray":
+            _run_ray(todo, root, n_workers, address, on_done)
+        else:
+            raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
+    finally:
+        bar.close()
+    return counts
+
+
+def record_fingerprint(record: dict) -> dict:
+    """What must agree between executors: job, status, metrics, per-slot arrays."""
+    keep = ("key", "config_hash", "status", "metrics", "per_slot", "final_rates_bps", "error")
+    return {k: record.get(k) for k in keep}
+
+
+def plan_digest(job_dir: Path) -> str:
+    """sha256 of the stored plan arrays."""
+    with np.load(Path(job_dir) / store.PLAN) as data:
+        h = hashlib.sha256(data["positions"].tobytes())
+        h.update(data["tx_power_w"].tobytes())
+    return h.hexdigest()

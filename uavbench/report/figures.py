@@ -87,3 +87,62 @@ def trajectories(scenario, plans: dict, path: str | Path, pdf: bool = False) -> 
     for ax in axes.ravel()[len(plans):]:
         ax.axis("off")
     return save(fig, path, pdf)
+
+
+def learning_curves(curves: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
+    """Reward, EE, safety and rate violations vs episode, one line per learner run."""
+    plt = _plt()
+    panels = [("return", "episode return"), ("mean_ee", "mean EE (bit/J)"),
+              ("safety_pct", "unsafe slots (%)"), ("rate_violation_pct", "rate violations (%)")]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
+    for ax, (key, title) in zip(axes, panels, strict=True):
+        for name, c in curves.items():
+            if key in c and "episode" in c:
+                ax.plot(c["episode"], c[key], lw=1, label=name)
+        ax.set_xlabel("episode")
+        ax.set_title(title)
+    axes[0].legend(fontsize=7)
+    return save(fig, path, pdf)
+
+
+def rate_distribution(rates: dict[str, np.ndarray], r_min_bps: float, path: str | Path,
+                      pdf: bool = False) -> list[Path]:
+    """Empirical CDF of user rates at the final positions, with the R_min line."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for name, r in rates.items():
+        x = np.sort(np.asarray(r)) / 1e6
+        ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", lw=1.2, label=name)
+    ax.axvline(r_min_bps / 1e6, color="k", ls="--", lw=1, label="R_min")
+    ax.set_xscale("log")
+    ax.set_xlabel("user rate at the final slot (Mbit/s)")
+    ax.set_ylabel("fraction of users")
+    ax.legend(fontsize=7)
+    return save(fig, path, pdf)
+
+
+def ee_per_slot(series: dict[str, np.ndarray], path: str | Path, pdf: bool = False) -> list[Path]:
+    """EE of every slot of the episode, one line per method (mean over seeds)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for name, ee in series.items():
+        ax.plot(np.arange(1, len(ee) + 1), np.asarray(ee) / 1e6, lw=1.2, label=name)
+    ax.set_xlabel("slot")
+    ax.set_ylabel("EE (Mbit/J)")
+    ax.legend(fontsize=7)
+    return save(fig, path, pdf)
+
+
+def sweep(points: dict[str, list[tuple[str, float]]], xlabel: str, path: str | Path,
+          pdf: bool = False) -> list[Path]:
+    """EE against a swept setting (category on x), one line per method."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for name, pts in points.items():
+        xs = [p[0] for p in pts]
+        ax.plot(xs, [p[1] / 1e6 for p in pts], marker="o", lw=1.2, label=name)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("EE (Mbit/J)")
+    ax.tick_params(axis="x", rotation=30)
+    ax.legend(fontsize=7)
+    return save(fig, path, pdf)

@@ -1,0 +1,112 @@
+"""The report: numbers equal re-scored stored plans, LaTeX is well formed, figures exist."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uavbench as ub
+from uavbench import store
+from uavbench.report import tables
+from uavbench.report.build import build_report
+from uavbench.runner import expand_jobs, load_profile, run_jobs
+
+TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    root = tmp_path_factory.mktemp("store")
+    jobs, _ = expand_jobs(load_profile(TINY_PROFILE))
+    run_jobs(jobs, root, n_workers=2, progress=False, log=lambda *_: None)
+    build_report(root, pdf=True)
+    return root
+
+
+def test_report_numbers_equal_rescored_plans(results):
+    records = store.load_records(results)
+    for rec in records:
+        job = rec["job"]
+        sc = ub.load_scenario(job["scenario"], user_seed=job["user_seed"],
+                              overrides=job["overrides"])
+        m = ub.evaluate(sc, ub.Plan.load(Path(rec["_dir"]) / store.PLAN))
+        assert rec["metrics"] == m.summary(), rec["key"]
+        np.testing.assert_array_equal(rec["per_slot"]["ee"], m.ee_per_slot)
+    table = tables.ee_table(records)
+    md = (results / "REPORT.md").read_text()
+    for (exp, label, scen), recs in tables.group_records(records).items():
+        mean = np.mean([ub.evaluate(ub.load_scenario(r["job"]["scenario"],
+                                                     user_seed=r["job"]["user_seed"]),
+                                    ub.Plan.load(Path(r["_dir"]) / store.PLAN)).ee
+                        for r in recs])
+        row = table[(table.method == label) & (table.scenario == scen)].iloc[0]
+        shown = float(row["EE (Mbit/J) [95% CI]"].split()[0])
+        assert shown == pytest.approx(mean / 1e6, abs=5e-4), (label, scen)
+        assert f"| {exp} | {label} | {scen} |" in md
+
+
+def test_latex_is_well_formed(results):
+    tex_files = [results / "tables.tex", *sorted((results / "tables").glob("*.tex"))]
+    assert len(tex_files) == 5
+    for path in tex_files:
+        text = path.read_text()
+        begins = re.findall(r"\\begin\{(\w+)\}", text)
+        ends = re.findall(r"\\end\{(\w+)\}", text)
+        assert sorted(begins) == sorted(ends), path
+        assert "\\toprule" in text and "\\bottomrule" in text, path
+        # every underscore is escaped (the labels such as tab:ee have none)
+        assert not re.search(r"(?<!\\)_", text), path
+        assert text.count("{") == text.count("}"), path
+
+
+def test_every_figure_is_written_and_non_empty(results):
+    figs = sorted((results / "figures").iterdir())
+    names = {p.name for p in figs}
+    assert any(n.startswith("trajectories__") and n.endswith(".png") for n in names)
+    assert any(n.startswith("rates__") for n in names)
+    assert any(n.startswith("ee_per_slot__") for n in names)
+    assert any(n.endswith(".pdf") for n in names)
+    for p in figs:
+        assert p.stat().st_size > 1000, p
+    md = (results / "REPORT.md").read_text()
+    for p in figs:
+        if p.suffix == ".png":
+            assert f"figures/{p.name}" in md
+
+
+def test_bootstrap_ci_brackets_the_mean():
+    mean, lo, hi = tables.mean_ci([4.0e6, 4.2e6, 4.4e6, 4.1e6])
+    assert lo <= mean <= hi and lo < hi
+    assert tables.mean_ci([5.0]) [1] != tables.mean_ci([5.0])[1]  # NaN: no CI for one seed
+    assert tables.mean_ci([3.0, 3.0]) == (3.0, 3.0, 3.0)
+
+
+def test_paper_table_lists_every_published_ee(results):
+    df = tables.paper_table(store.load_records(results))
+    ref = tables.paper_reference()["ee_bit_per_joule"]
+    n_unseen = len(ref["matd3_test_unseen_users"])
+    assert len(df) == len(tables.PAPER_ROWS) + n_unseen
+    assert (df["suite"] == "not run").all()  # no learner or PSO in the tiny profile
+
+
+def test_formula_ops_match_the_papers_pso_count():
+    # I_PSO N_p (MK + M^2 + MN) T = 400 * 250 * (1600 + 16 + 8) * 100 = 1.624e10 (paper: 1.6e10)
+    ops = tables.formula_ops("opso", {"op_counts": {"n_particles": 250, "iterations": 400}},
+                             m=4, k=400, t=100, n_threats=2)
+    assert ops["online"] == pytest.approx(1.624e10)
+
+
+def test_formula_ops_match_the_papers_matd3_offline():
+    stats = {"op_counts": {"actor_layers": [2, 256, 256, 256, 3],
+                           "critic_layers": [20, 256, 256, 256, 1], "episodes": 400,
+                           "kmeans_iterations": 0}}
+    ops = tables.formula_ops("matd3", stats, m=4, k=400, t=100, n_threats=2)
+    assert ops["offline"] == pytest.approx(6.4e10, rel=0.02)  # the paper's 6.4e10
+
+
+def test_report_of_an_empty_dir_is_a_clear_error(tmp_path):
+    with pytest.raises(store.StoreError, match="no results store"):
+        build_report(tmp_path)

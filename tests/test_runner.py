@@ -1,0 +1,165 @@
+"""Profiles, jobs, the store, resume after a kill, and local vs Ray executors."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uavbench as ub
+from uavbench import store
+from uavbench.runner import (
+    Job,
+    ProfileError,
+    expand_jobs,
+    load_profile,
+    plan_digest,
+    record_fingerprint,
+    run_job,
+    run_jobs,
+)
+
+DATA = Path(__file__).parent / "data"
+TINY_PROFILE = DATA / "tiny-profile.yaml"
+
+
+def test_shipped_profiles_are_valid():
+    for name in ("quick", "paper"):
+        profile = load_profile(name)
+        jobs, _ = expand_jobs(profile)
+        assert jobs, name
+        assert len({j.key for j in jobs}) == len(jobs)
+
+
+def test_quick_profile_covers_every_installed_method():
+    jobs, _ = expand_jobs(load_profile("quick"))
+    assert {j.method for j in jobs} == set(ub.methods())
+    assert {j.scenario_label for j in jobs} == {"paper", "paper-u4"}
+    assert {j.seed for j in jobs} == {0, 1}
+
+
+def test_filters_narrow_a_profile():
+    profile = load_profile(TINY_PROFILE)
+    jobs, _ = expand_jobs(profile, methods=["loiter"], scenarios=["tiny-u5"], seeds=[1])
+    assert [j.key for j in jobs] == ["main/loiter/tiny-u5/seed1"]
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("name: x\nexperiments: []\n", "non-empty list"),
+        ("name: x\nexperiments: [{name: a, methods: all}]\n", r"missing key\(s\) \['scenarios'\]"),
+        ("name: x\nseeds: [-1]\nexperiments: [{name: a, methods: all, scenarios: [tiny]}]\n",
+         "non-negative"),
+        ("name: x\nexperiments: [{name: a, methods: all, scenarios: [tiny], colour: 1}]\n",
+         "unknown key"),
+    ],
+)
+def test_bad_profiles(tmp_path, text, message):
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    with pytest.raises(ProfileError, match=message):
+        load_profile(path)
+
+
+def test_unknown_method_in_profile(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text("name: x\nexperiments: [{name: a, methods: [nope], scenarios: [tiny]}]\n")
+    with pytest.raises(ProfileError, match="unknown method 'nope'"):
+        expand_jobs(load_profile(path))
+
+
+def test_failed_job_is_recorded_not_raised(tmp_path):
+    job = Job(experiment="e", method="hover", label="hover", scenario="tiny",
+              scenario_label="tiny", overrides={"uavs": {"count": 99}})
+    summary = run_job(job, tmp_path)
+    assert summary["status"] == "failed" and "larger than the K = 40" in summary["error"]
+    rec = store.read_record(tmp_path / "runs" / job.dirname)
+    assert rec["status"] == "failed" and "ScenarioError" in rec["error"]
+
+
+def test_records_carry_provenance_and_plan(tmp_path):
+    job = Job(experiment="e", method="loiter", label="loiter", scenario="tiny",
+              scenario_label="tiny")
+    run_job(job, tmp_path)
+    rec = store.read_record(tmp_path / "runs" / job.dirname)
+    prov = rec["provenance"]
+    assert prov["scenario_hash"] == ub.load_scenario("tiny").hash
+    assert prov["uavbench"] == ub.__version__ and "numpy" in prov["libraries"]
+    plan = ub.Plan.load(tmp_path / "runs" / job.dirname / store.PLAN)
+    again = ub.evaluate(ub.load_scenario("tiny"), plan)
+    assert rec["metrics"]["ee"] == again.ee
+
+
+def test_rerun_skips_finished_jobs(tmp_path):
+    jobs, _ = expand_jobs(load_profile(TINY_PROFILE))
+    first = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)
+    assert first == {"done": len(jobs), "failed": 0, "skipped": 0}
+    second = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)
+    assert second == {"done": 0, "failed": 0, "skipped": len(jobs)}
+
+
+def test_killed_run_resumes_without_corrupt_records(tmp_path):
+    profile = tmp_path / "many.yaml"
+    profile.write_text(
+        "name: many\nbudget: quick\nseeds: [0, 1, 2, 3, 4, 5, 6, 7]\n"
+        "experiments: [{name: main, methods: [hover, loiter], scenarios: [paper]}]\n"
+    )
+    out = tmp_path / "store"
+    cmd = [sys.executable, "-m", "uavbench", "run-all", "--profile", str(profile), "--out",
+           str(out), "--jobs", "1", "--no-report", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if len(list(out.glob("runs/*/record.json"))) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = list(out.glob("runs/*/record.json"))
+    assert 2 <= len(finished) < 16, "the kill should land mid-way"
+    for path in finished:
+        assert json.loads(path.read_text())["status"] == "ok"
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f"{len(finished)} finished job(s) found" in done.stdout
+    assert f"{16 - len(finished)} done, 0 failed, {len(finished)} skipped" in done.stdout
+    assert len(list(out.glob("runs/*/record.json"))) == 16
+    assert not list(out.glob("runs/*/.*.tmp"))
+
+
+def test_local_and_ray_records_are_identical(tmp_path):
+    pytest.importorskip("ray")
+    jobs, _ = expand_jobs(load_profile(TINY_PROFILE), seeds=[0])
+    run_jobs(jobs, tmp_path / "local", n_workers=2, progress=False, log=lambda *_: None)
+    run_jobs(jobs, tmp_path / "ray", executor="ray", n_workers=2, progress=False,
+             log=lambda *_: None)
+    local = store.load_records(tmp_path / "local")
+    remote = store.load_records(tmp_path / "ray")
+    assert len(local) == len(remote) == len(jobs)
+    for a, b in zip(local, remote, strict=True):
+        assert record_fingerprint(a) == record_fingerprint(b), a["key"]
+        assert plan_digest(Path(a["_dir"])) == plan_digest(Path(b["_dir"]))
+
+
+def test_run_all_exit_code_reports_failures(tmp_path):
+    profile = tmp_path / "bad.yaml"
+    profile.write_text(
+        "name: bad\nexperiments: [{name: e, methods: [hover], scenarios: "
+        "[tiny, {scenario: tiny, label: broken, overrides: {uavs: {count: 99}}}]}]\n"
+    )
+    proc = subprocess.run([sys.executable, "-m", "uavbench", "run-all", "--profile",
+                           str(profile), "--out", str(tmp_path / "s"), "--no-progress"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert "1 done, 1 failed" in proc.stdout
+    assert "Failed jobs" in (tmp_path / "s" / "REPORT.md").read_text()
+    assert np.isfinite(store.load_records(tmp_path / "s")[0]["wall_s"])

@@ -1,0 +1,187 @@
+"""``python -m uavbench report DIR``: REPORT.md, tables.tex and figures from a results store.
+
+Reads only the store: metrics come from the records the shared evaluator
+wrote, plans from the stored ``.npz`` files. Scenarios are re-loaded from the
+job specification (they are deterministic) for the maps and trajectories, and
+their content hash is checked against the one recorded at run time.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from .. import store
+from ..plan import Plan
+from . import figures, tables
+
+COLUMNS = """\
+Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate /
+fleet power (paper eq. 16), in Mbit/J, mean over seeds with a 95 % percentile-bootstrap
+confidence interval (2000 resamples; none for one seed); **coverage** is the mean share
+of users with R_k >= R_min; **unsafe slots** is the share of slots with any collision,
+threat or bounds violation; **rate viol.** the share of user-slots below R_min;
+**valid** counts seeds whose plan respects the speed and power limits; **offline** is
+training or compilation time and **online** the time to decide the episode's plan, in
+seconds, on the machine that ran the job.
+"""
+
+
+def build_report(root: str | Path, pdf: bool = False) -> dict:
+    """Write REPORT.md, tables.tex, tables/*.tex and figures/*.png under ``root``."""
+    root = Path(root)
+    records = store.load_records(root)
+    if not records:
+        raise store.StoreError(f"{root}: the store holds no finished jobs")
+    fig_dir = root / "figures"
+    tex_dir = root / "tables"
+    tex_dir.mkdir(parents=True, exist_ok=True)
+    facts = _deployment_facts(records)
+    named = {
+        "ee": (tables.ee_table(records), "Energy efficiency by method and scenario"),
+        "violations": (tables.violation_table(records), "Constraint violations by kind"),
+        "operations": (tables.ops_table(records), "Operation counts: paper formulas and measured"),
+        "paper": (tables.paper_table(records, facts), "The paper's numbers beside the suite's"),
+    }
+    tex_parts = []
+    for name, (df, caption) in named.items():
+        tex = tables.to_latex(df, caption, f"tab:{name}")
+        store.atomic_write_text(tex_dir / f"{name}.tex", tex)
+        tex_parts.append(tex)
+    store.atomic_write_text(root / "tables.tex", "\n".join(tex_parts))
+    figs = _figures(records, fig_dir, pdf)
+    md = _markdown(root, records, named, figs)
+    store.atomic_write_text(root / "REPORT.md", md)
+    return {"report": root / "REPORT.md", "tables": root / "tables.tex", "figures": figs}
+
+
+def _deployment_facts(records) -> dict | None:
+    """Clustering facts of the paper scenario, if any job ran on it."""
+    if not any(r["job"]["scenario"] == "paper" and r["job"].get("user_seed") is None
+               for r in records):
+        return None
+    from ..deploy import deploy
+    from ..scenario import load_scenario
+
+    sc = load_scenario("paper")
+    takm, ckm = deploy(sc), deploy(sc, clustering="ckm")
+    i_takm = int(np.argmin(takm.threat_distance_m[:, 0]))
+    i_ckm = int(np.argmin(ckm.threat_distance_m[:, 0]))
+    return {"n_uavs": takm.n_uavs, "takm_sizes": takm.cluster_sizes.tolist(),
+            "takm_threat1_m": float(takm.threat_distance_m[i_takm, 0]),
+            "ckm_threat1_m": float(ckm.threat_distance_m[i_ckm, 0]),
+            "scenario": sc, "takm": takm, "ckm": ckm}
+
+
+def _scenario_of(record):
+    from ..scenario import load_scenario
+
+    job = record["job"]
+    sc = load_scenario(job["scenario"], user_seed=job.get("user_seed"),
+                       overrides=job.get("overrides"))
+    recorded = record.get("provenance", {}).get("scenario_hash")
+    if recorded and recorded != sc.hash:
+        raise store.StoreError(
+            f"{record['key']}: scenario {job['scenario']!r} changed since the run "
+            f"(hash {recorded} -> {sc.hash}); re-run the job")
+    return sc
+
+
+def _figures(records, fig_dir: Path, pdf: bool) -> list[Path]:
+    ok = tables.ok_records(records)
+    written: list[Path] = []
+    facts = _deployment_facts(records)
+    if facts:
+        written += figures.deployment_map(facts["scenario"], facts["takm"], facts["ckm"],
+                                          fig_dir / "deployment.png", pdf)
+    by_scen = defaultdict(list)
+    for r in ok:
+        by_scen[(r["job"]["experiment"], r["job"]["scenario_label"])].append(r)
+    for (exp, scen), recs in by_scen.items():
+        stem = f"{exp}__{scen}"
+        first = {}
+        for r in sorted(recs, key=lambda r: r["job"]["seed"]):
+            first.setdefault(r["job"]["label"], r)
+        plans = {lab: Plan.load(Path(r["_dir"]) / store.PLAN) for lab, r in first.items()}
+        written += figures.trajectories(_scenario_of(next(iter(first.values()))), plans,
+                                        fig_dir / f"trajectories__{stem}.png", pdf)
+        rates = {lab: np.asarray(r["final_rates_bps"]) for lab, r in first.items()}
+        r_min = next(iter(first.values()))["r_min_bps"]
+        written += figures.rate_distribution(rates, r_min, fig_dir / f"rates__{stem}.png", pdf)
+        series = defaultdict(list)
+        for r in recs:
+            series[r["job"]["label"]].append(r["per_slot"]["ee"])
+        mean_series = {lab: np.mean(v, axis=0) for lab, v in series.items()}
+        written += figures.ee_per_slot(mean_series, fig_dir / f"ee_per_slot__{stem}.png", pdf)
+    curves = {}
+    for r in ok:
+        path = Path(r["_dir"]) / store.CURVES
+        if path.is_file():
+            curves[f"{r['job']['label']}/{r['job']['scenario_label']}/s{r['job']['seed']}"] = (
+                store.read_curves(path))
+    if curves:
+        written += figures.learning_curves(curves, fig_dir / "learning_curves.png", pdf)
+    for exp, xlabel in (("user-sweep", "scenario (users, fleet)"),
+                        ("altitude-sweep", "altitude scenario"),
+                        ("reward-ablation", "reward weights")):
+        pts = defaultdict(list)
+        groups = tables.group_records([r for r in ok if r["job"]["experiment"] == exp])
+        for (_, label, scen), recs in groups.items():
+            pts[label].append((scen, float(np.mean([r["metrics"]["ee"] for r in recs]))))
+        if pts:
+            written += figures.sweep(pts, xlabel, fig_dir / f"sweep__{exp}.png", pdf)
+    return written
+
+
+def _markdown(root: Path, records, named, figs) -> str:
+    ok = tables.ok_records(records)
+    failed = [r for r in records if r.get("status") != "ok"]
+    prov = next((r["provenance"] for r in ok if "provenance" in r), {})
+    wall = sum(r.get("wall_s", 0) or 0 for r in records)
+    lines = [
+        f"# uavbench report: {root.name}",
+        "",
+        f"Generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC by "
+        f"`python -m uavbench report {root}` from {len(records)} job record(s): "
+        f"{len(ok)} ok, {len(failed)} failed; summed job wall time {wall:.0f} s. "
+        f"uavbench {prov.get('uavbench', '?')}, commit `{prov.get('git_commit', '?')}`.",
+        "",
+        "## Energy efficiency",
+        "",
+        tables.to_markdown(named["ee"][0]),
+        COLUMNS,
+        "## Violations by kind",
+        "",
+        "Safety kinds are % of slots; rate is % of user-slots; dynamics counts UAV-slots "
+        "over the speed or power limit (a valid plan has 0).",
+        "",
+        tables.to_markdown(named["violations"][0]),
+        "## Operation counts",
+        "",
+        "The paper's complexity formulas evaluated with each run's configuration, beside the "
+        "paper's numbers and the counts measured during the run.",
+        "",
+        tables.to_markdown(named["operations"][0]),
+        "## Paper vs. suite",
+        "",
+        "The paper's user positions are not published; only the calibrated `paper` scenario "
+        "is comparable, and differences are reported, not tuned away.",
+        "",
+        tables.to_markdown(named["paper"][0]),
+        "Known inconsistencies in the paper:",
+        "",
+        *[f"- {item}" for item in tables.INCONSISTENCIES],
+        "",
+        "## Figures",
+        "",
+        *[f"![{p.stem}](figures/{p.name})" for p in figs if p.suffix == ".png"],
+        "",
+    ]
+    if failed:
+        lines += ["## Failed jobs", ""]
+        lines += [f"- `{r['key']}`: {r.get('error', '?')}" for r in failed]
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,272 @@
+"""Report tables from store records: EE, violations, operation counts, paper vs suite.
+
+Every metric in these tables is a field the shared evaluator wrote into a
+record (``record["metrics"]``); nothing here computes EE, coverage or a
+violation. Each table is a pandas DataFrame of display strings, rendered to
+Markdown by :func:`to_markdown` and to booktabs LaTeX by :func:`to_latex`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections import defaultdict
+from importlib import resources
+
+import numpy as np
+import pandas as pd
+from scipy import stats as sstats
+
+GROUP = ("experiment", "label", "scenario_label")
+
+
+def paper_reference() -> dict:
+    """The paper's published numbers (a copy of shared/paper-reference.json)."""
+    text = resources.files("uavbench").joinpath("data/paper_reference.json").read_text()
+    return json.loads(text)
+
+
+def ok_records(records: list[dict]) -> list[dict]:
+    return [r for r in records if r.get("status") == "ok"]
+
+
+def group_records(records: list[dict]) -> dict[tuple, list[dict]]:
+    """Records grouped by (experiment, method label, scenario label), in first-seen order."""
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in records:
+        groups[tuple(r["job"][k] for k in GROUP)].append(r)
+    return dict(groups)
+
+
+def mean_ci(values: list[float]) -> tuple[float, float, float]:
+    """Mean and 95 % bootstrap CI (percentile, 2000 resamples, fixed seed) over seeds."""
+    x = np.asarray(values, dtype=float)
+    mean = float(x.mean())
+    if len(x) < 2:
+        return mean, math.nan, math.nan
+    if np.ptp(x) == 0:
+        return mean, mean, mean
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = sstats.bootstrap((x,), np.mean, confidence_level=0.95, n_resamples=2000,
+                               method="percentile", random_state=np.random.default_rng(0))
+    return mean, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return f"{value:.{digits}g}"
+
+
+def _ee_cell(values) -> str:
+    mean, lo, hi = mean_ci(values)
+    if math.isnan(lo):
+        return f"{mean / 1e6:.3f}"
+    return f"{mean / 1e6:.3f} [{lo / 1e6:.3f}, {hi / 1e6:.3f}]"
+
+
+def ee_table(records: list[dict]) -> pd.DataFrame:
+    """Method x scenario: EE mean and 95 % CI over seeds, coverage, violations, validity, time."""
+    rows = []
+    for (exp, label, scen), recs in group_records(ok_records(records)).items():
+        m = [r["metrics"] for r in recs]
+        st = [r.get("stats", {}) for r in recs]
+        rows.append({
+            "experiment": exp, "method": label, "scenario": scen, "seeds": len(recs),
+            "EE (Mbit/J) [95% CI]": _ee_cell([x["ee"] for x in m]),
+            "coverage (%)": _fmt(100 * np.mean([x["coverage"] for x in m]), 4),
+            "unsafe slots (%)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
+            "rate viol. (%)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
+            "valid": f"{sum(bool(x['valid']) for x in m)}/{len(m)}",
+            "offline (s)": _fmt(np.mean([s.get("wall_offline_s", math.nan) for s in st])),
+            "online (s)": _fmt(np.mean([s.get("wall_online_s", math.nan) for s in st])),
+        })
+    return pd.DataFrame(rows)
+
+
+def violation_table(records: list[dict]) -> pd.DataFrame:
+    """Violations by kind, mean over seeds: % of slots (collision, threat, bounds), % user-slots."""
+    rows = []
+    for (exp, label, scen), recs in group_records(ok_records(records)).items():
+        m = [r["metrics"] for r in recs]
+        t = [len(r["per_slot"]["ee"]) for r in recs]
+
+        def pct(name, m=m, t=t):
+            return _fmt(np.mean([100 * x[name] / n for x, n in zip(m, t, strict=True)]))
+
+        rows.append({
+            "experiment": exp, "method": label, "scenario": scen,
+            "collision (% slots)": pct("collision_slots"),
+            "threat (% slots)": pct("threat_slots"),
+            "bounds (% slots)": pct("bounds_slots"),
+            "any safety (% slots)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
+            "rate (% user-slots)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
+            "dynamics (UAV-slots)": _fmt(np.mean([x["dynamics_violations"] for x in m])),
+        })
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- operation counts
+
+
+def _layer_products(sizes: list[int]) -> int:
+    """sum_i N_i N_(i+1) over consecutive layer sizes."""
+    return int(sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True)))
+
+
+def formula_ops(method: str, stats: dict, m: int, k: int, t: int, n_threats: int) -> dict:
+    """The paper's complexity formulas evaluated with the run's actual configuration.
+
+    MATD3 / MADDPG: O(MKI) + O(M^3) + O(L T (2M sum Na_i Na_(i+1) + c sum Nc_j Nc_(j+1)))
+    + O(L T M K) with c = 4 critic passes (MATD3) or 2 (MADDPG).
+    PSO: O(MKI) + O(M^3) + O(I_PSO N_p (MK + M^2 + MN) T).
+    ``I`` is the k-means iteration count (taken as 300, the deployment cap, when unknown).
+    """
+    ops = stats.get("op_counts", {}) or {}
+    kmeans_iter = ops.get("kmeans_iterations", 300)
+    base = m * k * kmeans_iter + m**3
+    if method in ("matd3", "maddpg") and "actor_layers" in ops and "critic_layers" in ops:
+        episodes = ops.get("episodes", stats.get("episodes", 0))
+        na = _layer_products(ops["actor_layers"])
+        nc = _layer_products(ops["critic_layers"])
+        passes = 4 if method == "matd3" else 2
+        offline = base + episodes * t * (2 * m * na + passes * nc) + episodes * t * m * k
+        return {"offline": offline, "online": t * m * na}
+    if method in ("gpso", "opso") and "n_particles" in ops and "iterations" in ops:
+        online = ops["iterations"] * ops["n_particles"] * (m * k + m * m + m * n_threats) * t
+        return {"offline": base, "online": online}
+    return {}
+
+
+def ops_table(records: list[dict]) -> pd.DataFrame:
+    """Per method on its first scenario: formula counts beside measured counts."""
+    ref = paper_reference()["operations"]
+    rows, seen = [], set()
+    for (_, label, scen), recs in group_records(ok_records(records)).items():
+        if label in seen:
+            continue
+        seen.add(label)
+        r = recs[0]
+        st = r.get("stats", {})
+        method = r["job"]["method"]
+        m = st.get("n_uavs", len(r.get("users_per_uav_final", [])))
+        t = len(r["per_slot"]["ee"])
+        k = r.get("n_users", 0)
+        n_threats = st.get("n_threats", 2)
+        f = formula_ops(method, st, m, k, t, n_threats)
+        ops = st.get("op_counts", {}) or {}
+        measured = ", ".join(f"{key} {_fmt(val, 3) if isinstance(val, (int, float)) else val}"
+                             for key, val in ops.items()
+                             if isinstance(val, (int, float)) and key not in
+                             ("episodes", "kmeans_iterations"))
+        paper_key = {"matd3": "matd3", "maddpg": "maddpg", "opso": "pso", "gpso": "pso"}.get(method)
+        rows.append({
+            "method": label, "scenario": scen,
+            "formula offline": _fmt(f.get("offline")), "formula online": _fmt(f.get("online")),
+            "paper offline": _fmt(ref.get(f"{paper_key}_offline")) if paper_key else "-",
+            "paper online": _fmt(ref.get(f"{paper_key}_online")) if paper_key else "-",
+            "measured": measured or "-",
+            "online s/slot": _fmt(st.get("online_per_slot_s")),
+        })
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- paper vs suite
+
+PAPER_ROWS = [
+    # (paper key, description, experiment, method label, scenario label)
+    ("matd3_takm", "MATD3 + TAKM", "main", "matd3-takm", "paper"),
+    ("maddpg_takm", "MADDPG + TAKM", "main", "maddpg-takm", "paper"),
+    ("matd3_preplace", "MATD3 + pre-placement only", "main", "matd3-preplace", "paper"),
+    ("matd3_random", "MATD3 + random pre-placement", "main", "matd3-random", "paper"),
+    ("matd3_ckm", "MATD3 + CKM", "main", "matd3-ckm", "paper"),
+    ("opso", "OPSO", "main", "opso", "paper"),
+    ("gpso", "GPSO", "main", "gpso", "paper"),
+    ("matd3_threat_set2", "MATD3, threat set 2", "threats-2", "matd3-takm", "threats-2"),
+]
+
+INCONSISTENCIES = [
+    "Propulsion formula (14) lacks the inner square root of the induced term; the suite "
+    "uses Zeng et al. (2019) (SPEC 4).",
+    "The CKM-to-threat table gives 151.31 m for cluster 3, but its centroid (909.04, 1145) "
+    "is 363 m from threat 1's centre (550, 1200); both put it inside the 500 m zone.",
+    "The text says UAV 2 ends up serving 187 users; the table says 183.",
+    "The learning-rate symbol clashes with the LoS loss gamma and the discount is called "
+    "alpha; the suite uses lr and gamma.",
+    "The paper's EE figures are the best training episode (std over its slots); the suite "
+    "reports the noise-free rollout of the final policy, mean and CI over seeds.",
+]
+
+
+def _find(groups, exp, label, scen):
+    for (e, lab, s), recs in groups.items():
+        if lab == label and s == scen and (e == exp or exp is None):
+            return recs
+    return None
+
+
+def paper_table(records: list[dict], deployment_facts: dict | None = None) -> pd.DataFrame:
+    """The paper's published numbers beside the suite's, with the ratio suite / paper."""
+    ref = paper_reference()
+    ee_ref = ref["ee_bit_per_joule"]
+    groups = group_records(ok_records(records))
+    rows = []
+    for key, text, exp, label, scen in PAPER_ROWS:
+        recs = _find(groups, exp, label, scen) or _find(groups, None, label, scen)
+        rows.append(_paper_row(text, ee_ref[key], recs, "EE (bit/J)"))
+    for seed, value in ee_ref["matd3_test_unseen_users"].items():
+        recs = _find(groups, "unseen-users", "matd3-takm", f"paper-u{seed}")
+        if recs is None:
+            recs = _find(groups, None, "matd3", f"paper-u{seed}")
+        rows.append(_paper_row(f"MATD3 test, unseen users (rng {seed})", value, recs,
+                               "EE (bit/J)"))
+    if deployment_facts:
+        clus = ref["clustering"]
+        rows.append({"quantity": "Algorithm 2 fleet size M (K = 400)", "paper": "4",
+                     "suite": str(deployment_facts["n_uavs"]), "ratio": "-"})
+        rows.append({"quantity": "TAKM users per cluster", "paper": "/".join(
+            map(str, clus["takm_users"])), "suite": "/".join(
+            map(str, deployment_facts["takm_sizes"])), "ratio": "-"})
+        rows.append({"quantity": "CKM cluster 3 to threat 1 (m)", "paper": "151.31 (363 from "
+                     "its centroid)", "suite": _fmt(deployment_facts["ckm_threat1_m"], 4),
+                     "ratio": "-"})
+        rows.append({"quantity": "TAKM cluster 3 to threat 1 (m)", "paper": "510",
+                     "suite": _fmt(deployment_facts["takm_threat1_m"], 4), "ratio": "-"})
+    return pd.DataFrame(rows)
+
+
+def _paper_row(text, paper_value, recs, unit):
+    if not recs:
+        return {"quantity": f"{text}: {unit}", "paper": _fmt(paper_value),
+                "suite": "not run", "ratio": "-"}
+    mean = float(np.mean([r["metrics"]["ee"] for r in recs]))
+    return {"quantity": f"{text}: {unit}", "paper": _fmt(paper_value), "suite": _fmt(mean),
+            "ratio": f"{mean / paper_value:.2f}"}
+
+
+# --------------------------------------------------------------------------- rendering
+
+
+def to_markdown(df: pd.DataFrame) -> str:
+    """A GitHub-flavoured Markdown table (pipes in cells escaped)."""
+    if df.empty:
+        return "_(no rows)_\n"
+    cols = [str(c) for c in df.columns]
+
+    def cell(v):
+        return str(v).replace("|", "\\|")
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(df: pd.DataFrame, caption: str, label: str) -> str:
+    """One ``\\input``-able booktabs table (strings escaped for LaTeX)."""
+    if df.empty:
+        df = pd.DataFrame({"note": ["no rows"]})
+    body = df.to_latex(index=False, escape=True, caption=caption, label=label, position="htbp",
+                       column_format="l" * len(df.columns))
+    return body.replace("\\begin{table}[htbp]", "\\begin{table}[htbp]\n\\centering\\small", 1)
