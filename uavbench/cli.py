@@ -167,7 +167,8 @@ def cmd_run_all(args) -> int:
 
     profile = load_profile(args.profile)
     jobs, notes = expand_jobs(profile, methods=_csv(args.methods),
-                              scenarios=_csv(args.scenarios), seeds=_csv(args.seeds, int))
+                              scenarios=_csv(args.scenarios), seeds=_csv(args.seeds, int),
+                              experiments=_csv(args.experiments))
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     if not jobs:
@@ -254,6 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     p.add_argument("--jobs", type=int, help="parallel jobs (default: the number of cores)")
     p.add_argument("--out", help="results store (default reports/<profile>)")
+    p.add_argument("--experiments", help="comma-separated experiment names to keep")
     p.add_argument("--methods", help="comma-separated method names or labels to keep")
     p.add_argument("--scenarios", help="comma-separated scenario names or labels to keep")
     p.add_argument("--seeds", help="comma-separated seeds to keep")

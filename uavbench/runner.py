@@ -18,7 +18,8 @@ experiments; each is the product of its methods, scenarios and seeds::
         method_config:            # optional: config for a method wherever it appears
           matd3: {train_scenario: paper}
 
-``--methods``, ``--scenarios`` (labels) and ``--seeds`` narrow a profile. A
+``--experiments``, ``--methods``, ``--scenarios`` (names or labels) and
+``--seeds`` narrow a profile. A
 method named by a profile but absent from this installation is skipped with
 a note, so a profile works with any subset of methods.
 
@@ -173,6 +174,7 @@ def expand_jobs(
     methods: list[str] | None = None,
     scenarios: list[str] | None = None,
     seeds: list[int] | None = None,
+    experiments: list[str] | None = None,
 ) -> tuple[list[Job], list[str]]:
     """The profile's jobs, narrowed; returns (jobs, notes about skipped methods)."""
     from .registry import METHODS
@@ -180,7 +182,14 @@ def expand_jobs(
 
     installed = set(installed_methods())
     jobs, notes = [], []
+    names = [e["name"] for e in profile["experiments"]]
+    for wanted in experiments or []:
+        if wanted not in names:
+            raise ProfileError(f"profile {profile['name']!r} has no experiment {wanted!r}; "
+                               f"it has {', '.join(names)}")
     for exp in profile["experiments"]:
+        if experiments and exp["name"] not in experiments:
+            continue
         budget = exp.get("budget", profile.get("budget", "quick"))
         exp_seeds = exp.get("seeds", profile.get("seeds", [0]))
         entries = installed_methods() if exp["methods"] == "all" else exp["methods"]

@@ -1,0 +1,4 @@
+#!/usr/bin/env bash
+# Method sca on the paper experiments it takes part in (paper budget, 3 seeds).
+source "$(dirname "$0")/_common.sh"
+run_paper --methods sca

@@ -1,0 +1,34 @@
+"""The reproducibility scripts are valid bash and name real experiments and methods."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from uavbench.registry import METHODS
+from uavbench.runner import load_profile
+
+SCRIPTS = sorted((Path(__file__).parents[1] / "scripts").glob("*.sh"))
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=lambda p: p.name)
+def test_script_is_valid_and_names_real_things(path):
+    subprocess.run(["bash", "-n", str(path)], check=True)
+    text = path.read_text()
+    experiments = {e["name"] for e in load_profile("paper")["experiments"]}
+    for name in re.findall(r"--experiments (\S+)", text):
+        assert name in experiments, name
+    for name in re.findall(r"--methods (\S+)", text):
+        assert name in METHODS, name
+
+
+def test_every_method_and_experiment_has_a_script():
+    names = {p.stem for p in SCRIPTS}
+    for method in METHODS:
+        assert f"method_{method}" in names, method
+    text = " ".join(p.read_text() for p in SCRIPTS)
+    for exp in load_profile("paper")["experiments"]:
+        assert f"--experiments {exp['name']}" in text, exp["name"]
