@@ -95,7 +95,7 @@ def breakdown(repeat: int) -> None:
             np.square(cur[:, :, 0, None] - users[:, 0]),
             np.square(cur[:, :, 1, None] - users[:, 1])),
         "sqrt": lambda: np.sqrt(h2, out=buf),
-        "arctan2 (elevation)": lambda: np.arctan2(p.altitude_m, h2, out=buf),
+        "arctan (elevation)": lambda: np.arctan(h2, out=buf),
         "exp (LoS probability)": lambda: np.exp(theta, out=buf),
         "divide x2, mul/add x5": lambda: [np.divide(1.0, h2, out=buf) for _ in range(2)]
         + [np.multiply(h2, 2.0, out=buf) for _ in range(5)],

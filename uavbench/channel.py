@@ -5,9 +5,10 @@ The linear gain of paper eq. (11) is normative:
     g = (c / (4 pi f_c d))^2 / (P_LoS 10^(gamma_LoS/10) + P_NLoS 10^(gamma_NLoS/10))
 
 with ``P_LoS = 1 / (1 + a exp(-b (theta - a)))`` and theta the elevation angle
-in degrees. For speed the hot path rewrites ``a exp(-b (theta_deg - a))`` as
+in degrees. For speed the hot path uses ``theta_rad = pi/2 - atan(h / H)``
+(``atan`` is cheaper than ``atan2``), rewrites ``a exp(-b (theta_deg - a))`` as
 ``exp(log(a) + a b - b (180/pi) theta_rad)`` (one exp, no power) and the
-denominator as ``L_NLoS + (L_LoS - L_NLoS) P_LoS``; both are exact identities.
+denominator as ``L_NLoS + (L_LoS - L_NLoS) P_LoS``; all exact identities.
 """
 
 from __future__ import annotations
@@ -48,9 +49,10 @@ def gain_from_sq_distance(
     exp_slope = params.los_b * 180.0 / math.pi
 
     buf = np.sqrt(h2, out=np.empty_like(h2) if out is None else out)  # h
-    np.arctan2(height, buf, out=buf)             # theta, rad
-    buf *= -exp_slope
-    buf += exp_offset
+    buf *= 1.0 / height
+    np.arctan(buf, out=buf)                      # pi/2 - theta, rad
+    buf *= exp_slope
+    buf += exp_offset - exp_slope * (0.5 * math.pi)
     np.exp(buf, out=buf)                         # a exp(-b (theta_deg - a))
     buf += 1.0
     np.divide(loss_los - loss_nlos, buf, out=buf)  # (L_LoS - L_NLoS) P_LoS

@@ -124,7 +124,7 @@ def formula_ops(method: str, stats: dict, m: int, k: int, t: int, n_threats: int
     PSO: O(MKI) + O(M^3) + O(I_PSO N_p (MK + M^2 + MN) T).
     ``I`` is the k-means iteration count (taken as 300, the deployment cap, when unknown).
     """
-    ops = stats.get("op_counts", {}) or {}
+    ops = {**stats, **(stats.get("op_counts", {}) or {})}
     kmeans_iter = ops.get("kmeans_iterations", 300)
     base = m * k * kmeans_iter + m**3
     if method in ("matd3", "maddpg") and "actor_layers" in ops and "critic_layers" in ops:

@@ -1,0 +1,358 @@
+"""GPSO and OPSO: the paper's particle-swarm benchmark, a per-slot receding horizon.
+
+At every slot t = 1..T a fresh pyswarms ``GlobalBestPSO`` swarm decides the next
+move of every UAV from where the fleet is now (SPEC 5), and the best particle
+becomes ``positions[t]`` and ``tx_power_w[t-1]`` of the plan.
+
+* Decision of one particle, every entry in [0, 1] (the pyswarms bounds):
+  ``[speed_frac (M), heading_frac (M)]`` for GPSO, plus ``[power_frac (M)]`` for
+  OPSO. UAV m flies ``speed_frac * V_max * delta_t`` metres in direction
+  ``2 pi heading_frac`` and transmits ``power_frac * P_max`` (GPSO: always P_max).
+  The speed limit and the power range of SPEC 6 hold by construction. Threats,
+  collisions and leaving the area do not: the safety penalty of the reward prices
+  them, as in the paper, and the swarm's decision is used as is (no clipping).
+* Cost: minus the slot reward of paper eq. 22 (SPEC 7) from the shared evaluator,
+  for the whole swarm in one vectorised call per PSO iteration
+  (:class:`SlotObjective`, optionally split over threads).
+* Budgets: the paper's N_p = 250 particles, I = 400 iterations per slot,
+  w = 0.7, c1 = c2 = 1.5; ``quick`` is 20 x 15.
+
+Decisions the paper leaves open:
+
+* Initial swarm. "Particles start from the current positions": every decision is
+  a move of at most V_max * delta_t (3 m) from where the fleet is, so every
+  particle starts there; what remains to choose is the move. Particle 0 is the
+  hover decision (speed 0, P_max), so a slot's reward is never below that of
+  staying put; particle 1 repeats the previous slot's best decision (the warm
+  start of a receding horizon; random at t = 1); the others are uniform over the
+  decision box, from a local ``np.random.Generator``.
+* Boundary handling ``nearest``. pyswarms' default ``periodic`` wraps a particle
+  that overshoots 1 back to near 0, so full speed and full power, the usual optima
+  here, are almost never reached; ``nearest`` clips to the face and reaches them
+  exactly. Heading 0 and heading 1 are the same direction, so clipping there only
+  costs the swarm a detour across the box.
+* Velocity clamp ``+-velocity_clamp`` per entry and iteration (0.5: half the box).
+  It stops particles from bouncing between opposite faces, and with a clamp
+  pyswarms draws the initial velocities from the symmetric range (without one
+  they are drawn from [0, 1], all positive).
+* Randomness. pyswarms draws from the global ``np.random``. A run seeds it from
+  the method seed inside a context that restores the caller's state afterwards
+  (:func:`seeded_global_numpy`; a lock serialises runs in concurrent threads), so
+  one seed gives one plan and nothing outside the run is disturbed.
+* Logging. pyswarms' ``Reporter`` runs ``logging.config.dictConfig`` on import
+  and in every constructor (five per optimiser): that replaces the root logger's
+  handlers with its own (stderr at INFO) and opens ``report.log`` in the working
+  directory. While pyswarms is imported and an optimiser is built, ``dictConfig``
+  is a no-op here (:func:`pyswarms_logging_off`), so neither happens; ``optimize``
+  runs with ``verbose=False`` (no progress bar).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import logging.config
+import math
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, _score_slots
+from uavbench.methods import MethodSpec, Problem, Solution
+from uavbench.plan import Plan
+
+BOUNDARY_STRATEGY = "nearest"
+MAX_PART_LINKS = 1 << 18
+"""Most links (particle x UAV x user) scored in one evaluator call. On the paper
+scenario, parts of 64..125 particles (100k..200k links) were fastest on one core,
+whole swarms of 250 (400k links) about 20 % slower."""
+BAD_COST = 1e6
+"""Stand-in for a non-finite cost (never seen: the evaluator is finite on finite
+input); counted in the stats as ``nonfinite_costs``."""
+
+
+# --------------------------------------------------------------------------- pyswarms set-up
+
+_LOGGING_PATCH_LOCK = threading.Lock()
+_GLOBAL_NUMPY_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def pyswarms_logging_off():
+    """Make ``logging.config.dictConfig`` a no-op for the block (see the module doc).
+
+    pyswarms' Reporter calls it with a configuration that replaces the root
+    logger's handlers and opens ``report.log`` in the working directory.
+    """
+    with _LOGGING_PATCH_LOCK:
+        saved = logging.config.dictConfig
+        logging.config.dictConfig = lambda config: None
+        try:
+            yield
+        finally:
+            logging.config.dictConfig = saved
+
+
+@functools.cache
+def _global_best_pso():
+    """pyswarms' GlobalBestPSO class, imported without its logging side effects."""
+    with pyswarms_logging_off():
+        from pyswarms.single.global_best import GlobalBestPSO
+    return GlobalBestPSO
+
+
+@contextlib.contextmanager
+def seeded_global_numpy(seed_seq: np.random.SeedSequence):
+    """Seed the global ``np.random`` (pyswarms' only randomness) for the block, then
+    restore the caller's state."""
+    with _GLOBAL_NUMPY_LOCK:
+        saved = np.random.get_state()  # noqa: NPY002 - pyswarms needs the legacy global state
+        np.random.seed(seed_seq.generate_state(4))  # noqa: NPY002
+        try:
+            yield
+        finally:
+            np.random.set_state(saved)  # noqa: NPY002
+
+
+# --------------------------------------------------------------------------- the objective
+
+
+def swarm_parts(n_particles: int, links_per_particle: int, threads: int) -> list[slice]:
+    """Contiguous parts of a swarm, one evaluator call each: a multiple of ``threads``
+    parts of at most about :data:`MAX_PART_LINKS` links (2 threads, paper: halves)."""
+    per_thread = math.ceil(n_particles * links_per_particle / (threads * MAX_PART_LINKS))
+    parts = min(n_particles, threads * max(1, per_thread))
+    edges = [n_particles * i // parts for i in range(parts + 1)]
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+class SlotObjective:
+    """The PSO cost of one slot: minus the eq. 22 reward of every particle (SPEC 7).
+
+    Called by pyswarms as ``objective(x, prev_m=...)`` with decisions x (N, D),
+    D = 2M (GPSO) or 3M (OPSO), and ``prev_m`` (M, 2) m the fleet's current
+    positions; returns the costs (N,). The swarm is scored by the evaluator's
+    ``_score_slots`` (the decoded input is finite and non-negative by
+    construction, so its checks are skipped) in the parts of :func:`swarm_parts`;
+    with ``threads > 1`` the parts run in a thread pool (numpy's ufuncs release
+    the GIL). Slots are independent in the evaluator, so the costs are identical
+    for any split. Use as a context manager to shut the pool down.
+
+    Counters: ``calls`` (vectorised calls), ``evals`` (particle evaluations),
+    ``seconds`` (wall time inside the objective), ``nonfinite`` (cleaned costs).
+    """
+
+    def __init__(self, scenario, n_uavs: int, optimise_power: bool, threads: int = 1):
+        self.scenario = scenario
+        self.n_uavs = n_uavs
+        self.optimise_power = optimise_power
+        self.dimensions = (3 if optimise_power else 2) * n_uavs
+        self.threads = threads
+        self.step_max_m = scenario.params.v_max_mps * scenario.params.slot_s
+        self.p_max_w = scenario.params.p_max_w
+        self._pool = ThreadPoolExecutor(threads, "pso-objective") if threads > 1 else None
+        self.calls = self.evals = self.nonfinite = 0
+        self.seconds = 0.0
+
+    def __enter__(self) -> SlotObjective:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def decode(self, x: np.ndarray, prev_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Decisions (N, D) in [0, 1] -> positions (N, M, 2) m and tx power (N, M) W."""
+        m = self.n_uavs
+        step = x[:, :m] * self.step_max_m
+        heading = (2.0 * np.pi) * x[:, m : 2 * m]
+        positions = np.empty((x.shape[0], m, 2))
+        positions[..., 0] = prev_m[:, 0] + step * np.cos(heading)
+        positions[..., 1] = prev_m[:, 1] + step * np.sin(heading)
+        if self.optimise_power:
+            power = x[:, 2 * m :] * self.p_max_w
+        else:
+            power = np.full((x.shape[0], m), self.p_max_w)
+        return positions, power
+
+    def rewards(self, positions: np.ndarray, prev_m: np.ndarray, power: np.ndarray) -> np.ndarray:
+        """Eq. 22 reward (N,) of N candidate slots: positions (N, M, 2) m, power (N, M) W."""
+        prev = np.broadcast_to(prev_m, positions.shape)
+        parts = swarm_parts(len(positions), self.n_uavs * self.scenario.n_users, self.threads)
+
+        def score(part: slice) -> np.ndarray:
+            return _score_slots(self.scenario, positions[part], prev[part], power[part]).reward
+
+        if self._pool is None or len(parts) == 1:
+            return np.concatenate([score(part) for part in parts])
+        return np.concatenate(list(self._pool.map(score, parts)))
+
+    def __call__(self, x: np.ndarray, prev_m: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        positions, power = self.decode(x, prev_m)
+        cost = -self.rewards(positions, prev_m, power)
+        bad = ~np.isfinite(cost)
+        if bad.any():  # never hand pyswarms a NaN: it would poison pbest / gbest
+            self.nonfinite += int(bad.sum())
+            cost[bad] = BAD_COST
+        self.calls += 1
+        self.evals += x.shape[0]
+        self.seconds += time.perf_counter() - t0
+        return cost
+
+
+# --------------------------------------------------------------------------- one slot
+
+
+def hover_decision(n_uavs: int, optimise_power: bool) -> np.ndarray:
+    """(D,) decision that keeps every UAV in place (speed 0) at P_max."""
+    parts = [np.zeros(2 * n_uavs)] + ([np.ones(n_uavs)] if optimise_power else [])
+    return np.concatenate(parts)
+
+
+def initial_swarm(rng: np.random.Generator, n_particles: int, n_uavs: int,
+                  optimise_power: bool, previous: np.ndarray | None) -> np.ndarray:
+    """(N, D) initial decisions: hover, the previous slot's best (if any), uniform rest."""
+    x = rng.uniform(size=(n_particles, (3 if optimise_power else 2) * n_uavs))
+    x[0] = hover_decision(n_uavs, optimise_power)
+    if previous is not None and n_particles > 1:
+        x[1] = previous
+    return x
+
+
+@dataclass
+class SlotResult:
+    """Best decision of one slot and where its time went."""
+
+    decision: np.ndarray
+    """(D,) best decision in [0, 1]."""
+    reward: float
+    """Its eq. 22 reward."""
+    wall_s: float
+    """Building the optimiser plus ``optimize``, s."""
+    objective_s: float
+    """Of which inside the objective, s."""
+
+
+def optimise_slot(objective: SlotObjective, prev_m: np.ndarray, init_pos: np.ndarray,
+                  settings: dict) -> SlotResult:
+    """Run one GlobalBestPSO from ``init_pos`` (N, D) for the slot leaving ``prev_m``
+    (M, 2) m. Call inside :func:`seeded_global_numpy` for reproducible runs."""
+    t0 = time.perf_counter()
+    in_objective = objective.seconds
+    dims = objective.dimensions
+    clamp = settings["velocity_clamp"]
+    global_best_pso = _global_best_pso()
+    with pyswarms_logging_off():
+        optimizer = global_best_pso(
+            n_particles=init_pos.shape[0], dimensions=dims,
+            options={"w": settings["w"], "c1": settings["c1"], "c2": settings["c2"]},
+            bounds=(np.zeros(dims), np.ones(dims)), bh_strategy=BOUNDARY_STRATEGY,
+            velocity_clamp=None if clamp is None else (-clamp, clamp), init_pos=init_pos,
+        )
+    cost, best = optimizer.optimize(objective, iters=settings["iterations"], verbose=False,
+                                    prev_m=prev_m)
+    return SlotResult(decision=best, reward=-float(cost), wall_s=time.perf_counter() - t0,
+                      objective_s=objective.seconds - in_objective)
+
+
+# --------------------------------------------------------------------------- the episode
+
+
+def _check_settings(settings: dict) -> None:
+    for key in ("n_particles", "iterations", "threads"):
+        value = settings[key]
+        if not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"pso: {key} must be an integer >= 1, got {value!r}")
+    clamp = settings["velocity_clamp"]
+    if clamp is not None and not clamp > 0:
+        raise ValueError(f"pso: velocity_clamp must be > 0 or None, got {clamp!r}")
+
+
+def _check_dynamics(positions: np.ndarray, power: np.ndarray, params) -> None:
+    """The speed and power limits of SPEC 6 hold by construction; fail loudly if not."""
+    step = np.linalg.norm(np.diff(positions, axis=0), axis=-1)
+    limit = params.v_max_mps * params.slot_s + DIST_TOL_M
+    if (step > limit).any() or (power > params.p_max_w + POWER_TOL_W).any() or (power < 0).any():
+        raise RuntimeError(
+            f"pso produced a dynamics violation: max step {step.max():.9g} m (limit {limit:.9g}),"
+            f" power in [{power.min():.6g}, {power.max():.6g}] W (P_max {params.p_max_w:.6g})"
+        )
+
+
+def solve_pso(problem: Problem, settings: dict, seed: int, optimise_power: bool) -> Solution:
+    """Plan the episode slot by slot; GPSO with ``optimise_power=False``, OPSO with True."""
+    _check_settings(settings)
+    sc, p = problem.scenario, problem.scenario.params
+    m, t_slots = problem.n_uavs, p.n_slots
+    positions = np.empty((t_slots + 1, m, 2))
+    positions[0] = problem.start
+    power = np.empty((t_slots, m))
+    init_seq, swarm_seq = np.random.SeedSequence(seed).spawn(2)
+    rng = np.random.default_rng(init_seq)
+    swarm_s, previous = 0.0, None
+    _global_best_pso()  # import pyswarms outside the timed loop
+    t0 = time.perf_counter()
+    with SlotObjective(sc, m, optimise_power, settings["threads"]) as objective, \
+            seeded_global_numpy(swarm_seq):
+        for t in range(t_slots):
+            init = initial_swarm(rng, settings["n_particles"], m, optimise_power, previous)
+            result = optimise_slot(objective, positions[t], init, settings)
+            swarm_s += result.wall_s
+            previous = result.decision
+            new_pos, new_power = objective.decode(previous[None], positions[t])
+            positions[t + 1], power[t] = new_pos[0], new_power[0]
+    wall = time.perf_counter() - t0
+    _check_dynamics(positions, power, p)
+    links = objective.evals * m * sc.n_users
+    stats = {
+        "wall_offline_s": 0.0,
+        "wall_online_s": wall,
+        "online_per_slot_s": wall / t_slots,
+        "status": "ok",
+        "iterations": settings["iterations"],
+        "n_particles": settings["n_particles"],
+        "objective_evals": objective.evals,
+        "objective_calls": objective.calls,
+        "link_ops": links,
+        "op_counts": {"particle_evals": objective.evals, "link_evals": links},
+        "time_in_objective_s": objective.seconds,
+        "time_in_pyswarms_s": swarm_s - objective.seconds,
+        "pyswarms_share": (swarm_s - objective.seconds) / swarm_s if swarm_s > 0 else 0.0,
+        "threads": settings["threads"],
+        "nonfinite_costs": objective.nonfinite,
+        "power_optimised": optimise_power,
+    }
+    return Solution(Plan(positions=positions, tx_power_w=power), stats)
+
+
+def _solve_gpso(problem: Problem, budget: dict, seed: int) -> Solution:
+    return solve_pso(problem, budget, seed, optimise_power=False)
+
+
+def _solve_opso(problem: Problem, budget: dict, seed: int) -> Solution:
+    return solve_pso(problem, budget, seed, optimise_power=True)
+
+
+BUDGETS = {
+    "quick": {"n_particles": 20, "iterations": 15, "w": 0.7, "c1": 1.5, "c2": 1.5,
+              "velocity_clamp": 0.5, "threads": 1},
+    "paper": {"n_particles": 250, "iterations": 400, "w": 0.7, "c1": 1.5, "c2": 1.5,
+              "velocity_clamp": 0.5, "threads": 2},
+}
+"""n_particles, iterations: swarm size and PSO iterations per slot (paper: 250, 400);
+w, c1, c2: inertia, cognitive and social weights (paper: 0.7, 1.5, 1.5);
+velocity_clamp: largest |velocity| per entry and iteration, fraction of [0, 1] (None: off);
+threads: threads that score the swarm (results do not depend on it)."""
+
+GPSO = MethodSpec(
+    name="gpso", solve=_solve_gpso, budgets=BUDGETS,
+    description="per-slot PSO over UAV moves at P_max (paper's GPSO benchmark)",
+)
+OPSO = MethodSpec(
+    name="opso", solve=_solve_opso, budgets=BUDGETS,
+    description="per-slot PSO over UAV moves and transmit powers (paper's OPSO benchmark)",
+)
