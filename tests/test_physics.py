@@ -55,8 +55,10 @@ def test_gain_decreases_with_distance():
 
 def test_rates_and_ee_of_one_uav_two_users(two_users):
     # N = 2: each user gets B/2 = 5 MHz and P_max/2 = 0.997631 W.
-    # below:  SNR = 5.01338e-9 * 0.997631 / 7.94328e-15 = 629 650 -> R = 5e6 log2(629 651) = 96.32 Mbit/s
-    # 400 m:  SNR = 1.89037e-10 * 0.997631 / 7.94328e-15 = 23 742  -> R = 5e6 log2(23 743)  = 72.68 Mbit/s
+    # below: SNR = 5.01338e-9 * 0.997631 / 7.94328e-15 = 629 650
+    #        R = 5e6 log2(629 651) = 96.32 Mbit/s
+    # 400 m: SNR = 1.89037e-10 * 0.997631 / 7.94328e-15 = 23 742
+    #        R = 5e6 log2(23 743) = 72.68 Mbit/s
     # C = P(0) + P_max = 20.7101 + 1.99526 = 22.70536 W;  EE = 169.00e6 / 22.70536 = 7.443e6 bit/J
     from conftest import hover
 

@@ -30,6 +30,10 @@ from scipy.spatial import cKDTree
 from .channel import channel_gain, rate_bps
 from .params import SystemParams
 
+DEPLOY_SEED = 0
+"""Seed of the shared deployment: fixed, so every method and seed of a scenario gets the
+same problem (start positions)."""
+
 
 class DeploymentError(ValueError):
     """Deployment impossible: no fleet size up to the cap meets R_min, or bad arguments."""

@@ -20,13 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .deploy import Deployment, deploy
+from .deploy import DEPLOY_SEED, Deployment, deploy
 from .evaluator import Metrics, evaluate
 from .plan import Plan
 from .registry import get_method
-
-DEPLOY_SEED = 0
-"""Seed of the shared deployment: fixed, so every method and seed gets the same problem."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,82 @@
+"""Uniform replay buffer of joint transitions, with typed samples (SB3-style ``Batch``).
+
+One transition is the whole fleet's slot: every agent's observation and action,
+the shared eq. 22 reward, the next observations and a termination flag. The
+buffer is a ring of preallocated float32 tensors; sampling is uniform over the
+stored transitions and draws from a caller-owned ``torch.Generator``, so a
+checkpoint of (buffer state, generator state) resumes the exact sample stream.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+
+class Batch(NamedTuple):
+    """S sampled transitions of M agents with D-dim observations and A-dim actions."""
+
+    obs: torch.Tensor
+    """(S, M, D) observations."""
+    actions: torch.Tensor
+    """(S, M, A) actions in [0, 1]."""
+    rewards: torch.Tensor
+    """(S,) team reward (eq. 22)."""
+    next_obs: torch.Tensor
+    """(S, M, D) observations after the slot."""
+    terminations: torch.Tensor
+    """(S,) 1.0 where the next state is terminal (no bootstrap). The UAV task has no
+    terminal state: the end of an episode is a time-limit truncation and bootstraps."""
+
+
+class ReplayBuffer:
+    """Ring buffer of ``capacity`` transitions of shape (M, D) / (M, A)."""
+
+    def __init__(self, capacity: int, n_agents: int, obs_dim: int, act_dim: int) -> None:
+        self.capacity = int(capacity)
+        self.obs = torch.zeros(self.capacity, n_agents, obs_dim)
+        self.actions = torch.zeros(self.capacity, n_agents, act_dim)
+        self.rewards = torch.zeros(self.capacity)
+        self.next_obs = torch.zeros(self.capacity, n_agents, obs_dim)
+        self.terminations = torch.zeros(self.capacity)
+        self.pos = 0
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, obs, actions, rewards, next_obs, terminations) -> None:
+        """Store n transitions: obs (n, M, D), actions (n, M, A), rewards (n,), next_obs
+        (n, M, D), terminations (n,); numpy arrays or tensors."""
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        n = obs.shape[0]
+        idx = (self.pos + torch.arange(n)) % self.capacity
+        self.obs[idx] = obs
+        self.actions[idx] = torch.as_tensor(actions, dtype=torch.float32)
+        self.rewards[idx] = torch.as_tensor(rewards, dtype=torch.float32)
+        self.next_obs[idx] = torch.as_tensor(next_obs, dtype=torch.float32)
+        self.terminations[idx] = torch.as_tensor(terminations, dtype=torch.float32)
+        self.pos = (self.pos + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
+        """``batch_size`` transitions drawn uniformly with replacement."""
+        idx = torch.randint(0, self.size, (batch_size,), generator=generator)
+        return Batch(self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx],
+                     self.terminations[idx])
+
+    def state_dict(self) -> dict:
+        """Tensors and ints only (loadable with ``torch.load(..., weights_only=True)``)."""
+        n = self.size
+        return {"obs": self.obs[:n].clone(), "actions": self.actions[:n].clone(),
+                "rewards": self.rewards[:n].clone(), "next_obs": self.next_obs[:n].clone(),
+                "terminations": self.terminations[:n].clone(), "pos": self.pos, "size": n}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` into a buffer of the same capacity and shapes."""
+        n = int(state["size"])
+        for name in ("obs", "actions", "rewards", "next_obs", "terminations"):
+            getattr(self, name)[:n] = state[name]
+        self.pos = int(state["pos"])
+        self.size = n

@@ -1,0 +1,370 @@
+"""MATD3 (paper Algorithm 3) with MADDPG as its preset, in one file.
+
+Read top to bottom: the configuration (paper defaults), the networks, the
+agent with its update written out, the method entry points. The training loop,
+checkpoints and rollouts live in :mod:`learners.train`.
+
+Implementation details (the paper's where it gives them, ours where it does not):
+
+1. Decentralised actors: UAV m's actor sees only its own observation
+   (``observation="own"``: its normalised position) and outputs
+   ``sigmoid`` -> [speed fraction, heading fraction, power fraction] in [0, 1]^3.
+   The M actors are one stacked weight tensor per layer (``torch.baddbmm``),
+   so acting and updating never loop over agents.
+2. Centralised critics see all observations and all actions (M D + 3 M
+   inputs; 20 for M = 4 with the paper's observation). The team reward (eq. 22)
+   is the same for every agent, so MATD3 uses one shared pair of twin critics
+   (the paper's operation count, 4 critic passes per update, says the same);
+   MADDPG keeps the original one critic per agent. ``critic_per_agent`` and
+   ``twin_critics`` are independent switches.
+3. TD target with target policy smoothing: ``y = r + gamma Q'(x', clip(mu'(o')
+   + clip(eps, -c, c), 0, 1))``, ``eps ~ N(0, target_noise^2)``; with twin
+   critics ``Q'`` is the minimum of the two target critics (clipped double Q).
+   The end of an episode is a time-limit truncation and bootstraps (there is
+   no terminal state in the task).
+4. Delayed actor update every ``policy_delay`` critic updates: agent i
+   ascends ``Q(x, a_1, .., mu_i(o_i), .., a_M)`` with the other agents' actions
+   from the replay sample (MADDPG's gradient); with twin critics the first one
+   is used. All M actor losses are one batched critic pass.
+5. Soft (Polyak) updates of every target network with ``tau`` after each
+   actor update (TD3: targets move on the delayed step only).
+6. Exploration: ``a = clip(mu(o) + N(0, sigma_e^2), 0, 1)`` with
+   ``sigma_e = 0.4 * 0.995^episode``; uniform replay of 20 000 transitions; one
+   update per environment step once ``learning_starts`` steps are stored.
+7. Initialisation as ``torch.nn.Linear`` (uniform +- 1/sqrt(fan_in)), drawn
+   from the agent's own ``torch.Generator``; no global RNG is touched.
+
+Choices the paper leaves open (``paper`` budget):
+
+* batch size 128: between TD3's original 100 and its later 256; the update is
+  compute-bound, and 128 keeps a paper-budget MATD3 run near 6 min on one core
+  (256 roughly doubles it);
+* policy delay 2 (TD3's);
+* target smoothing noise 0.1 clipped at +- 0.25: TD3's 0.2 and 0.5 are fractions
+  of ``max_action``, the half-range of its [-1, 1] actions; our actions span
+  [0, 1], whose half-range is 0.5;
+* warm-up of 1000 steps (10 episodes, 2.5 % of the budget) before the first
+  update, acting with the noisy policy as Algorithm 3 does (not uniformly);
+* time-limit truncation bootstraps (detail 3); the optimiser is Adam with
+  torch's defaults otherwise (betas 0.9 / 0.999, eps 1e-8, no weight decay,
+  no gradient clipping).
+
+The ``tuned`` budget changes: actor / critic lr 1e-4 / 1e-3 (TD3-like; 1e-5
+barely moves 3 x 256 networks in ~40 000 updates), 2000 uniformly random
+warm-up steps (a wider first fill of the buffer), and exploration decay 0.99
+per episode (the paper's 0.995 still has std 0.054 in the last episode; in a
+100-episode trial on ``paper`` a faster decay gave a better noise-free policy,
+EE 4.79e6 vs 4.68e6 bit/J).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from uavbench.env import ACTION_DIM, INITS, OBSERVATIONS
+from uavbench.methods import MethodSpec
+
+
+@dataclass
+class MATD3Config:
+    """Every setting of one MATD3 / MADDPG run; defaults are the paper's (``paper`` budget)."""
+
+    episodes: int = 400
+    """Training episodes (paper: 400); each is the scenario's T slots (paper: 100)."""
+    gamma: float = 0.95
+    """Discount factor (the paper calls it alpha)."""
+    tau: float = 0.005
+    """Soft target-update rate."""
+    actor_hidden: tuple[int, ...] = (256, 256, 256)
+    """Actor hidden layer widths, ReLU (paper: 3 x 256); the output is a sigmoid."""
+    critic_hidden: tuple[int, ...] = (256, 256, 256)
+    """Critic hidden layer widths, ReLU (paper: 3 x 256)."""
+    actor_lr: float = 1e-5
+    """Adam learning rate of the actors (paper: 1e-5)."""
+    critic_lr: float = 1e-5
+    """Adam learning rate of the critics (paper: 1e-5)."""
+    buffer_size: int = 20_000
+    """Replay capacity in transitions (paper: 20 000)."""
+    batch_size: int = 128
+    """Transitions per update (not in the paper; see the module docstring)."""
+    learning_starts: int = 1000
+    """Environment steps stored before the first update (not in the paper)."""
+    random_warmup: bool = False
+    """Act uniformly at random (instead of with the noisy policy) before ``learning_starts``."""
+    exploration_noise: float = 0.4
+    """Std of the Gaussian exploration noise at episode 0, in action units (paper: 0.4)."""
+    noise_decay: float = 0.995
+    """Factor applied to the exploration std after every episode (paper: 0.995)."""
+    twin_critics: bool = True
+    """Clipped double Q (TD3 trick 1). False for MADDPG."""
+    critic_per_agent: bool = False
+    """One centralised critic (pair) per agent (MADDPG) instead of one shared by the team."""
+    policy_delay: int = 2
+    """Critic updates per actor and target update (TD3 trick 2; not in the paper). 1 for MADDPG."""
+    target_noise: float = 0.1
+    """Std of the target policy smoothing noise (TD3 trick 3; not in the paper). 0 for MADDPG."""
+    noise_clip: float = 0.25
+    """The smoothing noise is clipped to +- this (not in the paper)."""
+    init: str = "takm"
+    """Start positions: takm | ckm | preplace | random (see :mod:`uavbench.env`)."""
+    observation: str = "own"
+    """Actor input: own (the paper's own position) | rich (observation ablation)."""
+    torch_threads: int = 1
+    """torch intra-op threads; weights differ between 1 and 2 threads, so it is part of the run."""
+    train_scenario: str | None = None
+    """None = train on the problem's scenario; a scenario name or path = train there (with the
+    problem's M) and roll out on the problem's scenario without retraining."""
+    checkpoint_dir: str | None = None
+    """Checkpoint / policy cache folder; None = ``$UAVBENCH_CHECKPOINT_DIR`` if set, else the
+    problem's ``work_dir`` (``run-all`` sets ``<store>/policies``), else none.
+    A finished checkpoint of the same (train scenario, M, config, seed) is reused."""
+    checkpoint_every: int = 10
+    """Episodes between checkpoints (one is always written at the end)."""
+    progress: bool = True
+    """tqdm progress bar (only shown when stderr is a terminal)."""
+
+    def __post_init__(self) -> None:
+        self.actor_hidden = tuple(int(h) for h in self.actor_hidden)
+        self.critic_hidden = tuple(int(h) for h in self.critic_hidden)
+        if self.init not in INITS:
+            raise ValueError(f"init must be one of {INITS}, got {self.init!r}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {self.observation!r}")
+        positive = ("episodes", "buffer_size", "batch_size", "learning_starts", "policy_delay",
+                    "torch_threads", "checkpoint_every")
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not (0.0 <= self.gamma < 1.0 and 0.0 < self.tau <= 1.0):
+            raise ValueError(f"need 0 <= gamma < 1 and 0 < tau <= 1, got {self.gamma}, {self.tau}")
+        for name in ("actor_lr", "critic_lr", "exploration_noise", "noise_decay",
+                     "target_noise", "noise_clip"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        if not self.actor_hidden or not self.critic_hidden or min(
+                self.actor_hidden + self.critic_hidden) < 1:
+            raise ValueError("actor_hidden and critic_hidden need at least one positive width")
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields."""
+        return {k: list(v) if isinstance(v, tuple) else v
+                for k, v in dataclasses.asdict(self).items()}
+
+
+MADDPG_PRESET = {"twin_critics": False, "critic_per_agent": True, "policy_delay": 1,
+                 "target_noise": 0.0}
+"""MADDPG = MATD3 with TD3's three tricks off and the original per-agent critics."""
+
+
+# --------------------------------------------------------------------------- networks
+
+
+class StackedMLP(nn.Module):
+    """n independent MLPs evaluated together, one ``baddbmm`` per layer.
+
+    ``forward(x (n, S, in)) -> (n, S, out)``: ReLU between layers, sigmoid on the
+    output when ``sigmoid_out``. ``rows`` (a slice) evaluates only the MLPs
+    ``range(n)[rows]``, x then has one row block per selected MLP (e.g. each
+    actor's first twin critic); slices are views, nothing is copied.
+    """
+
+    def __init__(self, n: int, sizes: tuple[int, ...], sigmoid_out: bool,
+                 generator: torch.Generator) -> None:
+        super().__init__()
+        self.n = n
+        self.sizes = tuple(sizes)
+        self.sigmoid_out = sigmoid_out
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
+            bound = 1.0 / math.sqrt(fan_in)  # torch.nn.Linear's default initialisation
+            w = torch.empty(n, fan_in, fan_out).uniform_(-bound, bound, generator=generator)
+            b = torch.empty(n, 1, fan_out).uniform_(-bound, bound, generator=generator)
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(b))
+
+    def forward(self, x: torch.Tensor, rows: slice | None = None) -> torch.Tensor:
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if rows is not None:
+                w, b = w[rows], b[rows]
+            x = torch.baddbmm(b, x, w)
+            if k < last:
+                x = torch.relu_(x)  # baddbmm's backward does not need its output
+        return torch.sigmoid(x) if self.sigmoid_out else x
+
+    def params_per_net(self) -> int:
+        """Parameters of one of the n MLPs."""
+        return sum(p.numel() for p in self.parameters()) // self.n
+
+
+def _frozen_copy(net: StackedMLP) -> StackedMLP:
+    target = copy.deepcopy(net)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    return target
+
+
+# --------------------------------------------------------------------------- agent
+
+
+class MATD3Agent:
+    """M actors, their targets, the centralised critics and their targets, two Adams.
+
+    n_agents M, obs_dim D, act_dim A = 3. ``seed`` seeds the agent's
+    ``torch.Generator`` (initialisation, replay sampling, smoothing noise).
+    """
+
+    def __init__(self, cfg: MATD3Config, n_agents: int, obs_dim: int,
+                 act_dim: int = ACTION_DIM, seed: int = 0) -> None:
+        self.cfg = cfg
+        self.n_agents, self.obs_dim, self.act_dim = n_agents, obs_dim, act_dim
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self.actor = StackedMLP(n_agents, (obs_dim, *cfg.actor_hidden, act_dim), True,
+                                self.generator)
+        self.n_heads = 2 if cfg.twin_critics else 1          # Q per critic group
+        self.n_groups = n_agents if cfg.critic_per_agent else 1
+        critic_in = n_agents * (obs_dim + act_dim)
+        self.critic = StackedMLP(self.n_groups * self.n_heads, (critic_in, *cfg.critic_hidden, 1),
+                                 False, self.generator)
+        self.actor_target = _frozen_copy(self.actor)
+        self.critic_target = _frozen_copy(self.critic)
+        # Adam is elementwise: one optimiser over the stacked tensors = one Adam per network.
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        # The critic each actor ascends: its own group's first head, or the shared first head.
+        self.actor_critic_rows = slice(0, None, self.n_heads) if cfg.critic_per_agent else slice(
+            0, 1)
+        self.own_action = torch.eye(n_agents)[:, None, :, None]   # (M, 1, M, 1)
+        self.n_updates = 0
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        """Deterministic actions (B, M, A) in [0, 1] for observations (B, M, D)."""
+        return self.actor(obs.transpose(0, 1)).transpose(0, 1)
+
+    def update(self, batch) -> dict:
+        """One critic update and, every ``policy_delay``-th call, one actor + target update.
+
+        batch: :class:`learners.buffer.Batch` of S transitions. Returns the losses
+        (``actor_loss`` is None on a critic-only step).
+        """
+        cfg = self.cfg
+        s = batch.rewards.shape[0]
+        n_critics = self.n_groups * self.n_heads
+        obs_all = batch.obs.flatten(1)                                   # (S, M D)
+
+        # TD target with target policy smoothing (detail 3).
+        with torch.no_grad():
+            next_a = self.actor_target(batch.next_obs.transpose(0, 1))  # (M, S, A)
+            if cfg.target_noise > 0:
+                eps = torch.randn(next_a.shape, generator=self.generator) * cfg.target_noise
+                next_a = (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
+            next_x = torch.cat([batch.next_obs.flatten(1), next_a.transpose(0, 1).flatten(1)], 1)
+            q_next = self.critic_target(next_x.expand(n_critics, s, -1))
+            q_next = q_next.view(self.n_groups, self.n_heads, s).min(dim=1).values  # twin min
+            y = batch.rewards + cfg.gamma * (1.0 - batch.terminations) * q_next     # (G, S)
+
+        # Critic regression of every critic onto its group's target.
+        x = torch.cat([obs_all, batch.actions.flatten(1)], 1)               # (S, X)
+        q = self.critic(x.expand(n_critics, s, -1)).view(self.n_groups, self.n_heads, s)
+        critic_loss = ((q - y[:, None, :]) ** 2).mean(dim=2).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.n_updates += 1
+
+        actor_loss = None
+        if self.n_updates % cfg.policy_delay == 0:
+            # Delayed actor update (detail 4): agent i replaces its own buffer action by mu_i(o_i).
+            mu = self.actor(batch.obs.transpose(0, 1))                       # (M, S, A)
+            eye = self.own_action
+            joint = mu[:, :, None, :] * eye + batch.actions[None] * (1.0 - eye)  # (M, S, M, A)
+            xi = torch.cat([obs_all.expand(self.n_agents, s, -1), joint.flatten(2)], 2)
+            if not cfg.critic_per_agent:          # every actor's joint action through critic 0
+                xi = xi.reshape(1, self.n_agents * s, -1)
+            q_pi = self.critic(xi, rows=self.actor_critic_rows).view(self.n_agents, s)
+            loss = -q_pi.mean(dim=1).sum()
+            self.actor_opt.zero_grad(set_to_none=True)
+            loss.backward(inputs=list(self.actor.parameters()))
+            self.actor_opt.step()
+            actor_loss = loss.item() / self.n_agents
+
+            # Soft target updates (detail 5).
+            with torch.no_grad():
+                for net, target in ((self.actor, self.actor_target),
+                                    (self.critic, self.critic_target)):
+                    for p, p_t in zip(net.parameters(), target.parameters(), strict=True):
+                        p_t.lerp_(p, cfg.tau)
+        return {"critic_loss": critic_loss.item() / n_critics, "actor_loss": actor_loss}
+
+    # ------------------------------------------------------------------ state
+
+    def state_dict(self) -> dict:
+        """Every tensor and counter of the agent (``torch.load(weights_only=True)``-safe)."""
+        return {
+            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "generator": self.generator.get_state(), "n_updates": self.n_updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`."""
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.generator.set_state(state["generator"])
+        self.n_updates = int(state["n_updates"])
+
+
+# --------------------------------------------------------------------------- methods
+
+PAPER = MATD3Config().to_dict()
+QUICK = {**PAPER, "episodes": 6, "actor_hidden": [64, 64], "critic_hidden": [64, 64],
+         "batch_size": 64, "learning_starts": 64}
+"""Smoke runs: few episodes, small nets (well under a minute on the paper scenario)."""
+TUNED = {
+    **PAPER,
+    # 1e-5 moves 3 x 256 networks too little in ~40 000 updates: TD3-like rates.
+    "actor_lr": 1e-4, "critic_lr": 1e-3,
+    # A wider first fill of the buffer: 20 episodes of uniform random actions.
+    "learning_starts": 2000, "random_warmup": True,
+    # Exploit sooner: std 0.4 -> 0.054 by episode 200 and 0.007 by episode 400.
+    "noise_decay": 0.99,
+}
+"""Changes to ``paper``, each with its reason (module docstring)."""
+
+
+def _solve(algo: str):
+    def solve(problem, budget: dict, seed: int):
+        from learners.train import solve_problem  # the loop builds on this module
+
+        return solve_problem(problem, MATD3Config(**budget), seed, algo=algo)
+
+    solve.__name__ = f"solve_{algo}"
+    return solve
+
+
+MATD3 = MethodSpec(
+    name="matd3", solve=_solve("matd3"),
+    budgets={"quick": QUICK, "paper": PAPER, "tuned": TUNED},
+    description="MATD3 (paper Alg. 3): decentralised actors, shared twin centralised critics",
+)
+MADDPG = MethodSpec(
+    name="maddpg", solve=_solve("maddpg"),
+    budgets={name: {**b, **MADDPG_PRESET} for name, b in MATD3.budgets.items()},
+    description="MADDPG: MATD3 without twin critics, policy delay and target smoothing",
+)

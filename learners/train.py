@@ -1,0 +1,332 @@
+"""The training loop shared by MATD3 and MADDPG: logging, checkpoints, rollouts.
+
+* :func:`train` runs Algorithm 3's outer loop on a :class:`~uavbench.env.BatchedUAVEnv`
+  (B = 1, as in the paper), one update per environment step after the warm-up,
+  and logs one row per episode (:data:`CURVE_KEYS`).
+* Checkpoints are written atomically (temp file + ``os.replace``) every
+  ``checkpoint_every`` episodes and at the end, and hold everything a resume
+  needs: the agent (actors, critics, targets, Adam states, its torch
+  generator), the replay buffer, the episode counter (the noise schedule is
+  ``0.4 * 0.995^episode``), the numpy generator of the exploration noise, the
+  environment's generator and the curves so far. They load with
+  ``torch.load(..., weights_only=True)``: only tensors and plain Python types.
+  A run interrupted anywhere resumes from its last checkpoint and ends with
+  the same weights, curves and plan as an uninterrupted run.
+* The checkpoint file name is a cache key: (algorithm, train scenario hash, M,
+  every config field that changes the result, seed). A job whose key has a
+  finished checkpoint loads the policy instead of training it, so a rollout on
+  an unseen user layout (``train_scenario="paper"``) reuses the policy of the
+  ``paper`` job when one exists and trains it otherwise. Two jobs training the
+  same key at once both train and write identical files (last one wins).
+* :func:`rollout` runs the trained actors without noise and returns the
+  :class:`~uavbench.plan.Plan` that the evaluator scores.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+from tqdm.auto import tqdm
+
+from learners.buffer import Batch, ReplayBuffer
+from learners.matd3 import MATD3Agent, MATD3Config
+from uavbench.env import ACTION_DIM, BatchedUAVEnv
+from uavbench.methods import Problem, Solution
+from uavbench.plan import Plan
+from uavbench.scenario import Scenario, load_scenario
+
+CHECKPOINT_VERSION = 1
+CURVE_KEYS = ("episode", "return", "ee", "coverage", "safety_violation_pct", "collision_pct",
+              "threat_pct", "bounds_pct", "rate_violation_pct", "actor_loss", "critic_loss",
+              "noise_std", "sps")
+"""Per-episode training log (Solution.curves): mean EE in bit/J, coverage in [0, 1],
+violation percentages of the episode's T slots (rate: of its K T user-slots), mean losses
+of the episode's updates (None before the first), exploration std, env steps per second."""
+RESULT_IRRELEVANT = ("progress", "checkpoint_dir", "checkpoint_every", "train_scenario")
+"""Config fields that do not change a training run's result (left out of the cache key)."""
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns."""
+
+    agent: MATD3Agent
+    curves: dict[str, list]
+    stats: dict
+
+
+@dataclass
+class _Loop:
+    """The mutable state of a training run (everything a checkpoint holds)."""
+
+    agent: MATD3Agent
+    buffer: ReplayBuffer
+    noise_rng: np.random.Generator
+    env: BatchedUAVEnv
+    curves: dict[str, list]
+    episode: int = 0
+    env_steps: int = 0
+    train_wall_s: float = 0.0
+
+
+def cache_key(algo: str, scenario: Scenario, n_uavs: int, cfg: MATD3Config, seed: int) -> str:
+    """16 hex digits identifying a training run's result."""
+    fields = {k: v for k, v in cfg.to_dict().items() if k not in RESULT_IRRELEVANT}
+    blob = json.dumps({"algo": algo, "scenario": scenario.hash, "n_uavs": n_uavs,
+                       "config": fields, "seed": seed, "version": CHECKPOINT_VERSION},
+                      sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def checkpoint_path(cfg: MATD3Config, algo: str, scenario: Scenario, n_uavs: int,
+                    seed: int, default_dir: Path | None = None) -> Path | None:
+    """Where the run's checkpoint lives, or None when checkpoints are off.
+
+    The folder is ``cfg.checkpoint_dir``, else ``$UAVBENCH_CHECKPOINT_DIR``, else
+    ``default_dir`` (the runner's ``<store>/policies``, via ``Problem.work_dir``).
+    """
+    folder = cfg.checkpoint_dir or os.environ.get("UAVBENCH_CHECKPOINT_DIR") or default_dir
+    if not folder:
+        return None
+    key = cache_key(algo, scenario, n_uavs, cfg, seed)
+    return Path(folder) / f"{algo}-{scenario.name}-m{n_uavs}-s{seed}-{key}.pt"
+
+
+def save_checkpoint(path: Path, loop: _Loop, cfg: MATD3Config, finished: bool) -> None:
+    """Write the loop state atomically (temp file in the same folder + ``os.replace``)."""
+    state = {
+        "version": CHECKPOINT_VERSION, "config": cfg.to_dict(), "finished": finished,
+        "episode": loop.episode, "env_steps": loop.env_steps, "train_wall_s": loop.train_wall_s,
+        "noise_std": _noise_std(cfg, loop.episode), "agent": loop.agent.state_dict(),
+        "buffer": loop.buffer.state_dict(), "noise_rng": loop.noise_rng.bit_generator.state,
+        "env_rng": loop.env.get_rng_state(), "curves": loop.curves,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path) -> dict:
+    """A checkpoint written by :func:`save_checkpoint` (tensors and plain types only)."""
+    return torch.load(path, weights_only=True)
+
+
+def _restore(loop: _Loop, state: dict) -> None:
+    loop.agent.load_state_dict(state["agent"])
+    loop.buffer.load_state_dict(state["buffer"])
+    loop.noise_rng.bit_generator.state = state["noise_rng"]
+    loop.env.set_rng_state(state["env_rng"])
+    loop.curves = {k: list(v) for k, v in state["curves"].items()}
+    loop.episode = int(state["episode"])
+    loop.env_steps = int(state["env_steps"])
+    loop.train_wall_s = float(state["train_wall_s"])
+
+
+def _noise_std(cfg: MATD3Config, episode: int) -> float:
+    """Exploration std of an episode: ``exploration_noise * noise_decay ** episode``."""
+    return cfg.exploration_noise * cfg.noise_decay ** episode
+
+
+class _Threads:
+    """Context: torch intra-op threads set to n, restored on exit."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.old = n, torch.get_num_threads()
+
+    def __enter__(self):
+        torch.set_num_threads(self.n)
+
+    def __exit__(self, *exc):
+        torch.set_num_threads(self.old)
+
+
+def train(scenario: Scenario, cfg: MATD3Config, seed: int = 0, n_uavs: int | None = None,
+          start: np.ndarray | None = None, checkpoint: Path | str | None = None,
+          algo: str = "matd3",
+          callback: Callable[[int, dict], None] | None = None) -> TrainResult:
+    """Train MATD3 / MADDPG on ``scenario`` for ``cfg.episodes`` episodes.
+
+    n_uavs: M (default: the scenario's fleet); start: optional fixed (M, 2)
+    start overriding ``cfg.init``; checkpoint: file to resume from and write
+    to (None = no checkpoints); callback(episode, row) after each episode (an
+    exception there stops training as an interruption would). ``seed`` fixes
+    the agent's torch generator, the exploration noise and the environment's
+    generator (``random`` starts).
+    """
+    with _Threads(cfg.torch_threads):
+        return _train(scenario, cfg, seed, n_uavs, start,
+                      Path(checkpoint) if checkpoint else None, algo, callback)
+
+
+def _train(scenario, cfg, seed, n_uavs, start, ckpt, algo, callback) -> TrainResult:
+    env = BatchedUAVEnv(scenario, n_envs=1, n_uavs=n_uavs, init=cfg.init,
+                        observation=cfg.observation, seed=[seed, 1], start=start)
+    m, d = env.n_uavs, env.obs_dim
+    loop = _Loop(agent=MATD3Agent(cfg, m, d, ACTION_DIM, seed=seed),
+                 buffer=ReplayBuffer(cfg.buffer_size, m, d, ACTION_DIM),
+                 noise_rng=np.random.default_rng([seed, 0]), env=env,
+                 curves={k: [] for k in CURVE_KEYS})
+    source = "trained"
+    if ckpt is not None and ckpt.exists():
+        state = load_checkpoint(ckpt)
+        _restore(loop, state)
+        source = "cache" if state["finished"] else "resumed"
+    t = scenario.params.n_slots
+    k_users = scenario.n_users
+    agent, buffer, rng = loop.agent, loop.buffer, loop.noise_rng
+    show = cfg.progress and sys.stderr.isatty()
+    bar = tqdm(total=cfg.episodes, initial=loop.episode, desc=algo, disable=not show,
+               leave=False)
+    term = np.zeros(1)
+    while loop.episode < cfg.episodes:
+        t0 = time.perf_counter()
+        sigma = _noise_std(cfg, loop.episode)
+        obs = env.reset()
+        sums = np.zeros(6)   # return, ee, coverage, collision, threat, bounds
+        safety = rate_viol = 0
+        closs, aloss = [], []
+        for _ in range(t):
+            if cfg.random_warmup and loop.env_steps < cfg.learning_starts:
+                action = rng.uniform(size=(1, m, ACTION_DIM))
+            else:
+                mu = agent.act(torch.from_numpy(obs)).numpy()
+                action = np.clip(mu + rng.normal(0.0, sigma, size=mu.shape), 0.0, 1.0)
+            next_obs, reward, _, info = env.step(action)
+            buffer.add(obs, action, reward, next_obs, term)
+            obs = next_obs
+            loop.env_steps += 1
+            if loop.env_steps >= cfg.learning_starts:
+                losses = agent.update(buffer.sample(cfg.batch_size, agent.generator))
+                closs.append(losses["critic_loss"])
+                if losses["actor_loss"] is not None:
+                    aloss.append(losses["actor_loss"])
+            sums += (reward[0], info["ee"][0], info["coverage"][0], info["collision"][0],
+                     info["threat"][0], info["bounds"][0])
+            safety += int(info["safety"][0])
+            rate_viol += int(info["rate_violations"][0])
+        wall = time.perf_counter() - t0
+        loop.train_wall_s += wall
+        row = {
+            "episode": loop.episode, "return": float(sums[0]), "ee": float(sums[1] / t),
+            "coverage": float(sums[2] / t), "safety_violation_pct": 100.0 * safety / t,
+            "collision_pct": float(100.0 * sums[3] / t), "threat_pct": float(100.0 * sums[4] / t),
+            "bounds_pct": float(100.0 * sums[5] / t),
+            "rate_violation_pct": 100.0 * rate_viol / (t * k_users),
+            "actor_loss": float(np.mean(aloss)) if aloss else None,
+            "critic_loss": float(np.mean(closs)) if closs else None,
+            "noise_std": sigma, "sps": t / wall,
+        }
+        for k in CURVE_KEYS:
+            loop.curves[k].append(row[k])
+        loop.episode += 1
+        finished = loop.episode == cfg.episodes
+        if ckpt is not None and (finished or loop.episode % cfg.checkpoint_every == 0):
+            save_checkpoint(ckpt, loop, cfg, finished)
+        bar.update(1)
+        bar.set_postfix(ret=f"{row['return']:.2f}", ee=f"{row['ee']:.3g}")
+        if callback is not None:
+            callback(loop.episode - 1, row)
+    bar.close()
+    stats = {"episodes": loop.episode, "env_steps": loop.env_steps,
+             "updates": agent.n_updates, "train_wall_s": loop.train_wall_s,
+             "policy_source": source, "final_noise_std": _noise_std(cfg, loop.episode),
+             "checkpoint": str(ckpt) if ckpt is not None else None}
+    return TrainResult(agent=agent, curves=loop.curves, stats=stats)
+
+
+def rollout(agent: MATD3Agent, scenario: Scenario, cfg: MATD3Config, seed: int = 0,
+            start: np.ndarray | None = None, n_envs: int = 1) -> tuple[list[Plan], dict]:
+    """Noise-free rollouts of the actors on ``scenario`` (any user layout or threat set
+    with the same M and observation size).
+
+    Returns ``n_envs`` plans (``random`` starts differ per episode; seed fixes
+    them) and timings: ``wall_s`` of the whole rollout and ``actor_s`` of the
+    actor forwards alone.
+    """
+    env = BatchedUAVEnv(scenario, n_envs=n_envs, n_uavs=agent.n_agents, init=cfg.init,
+                        observation=cfg.observation, seed=[seed, 2], start=start)
+    if env.obs_dim != agent.obs_dim:
+        raise ValueError(f"the policy takes {agent.obs_dim}-dim observations, this scenario "
+                         f"gives {env.obs_dim} (different number of threats or UAVs?)")
+    with _Threads(cfg.torch_threads):
+        t0 = time.perf_counter()
+        obs = env.reset()
+        actor_s = 0.0
+        for _ in range(scenario.params.n_slots):
+            t1 = time.perf_counter()
+            action = agent.act(torch.from_numpy(obs)).numpy()
+            actor_s += time.perf_counter() - t1
+            obs, *_ = env.step(action)
+        wall = time.perf_counter() - t0
+    return [env.plan(i) for i in range(n_envs)], {"wall_s": wall, "actor_s": actor_s}
+
+
+def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
+    """FLOPs (``torch.utils.flop_counter``) of one fleet decision and of one update, and the
+    network sizes."""
+    m, d, a = agent.n_agents, agent.obs_dim, agent.act_dim
+    with FlopCounterMode(display=False) as counter:
+        agent.act(torch.zeros(1, m, d))
+    decision = counter.get_total_flops()
+    probe = MATD3Agent(cfg, m, d, a, seed=0)          # a throwaway agent: counting must not train
+    s = cfg.batch_size
+    batch = Batch(torch.rand(s, m, d), torch.rand(s, m, a), torch.rand(s), torch.rand(s, m, d),
+                  torch.zeros(s))
+    per_update = []
+    for _ in range(max(2, cfg.policy_delay)):    # a critic-only step and an actor step
+        with FlopCounterMode(display=False) as counter:
+            probe.update(batch)
+        per_update.append(counter.get_total_flops())
+    mean_update = float(np.mean(per_update))
+    return {
+        "actor_flops_per_decision": decision, "actor_flops_per_uav_decision": decision // m,
+        "update_flops_mean": mean_update, "actor_params_per_uav": agent.actor.params_per_net(),
+        "critic_params_per_critic": agent.critic.params_per_net(),
+        "n_critics": agent.critic.n, "n_actors": m,
+    }
+
+
+def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "matd3") -> Solution:
+    """The MethodSpec ``solve`` of MATD3 / MADDPG: train (or load) a policy, roll it out.
+
+    Training runs on ``cfg.train_scenario`` when given (with the problem's M),
+    else on the problem's scenario from the problem's deployment; the rollout
+    is always on the problem's scenario. The plan starts where the ``init``
+    variant puts the fleet (for ``takm`` / ``ckm`` the problem's start).
+    """
+    sc, m = problem.scenario, problem.n_uavs
+    own_start = problem.start if problem.deployment.clustering == cfg.init else None
+    if cfg.train_scenario is None:
+        train_sc, train_start = sc, own_start
+    else:
+        train_sc, train_start = load_scenario(cfg.train_scenario), None
+    ckpt = checkpoint_path(cfg, algo, train_sc, m, seed, default_dir=problem.work_dir)
+    t0 = time.perf_counter()
+    result = train(train_sc, cfg, seed, n_uavs=m, start=train_start, checkpoint=ckpt, algo=algo)
+    wall_offline = time.perf_counter() - t0
+    plans, timing = rollout(result.agent, sc, cfg, seed=seed, start=own_start)
+    t = sc.params.n_slots
+    ops = op_counts(result.agent, cfg)
+    ops["offline_flops_est"] = (result.stats["updates"] * ops["update_flops_mean"]
+                                + result.stats["env_steps"] * ops["actor_flops_per_decision"])
+    ops["online_flops"] = t * ops["actor_flops_per_decision"]
+    stats = {
+        **result.stats, "status": "ok", "algo": algo, "seed": seed,
+        "wall_offline_s": wall_offline, "wall_online_s": timing["wall_s"],
+        "online_per_slot_s": timing["wall_s"] / t, "actor_per_slot_s": timing["actor_s"] / t,
+        "torch_threads": cfg.torch_threads, "train_scenario": train_sc.name,
+        "train_scenario_hash": train_sc.hash, "init": cfg.init,
+        "op_counts": ops,
+    }
+    return Solution(plan=plans[0], stats=stats, curves=result.curves)

@@ -1,0 +1,268 @@
+"""MATD3 / MADDPG: budgets, determinism, learning, resume, policy reuse, every init."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("pettingzoo")
+
+import uavbench as ub  # noqa: E402
+from learners import matd3, train  # noqa: E402
+from learners.buffer import Batch, ReplayBuffer  # noqa: E402
+from learners.matd3 import MADDPG_PRESET, MATD3Agent, MATD3Config  # noqa: E402
+
+SMALL = dict(episodes=6, actor_hidden=(32, 32), critic_hidden=(32, 32), batch_size=32,
+             learning_starts=32, progress=False)
+"""A tiny config: 6 episodes of the tiny scenario's 20 slots, 2 x 32 networks."""
+
+
+@pytest.fixture(scope="module")
+def fast_tiny():
+    """tiny with V_max = 30 m/s: the untrained policy's ~15 m/s costs twice the minimum
+    propulsion power, so a short training has something clear to learn (slow down)."""
+    return ub.load_scenario("tiny", overrides={"system": {"v_max_mps": 30}})
+
+
+def _weights(agent: MATD3Agent) -> list[torch.Tensor]:
+    return [t.detach().clone() for net in (agent.actor, agent.critic, agent.actor_target,
+                                            agent.critic_target) for t in net.parameters()]
+
+
+def _without_sps(curves: dict) -> dict:
+    return {k: v for k, v in curves.items() if k != "sps"}
+
+
+# --------------------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize("spec", [matd3.MATD3, matd3.MADDPG])
+def test_budgets_are_config_fields(spec):
+    fields = {f.name for f in dataclasses.fields(MATD3Config)}
+    assert set(spec.budgets) >= {"quick", "paper", "tuned"}
+    for name, budget in spec.budgets.items():
+        assert set(budget) <= fields, f"{spec.name}/{name}: {set(budget) - fields}"
+        MATD3Config(**budget)  # every budget is a valid config
+
+
+def test_paper_budget_is_the_paper():
+    p = MATD3Config(**matd3.MATD3.budgets["paper"])
+    assert (p.episodes, p.gamma, p.tau, p.buffer_size) == (400, 0.95, 0.005, 20_000)
+    assert p.actor_hidden == p.critic_hidden == (256, 256, 256)
+    assert (p.actor_lr, p.critic_lr) == (1e-5, 1e-5)
+    assert (p.exploration_noise, p.noise_decay) == (0.4, 0.995)
+    assert p.twin_critics and not p.critic_per_agent and p.policy_delay == 2
+    assert p.torch_threads == 1 and p.init == "takm" and p.train_scenario is None
+    d = MATD3Config(**matd3.MADDPG.budgets["paper"])
+    assert dataclasses.replace(p, **MADDPG_PRESET) == d, "MADDPG must be MATD3 + its preset"
+    assert not d.twin_critics and d.critic_per_agent and d.policy_delay == 1
+    assert d.target_noise == 0
+
+
+def test_unknown_or_bad_settings_are_errors(tiny):
+    with pytest.raises(ValueError, match="unknown setting"):
+        ub.run_method("matd3", tiny, budget="quick", config={"learning_rate": 1e-3})
+    with pytest.raises(ValueError, match="init"):
+        MATD3Config(init="kmeans")
+    with pytest.raises(ValueError, match="batch_size"):
+        MATD3Config(batch_size=0)
+
+
+# --------------------------------------------------------------------------- networks
+
+
+def test_stacked_actors_equal_separate_networks():
+    cfg = MATD3Config(actor_hidden=(8, 8), critic_hidden=(8,))
+    agent = MATD3Agent(cfg, n_agents=3, obs_dim=2, seed=0)
+    obs = torch.rand(5, 3, 2)
+    out = agent.act(obs)
+    assert out.shape == (5, 3, 3) and (out >= 0).all() and (out <= 1).all()
+    for m in range(3):  # agent m's own MLP, layer by layer
+        x = obs[:, m]
+        ws, bs = agent.actor.weights, agent.actor.biases
+        for k in range(len(ws)):
+            x = x @ ws[k][m] + bs[k][m]
+            x = torch.relu(x) if k < len(ws) - 1 else torch.sigmoid(x)
+        torch.testing.assert_close(out[:, m], x)
+
+
+@pytest.mark.parametrize("preset", [{}, MADDPG_PRESET])
+def test_update_shapes_delay_and_targets(preset):
+    cfg = MATD3Config(actor_hidden=(16,), critic_hidden=(16,), batch_size=8, **preset)
+    agent = MATD3Agent(cfg, n_agents=3, obs_dim=2, seed=0)
+    n_critics = (3 if cfg.critic_per_agent else 1) * (2 if cfg.twin_critics else 1)
+    assert agent.critic.n == n_critics
+    buf = ReplayBuffer(50, 3, 2, 3)
+    g = torch.Generator().manual_seed(0)
+    buf.add(torch.rand(20, 3, 2, generator=g), torch.rand(20, 3, 3, generator=g),
+            torch.rand(20, generator=g), torch.rand(20, 3, 2, generator=g), torch.zeros(20))
+    before = _weights(agent)
+    first = agent.update(buf.sample(8, agent.generator))
+    if cfg.policy_delay == 2:
+        assert first["actor_loss"] is None, "TD3: no actor update on the first critic step"
+        torch.testing.assert_close(_weights(agent)[2 * len(agent.actor.weights):],
+                                   before[2 * len(agent.actor.weights):])  # targets unchanged
+    second = agent.update(buf.sample(8, agent.generator))
+    assert second["actor_loss"] is not None and np.isfinite(second["critic_loss"])
+    after = _weights(agent)
+    assert all(not torch.equal(a, b) for a, b in zip(before, after, strict=True)), (
+        "every network (actors, critics, targets) must move after an actor step")
+
+
+def test_actor_gradient_uses_only_its_own_action():
+    """Agent i's actor loss must not reach agent j's actor (the others' actions come from
+    the replay sample)."""
+    cfg = MATD3Config(actor_hidden=(8,), critic_hidden=(8,), batch_size=4, policy_delay=1,
+                      target_noise=0.0)
+    agent = MATD3Agent(cfg, n_agents=2, obs_dim=2, seed=1)
+    batch = Batch(torch.rand(4, 2, 2), torch.rand(4, 2, 3), torch.rand(4), torch.rand(4, 2, 2),
+                  torch.zeros(4))
+    mu = agent.actor(batch.obs.transpose(0, 1))
+    eye = agent.own_action
+    joint = mu[:, :, None, :] * eye + batch.actions[None] * (1 - eye)
+    torch.testing.assert_close(joint[0, :, 1], batch.actions[:, 1])
+    torch.testing.assert_close(joint[0, :, 0], mu[0])
+    torch.testing.assert_close(joint[1, :, 0], batch.actions[:, 0])
+
+
+def test_replay_buffer_ring_and_state():
+    buf = ReplayBuffer(4, 1, 2, 3)
+    for i in range(6):
+        buf.add(torch.full((1, 1, 2), float(i)), torch.zeros(1, 1, 3), torch.tensor([float(i)]),
+                torch.zeros(1, 1, 2), torch.zeros(1))
+    assert len(buf) == 4 and sorted(buf.rewards.tolist()) == [2.0, 3.0, 4.0, 5.0]
+    other = ReplayBuffer(4, 1, 2, 3)
+    other.load_state_dict(buf.state_dict())
+    g1, g2 = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    b1, b2 = buf.sample(16, g1), other.sample(16, g2)
+    assert isinstance(b1, Batch) and b1.obs.shape == (16, 1, 2)
+    for x, y in zip(b1, b2, strict=True):
+        torch.testing.assert_close(x, y)
+
+
+# --------------------------------------------------------------------------- training
+
+
+def test_same_seed_same_curves_and_plan(tiny):
+    cfg = MATD3Config(**SMALL)
+    runs = [train.train(tiny, cfg, seed=3) for _ in range(2)]
+    assert _without_sps(runs[0].curves) == _without_sps(runs[1].curves)
+    plans = [train.rollout(r.agent, tiny, cfg, seed=3)[0][0] for r in runs]
+    np.testing.assert_array_equal(plans[0].positions, plans[1].positions)
+    np.testing.assert_array_equal(plans[0].tx_power_w, plans[1].tx_power_w)
+    other = train.train(tiny, cfg, seed=4)
+    assert _without_sps(other.curves) != _without_sps(runs[0].curves), "seed has no effect"
+    lengths = {k: len(v) for k, v in runs[0].curves.items()}
+    assert set(lengths.values()) == {cfg.episodes}, lengths
+    assert set(runs[0].curves) == set(train.CURVE_KEYS)
+    assert runs[0].stats["updates"] == cfg.episodes * tiny.params.n_slots - cfg.learning_starts + 1
+
+
+@pytest.mark.parametrize("preset", [{}, MADDPG_PRESET], ids=["matd3", "maddpg"])
+def test_short_training_beats_the_untrained_policy(fast_tiny, preset):
+    cfg = MATD3Config(episodes=30, actor_hidden=(64, 64), critic_hidden=(64, 64),
+                      batch_size=64, learning_starts=200, actor_lr=1e-3, critic_lr=1e-3,
+                      progress=False, **preset)
+    seed = 0
+    untrained = MATD3Agent(cfg, 2, 2, seed=seed)
+    before = ub.evaluate(fast_tiny, train.rollout(untrained, fast_tiny, cfg, seed=seed)[0][0])
+    result = train.train(fast_tiny, cfg, seed=seed)
+    after = ub.evaluate(fast_tiny, train.rollout(result.agent, fast_tiny, cfg, seed=seed)[0][0])
+    assert after.mean_reward > before.mean_reward + 1.0, (
+        f"mean reward {before.mean_reward:.3f} untrained -> {after.mean_reward:.3f} trained")
+    assert after.ee > 1.3 * before.ee, f"EE {before.ee:.4g} -> {after.ee:.4g} bit/J"
+    assert after.safety_violation_slots == 0
+
+
+@pytest.mark.parametrize("preset", [{}, MADDPG_PRESET], ids=["matd3", "maddpg"])
+def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, preset):
+    cfg = MATD3Config(**{**SMALL, "checkpoint_every": 2, "init": "random"}, **preset)
+    straight = train.train(tiny, cfg, seed=5)
+
+    class Interrupt(Exception):
+        pass
+
+    def stop_at(episode, row):
+        if episode == 2:   # after the 3rd episode; the last checkpoint holds 2: one is redone
+            raise Interrupt
+
+    ckpt = tmp_path / "run.pt"
+    with pytest.raises(Interrupt):
+        train.train(tiny, cfg, seed=5, checkpoint=ckpt, callback=stop_at)
+    state = train.load_checkpoint(ckpt)   # weights_only=True
+    assert state["episode"] == 2 and not state["finished"]
+    resumed = train.train(tiny, cfg, seed=5, checkpoint=ckpt)
+    assert resumed.stats["policy_source"] == "resumed"
+    for a, b in zip(_weights(straight.agent), _weights(resumed.agent), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert _without_sps(straight.curves) == _without_sps(resumed.curves)
+    assert straight.stats["updates"] == resumed.stats["updates"]
+    p1 = train.rollout(straight.agent, tiny, cfg, seed=5)[0][0]
+    p2 = train.rollout(resumed.agent, tiny, cfg, seed=5)[0][0]
+    np.testing.assert_array_equal(p1.positions, p2.positions)
+    assert not list(tmp_path.glob("*.tmp")), "a temp checkpoint was left behind"
+
+
+# --------------------------------------------------------------------------- methods
+
+
+@pytest.mark.parametrize("init", ["takm", "ckm", "preplace", "random"])
+def test_every_init_through_run_method(tiny, init):
+    res = ub.run_method("matd3", tiny, seed=0, budget="quick", config={"init": init, **SMALL})
+    t, m = tiny.params.n_slots, 2
+    assert res.plan.positions.shape == (t + 1, m, 2)
+    assert res.metrics.valid, "policy actions in [0, 1] must give a valid plan"
+    if init in ("takm", "ckm"):
+        np.testing.assert_array_equal(res.plan.positions[0],
+                                      ub.deploy(tiny, seed=0, clustering=init).start)
+    stats = res.stats
+    for key in ("wall_offline_s", "wall_online_s", "online_per_slot_s", "episodes", "env_steps",
+                "updates", "torch_threads", "op_counts", "checkpoint"):
+        assert key in stats, f"stats lack {key}"
+    assert stats["op_counts"]["actor_flops_per_decision"] > 0
+    assert stats["init"] == init and stats["episodes"] == SMALL["episodes"]
+    assert len(res.curves["episode"]) == SMALL["episodes"]
+
+
+def test_maddpg_through_run_method(tiny):
+    res = ub.run_method("maddpg", tiny, seed=1, budget="quick", config=SMALL)
+    assert res.stats["op_counts"]["n_critics"] == 2  # one per agent, no twins
+    assert res.metrics.valid
+
+
+def test_policy_cache_and_unseen_layouts(tiny, tmp_path):
+    cfg = {**SMALL, "checkpoint_dir": str(tmp_path), "train_scenario": "tiny"}
+    first = ub.run_method("matd3", tiny, seed=0, budget="quick", config=cfg)
+    assert first.stats["policy_source"] == "trained"
+    assert len(list(tmp_path.glob("matd3-tiny-*.pt"))) == 1
+    again = ub.run_method("matd3", tiny, seed=0, budget="quick", config=cfg)
+    assert again.stats["policy_source"] == "cache", "a finished checkpoint must be reused"
+    np.testing.assert_array_equal(first.plan.positions, again.plan.positions)
+    # same policy on an unseen user layout: loaded, not retrained; starts at that layout's TAKM
+    unseen = ub.load_scenario("tiny", user_seed=17)
+    res = ub.run_method("matd3", unseen, seed=0, budget="quick", config=cfg)
+    assert res.stats["policy_source"] == "cache" and res.stats["train_scenario"] == "tiny"
+    np.testing.assert_array_equal(res.plan.positions[0], ub.deploy(unseen, seed=0).start)
+    assert len(list(tmp_path.glob("*.pt"))) == 1
+    # a different seed is a different policy
+    other = ub.run_method("matd3", tiny, seed=1, budget="quick", config=cfg)
+    assert other.stats["policy_source"] == "trained"
+
+
+def test_paper_policy_on_threats_2_without_retraining(paper, tmp_path):
+    cfg = {**SMALL, "episodes": 2, "checkpoint_dir": str(tmp_path), "train_scenario": "paper"}
+    trained = ub.run_method("matd3", paper, seed=0, budget="quick", config=cfg)
+    threats2 = ub.load_scenario("threats-2")
+    res = ub.run_method("matd3", threats2, seed=0, budget="quick", config=cfg,
+                        n_uavs=trained.stats["n_uavs"])
+    assert res.stats["policy_source"] == "cache"
+    assert res.plan.n_slots == threats2.params.n_slots
+
+
+def test_quick_paper_budget_is_quick(paper):
+    res = ub.run_method("matd3", paper, seed=0, budget="quick", config={"progress": False})
+    assert res.stats["wall_offline_s"] < 30, res.stats["wall_offline_s"]
+    assert res.stats["torch_threads"] == 1 and res.metrics.valid

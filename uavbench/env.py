@@ -1,0 +1,490 @@
+"""Multi-agent environment on the shared evaluator (SPEC 5 and 7; paper section IV).
+
+Two layers:
+
+* :class:`BatchedUAVEnv` runs B independent episodes as arrays:
+  ``step(actions (B, M, 3)) -> obs (B, M, D), reward (B,), done (B,), info``.
+  Every slot is scored by the evaluator's slot function, so the reward is
+  exactly eq. 22 of the evaluator and the recorded episode is a
+  :class:`~uavbench.plan.Plan` the evaluator re-scores to the same numbers.
+* :func:`parallel_env` wraps it (B = 1) as a PettingZoo ``ParallelEnv`` with
+  agents ``uav_0 .. uav_{M-1}``.
+
+Action of each UAV, ``[speed fraction, heading fraction, power fraction]`` in
+[0, 1]^3: the UAV moves ``speed_frac * V_max * slot_s`` metres in direction
+``heading_frac * 2 pi`` (counter-clockwise from +x), then the slot is scored
+with ``P_m = power_frac * P_max`` (SPEC 5: move, then score). Actions are
+applied literally, never repaired: a UAV may fly out of the area or into a
+threat and get the eq. 22 safety penalty. NaN, infinite or out-of-range
+actions are a ``ValueError``.
+
+Observations (float32):
+
+* ``"own"`` (paper): the UAV's own position normalised by the area,
+  ``((x - x_min) / (x_max - x_min), (y - y_min) / (y_max - y_min))``; D = 2.
+* ``"rich"`` (observation ablation): own position (2); the other UAVs'
+  positions relative to this one, in UAV order, normalised per axis by the
+  area extent (2 (M-1)); per threat, its centre relative to this UAV
+  normalised the same way and ``(r_n + d_safe)`` divided by the larger area
+  extent (3 N); the fraction of all users in each cell of a G x G grid over the
+  area, row-major from (x_min, y_min), x fastest (G^2, the same for every
+  UAV; it changes with the user layout); the fraction of users horizontally
+  nearest to this UAV (1). D = 2M + 3N + G^2 + 1.
+
+Observation bounds are exact: no UAV can travel farther than
+``T * V_max * slot_s`` from a start inside the area.
+
+Initial positions (``init``):
+
+* ``takm``: the TAKM deployment, ``ub.deploy(scenario, seed=0)`` (SPEC 8);
+* ``ckm``: ``ub.deploy(scenario, seed=0, clustering="ckm")``;
+* ``preplace``: clustering-free pre-placement, see :func:`preplace_positions`
+  (cell centres of an even grid over the area, moved to the nearest safe
+  point when inside a buffered threat; independent of the users);
+* ``random``: a fresh uniform random safe start for every episode, from the
+  environment's seeded generator (:func:`random_safe_positions`).
+
+Episodes are T = ``scenario.params.n_slots`` slots long and end by
+truncation (there is no terminal state). ``done`` is True after slot T; a
+further ``step`` without ``reset`` is an error.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+from scipy.spatial import cKDTree
+
+from .deploy import DEPLOY_SEED, deploy, safe_grid
+from .evaluator import _score_slots
+from .plan import Plan
+from .scenario import Scenario, load_scenario
+
+INITS = ("takm", "ckm", "preplace", "random")
+OBSERVATIONS = ("own", "rich")
+ACTION_DIM = 3
+INFO_KEYS = ("positions", "tx_power_w", "speeds_mps", "ee", "coverage", "collision", "threat",
+             "bounds", "safety", "rate_violations", "reward")
+
+
+# --------------------------------------------------------------------------- starts
+
+
+@functools.lru_cache(maxsize=64)
+def _deployment_start(scenario: Scenario, clustering: str, n_uavs: int | None) -> np.ndarray:
+    """(M, 2) deployment start; cached per scenario object (scenarios are immutable)."""
+    start = deploy(scenario, seed=DEPLOY_SEED, clustering=clustering, n_uavs=n_uavs).start
+    start = np.array(start, dtype=np.float64)
+    start.setflags(write=False)
+    return start
+
+
+def fleet_size(scenario: Scenario) -> int:
+    """M of the scenario: its fixed count, else Algorithm 2 (``ub.deploy(scenario, seed=0)``)."""
+    if scenario.n_uavs is not None:
+        return scenario.n_uavs
+    return len(_deployment_start(scenario, "takm", None))
+
+
+def _threat_clear(points: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """(...,) True where a point of ``points`` (..., 2) is outside every buffered threat."""
+    centers = scenario.threat_centers_m
+    if len(centers) == 0:
+        return np.ones(points.shape[:-1], dtype=bool)
+    radii = scenario.threat_radii_m + scenario.params.d_safe_m
+    dist = np.linalg.norm(points[..., None, :] - centers, axis=-1)
+    return (dist >= radii).all(axis=-1)
+
+
+def preplace_positions(scenario: Scenario, n_uavs: int) -> np.ndarray:
+    """(M, 2) clustering-free pre-placement, m.
+
+    The UAVs take the centres of the cells of a ``cols x rows`` grid over the
+    area (``cols = ceil(sqrt(M))``, ``rows = ceil(M / cols)``), the first M in
+    row-major order from (x_min, y_min). A centre inside a buffered threat is
+    moved to the nearest point of TAKM's safe set S (SPEC 8) that is at least
+    d_min from the UAVs already placed. Independent of the users.
+    """
+    p = scenario.params
+    x0, x1, y0, y1 = p.area_m
+    cols = math.ceil(math.sqrt(n_uavs))
+    rows = math.ceil(n_uavs / cols)
+    cells = [
+        (x0 + (i + 0.5) * (x1 - x0) / cols, y0 + (j + 0.5) * (y1 - y0) / rows)
+        for j in range(rows) for i in range(cols)
+    ][:n_uavs]
+    safe = safe_grid(p, scenario.threats, scenario.deploy.grid_m)
+    tree = cKDTree(safe)
+    placed: list[np.ndarray] = []
+    for cell in np.array(cells):  # M points, once per environment
+        candidates = [cell] if _threat_clear(cell, scenario) else []
+        k = min(len(safe), 64)
+        candidates += list(safe[np.atleast_1d(tree.query(cell, k=k)[1])])
+        for c in candidates:
+            if all(np.linalg.norm(c - q) >= p.d_min_m for q in placed):
+                placed.append(np.array(c, dtype=np.float64))
+                break
+        else:
+            raise ValueError(f"preplace: no safe point near {cell} at d_min from the others")
+    return np.stack(placed)
+
+
+def random_safe_positions(scenario: Scenario, n_uavs: int, rng: np.random.Generator,
+                          n: int = 1) -> np.ndarray:
+    """(n, M, 2) uniform random starts inside the area, outside every buffered threat,
+    at least d_min apart (rejection sampling from ``rng``), m."""
+    p = scenario.params
+    x0, x1, y0, y1 = p.area_m
+    out = np.empty((n, n_uavs, 2))
+    for m in range(n_uavs):  # M is small; each UAV is drawn for all n episodes at once
+        todo = np.arange(n)
+        for _ in range(1000):
+            cand = rng.uniform((x0, y0), (x1, y1), size=(len(todo), 2))
+            ok = _threat_clear(cand, scenario)
+            if m:
+                gap = np.linalg.norm(out[todo, :m] - cand[:, None], axis=-1).min(axis=1)
+                ok &= gap >= p.d_min_m
+            out[todo[ok], m] = cand[ok]
+            todo = todo[~ok]
+            if len(todo) == 0:
+                break
+        else:
+            raise ValueError("random init: cannot find a safe start (threats cover the area?)")
+    return out
+
+
+def start_positions(scenario: Scenario, init: str, n_uavs: int,
+                    rng: np.random.Generator | None = None, n: int = 1) -> np.ndarray:
+    """(n, M, 2) start positions of variant ``init`` (see module docstring), m."""
+    if init in ("takm", "ckm"):
+        start = _deployment_start(scenario, init, n_uavs)
+        return np.broadcast_to(start, (n,) + start.shape).copy()
+    if init == "preplace":
+        start = preplace_positions(scenario, n_uavs)
+        return np.broadcast_to(start, (n,) + start.shape).copy()
+    if init == "random":
+        if rng is None:
+            raise ValueError("random init needs a generator")
+        return random_safe_positions(scenario, n_uavs, rng, n)
+    raise ValueError(f"init must be one of {INITS}, got {init!r}")
+
+
+# --------------------------------------------------------------------------- batched env
+
+
+class BatchedUAVEnv:
+    """B parallel episodes of the UAV fleet, as arrays (see the module docstring).
+
+    scenario: a :class:`~uavbench.scenario.Scenario` (or a shipped name);
+    n_envs: B; n_uavs: M (default: :func:`fleet_size`); init: one of
+    :data:`INITS`; observation: ``"own"`` or ``"rich"``; density_grid: G of
+    the rich observation; seed: seed of the generator used by ``random``
+    starts; start: optional fixed (M, 2) or (B, M, 2) start that overrides
+    ``init`` (e.g. a method's own deployment).
+    """
+
+    def __init__(self, scenario: Scenario | str, n_envs: int = 1, n_uavs: int | None = None,
+                 init: str = "takm", observation: str = "own", density_grid: int = 4,
+                 seed: int | None = None, start: np.ndarray | None = None) -> None:
+        if isinstance(scenario, str):
+            scenario = load_scenario(scenario)
+        if init not in INITS:
+            raise ValueError(f"init must be one of {INITS}, got {init!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        if int(n_envs) < 1 or int(density_grid) < 1:
+            raise ValueError(f"n_envs and density_grid must be >= 1, got {n_envs}, {density_grid}")
+        self.scenario = scenario
+        self.params = p = scenario.params
+        self.n_envs = int(n_envs)
+        self.n_uavs = int(n_uavs) if n_uavs is not None else fleet_size(scenario)
+        self.init = init
+        self.observation = observation
+        self.density_grid = int(density_grid)
+        self.n_slots = p.n_slots
+        self.rng = np.random.default_rng(seed)
+        self._fixed_start = None
+        if start is not None:
+            fixed = np.broadcast_to(np.asarray(start, dtype=np.float64),
+                                    (self.n_envs, self.n_uavs, 2)).copy()
+            if not np.isfinite(fixed).all():
+                raise ValueError("start must be finite")
+            self._fixed_start = fixed
+        x0, x1, y0, y1 = p.area_m
+        self._lo = np.array([x0, y0])
+        self._extent = np.array([x1 - x0, y1 - y0])
+        self._others = np.array([[j for j in range(self.n_uavs) if j != i]
+                                 for i in range(self.n_uavs)], dtype=np.int64).reshape(
+                                     self.n_uavs, self.n_uavs - 1)
+        self._threat_c = (scenario.threat_centers_m - self._lo) / self._extent   # (N, 2)
+        self._threat_r = (scenario.threat_radii_m + p.d_safe_m) / self._extent.max()
+        self._density = self._user_density()
+        self.obs_dim = len(self.observation_low)
+        self.t = 0
+        self.pos = np.zeros((self.n_envs, self.n_uavs, 2))
+        self._traj = np.zeros((self.n_slots + 1, self.n_envs, self.n_uavs, 2))
+        self._power = np.zeros((self.n_slots, self.n_envs, self.n_uavs))
+        self._started = False
+
+    # ------------------------------------------------------------------ spaces
+
+    @functools.cached_property
+    def observation_low(self) -> np.ndarray:
+        """(D,) lower bound of one UAV's observation."""
+        return self._bounds()[0]
+
+    @functools.cached_property
+    def observation_high(self) -> np.ndarray:
+        """(D,) upper bound of one UAV's observation."""
+        return self._bounds()[1]
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        reach = p.n_slots * p.v_max_mps * p.slot_s / self._extent + 1e-4   # (2,) normalised
+        lo, hi = [-reach], [1.0 + reach]
+        if self.observation == "rich":
+            m = self.n_uavs
+            lo += [np.tile(-1.0 - 2 * reach, m - 1)]
+            hi += [np.tile(1.0 + 2 * reach, m - 1)]
+            for c, r in zip(self._threat_c, self._threat_r, strict=True):
+                lo += [c - 1.0 - reach, [r]]
+                hi += [c + reach, [r]]
+            g2 = self.density_grid ** 2
+            lo += [np.zeros(g2 + 1)]
+            hi += [np.ones(g2 + 1)]
+        low = np.concatenate([np.ravel(x) for x in lo]).astype(np.float32)
+        high = np.concatenate([np.ravel(x) for x in hi]).astype(np.float32)
+        return low, high
+
+    def _user_density(self) -> np.ndarray:
+        """(G^2,) fraction of users per cell, row-major from (x_min, y_min), x fastest."""
+        g = self.density_grid
+        cell = np.floor((self.scenario.users - self._lo) / self._extent * g).astype(np.int64)
+        cell = np.clip(cell, 0, g - 1)
+        counts = np.bincount(cell[:, 1] * g + cell[:, 0], minlength=g * g)
+        return counts / len(self.scenario.users)
+
+    # ------------------------------------------------------------------ episode
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start B new episodes; returns obs (B, M, D) float32.
+
+        ``seed`` re-seeds the generator (only ``random`` starts draw from it).
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        if self._fixed_start is not None:
+            self.pos = self._fixed_start.copy()
+        else:
+            self.pos = start_positions(self.scenario, self.init, self.n_uavs, self.rng,
+                                       self.n_envs)
+        self.t = 0
+        self._traj[0] = self.pos
+        self._started = True
+        return self.observe()
+
+    def step(self, actions: np.ndarray):
+        """Apply actions (B, M, 3) in [0, 1] to one slot (SPEC 5: move, then score).
+
+        Returns ``obs`` (B, M, D) float32, ``reward`` (B,) eq. 22, ``done`` (B,)
+        bool (True after slot T), and ``info``: a dict of arrays with leading
+        axis B -- ``positions`` (B, M, 2) m, ``tx_power_w`` (B, M) W,
+        ``speeds_mps`` (B, M), ``ee`` bit/J, ``coverage``, ``collision``,
+        ``threat``, ``bounds``, ``safety`` (bool), ``rate_violations`` (users
+        below R_min), ``reward`` (B,), and ``slot`` (int, 1..T).
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self.t >= self.n_slots:
+            raise RuntimeError(f"the episode ended after {self.n_slots} slots; call reset()")
+        a = self.check_actions(actions)
+        p = self.params
+        step_m = a[..., 0] * p.max_step_m
+        heading = a[..., 1] * (2.0 * np.pi)
+        prev = self.pos
+        pos = prev + step_m[..., None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        power = a[..., 2] * p.p_max_w
+        s = _score_slots(self.scenario, pos, prev, power)
+        self.pos = pos
+        self._power[self.t] = power
+        self.t += 1
+        self._traj[self.t] = pos
+        info = {
+            "positions": pos.copy(), "tx_power_w": power, "speeds_mps": s.speeds_mps,
+            "ee": s.ee, "coverage": s.coverage, "collision": s.collision, "threat": s.threat,
+            "bounds": s.bounds, "safety": s.safety,
+            "rate_violations": self.scenario.n_users - s.n_covered, "reward": s.reward,
+            "slot": self.t,
+        }
+        done = np.full(self.n_envs, self.t >= self.n_slots)
+        return self.observe(), s.reward, done, info
+
+    def check_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Actions as float64 (B, M, 3); ``ValueError`` for a wrong shape, NaN or a value
+        outside [0, 1] (never clipped)."""
+        a = np.asarray(actions, dtype=np.float64)
+        want = (self.n_envs, self.n_uavs, ACTION_DIM)
+        if a.shape != want:
+            raise ValueError(f"actions must have shape {want} (B, M, 3), got {a.shape}")
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise ValueError(f"action is not finite at (env, uav, component) {tuple(bad)}")
+        if (a < 0.0).any() or (a > 1.0).any():
+            bad = tuple(np.argwhere((a < 0.0) | (a > 1.0))[0])
+            raise ValueError(
+                f"actions must lie in [0, 1] (speed, heading, power fractions); got {a[bad]!r} "
+                f"at (env, uav, component) {bad}"
+            )
+        return a
+
+    def observe(self) -> np.ndarray:
+        """Observations (B, M, D) float32 of the current positions."""
+        own = (self.pos - self._lo) / self._extent                      # (B, M, 2)
+        if self.observation == "own":
+            return own.astype(np.float32)
+        b, m = self.n_envs, self.n_uavs
+        rel = (self.pos[:, None, :, :] - self.pos[:, :, None, :]) / self._extent  # (B, M, M, 2)
+        others = rel[:, np.arange(m)[:, None], self._others].reshape(b, m, -1)
+        threat_rel = self._threat_c[None, None] - own[:, :, None, :]          # (B, M, N, 2)
+        radii = np.broadcast_to(self._threat_r[:, None], threat_rel.shape[:-1] + (1,))
+        threats = np.concatenate([threat_rel, radii], axis=-1).reshape(b, m, -1)
+        density = np.broadcast_to(self._density, (b, m, len(self._density)))
+        d2 = ((self.pos[:, :, None, :] - self.scenario.users[None, None]) ** 2).sum(-1)
+        nearest = d2.argmin(axis=1)                                       # (B, K)
+        flat = nearest + m * np.arange(b)[:, None]
+        share = np.bincount(flat.ravel(), minlength=b * m).reshape(b, m, 1) / d2.shape[-1]
+        parts = [own, others, threats, density, share]
+        return np.concatenate(parts, axis=-1).astype(np.float32)
+
+    # ------------------------------------------------------------------ recording
+
+    @property
+    def positions_history(self) -> np.ndarray:
+        """(t+1, B, M, 2) positions of the current episode so far, m."""
+        return self._traj[: self.t + 1]
+
+    @property
+    def power_history(self) -> np.ndarray:
+        """(t, B, M) transmit powers of the current episode so far, W."""
+        return self._power[: self.t]
+
+    def plan(self, i: int = 0) -> Plan:
+        """The :class:`Plan` of episode ``i`` of the batch, over the slots played so far."""
+        if self.t < 1:
+            raise RuntimeError("no slot has been played yet")
+        return plan_from_episode(self._traj[: self.t + 1, i], self._power[: self.t, i])
+
+    def get_rng_state(self) -> dict:
+        """The generator's state as plain Python types (for checkpoints)."""
+        return self.rng.bit_generator.state
+
+    def set_rng_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_rng_state`."""
+        self.rng.bit_generator.state = state
+
+
+def plan_from_episode(positions: Sequence | np.ndarray, tx_power_w: Sequence | np.ndarray) -> Plan:
+    """A :class:`Plan` from an episode's recording.
+
+    positions: T+1 fleet positions (M, 2) m, the start first (e.g. the start
+    plus every step's ``info["positions"]``); tx_power_w: T fleet powers (M,) W.
+    """
+    pos = np.asarray([np.asarray(x, dtype=np.float64) for x in positions])
+    pw = np.asarray([np.asarray(x, dtype=np.float64) for x in tx_power_w])
+    return Plan(positions=pos, tx_power_w=pw)
+
+
+# --------------------------------------------------------------------------- PettingZoo
+
+
+class UAVParallelEnv(ParallelEnv):
+    """PettingZoo ``ParallelEnv`` over :class:`BatchedUAVEnv` with B = 1.
+
+    Agents ``uav_0 .. uav_{M-1}``; every agent gets the same eq. 22 reward and
+    an info dict with the slot's fleet ``positions`` (M, 2), ``tx_power_w``
+    (M,), ``speeds_mps`` (M,), ``ee``, ``coverage``, ``collision``,
+    ``threat``, ``bounds``, ``safety``, ``rate_violations``, ``reward`` and
+    ``slot``. Truncation after T slots; there are no terminations.
+    """
+
+    metadata = {"name": "uavbench_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(self, scenario: Scenario | str, seed: int | None = None, **options) -> None:
+        self.env = BatchedUAVEnv(scenario, n_envs=1, seed=seed, **options)
+        self.render_mode = None
+        self.possible_agents = [f"uav_{i}" for i in range(self.env.n_uavs)]
+        self.agents: list[str] = []
+        obs_space = gymnasium.spaces.Box(self.env.observation_low, self.env.observation_high,
+                                         dtype=np.float32)
+        self.observation_spaces = {
+            a: gymnasium.spaces.Box(obs_space.low, obs_space.high, dtype=np.float32)
+            for a in self.possible_agents
+        }
+        self.action_spaces = {
+            a: gymnasium.spaces.Box(0.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
+            for a in self.possible_agents
+        }
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """Box (D,) float32 of one agent (the same object on every call)."""
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """Box [0, 1]^3 float32: speed, heading and power fractions."""
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode; ``options`` is accepted and ignored."""
+        obs = self.env.reset(seed=seed)[0]
+        self.agents = list(self.possible_agents)
+        return ({a: obs[i] for i, a in enumerate(self.agents)},
+                {a: {} for a in self.agents})
+
+    def step(self, actions: dict):
+        """One slot; ``actions`` maps every live agent to its [0, 1]^3 action."""
+        if not self.agents:
+            raise RuntimeError("the episode is over; call reset()")
+        missing = set(self.agents) - set(actions)
+        if missing:
+            raise ValueError(f"missing actions for {sorted(missing)}")
+        a = np.stack([np.asarray(actions[ag], dtype=np.float64) for ag in self.agents])[None]
+        obs, reward, done, info = self.env.step(a)
+        r = float(reward[0])
+        info0 = {k: (v[0].item() if isinstance(v, np.ndarray) and v.ndim == 1
+                     else v[0] if isinstance(v, np.ndarray) else v)
+                 for k, v in info.items()}
+        truncated = bool(done[0])
+        agents = self.agents
+        out = (
+            {a: obs[0, i] for i, a in enumerate(agents)},
+            {a: r for a in agents},
+            {a: False for a in agents},
+            {a: truncated for a in agents},
+            {a: {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in info0.items()}
+             for a in agents},
+        )
+        if truncated:
+            self.agents = []
+        return out
+
+    def plan(self) -> Plan:
+        """The :class:`Plan` of the current (or just finished) episode."""
+        return self.env.plan(0)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+def parallel_env(scenario: Scenario | str, seed: int | None = None, **options) -> UAVParallelEnv:
+    """PettingZoo ParallelEnv on the shared evaluator (``ub.parallel_env``).
+
+    options: ``n_uavs``, ``init`` (takm | ckm | preplace | random),
+    ``observation`` (own | rich), ``density_grid``, ``start`` -- see
+    :class:`BatchedUAVEnv`.
+    """
+    return UAVParallelEnv(scenario, seed=seed, **options)
