@@ -1,0 +1,489 @@
+"""``nlp``: the whole episode as one smooth NLP, solved by CasADi Opti + IPOPT.
+
+Decision variables, scaled for IPOPT (SPEC 5):
+
+* ``x, y`` (T, M): offsets of ``positions[1:]`` from the fixed start
+  ``positions[0] = problem.start``, in km (:data:`POS_SCALE_M`);
+* ``pn`` (T, M): ``tx_power_w / P_max``, so the power bound is ``0 <= pn <= 1``.
+
+Objective (paper eq. 16, SPEC 4): maximise ``mean_t EE[t] / 1e6`` in the *direct
+fractional form*, not Dinkelbach. The objective is a sum of T ratios, and
+Dinkelbach's transform is exact for a single ratio only: a sum of ratios needs T
+auxiliary parameters and an outer loop of full NLP solves (Jong's method or the
+quadratic transform). Its usual benefit, a concave-minus-convex subproblem, is
+absent here anyway, because the rates are not concave in the UAV positions.
+Every denominator is at least M min_v P(v) (about 15.7 W per UAV), so each
+ratio is smooth and IPOPT's exact-Hessian Newton steps handle it directly: one
+NLP per round.
+
+Rates under a fixed association (SPEC 2, 3): user k of slot t is served by UAV
+``a[t, k]``, N is that UAV's fixed user count, and
+``R = B/N log2(1 + g(h) P_m / N / sigma^2)``, with the gain g of SPEC 2 written
+in casadi (``atan2``, ``exp``) of the horizontal distance, where
+``h = sqrt(h^2 + EPS_H2_M2)`` keeps the elevation angle differentiable
+directly above a user. One MX gather node (``nz``) picks each user's serving
+UAV, so the (T, K) rate block is a handful of matrix-valued MX operations and
+builds in about a second at the paper's size (a trial with SX or ``expand``
+took minutes).
+
+* Round 1 uses the deployment's clusters (``problem.deployment.assignment``,
+  the same in every slot; SPEC 8). Each further outer round (budget
+  ``outer_rounds``) re-associates every user-slot with the evaluator's rule
+  (strongest received power, SPEC 3) on the previous round's plan, rebuilds
+  the NLP and solves it again from that plan. The rounds stop early when the
+  association no longer changes. On ``paper`` it does not change: every
+  UAV ends at about P_max, so the rule stays nearest-UAV.
+* A UAV with no users in a slot counts ``P_m = 0`` in the consumption
+  (SPEC 4), and its power is pinned to 0. The evaluator's rule does the same
+  with it, since a silent UAV attracts nobody.
+
+Constraints of SPEC 6 in smooth, normalised form (each O(1)):
+``||step||^2 / (V_max dt)^2 <= 1``; ``||u - g_n||^2 / (r_n + d_safe + MARGIN_M)^2 >= 1``;
+``||u_i - u_j||^2 / (d_min + MARGIN_M)^2 >= 1``; the area shrunk by MARGIN_M
+(linear); ``0 <= pn <= 1``; and, with ``rate_constraints``, ``R / R_min >= 1``.
+The rate constraint is imposed only on the user-slots that can be the weakest
+of their UAV: its cluster's convex-hull vertices (exact, see
+:func:`rate_critical`), which cuts 40 000 constraints to 2 900 on
+``paper``. The 1 mm margin absorbs IPOPT's constraint tolerance and the step
+repair, so an accepted solution passes the evaluator's 1e-6 m checks.
+
+Propulsion (SPEC 4) uses the smooth speed ``v = sqrt(||step||^2 / dt^2 + eps_speed^2)``
+(budget ``eps_speed``, m/s). P(v) is smooth in v^2 except for the ``v^3``
+term, whose AD derivative is undefined at v = 0. With eps_speed = 1e-3 m/s the
+model's EE matches the evaluator's when the associations coincide, to 2e-8
+relative for a hovering plan (where eps_speed matters most) and 1e-12 for a
+moving one. tests/test_nlp.py checks 1e-6.
+
+Solver: ``opti.to_function`` instantiates IPOPT and CasADi's derivative
+functions when the NLP is built, so ``build_s`` and ``solve_s`` are separate.
+The function never raises on solver failure, and its ``stats()`` give
+``return_status``, ``success`` and ``iter_count``. (``unified_return_status``
+is not used.) IPOPT is silent.
+
+Returned plan (judged by the shared evaluator, SPEC 6): each round's final
+IPOPT iterate is repaired and *accepted* when the evaluator finds it feasible:
+zero dynamics violations, zero safety-violation slots, and no more
+rate-violating user-slots than the warm start. The repairs, counted in
+``repairs``, are:
+
+* powers clipped into [0, P_max], since IPOPT may relax a bound by about 1e-8;
+* a step longer than V_max dt by at most :data:`REPAIR_STEP_M`, scaled back
+  to exactly V_max dt (see :func:`repair`).
+
+Of the accepted rounds, the one with the highest evaluator EE is returned,
+unless the warm start (IPOPT's own starting point, a feasible plan it has
+visited) scores higher: then the warm start is the best feasible plan found
+and is returned, with ``chosen = "warm_start"`` and ``beats_warm_start``
+False (a non-converged quick solve can end below its start). With no round
+accepted, the warm start is returned and ``fallback`` is True. A failed or non-converged solve is
+recorded, never raised.
+
+Budget keys (all in both budgets): ``max_iter`` (IPOPT iterations per round),
+``outer_rounds`` (association rounds), ``tol`` (IPOPT ``tol``), ``eps_speed``
+(m/s, above), ``rate_constraints`` (bool), and ``max_wall_s`` (IPOPT's
+``max_wall_time`` per round, s). The last is a safety net only: a wall-clock
+limit would make results depend on the machine.
+
+Warm start: the ``loiter`` heuristic (``baselines.heuristics.loiter_plan``). The
+method is deterministic; the seed is unused.
+
+What limits the solver at paper size (M = 4, K = 400, T = 100) is the Hessian
+of the (T, K) rate block. It takes about 60 % of the solve time (28 Hessian
+colours, each one a sweep over 40 000 user-slots). On top of that, the
+optimum is degenerate: each UAV moves to its best point and jitters there at
+the minimum-power speed, and any heading gives the same power. IPOPT therefore
+needs 400-700 iterations. Tried and dropped: lifting the per-UAV sum rates and
+powers into variables (halves the Hessian cost, but IPOPT failed or diverged
+more often); L-BFGS (no convergence in 1500 iterations); reachability bounds;
+and position units of 3, 30 or 100 m (no consistent gain over km).
+
+Stats: ``status`` = ``return_status`` (IPOPT's, of the last round),
+``success``, ``iterations`` (all rounds), ``build_s`` / ``solve_s``
+(= ``wall_offline_s`` / ``wall_online_s``), ``objective`` (IPOPT's final
+``-mean EE / 1e6`` of the returned round; None when the warm start is returned), ``internal_ee``
+(model EE of the returned plan, bit/J), ``warm_start_ee``,
+``beats_warm_start``, ``fallback``, ``chosen``, ``repairs``, and one dict per
+round in ``rounds``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from baselines.heuristics import loiter_plan
+from uavbench.evaluator import evaluate
+from uavbench.methods import MethodSpec, Problem, Solution
+from uavbench.params import SPEED_OF_LIGHT_MPS
+from uavbench.plan import Plan
+
+POS_SCALE_M = 1000.0
+"""Unit of the position variables (km), m."""
+EE_SCALE_BIT_PER_J = 1e6
+"""Unit of the objective (E_max of SPEC 7), bit/J."""
+MARGIN_M = 1e-3
+"""Extra clearance on the threat, separation and area constraints, m."""
+EPS_H2_M2 = 1e-6
+"""Added to h^2 under the square root of the elevation angle (smooth at h = 0), m^2."""
+REPAIR_STEP_M = 1e-3
+"""Largest speed excess per step that is repaired instead of rejected, m."""
+IPOPT_OPTIONS = {"print_level": 0, "sb": "yes"}
+"""Fixed IPOPT options; max_iter, tol and max_wall_time come from the budget."""
+
+
+# --------------------------------------------------------------------------- model
+
+
+def fixed_association(problem: Problem) -> np.ndarray:
+    """(T, K) serving UAV of every user-slot: the deployment's clusters (SPEC 8)."""
+    t = problem.scenario.params.n_slots
+    return np.broadcast_to(problem.deployment.assignment, (t, problem.scenario.n_users)).copy()
+
+
+@dataclass(frozen=True)
+class Model:
+    """The NLP's smooth model of SPEC 2-4 under a fixed association, as casadi Functions.
+
+    Inputs of both, each (T, M): ``x``, ``y`` position offsets from the start in
+    POS_SCALE_M, ``pn`` = tx_power_w / P_max.
+
+    * ``rates(x, y, pn) -> (s, rate_ratio)``: s (T, M) sum rate of each UAV's
+      users / B; rate_ratio (T, K) R_k / R_min (SPEC 3).
+    * ``power(x, y, pn) -> (c, step_ratio)``: c (T, M) consumption
+      C_m = P_m + P(v_m) in W, with P_m = 0 for a UAV without users (SPEC 4);
+      step_ratio (T, M) ||step||^2 / (V_max dt)^2 (SPEC 6).
+
+    Slot EE (bit/J) is ``bandwidth_hz * sum_m s / sum_m c`` (:meth:`ee`).
+    """
+
+    rates: ca.Function
+    power: ca.Function
+    bandwidth_hz: float
+
+    def ee(self, s, c):
+        """(T, 1) slot EE in bit/J from s and c, each (T, M) (casadi types)."""
+        return self.bandwidth_hz * ca.sum2(s) / ca.sum2(c)
+
+    def slot_ee(self, x, y, pn):
+        """(T, 1) slot EE in bit/J of scaled variables (casadi types)."""
+        return self.ee(self.rates(x, y, pn)[0], self.power(x, y, pn)[0])
+
+
+def model_function(problem: Problem, association: np.ndarray, eps_speed_mps: float) -> Model:
+    """The :class:`Model` of ``problem`` with users served as ``association`` (T, K) says."""
+    sc, p = problem.scenario, problem.scenario.params
+    t, m, k = p.n_slots, problem.n_uavs, sc.n_users
+    assoc = np.asarray(association, dtype=np.int64)
+    counts = np.stack([(assoc == j).sum(axis=1) for j in range(m)], axis=1)  # (T, M)
+    n_user = np.take_along_axis(counts, assoc, axis=1).astype(np.float64)  # (T, K)
+    gather = (np.arange(t)[:, None] + t * assoc).flatten(order="F").tolist()
+
+    x, y, pn = (ca.MX.sym(name, t, m) for name in ("x", "y", "pn"))
+    px = ca.DM(np.tile(problem.start[:, 0], (t, 1))) + POS_SCALE_M * x  # (T, M) m
+    py = ca.DM(np.tile(problem.start[:, 1], (t, 1))) + POS_SCALE_M * y
+
+    def served(v):  # (T, M) -> (T, K): the value of each user's serving UAV, one MX node
+        return ca.reshape(v.nz[gather], t, k)
+
+    qx = ca.DM(np.tile(sc.users[:, 0], (t, 1)))
+    qy = ca.DM(np.tile(sc.users[:, 1], (t, 1)))
+    rate = _user_rate(served(px), served(py), served(pn), qx, qy, ca.DM(n_user), p)  # (T, K)
+    uav_rate = ca.horzcat(*[
+        ca.sum2(rate * ca.sparsify(ca.DM((assoc == j).astype(np.float64)))) for j in range(m)
+    ])  # (T, M) bit/s
+    rates = ca.Function("nlp_rates", [x, y, pn], [uav_rate / p.bandwidth_hz, rate / p.r_min_bps],
+                        ["x", "y", "pn"], ["s", "rate_ratio"])
+
+    # Propulsion of SPEC 4 with the smooth speed sqrt(v^2 + eps^2).
+    zero = ca.DM.zeros(1, m)
+    sx = x - ca.vertcat(zero, x[: t - 1, :])
+    sy = y - ca.vertcat(zero, y[: t - 1, :])
+    step2 = POS_SCALE_M**2 * (sx * sx + sy * sy)  # (T, M) m^2
+    v2 = step2 / p.slot_s**2 + eps_speed_mps**2
+    xi = v2 / (2.0 * p.hover_induced_velocity_mps**2)
+    drag = 0.5 * p.fuselage_drag_ratio * p.air_density_kgpm3 * p.rotor_solidity
+    propulsion = (
+        p.blade_power_w * (1.0 + 3.0 * v2 / p.tip_speed_mps**2)
+        + p.induced_power_w / ca.sqrt(ca.sqrt(1.0 + xi * xi) + xi)
+        + drag * p.rotor_disc_area_m2 * v2 * ca.sqrt(v2)
+    )
+    comm = p.p_max_w * pn * ca.DM((counts > 0).astype(np.float64))  # no users: P_m = 0
+    power = ca.Function("nlp_power", [x, y, pn], [comm + propulsion, step2 / p.max_step_m**2],
+                        ["x", "y", "pn"], ["c", "step_ratio"])
+    return Model(rates, power, p.bandwidth_hz)
+
+
+def _user_rate(ux, uy, pn, qx, qy, n, p):
+    """Rate R = B/N log2(1 + g P / N / sigma^2) of SPEC 2-3, elementwise, bit/s.
+
+    ux, uy: serving UAV position, m; pn: its power / P_max; qx, qy: user, m;
+    n: users of the serving UAV. Works on casadi SX or MX of any shape.
+    """
+    h2 = (ux - qx) ** 2 + (uy - qy) ** 2
+    height = p.altitude_m
+    theta = ca.atan2(height, ca.sqrt(h2 + EPS_H2_M2))  # elevation, rad
+    loss_los, loss_nlos = 10.0 ** (p.loss_los_db / 10.0), 10.0 ** (p.loss_nlos_db / 10.0)
+    p_los = 1.0 / (1.0 + p.los_a * ca.exp(-p.los_b * (theta * 180.0 / math.pi - p.los_a)))
+    fspl = (SPEED_OF_LIGHT_MPS / (4.0 * math.pi * p.carrier_hz)) ** 2
+    gain_over_noise = (fspl / p.noise_w) / (
+        (h2 + height * height) * (loss_nlos + (loss_los - loss_nlos) * p_los)
+    )
+    snr = gain_over_noise * (p.p_max_w * pn) / n
+    return (p.bandwidth_hz / n) * ca.log(1.0 + snr) / math.log(2.0)
+
+
+def rate_critical(problem: Problem, association: np.ndarray) -> list[int]:
+    """Column-major indices into the (T, K) rate block of the user-slots that need R >= R_min.
+
+    All users of one UAV-slot share N and P_m, and g is strictly decreasing in
+    the horizontal distance h (SPEC 2: both d and the mean excess loss grow
+    with h), so the weakest user is the one farthest from the UAV. Wherever the
+    UAV is, the farthest point of a set is a vertex of its convex hull, so the
+    hull vertices of each UAV-slot's user set carry the whole constraint: an
+    exact reduction from T*K constraints to T * (hull sizes).
+    """
+    users, t = problem.scenario.users, association.shape[0]
+    hulls: dict[bytes, np.ndarray] = {}  # the association is usually constant over slots
+    index = []
+    for s in range(t):
+        for j in range(problem.n_uavs):
+            members = np.flatnonzero(association[s] == j)
+            key = members.tobytes()
+            if key not in hulls:
+                hulls[key] = _hull_vertices(users, members)
+            index.append(s + t * hulls[key])
+    return sorted(int(i) for i in np.concatenate(index)) if index else []
+
+
+def _hull_vertices(points: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """Indices (into ``points``) of the convex-hull vertices of ``points[members]``."""
+    if len(members) < 4:
+        return members
+    try:
+        return members[ConvexHull(points[members]).vertices]
+    except QhullError:  # collinear or coincident users: keep them all
+        return members
+
+
+def plan_to_scaled(problem: Problem, plan: Plan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A plan as the NLP's scaled variables (x, y, pn), each (T, M)."""
+    offset = (plan.positions[1:] - problem.start[None]) / POS_SCALE_M
+    return offset[..., 0], offset[..., 1], plan.tx_power_w / problem.scenario.params.p_max_w
+
+
+def internal_ee(problem: Problem, plan: Plan, association: np.ndarray | None = None,
+                eps_speed_mps: float = 1e-3) -> np.ndarray:
+    """(T,) slot EE of ``plan`` in bit/J as the NLP's casadi model computes it.
+
+    ``association`` (T, K) defaults to the deployment's clusters. Equal to the
+    evaluator's ``ee_per_slot`` when the evaluator's association is the same.
+    """
+    assoc = fixed_association(problem) if association is None else association
+    model = model_function(problem, assoc, eps_speed_mps)
+    return np.asarray(model.slot_ee(*plan_to_scaled(problem, plan))).reshape(-1)
+
+
+# --------------------------------------------------------------------------- NLP
+
+
+@dataclass
+class BuiltNlp:
+    """One built NLP: its solver function, model and build time.
+
+    ``solver(x0, y0, pn0) -> (x, y, pn, objective)`` runs IPOPT from an initial
+    guess of the scaled variables, each (T, M); ``solver.stats()`` describes the
+    last run.
+    """
+
+    solver: ca.Function
+    model: Model
+    build_s: float
+
+
+def build_nlp(problem: Problem, association: np.ndarray, budget: dict) -> BuiltNlp:
+    """The whole-horizon NLP of the module docstring under ``association`` (T, K)."""
+    t0 = time.perf_counter()
+    sc, p = problem.scenario, problem.scenario.params
+    t, m = p.n_slots, problem.n_uavs
+    model = model_function(problem, association, budget["eps_speed"])
+    opti = ca.Opti()
+    x, y, pn = opti.variable(t, m), opti.variable(t, m), opti.variable(t, m)
+    s, rate_ratio = model.rates(x, y, pn)
+    c, step_ratio = model.power(x, y, pn)
+    objective = -ca.sum1(model.ee(s, c)) / (t * EE_SCALE_BIT_PER_J)
+    opti.minimize(objective)
+
+    opti.subject_to(ca.vec(step_ratio) <= 1.0)  # speed
+    px = ca.DM(np.tile(problem.start[:, 0], (t, 1))) + POS_SCALE_M * x  # (T, M) m
+    py = ca.DM(np.tile(problem.start[:, 1], (t, 1))) + POS_SCALE_M * y
+    for (cx, cy), radius in zip(sc.threat_centers_m, sc.threat_radii_m, strict=True):
+        keep_out = (radius + p.d_safe_m + MARGIN_M) ** 2
+        opti.subject_to(ca.vec(((px - cx) ** 2 + (py - cy) ** 2) / keep_out) >= 1.0)
+    for i in range(m):
+        for j in range(i + 1, m):
+            d2 = (px[:, i] - px[:, j]) ** 2 + (py[:, i] - py[:, j]) ** 2
+            opti.subject_to(d2 / (p.d_min_m + MARGIN_M) ** 2 >= 1.0)
+    x0, x1, y0, y1 = p.area_m
+    lo = (np.array([x0, y0]) + MARGIN_M - problem.start) / POS_SCALE_M  # (M, 2)
+    hi = (np.array([x1, y1]) - MARGIN_M - problem.start) / POS_SCALE_M
+    opti.subject_to(opti.bounded(np.tile(lo[:, 0], (t, 1)), x, np.tile(hi[:, 0], (t, 1))))
+    opti.subject_to(opti.bounded(np.tile(lo[:, 1], (t, 1)), y, np.tile(hi[:, 1], (t, 1))))
+    has_users = np.stack([(association == j).any(axis=1) for j in range(m)], axis=1)
+    opti.subject_to(opti.bounded(0.0, ca.vec(pn), ca.vec(ca.DM(has_users.astype(float)))))
+    critical = rate_critical(problem, association)
+    if budget["rate_constraints"] and critical:
+        opti.subject_to(ca.vec(rate_ratio)[critical] >= 1.0)
+
+    opti.solver(
+        "ipopt",
+        {"print_time": False, "expand": False},
+        {**IPOPT_OPTIONS, "max_iter": int(budget["max_iter"]), "tol": float(budget["tol"]),
+         "max_wall_time": float(budget["max_wall_s"])},
+    )
+    solver = opti.to_function("nlp_solve", [x, y, pn], [x, y, pn, objective],
+                              ["x0", "y0", "pn0"], ["x", "y", "pn", "objective"])
+    return BuiltNlp(solver, model, time.perf_counter() - t0)
+
+
+def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) -> dict:
+    """Run IPOPT from ``init`` (scaled x, y, pn, each (T, M)); never raises.
+
+    Returns IPOPT's final iterate (``values``, scaled, or None if CasADi raised),
+    ``return_status``, ``success``, ``iterations``, ``objective`` and ``solve_s``.
+    """
+    t0 = time.perf_counter()
+    try:
+        out = nlp.solver(*init)
+    except RuntimeError as exc:  # e.g. a NaN in a derivative: no iterate to keep
+        return {"values": None, "return_status": f"error: {str(exc).splitlines()[0]}",
+                "success": False, "iterations": 0, "objective": None,
+                "solve_s": time.perf_counter() - t0}
+    solve_s = time.perf_counter() - t0
+    stats = nlp.solver.stats()
+    shape = init[0].shape
+    return {
+        "values": tuple(np.asarray(v, dtype=np.float64).reshape(shape) for v in out[:3]),
+        "return_status": str(stats.get("return_status", "unknown")),
+        "success": bool(stats.get("success", False)),
+        "iterations": int(stats.get("iter_count", 0)),
+        "objective": float(out[3]),
+        "solve_s": solve_s,
+    }
+
+
+def repair(problem: Problem, values) -> tuple[Plan, dict]:
+    """Plan from scaled NLP values, with the documented repairs and their counts.
+
+    Powers are clipped into [0, P_max]. Slot by slot, a step longer than
+    V_max dt by at most REPAIR_STEP_M is scaled to exactly V_max dt; the next
+    step is then measured from the repaired position. Larger excesses are left
+    for the evaluator to reject.
+    """
+    p = problem.scenario.params
+    x, y, pn = values
+    power = pn * p.p_max_w
+    clipped = int(((power < 0.0) | (power > p.p_max_w)).sum())
+    power = np.clip(power, 0.0, p.p_max_w)
+    raw = problem.start[None] + POS_SCALE_M * np.stack([x, y], axis=-1)  # (T, M, 2)
+    positions = np.empty((p.n_slots + 1, problem.n_uavs, 2))
+    positions[0] = problem.start
+    scaled = 0
+    for t in range(p.n_slots):
+        step = raw[t] - positions[t]
+        length = np.linalg.norm(step, axis=1)
+        fix = (length > p.max_step_m) & (length <= p.max_step_m + REPAIR_STEP_M)
+        step[fix] *= (p.max_step_m / length[fix])[:, None]
+        scaled += int(fix.sum())
+        positions[t + 1] = positions[t] + step
+    return Plan(positions=positions, tx_power_w=power), {"power_clipped": clipped,
+                                                         "steps_scaled": scaled}
+
+
+# --------------------------------------------------------------------------- method
+
+
+def _judge(met, warm_met) -> list[str]:
+    """Why an evaluated plan is not feasible by the evaluator's checks (empty: it is)."""
+    reasons = []
+    if met.dynamics_violations:
+        reasons.append(f"{met.dynamics_violations} dynamics violations")
+    if met.safety_violation_slots:
+        reasons.append(f"{met.safety_violation_slots} safety-violation slots")
+    if met.rate_violations > warm_met.rate_violations:
+        reasons.append(f"{met.rate_violations} rate-violating user-slots, more than the "
+                       f"warm start's {warm_met.rate_violations}")
+    return reasons
+
+
+def _solve(problem: Problem, budget: dict, seed: int) -> Solution:
+    """Outer rounds of associate, build, solve, repair and judge (module docstring)."""
+    sc = problem.scenario
+    warm, _ = loiter_plan(problem)
+    warm_met = evaluate(sc, warm)
+    association, init = fixed_association(problem), plan_to_scaled(problem, warm)
+    rounds, best, changed = [], None, 0
+    for r in range(int(budget["outer_rounds"])):
+        nlp = build_nlp(problem, association, budget)
+        res = solve_nlp(nlp, init)
+        info = {k: res[k] for k in ("return_status", "success", "iterations", "objective",
+                                    "solve_s")}
+        info.update(build_s=nlp.build_s, reassociated_user_slots=int(changed))
+        rounds.append(info)
+        if res["values"] is None:
+            info.update(accepted=False, rejected_because="no iterate")
+            break
+        plan, fixes = repair(problem, res["values"])
+        met = evaluate(sc, plan)
+        model_ee = np.asarray(nlp.model.slot_ee(*plan_to_scaled(problem, plan))).reshape(-1)
+        reasons = _judge(met, warm_met)
+        info.update(internal_ee=float(model_ee.mean()), evaluator_ee=float(met.ee),
+                    accepted=not reasons, rejected_because="; ".join(reasons), repairs=fixes)
+        if reasons:
+            break  # an infeasible plan is no basis for the next association
+        if best is None or met.ee > best["ee"]:
+            best = {"ee": float(met.ee), "round": r, "plan": plan, "repairs": fixes,
+                    "objective": res["objective"], "internal_ee": float(model_ee.mean())}
+        new_association = np.asarray(met.association)
+        changed = int((new_association != association).sum())
+        if changed == 0:
+            break
+        association, init = new_association, plan_to_scaled(problem, plan)
+
+    if best is None or best["ee"] <= warm_met.ee:
+        plan, chosen, fixes, objective = warm, "warm_start", {}, None
+        model_ee = float(internal_ee(problem, warm, eps_speed_mps=budget["eps_speed"]).mean())
+    else:
+        plan, chosen, fixes = best["plan"], f"round {best['round'] + 1}", best["repairs"]
+        objective, model_ee = best["objective"], best["internal_ee"]
+    build_s = sum(x["build_s"] for x in rounds)
+    solve_s = sum(x["solve_s"] for x in rounds)
+    stats = {
+        "status": rounds[-1]["return_status"], "return_status": rounds[-1]["return_status"],
+        "success": rounds[-1]["success"], "iterations": sum(x["iterations"] for x in rounds),
+        "build_s": build_s, "solve_s": solve_s, "wall_offline_s": build_s,
+        "wall_online_s": solve_s, "online_per_slot_s": solve_s / sc.params.n_slots,
+        "objective": objective, "internal_ee": model_ee, "warm_start_ee": float(warm_met.ee),
+        "beats_warm_start": best is not None and best["ee"] > warm_met.ee,
+        "fallback": best is None, "chosen": chosen,
+        "repairs": {"power_clipped": 0, "steps_scaled": 0, **fixes}, "rounds": rounds,
+    }
+    return Solution(plan, stats)
+
+
+NLP = MethodSpec(
+    name="nlp",
+    solve=_solve,
+    budgets={
+        "quick": {"max_iter": 40, "outer_rounds": 1, "tol": 1e-6, "eps_speed": 1e-3,
+                  "rate_constraints": True, "max_wall_s": 120.0},
+        "paper": {"max_iter": 1000, "outer_rounds": 3, "tol": 1e-6, "eps_speed": 1e-3,
+                  "rate_constraints": True, "max_wall_s": 600.0},
+    },
+    description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
+                "loiter warm start",
+)

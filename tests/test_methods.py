@@ -1,0 +1,63 @@
+"""Every registered method, through the registry, on the tiny scenario (BenchMARL style)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import uavbench as ub
+from uavbench.methods import MethodSpec
+from uavbench.registry import METHODS, get_method
+
+INSTALLED = ub.methods()
+
+
+def test_registry_entries_resolve():
+    for name in INSTALLED:
+        spec = get_method(name)
+        assert isinstance(spec, MethodSpec) and spec.name == name
+        assert {"quick", "paper"} <= set(spec.budgets), name
+
+
+def test_unknown_method_and_setting():
+    with pytest.raises(ub.MethodError, match="unknown method 'nope'"):
+        get_method("nope")
+    with pytest.raises(ValueError, match="unknown budget 'huge'"):
+        get_method("hover").resolve_budget("huge")
+    with pytest.raises(ValueError, match=r"unknown setting\(s\) \['particles'\]"):
+        get_method("hover").resolve_budget({"particles": 3})
+
+
+def test_every_shipped_method_is_installed_here():
+    assert set(INSTALLED) == set(METHODS)
+
+
+@pytest.mark.parametrize("name", INSTALLED)
+def test_method_on_tiny(name, tiny):
+    a = ub.run_method(name, tiny, seed=0, budget="quick")
+    p = tiny.params
+    m = ub.deploy(tiny).n_uavs
+    assert a.plan.positions.shape == (p.n_slots + 1, m, 2)
+    assert a.plan.tx_power_w.shape == (p.n_slots, m)
+    assert a.metrics.valid and a.metrics.dynamics_violations == 0, a.metrics.summary()
+    assert np.isfinite(a.metrics.ee) and a.metrics.ee > 0
+    assert a.metrics.summary() == ub.evaluate(tiny, a.plan).summary()
+    b = ub.run_method(name, tiny, seed=0, budget="quick")
+    np.testing.assert_array_equal(a.plan.positions, b.plan.positions, err_msg=name)
+    np.testing.assert_array_equal(a.plan.tx_power_w, b.plan.tx_power_w, err_msg=name)
+
+
+def test_loiter_beats_hover_on_paper(paper):
+    hover = ub.run_method("hover", paper).metrics
+    loiter = ub.run_method("loiter", paper).metrics
+    assert loiter.ee > hover.ee, (loiter.ee, hover.ee)
+    assert loiter.safety_violation_slots == 0 and loiter.coverage == 1.0
+    assert (loiter.speeds_mps == pytest.approx(5.761, abs=1e-3))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", INSTALLED)
+def test_method_paper_budget_on_paper(name, paper):
+    """Paper-scale run of every method (minutes each): `pytest -m slow`."""
+    res = ub.run_method(name, paper, seed=0, budget="paper")
+    assert res.metrics.valid, res.metrics.summary()

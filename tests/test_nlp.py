@@ -1,0 +1,160 @@
+"""The ``nlp`` method (baselines/nlp.py) on the ``tiny`` scenario, with small budgets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import uavbench as ub
+
+ca = pytest.importorskip("casadi")
+nlp = pytest.importorskip("baselines.nlp")
+from baselines.heuristics import hover_plan, loiter_plan  # noqa: E402
+
+SMALL = {"max_iter": 30, "outer_rounds": 1}
+MODEST = {"max_iter": 300, "outer_rounds": 2}
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return ub.load_scenario("tiny")
+
+
+@pytest.fixture(scope="module")
+def problem(tiny):
+    return ub.make_problem(tiny)
+
+
+@pytest.fixture(scope="module")
+def small_run(tiny):
+    return ub.run_method("nlp", tiny, seed=0, budget=SMALL)
+
+
+def test_budgets_share_keys():
+    keys = {name: set(b) for name, b in nlp.NLP.budgets.items()}
+    assert keys["quick"] == keys["paper"], f"budget keys differ: {keys}"
+    assert {"max_iter", "outer_rounds", "tol", "eps_speed", "rate_constraints"} <= keys["quick"]
+
+
+def test_plan_shape_valid_and_stats(tiny, small_run):
+    p = tiny.params
+    plan, m, s = small_run.plan, small_run.metrics, small_run.stats
+    assert plan.positions.shape == (p.n_slots + 1, 2, 2), plan.positions.shape
+    assert plan.tx_power_w.shape == (p.n_slots, 2), plan.tx_power_w.shape
+    assert m.dynamics_violations == 0, f"{m.dynamics_violations} dynamics violations"
+    assert m.safety_violation_slots == 0, f"{m.safety_violation_slots} safety slots"
+    for key in ("status", "return_status", "success", "iterations", "build_s", "solve_s",
+                "objective", "internal_ee", "warm_start_ee", "fallback", "repairs", "rounds"):
+        assert key in s, f"stats lack {key!r}: {sorted(s)}"
+    assert isinstance(s["return_status"], str) and s["return_status"] != "unknown", s["status"]
+    assert 0 < s["iterations"] <= SMALL["max_iter"], s["iterations"]
+    assert s["build_s"] > 0 and s["solve_s"] > 0, (s["build_s"], s["solve_s"])
+    if not s["fallback"]:
+        assert s["objective"] == pytest.approx(-s["internal_ee"] / 1e6, rel=1e-9)
+        assert s["internal_ee"] == pytest.approx(m.ee, rel=1e-3), (s["internal_ee"], m.ee)
+
+
+def test_deterministic(tiny, small_run):
+    again = ub.run_method("nlp", tiny, seed=0, budget=SMALL)
+    np.testing.assert_array_equal(again.plan.positions, small_run.plan.positions)
+    np.testing.assert_array_equal(again.plan.tx_power_w, small_run.plan.tx_power_w)
+    assert again.stats["iterations"] == small_run.stats["iterations"]
+
+
+@pytest.mark.parametrize("which", ["hover", "loiter", "loiter_lower_power"])
+def test_internal_ee_matches_evaluator(tiny, problem, which):
+    if which == "hover":
+        plan = hover_plan(problem)
+    else:
+        plan, _ = loiter_plan(problem)
+        if which == "loiter_lower_power":  # both UAVs equal, so association stays nearest-UAV
+            plan = ub.Plan(plan.positions, np.full_like(plan.tx_power_w, 1.2))
+    met = ub.evaluate(tiny, plan)
+    fixed = nlp.fixed_association(problem)
+    mismatch = int((met.association != fixed).sum())
+    assert mismatch == 0, f"{which}: evaluator association differs in {mismatch} user-slots"
+    model = nlp.internal_ee(problem, plan)
+    np.testing.assert_allclose(model, met.ee_per_slot, rtol=1e-6,
+                               err_msg=f"{which}: NLP model EE != evaluator EE")
+
+
+def test_rate_critical_users_carry_the_minimum(tiny, problem):
+    """Hull vertices of each cluster hold the cluster's weakest rate, wherever the UAV is."""
+    plan, _ = loiter_plan(problem)
+    rng = np.random.default_rng(0)
+    jitter = np.cumsum(rng.uniform(-40, 40, plan.positions.shape), axis=0)
+    rates = ub.evaluate(tiny, ub.Plan(plan.positions + jitter, plan.tx_power_w)).rates_bps
+    assoc = nlp.fixed_association(problem)
+    t, k = assoc.shape
+    idx = np.array(nlp.rate_critical(problem, assoc))
+    critical = np.zeros(t * k, dtype=bool)
+    critical[idx] = True
+    critical = critical.reshape((t, k), order="F")
+    assert critical.sum() < t * k, "no reduction"
+    for j in range(problem.n_uavs):
+        members = assoc == j
+        full = np.where(members, rates, np.inf).min(axis=1)
+        reduced = np.where(members & critical, rates, np.inf).min(axis=1)
+        np.testing.assert_array_equal(reduced, full, err_msg=f"UAV {j}")
+
+
+def test_repair_counts_and_fixes(tiny, problem):
+    p = tiny.params
+    plan, _ = loiter_plan(problem)
+    x, y, pn = nlp.plan_to_scaled(problem, plan)
+    step = p.max_step_m
+    x = x.copy()
+    pn = pn.copy()
+    x[:, 0] = np.arange(1, p.n_slots + 1) * (step + 1e-5) / nlp.POS_SCALE_M  # straight, a bit fast
+    y = y.copy()
+    y[:, 0] = 0.0
+    pn[0, 0], pn[1, 1] = -1e-9, 1.0 + 1e-9
+    fixed, counts = nlp.repair(problem, (x, y, pn))
+    assert counts["power_clipped"] == 2, counts
+    assert counts["steps_scaled"] == p.n_slots, counts
+    met = ub.evaluate(tiny, fixed)
+    assert met.dynamics_violations == 0, met.dynamics_violations
+    np.testing.assert_allclose(met.speeds_mps[:, 0], p.v_max_mps, rtol=1e-9)
+
+
+def test_iteration_limit_is_reported_not_raised(tiny):
+    res = ub.run_method("nlp", tiny, seed=0, budget={"max_iter": 1})
+    s = res.stats
+    assert s["success"] is False, s["status"]
+    assert s["return_status"] == "Maximum_Iterations_Exceeded", s["return_status"]
+    assert res.metrics.dynamics_violations == 0, res.metrics.dynamics_violations
+
+
+def test_infeasible_rate_target_is_reported_not_raised():
+    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1e9}})
+    res = ub.run_method("nlp", sc, seed=0, budget={"max_iter": 50})
+    s = res.stats
+    assert s["success"] is False, s["return_status"]
+    assert isinstance(s["return_status"], str) and s["return_status"], s
+    assert res.metrics.dynamics_violations == 0, res.metrics.dynamics_violations
+    assert res.plan.positions.shape == (sc.params.n_slots + 1, 2, 2)
+
+
+def test_ee_not_below_warm_start(tiny):
+    res = ub.run_method("nlp", tiny, seed=0, budget=MODEST)
+    warm = ub.run_method("loiter", tiny, seed=0)
+    s = res.stats
+    assert s["warm_start_ee"] == pytest.approx(warm.metrics.ee, rel=1e-12)
+    if s["fallback"]:
+        assert res.metrics.ee == pytest.approx(warm.metrics.ee, rel=1e-12), s["rounds"]
+    else:
+        assert res.metrics.ee >= warm.metrics.ee, (
+            f"NLP EE {res.metrics.ee:.6e} < loiter {warm.metrics.ee:.6e}; {s['rounds']}"
+        )
+    assert res.metrics.dynamics_violations == 0 and res.metrics.safety_violation_slots == 0
+
+
+@pytest.mark.slow
+def test_infeasible_rate_target_detected_by_ipopt():
+    """With room to finish, IPOPT itself reports the infeasibility (about 10 s)."""
+    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1e9}})
+    res = ub.run_method("nlp", sc, seed=0, budget={"max_iter": 3000})
+    s = res.stats
+    assert s["return_status"] == "Infeasible_Problem_Detected", s["return_status"]
+    assert s["success"] is False
+    assert res.metrics.dynamics_violations == 0, res.metrics.dynamics_violations
