@@ -354,7 +354,8 @@ def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) ->
     """Run IPOPT from ``init`` (scaled x, y, pn, each (T, M)); never raises.
 
     Returns IPOPT's final iterate (``values``, scaled, or None if CasADi raised),
-    ``return_status``, ``success``, ``iterations``, ``objective`` and ``solve_s``.
+    ``return_status``, ``success``, ``iterations``, ``objective``, ``solve_s`` and
+    ``function_evals`` (CasADi's ``n_call_nlp_*`` counters: f, g, grad_f, jac_g, hess_l).
     """
     t0 = time.perf_counter()
     try:
@@ -362,7 +363,7 @@ def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) ->
     except RuntimeError as exc:  # e.g. a NaN in a derivative: no iterate to keep
         return {"values": None, "return_status": f"error: {str(exc).splitlines()[0]}",
                 "success": False, "iterations": 0, "objective": None,
-                "solve_s": time.perf_counter() - t0}
+                "solve_s": time.perf_counter() - t0, "function_evals": {}}
     solve_s = time.perf_counter() - t0
     stats = nlp.solver.stats()
     shape = init[0].shape
@@ -373,7 +374,18 @@ def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) ->
         "iterations": int(stats.get("iter_count", 0)),
         "objective": float(out[3]),
         "solve_s": solve_s,
+        "function_evals": {k.removeprefix("n_call_nlp_"): int(v) for k, v in stats.items()
+                           if k.startswith("n_call_nlp_")},
     }
+
+
+def _op_counts(rounds: list[dict]) -> dict:
+    """IPOPT iterations and function evaluations summed over the association rounds."""
+    ops = {"ipopt_iterations": sum(r.get("iterations", 0) for r in rounds)}
+    for r in rounds:
+        for name, count in r.get("function_evals", {}).items():
+            ops[f"evals_{name}"] = ops.get(f"evals_{name}", 0) + count
+    return ops
 
 
 def repair(problem: Problem, values) -> tuple[Plan, dict]:
@@ -431,7 +443,7 @@ def _solve(problem: Problem, budget: dict, seed: int) -> Solution:
         nlp = build_nlp(problem, association, budget)
         res = solve_nlp(nlp, init)
         info = {k: res[k] for k in ("return_status", "success", "iterations", "objective",
-                                    "solve_s")}
+                                    "solve_s", "function_evals")}
         info.update(build_s=nlp.build_s, reassociated_user_slots=int(changed))
         rounds.append(info)
         if res["values"] is None:
@@ -471,6 +483,7 @@ def _solve(problem: Problem, budget: dict, seed: int) -> Solution:
         "beats_warm_start": best is not None and best["ee"] > warm_met.ee,
         "fallback": best is None, "chosen": chosen,
         "repairs": {"power_clipped": 0, "steps_scaled": 0, **fixes}, "rounds": rounds,
+        "op_counts": _op_counts(rounds),
     }
     return Solution(plan, stats)
 

@@ -294,6 +294,9 @@ def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
         "update_flops_mean": mean_update, "actor_params_per_uav": agent.actor.params_per_net(),
         "critic_params_per_critic": agent.critic.params_per_net(),
         "n_critics": agent.critic.n, "n_actors": m,
+        "actor_layers": [d, *cfg.actor_hidden, a],
+        "critic_layers": [m * (d + a), *cfg.critic_hidden, 1],
+        "episodes": cfg.episodes,
     }
 
 

@@ -110,3 +110,21 @@ def test_formula_ops_match_the_papers_matd3_offline():
 def test_report_of_an_empty_dir_is_a_clear_error(tmp_path):
     with pytest.raises(store.StoreError, match="no results store"):
         build_report(tmp_path)
+
+
+def _fake(method, init, scen, ee, exp="main"):
+    config = {} if init is None else {"init": init}
+    return {"status": "ok", "job": {"experiment": exp, "method": method, "label": method,
+                                    "config": config, "scenario_label": scen},
+            "metrics": {"ee": ee}}
+
+
+def test_paper_table_matches_learners_by_init():
+    records = [_fake("matd3", None, "paper", 5.0e6), _fake("matd3", "ckm", "paper", 4.0e6),
+               _fake("matd3", "takm", "paper-u10", 3.0e6, exp="unseen-users")]
+    df = tables.paper_table(records).set_index("quantity")
+    assert df.loc["MATD3 + TAKM test, same users (rng 1): EE (bit/J)", "suite"] == "5e+06"
+    assert df.loc["MATD3 + CKM: EE (bit/J)", "suite"] == "4e+06"
+    assert df.loc["MATD3 + CKM: EE (bit/J)", "ratio"] == f"{4.0e6 / 4.45e6:.2f}"
+    assert df.loc["MATD3 test, unseen users (rng 10): EE (bit/J)", "suite"] == "3e+06"
+    assert df.loc["MATD3 + random pre-placement: EE (bit/J)", "suite"] == "not run"

@@ -140,6 +140,10 @@ def formula_ops(method: str, stats: dict, m: int, k: int, t: int, n_threats: int
     return {}
 
 
+MEASURED_KEYS = ("flops", "evals", "iterations", "link", "solves")
+"""Substrings of the op_counts keys shown in the operation-count table's measured column."""
+
+
 def ops_table(records: list[dict]) -> pd.DataFrame:
     """Per method on its first scenario: formula counts beside measured counts."""
     ref = paper_reference()["operations"]
@@ -157,10 +161,9 @@ def ops_table(records: list[dict]) -> pd.DataFrame:
         n_threats = st.get("n_threats", 2)
         f = formula_ops(method, st, m, k, t, n_threats)
         ops = st.get("op_counts", {}) or {}
-        measured = ", ".join(f"{key} {_fmt(val, 3) if isinstance(val, (int, float)) else val}"
-                             for key, val in ops.items()
-                             if isinstance(val, (int, float)) and key not in
-                             ("episodes", "kmeans_iterations"))
+        measured = ", ".join(f"{key} {_fmt(val, 3)}" for key, val in ops.items()
+                             if isinstance(val, (int, float)) and not isinstance(val, bool)
+                             and any(w in key for w in MEASURED_KEYS))
         paper_key = {"matd3": "matd3", "maddpg": "maddpg", "opso": "pso", "gpso": "pso"}.get(method)
         rows.append({
             "method": label, "scenario": scen,
@@ -176,16 +179,20 @@ def ops_table(records: list[dict]) -> pd.DataFrame:
 # --------------------------------------------------------------------------- paper vs suite
 
 PAPER_ROWS = [
-    # (paper key, description, experiment, method label, scenario label)
-    ("matd3_takm", "MATD3 + TAKM", "main", "matd3-takm", "paper"),
-    ("maddpg_takm", "MADDPG + TAKM", "main", "maddpg-takm", "paper"),
-    ("matd3_preplace", "MATD3 + pre-placement only", "main", "matd3-preplace", "paper"),
-    ("matd3_random", "MATD3 + random pre-placement", "main", "matd3-random", "paper"),
-    ("matd3_ckm", "MATD3 + CKM", "main", "matd3-ckm", "paper"),
-    ("opso", "OPSO", "main", "opso", "paper"),
-    ("gpso", "GPSO", "main", "gpso", "paper"),
-    ("matd3_threat_set2", "MATD3, threat set 2", "threats-2", "matd3-takm", "threats-2"),
+    # (paper key, description, experiment, method, init, scenario label)
+    ("matd3_takm", "MATD3 + TAKM (paper: best training episode)", "main", "matd3", "takm",
+     "paper"),
+    ("matd3_test_same_users", "MATD3 + TAKM test, same users (rng 1)", "main", "matd3", "takm",
+     "paper"),
+    ("maddpg_takm", "MADDPG + TAKM", "main", "maddpg", "takm", "paper"),
+    ("matd3_preplace", "MATD3 + pre-placement only", "main", "matd3", "preplace", "paper"),
+    ("matd3_random", "MATD3 + random pre-placement", "main", "matd3", "random", "paper"),
+    ("matd3_ckm", "MATD3 + CKM", "main", "matd3", "ckm", "paper"),
+    ("opso", "OPSO", "main", "opso", None, "paper"),
+    ("gpso", "GPSO", "main", "gpso", None, "paper"),
+    ("matd3_threat_set2", "MATD3, threat set 2", "threats-2", "matd3", "takm", "threats-2"),
 ]
+"""Rows of the paper-vs-suite table; a learner row matches jobs by method and ``init``."""
 
 INCONSISTENCIES = [
     "Propulsion formula (14) lacks the inner square root of the induced term; the suite "
@@ -200,26 +207,27 @@ INCONSISTENCIES = [
 ]
 
 
-def _find(groups, exp, label, scen):
-    for (e, lab, s), recs in groups.items():
-        if lab == label and s == scen and (e == exp or exp is None):
-            return recs
-    return None
+def _find(records, exp, method, init, scen):
+    """OK records of ``method`` (with ``init``, default takm) on scenario label ``scen``,
+    from experiment ``exp`` when it has any, else from any experiment."""
+    hits = [r for r in records if r["job"]["method"] == method
+            and r["job"]["scenario_label"] == scen
+            and (init is None or r["job"]["config"].get("init", "takm") == init)]
+    preferred = [r for r in hits if r["job"]["experiment"] == exp]
+    return preferred or hits
 
 
 def paper_table(records: list[dict], deployment_facts: dict | None = None) -> pd.DataFrame:
     """The paper's published numbers beside the suite's, with the ratio suite / paper."""
     ref = paper_reference()
     ee_ref = ref["ee_bit_per_joule"]
-    groups = group_records(ok_records(records))
+    ok = ok_records(records)
     rows = []
-    for key, text, exp, label, scen in PAPER_ROWS:
-        recs = _find(groups, exp, label, scen) or _find(groups, None, label, scen)
-        rows.append(_paper_row(text, ee_ref[key], recs, "EE (bit/J)"))
+    for key, text, exp, method, init, scen in PAPER_ROWS:
+        rows.append(_paper_row(text, ee_ref[key], _find(ok, exp, method, init, scen),
+                               "EE (bit/J)"))
     for seed, value in ee_ref["matd3_test_unseen_users"].items():
-        recs = _find(groups, "unseen-users", "matd3-takm", f"paper-u{seed}")
-        if recs is None:
-            recs = _find(groups, None, "matd3", f"paper-u{seed}")
+        recs = _find(ok, "unseen-users", "matd3", "takm", f"paper-u{seed}")
         rows.append(_paper_row(f"MATD3 test, unseen users (rng {seed})", value, recs,
                                "EE (bit/J)"))
     if deployment_facts:
