@@ -116,14 +116,18 @@ def _figures(records, fig_dir: Path, pdf: bool) -> list[Path]:
             series[r["job"]["label"]].append(r["per_slot"]["ee"])
         mean_series = {lab: np.mean(v, axis=0) for lab, v in series.items()}
         written += figures.ee_per_slot(mean_series, fig_dir / f"ee_per_slot__{stem}.png", pdf)
-    curves = {}
+    learning, iterative = {}, {}
     for r in ok:
         path = Path(r["_dir"]) / store.CURVES
         if path.is_file():
-            curves[f"{r['job']['label']}/{r['job']['scenario_label']}/s{r['job']['seed']}"] = (
-                store.read_curves(path))
-    if curves:
-        written += figures.learning_curves(curves, fig_dir / "learning_curves.png", pdf)
+            name = f"{r['job']['label']}/{r['job']['scenario_label']}/s{r['job']['seed']}"
+            c = store.read_curves(path)
+            (learning if "episode" in c else iterative)[name] = c
+    if learning:
+        written += figures.learning_curves(learning, fig_dir / "learning_curves.png", pdf)
+    if iterative:
+        main = {k: v for k, v in iterative.items() if k.split("/")[1] in ("paper", "tiny")}
+        written += figures.convergence(main or iterative, fig_dir / "convergence.png", pdf)
     for exp, xlabel in (("user-sweep", "scenario (users, fleet)"),
                         ("altitude-sweep", "altitude scenario"),
                         ("reward-ablation", "reward weights")):

@@ -92,16 +92,32 @@ def trajectories(scenario, plans: dict, path: str | Path, pdf: bool = False) -> 
 def learning_curves(curves: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
     """Reward, EE, safety and rate violations vs episode, one line per learner run."""
     plt = _plt()
-    panels = [("return", "episode return"), ("mean_ee", "mean EE (bit/J)"),
-              ("safety_pct", "unsafe slots (%)"), ("rate_violation_pct", "rate violations (%)")]
+    panels = [("return", "episode return"), ("ee", "mean EE (bit/J)"),
+              ("safety_violation_pct", "unsafe slots (%)"),
+              ("rate_violation_pct", "rate violations (%)")]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
     for ax, (key, title) in zip(axes, panels, strict=True):
         for name, c in curves.items():
-            if key in c and "episode" in c:
-                ax.plot(c["episode"], c[key], lw=1, label=name)
+            if key not in c or "episode" not in c:
+                raise KeyError(f"learning curves of {name} lack {key!r} (have {sorted(c)})")
+            ax.plot(c["episode"], c[key], lw=1, label=name)
         ax.set_xlabel("episode")
         ax.set_title(title)
     axes[0].legend(fontsize=7)
+    return save(fig, path, pdf)
+
+
+def convergence(curves: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
+    """Per-iteration curves of optimisers (every numeric column vs iteration), a panel per run."""
+    plt = _plt()
+    n = len(curves)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
+    for ax, (name, c) in zip(axes[0], curves.items(), strict=True):
+        for key, values in c.items():
+            ax.plot(np.arange(len(values)), values, lw=1.2, marker=".", label=key)
+        ax.set_xlabel("iteration")
+        ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7)
     return save(fig, path, pdf)
 
 
