@@ -19,20 +19,11 @@ import argparse
 import time
 
 import numpy as np
+from timing import best_time
 
 import uavbench as ub
 from uavbench import reference
 from uavbench.evaluator import _rates, _safety_flags
-
-
-def best_time(fn, repeat: int) -> float:
-    """Smallest wall time of ``repeat`` calls, s."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def batch(scenario, dep, b: int, t: int, rng):

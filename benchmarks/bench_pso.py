@@ -21,9 +21,9 @@ script measures, on one scenario:
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
+from timing import best_time
 
 import uavbench as ub
 from baselines.pso import (
@@ -35,16 +35,6 @@ from baselines.pso import (
     seeded_global_numpy,
 )
 from uavbench.evaluator import _score_slots
-
-
-def best_time(fn, repeat: int) -> float:
-    """Smallest wall time of ``repeat`` calls, s."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def print_table(rows: list[tuple[str, str, str]]) -> None:

@@ -31,6 +31,14 @@ def _print_json(obj) -> None:
     print(json.dumps(obj, indent=2, default=_json_default))
 
 
+def _print_rows(info: dict) -> None:
+    """``key  value`` lines, keys aligned, floats to 6 significant digits."""
+    width = max(map(len, info)) + 2
+    for key, value in info.items():
+        shown = f"{value:.6g}" if isinstance(value, float) else value
+        print(f"{key:{width}s}{shown}")
+
+
 def _json_default(value):
     if isinstance(value, np.generic):
         return value.item()
@@ -50,8 +58,7 @@ def cmd_list(args) -> int:
     if args.json:
         _print_json(info)
     else:
-        for key, names in info.items():
-            print(f"{key}: {', '.join(names)}")
+        _print_rows({key: ", ".join(names) for key, names in info.items()})
     return 0
 
 
@@ -71,8 +78,7 @@ def cmd_scenario_show(args) -> int:
     if args.json:
         _print_json(info)
     else:
-        for key, value in info.items():
-            print(f"{key:12s} {value}")
+        _print_rows(info)
     return 0
 
 
@@ -114,8 +120,7 @@ def cmd_evaluate(args) -> int:
     if args.json:
         _print_json({"scenario": sc.name, "plan": str(args.plan), **metrics})
     else:
-        for key, value in metrics.items():
-            print(f"{key:24s} {value:.6g}" if isinstance(value, float) else f"{key:24s} {value}")
+        _print_rows(metrics)
     return 0
 
 
