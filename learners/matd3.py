@@ -333,9 +333,10 @@ class MATD3Agent:
 # --------------------------------------------------------------------------- methods
 
 PAPER = MATD3Config().to_dict()
-QUICK = {**PAPER, "episodes": 6, "actor_hidden": [64, 64], "critic_hidden": [64, 64],
-         "batch_size": 64, "learning_starts": 64}
-"""Smoke runs: few episodes, small nets (well under a minute on the paper scenario)."""
+QUICK = {**PAPER, "episodes": 30, "actor_hidden": [64, 64], "critic_hidden": [64, 64],
+         "batch_size": 64, "learning_starts": 64, "actor_lr": 1e-4, "critic_lr": 1e-3}
+"""Smoke runs: 30 episodes, small nets, the ``tuned`` learning rates so that 30 episodes
+learn something (about 8 s on the paper scenario on one core)."""
 TUNED = {
     **PAPER,
     # 1e-5 moves 3 x 256 networks too little in ~40 000 updates: TD3-like rates.
