@@ -61,3 +61,22 @@ def test_user_errors_are_one_line(tmp_path):
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("uavbench: error:"), proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+def test_run_one_method_writes_a_record(tmp_path, capsys):
+    out = tmp_path / "store"
+    argv = ["run", "loiter", "--scenario", "tiny", "--seed", "3", "--out", str(out), "--json"]
+    assert main(argv) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["status"] == "ok" and rec["key"] == "single/loiter/tiny/seed3"
+    assert rec["metrics"]["ee"] == ub.run_method("loiter", ub.load_scenario("tiny")).metrics.ee
+    assert len(list(out.glob("runs/*/plan.npz"))) == 1
+
+
+def test_run_rejects_unknown_method_and_setting(tmp_path, capsys):
+    assert main(["run", "nope", "--scenario", "tiny", "--out", str(tmp_path)]) == 2
+    assert "unknown method 'nope'" in capsys.readouterr().err
+    argv = ["run", "opso", "--scenario", "tiny", "--out", str(tmp_path), "--config", "speed=3"]
+    assert main(argv) == 2
+    assert "unknown setting(s) ['speed']" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
