@@ -39,7 +39,8 @@ def test_report_numbers_equal_rescored_plans(results):
     md = (results / "REPORT.md").read_text()
     for (exp, label, scen), recs in tables.group_records(records).items():
         mean = np.mean([ub.evaluate(ub.load_scenario(r["job"]["scenario"],
-                                                     user_seed=r["job"]["user_seed"]),
+                                                     user_seed=r["job"]["user_seed"],
+                                                     overrides=r["job"]["overrides"]),
                                     ub.Plan.load(Path(r["_dir"]) / store.PLAN)).ee
                         for r in recs])
         row = table[(table.method == label) & (table.scenario == scen)].iloc[0]
@@ -69,6 +70,7 @@ def test_every_figure_is_written_and_non_empty(results):
     assert any(n.startswith("rates__") for n in names)
     assert any(n.startswith("ee_per_slot__") for n in names)
     assert any(n.endswith(".pdf") for n in names)
+    assert "sweep__reward-ablation.png" in names
     for p in figs:
         assert p.stat().st_size > 1000, p
     md = (results / "REPORT.md").read_text()

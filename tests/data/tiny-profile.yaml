@@ -8,3 +8,9 @@ experiments:
     scenarios:
       - tiny
       - {scenario: tiny, label: tiny-u5, user_seed: 5}
+  - name: reward-ablation
+    methods: [loiter]
+    seeds: [0]
+    scenarios:
+      - {scenario: tiny, label: zeta_saf-10, overrides: {system: {zeta_saf: 10}}}
+      - {scenario: tiny, label: zeta_c-0, overrides: {system: {zeta_c: 0}}}
