@@ -119,6 +119,7 @@ def _broken(**changes):
         ({"users": {"hotspots": []}}, "no users"),
         ({"seed": -1}, "seed must be >= 0"),
         ({"deploy": {"restarts": 0}}, "deploy.restarts must be >= 1"),
+        ({"deploy": {"grid_m": 0.01}}, "deploy.grid_m = 0.01 m gives .* grid points"),
     ],
 )
 def test_bad_scenarios_name_the_field(changes, message):

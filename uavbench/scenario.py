@@ -304,9 +304,20 @@ def _deploy(block: Any) -> DeployConfig:
     )
 
 
+MAX_GRID_POINTS = 20_000_000
+"""Largest safe grid TAKM may build (about 320 MB of float64 points)."""
+
+
 def _check_safe_space(params: SystemParams, threats, grid_m: float) -> None:
     from .deploy import safe_grid  # deploy imports this module
 
+    x0, x1, y0, y1 = params.area_m
+    points = (math.floor((x1 - x0) / grid_m) + 1) * (math.floor((y1 - y0) / grid_m) + 1)
+    if points > MAX_GRID_POINTS:
+        raise ScenarioError(
+            f"deploy.grid_m = {grid_m:g} m gives {points:.3g} grid points over the area "
+            f"(at most {MAX_GRID_POINTS:.0e}); use a coarser grid"
+        )
     if len(safe_grid(params, threats, grid_m)) == 0:
         raise ScenarioError(
             "threats: no safe grid point is left in the area (every point is within "
