@@ -60,6 +60,13 @@ def test_filters_narrow_a_profile():
          "non-negative"),
         ("name: x\nexperiments: [{name: a, methods: all, scenarios: [tiny], colour: 1}]\n",
          "unknown key"),
+        ("name: x\nexperiments: [{name: a, methods: [{method: hover, config: 3}], "
+         "scenarios: [tiny]}]\n", r"methods\[0\].config must be a mapping"),
+        ("name: x\nexperiments: [{name: a, methods: all, "
+         "scenarios: [{scenario: tiny, user_seed: -2}]}]\n",
+         r"scenarios\[0\].user_seed must be a non-negative integer"),
+        ("name: x\nexperiments: [{name: a, methods: all, scenarios: [3]}]\n",
+         r"scenarios\[0\] must be a name or a mapping"),
     ],
 )
 def test_bad_profiles(tmp_path, text, message):

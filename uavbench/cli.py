@@ -203,6 +203,14 @@ def cmd_report(args) -> int:
 # --------------------------------------------------------------------------- parser
 
 
+def _user_seed_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
+
+
+def _json_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m uavbench",
@@ -212,32 +220,32 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("list", help="registered methods, shipped scenarios and profiles")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    _json_arg(p)
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser("scenario", help="inspect scenarios")
     ssub = p.add_subparsers(dest="scenario_command", required=True, metavar="SUBCOMMAND")
     show = ssub.add_parser("show", help="summary of one scenario")
     show.add_argument("name", help="shipped scenario name or path to a YAML file")
-    show.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
+    _user_seed_arg(show)
     show.add_argument("--csv", type=Path, help="also write the user positions to this CSV")
-    show.add_argument("--json", action="store_true", help="print JSON")
+    _json_arg(show)
     show.set_defaults(func=cmd_scenario_show)
 
     p = sub.add_parser("deploy", help="TAKM and CKM deployment: M, centroids, threat distances")
     p.add_argument("name", help="shipped scenario name or path to a YAML file")
     p.add_argument("--seed", type=int, default=0, help="clustering seed (default 0)")
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
-    p.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
+    _user_seed_arg(p)
     p.add_argument("--plot", type=Path, help="draw the deployment map to this PNG")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    _json_arg(p)
     p.set_defaults(func=cmd_deploy)
 
     p = sub.add_parser("evaluate", help="score a plan (.npz with positions, tx_power_w)")
     p.add_argument("plan", type=Path, help="plan file written by Plan.save or a method run")
     p.add_argument("--scenario", required=True, help="scenario the plan is for")
-    p.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    _user_seed_arg(p)
+    _json_arg(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("run", help="run one method on one scenario and store its record")
@@ -246,10 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="method seed (default 0)")
     p.add_argument("--budget", default="quick", help="quick | paper | tuned (default quick)")
     p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="method settings")
-    p.add_argument("--user-seed", type=int, help="draw the users with this seed instead")
+    _user_seed_arg(p)
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
     p.add_argument("--out", default="reports/single", help="results store (default %(default)s)")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    _json_arg(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("run-all", help="run a profile (methods x scenarios x seeds) and report")

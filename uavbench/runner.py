@@ -131,23 +131,35 @@ def load_profile(name_or_path: str | Path) -> dict:
         if exp["methods"] != "all":
             if not isinstance(exp["methods"], list):
                 raise ProfileError(f"{where}.methods must be 'all' or a list")
-            for j, m in enumerate(exp["methods"]):
-                if isinstance(m, dict):
-                    _check_keys(m, f"{where}.methods[{j}]", _METHOD_KEYS, {"method"})
-                elif not isinstance(m, str):
-                    raise ProfileError(f"{where}.methods[{j}] must be a name or a mapping")
+            _check_entries(exp["methods"], f"{where}.methods", _METHOD_KEYS, "method")
         if not isinstance(exp["scenarios"], list) or not exp["scenarios"]:
             raise ProfileError(f"{where}.scenarios must be a non-empty list")
-        for j, s in enumerate(exp["scenarios"]):
-            if isinstance(s, dict):
-                _check_keys(s, f"{where}.scenarios[{j}]", _SCENARIO_KEYS, {"scenario"})
-            elif not isinstance(s, str):
-                raise ProfileError(f"{where}.scenarios[{j}] must be a name or a mapping")
+        _check_entries(exp["scenarios"], f"{where}.scenarios", _SCENARIO_KEYS, "scenario")
         if "seeds" in exp:
             _seeds(exp["seeds"], f"{where}.seeds")
         if not isinstance(exp.get("method_config", {}), dict):
             raise ProfileError(f"{where}.method_config must map method names to configs")
     return raw
+
+
+def _check_entries(entries: list, where: str, allowed: set, name_key: str) -> None:
+    """Each entry is a name or a mapping with ``name_key``; mapping values have the right type."""
+    for j, entry in enumerate(entries):
+        at = f"{where}[{j}]"
+        if isinstance(entry, dict):
+            _check_keys(entry, at, allowed, {name_key})
+            if not isinstance(entry[name_key], str):
+                raise ProfileError(f"{at}.{name_key} must be a name")
+            for key in ("config", "overrides"):
+                if key in entry and not isinstance(entry[key], dict):
+                    raise ProfileError(f"{at}.{key} must be a mapping")
+            for key in ("user_seed", "n_uavs"):
+                value = entry.get(key)
+                if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                          or value < 0):
+                    raise ProfileError(f"{at}.{key} must be a non-negative integer")
+        elif not isinstance(entry, str):
+            raise ProfileError(f"{at} must be a name or a mapping")
 
 
 def _check_keys(block, where, allowed, required) -> None:
