@@ -135,12 +135,14 @@ def test_killed_run_resumes_without_corrupt_records(tmp_path):
     assert 2 <= len(finished) < 16, "the kill should land mid-way"
     for path in finished:
         assert json.loads(path.read_text())["status"] == "ok"
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    resume = [c for c in cmd if c != "--no-report"]  # the resumed run also writes the report
+    done = subprocess.run(resume, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert f"{len(finished)} finished job(s) found" in done.stdout
     assert f"{16 - len(finished)} done, 0 failed, {len(finished)} skipped" in done.stdout
     assert len(list(out.glob("runs/*/record.json"))) == 16
     assert not list(out.glob("runs/*/.*.tmp"))
+    assert "| main | loiter | paper | 8 |" in (out / "REPORT.md").read_text()
 
 
 def test_local_and_ray_records_are_identical(tmp_path):
