@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from uavbench.deploy import outside_threats
 from uavbench.energy import min_power_speed_mps
 from uavbench.evaluator import DIST_TOL_M
 from uavbench.methods import MethodSpec, Problem, Solution
@@ -57,13 +58,7 @@ def _clear(path: np.ndarray, scenario) -> bool:
     p = scenario.params
     x0, x1, y0, y1 = p.area_m
     inside = (path[:, 0] >= x0) & (path[:, 0] <= x1) & (path[:, 1] >= y0) & (path[:, 1] <= y1)
-    if not inside.all():
-        return False
-    centers, radii = scenario.threat_centers_m, scenario.threat_radii_m + p.d_safe_m
-    if len(centers) == 0:
-        return True
-    dist = np.linalg.norm(path[:, None, :] - centers[None], axis=-1)
-    return bool((dist >= radii - DIST_TOL_M).all())
+    return bool(inside.all() and outside_threats(path, scenario, tol_m=DIST_TOL_M).all())
 
 
 def _directions(start: np.ndarray, scenario) -> np.ndarray:

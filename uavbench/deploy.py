@@ -188,11 +188,9 @@ def takm(scenario, m: int, seed: int = 0) -> Clustering:
     cfg = scenario.deploy
     safe = safe_grid(scenario.params, scenario.threats, cfg.grid_m)
     tree = cKDTree(safe)
-    radii = scenario.threat_radii_m + scenario.params.d_safe_m
-    centers = scenario.threat_centers_m
 
     def project(c: np.ndarray) -> np.ndarray:
-        unsafe = _unsafe(c, centers, radii)
+        unsafe = ~outside_threats(c, scenario)
         if unsafe.any():
             c = c.copy()
             c[unsafe] = safe[tree.query(c[unsafe])[1]]
@@ -206,11 +204,16 @@ def takm(scenario, m: int, seed: int = 0) -> Clustering:
     )
 
 
-def _unsafe(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+def outside_threats(points: np.ndarray, scenario, tol_m: float = 0.0) -> np.ndarray:
+    """(...,) True where a point of ``points`` (..., 2) is at least ``r_n + d_safe - tol_m``
+    from every threat centre (SPEC 6 threat check; the evaluator uses tol_m = 1e-6)."""
+    points = np.asarray(points, dtype=np.float64)
+    centers = scenario.threat_centers_m
     if len(centers) == 0:
-        return np.zeros(len(points), dtype=bool)
-    dist = np.linalg.norm(points[:, None, :] - centers[None], axis=-1)
-    return (dist < radii).any(axis=1)
+        return np.ones(points.shape[:-1], dtype=bool)
+    radii = scenario.threat_radii_m + scenario.params.d_safe_m
+    dist = np.linalg.norm(points[..., None, :] - centers, axis=-1)
+    return (dist >= radii - tol_m).all(axis=-1)
 
 
 # --------------------------------------------------------------------------- Algorithm 2

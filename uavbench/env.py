@@ -60,7 +60,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 from scipy.spatial import cKDTree
 
-from .deploy import DEPLOY_SEED, deploy, safe_grid
+from .deploy import DEPLOY_SEED, deploy, outside_threats, safe_grid
 from .evaluator import _score_slots
 from .plan import Plan
 from .scenario import Scenario, load_scenario
@@ -91,16 +91,6 @@ def fleet_size(scenario: Scenario) -> int:
     return len(_deployment_start(scenario, "takm", None))
 
 
-def _threat_clear(points: np.ndarray, scenario: Scenario) -> np.ndarray:
-    """(...,) True where a point of ``points`` (..., 2) is outside every buffered threat."""
-    centers = scenario.threat_centers_m
-    if len(centers) == 0:
-        return np.ones(points.shape[:-1], dtype=bool)
-    radii = scenario.threat_radii_m + scenario.params.d_safe_m
-    dist = np.linalg.norm(points[..., None, :] - centers, axis=-1)
-    return (dist >= radii).all(axis=-1)
-
-
 def preplace_positions(scenario: Scenario, n_uavs: int) -> np.ndarray:
     """(M, 2) clustering-free pre-placement, m.
 
@@ -122,7 +112,7 @@ def preplace_positions(scenario: Scenario, n_uavs: int) -> np.ndarray:
     tree = cKDTree(safe)
     placed: list[np.ndarray] = []
     for cell in np.array(cells):  # M points, once per environment
-        candidates = [cell] if _threat_clear(cell, scenario) else []
+        candidates = [cell] if outside_threats(cell, scenario) else []
         k = min(len(safe), 64)
         candidates += list(safe[np.atleast_1d(tree.query(cell, k=k)[1])])
         for c in candidates:
@@ -145,7 +135,7 @@ def random_safe_positions(scenario: Scenario, n_uavs: int, rng: np.random.Genera
         todo = np.arange(n)
         for _ in range(1000):
             cand = rng.uniform((x0, y0), (x1, y1), size=(len(todo), 2))
-            ok = _threat_clear(cand, scenario)
+            ok = outside_threats(cand, scenario)
             if m:
                 gap = np.linalg.norm(out[todo, :m] - cand[:, None], axis=-1).min(axis=1)
                 ok &= gap >= p.d_min_m

@@ -52,7 +52,7 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         store.atomic_write_text(tex_dir / f"{name}.tex", tex)
         tex_parts.append(tex)
     store.atomic_write_text(root / "tables.tex", "\n".join(tex_parts))
-    figs = _figures(records, fig_dir, pdf)
+    figs = _figures(records, facts, fig_dir, pdf)
     md = _markdown(root, records, named, figs)
     store.atomic_write_text(root / "REPORT.md", md)
     return {"report": root / "REPORT.md", "tables": root / "tables.tex", "figures": figs}
@@ -90,10 +90,9 @@ def _scenario_of(record):
     return sc
 
 
-def _figures(records, fig_dir: Path, pdf: bool) -> list[Path]:
+def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path]:
     ok = tables.ok_records(records)
     written: list[Path] = []
-    facts = _deployment_facts(records)
     if facts:
         written += figures.deployment_map(facts["scenario"], facts["takm"], facts["ckm"],
                                           fig_dir / "deployment.png", pdf)
