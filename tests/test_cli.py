@@ -46,6 +46,27 @@ def test_evaluate_plan_file(tmp_path, capsys, tiny):
     assert out["ee"] == ub.evaluate(tiny, plan).ee
 
 
+def test_bound_json_matches_the_library(capsys, tiny):
+    from uavbench.bounds import ee_upper_bounds
+
+    assert main(["bound", "tiny", "--json", "--jobs", "1"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    lib = ee_upper_bounds(tiny, ub.deploy(tiny))
+    for kind, bound in lib.items():
+        assert out["bounds"][kind]["value"] == bound.value, kind
+    assert out["power_sweep"]["fractions"][-1] == 1.0
+    loiter = ub.run_method("loiter", tiny).metrics
+    assert out["power_sweep"]["ee"][-1] == loiter.ee  # the sweep's P_max point is loiter
+
+
+def test_bound_two_processes_give_the_same_numbers(capsys):
+    assert main(["bound", "tiny", "--json", "--jobs", "1"]) == 0
+    one = json.loads(capsys.readouterr().out)["bounds"]
+    assert main(["bound", "tiny", "--json", "--jobs", "2"]) == 0
+    two = json.loads(capsys.readouterr().out)["bounds"]
+    assert {k: v["value"] for k, v in one.items()} == {k: v["value"] for k, v in two.items()}
+
+
 def test_user_errors_are_one_line(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: x\narea_m: {x: [0, 10], y: [0, 10]}\nusers: {points: [[50, 5]]}\n")

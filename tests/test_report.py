@@ -12,7 +12,7 @@ import uavbench as ub
 from uavbench import store
 from uavbench.report import tables
 from uavbench.report.build import build_report
-from uavbench.runner import expand_jobs, load_profile, run_jobs
+from uavbench.runner import bound_experiments, expand_jobs, load_profile, run_jobs
 
 TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
 
@@ -20,8 +20,16 @@ TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     root = tmp_path_factory.mktemp("store")
-    jobs, _ = expand_jobs(load_profile(TINY_PROFILE))
-    run_jobs(jobs, root, n_workers=2, progress=False, log=lambda *_: None)
+    profile = load_profile(TINY_PROFILE)
+    jobs, _ = expand_jobs(profile)
+    run_jobs(
+        jobs,
+        root,
+        n_workers=2,
+        progress=False,
+        log=lambda *_: None,
+        bound_experiments=bound_experiments(profile),
+    )
     build_report(root, pdf=True)
     return root
 
@@ -53,14 +61,14 @@ def test_report_numbers_equal_rescored_plans(results):
             ]
         )
         row = table[(table.method == label) & (table.scenario == scen)].iloc[0]
-        shown = float(row["EE (Mbit/J) [95% CI]"].split()[0])
+        shown = float(row["EE (Mbit/J) [95% CI] (n)"].split()[0])
         assert shown == pytest.approx(mean / 1e6, abs=5e-4), (label, scen)
         assert f"| {exp} | {label} | {scen} |" in md
 
 
 def test_latex_is_well_formed(results):
     tex_files = [results / "tables.tex", *sorted((results / "tables").glob("*.tex"))]
-    assert len(tex_files) == 5
+    assert len(tex_files) == 6  # tables.tex + ee, gap, violations, operations, paper
     for path in tex_files:
         text = path.read_text()
         begins = re.findall(r"\\begin\{(\w+)\}", text)
@@ -148,3 +156,32 @@ def test_report_reads_the_deployment_from_the_records(results, monkeypatch):
             assert rec.deployment["n_uavs"] == rec.dims["n_uavs"] == len(rec.users_per_uav_final)
             assert rec.dims["n_threats"] == len(rec.deployment["threat_distance_m"][0])
             assert rec.dims["kmeans_iterations"] == rec.deployment["kmeans_iterations"] >= 1
+
+
+def test_report_shows_bounds_gap_and_power_sweep(results):
+    """The main experiment asks for bounds: both of its problems get a stored bound, the EE
+    table its columns, the gap table a row each, and the power sweep a figure."""
+    refs = store.read_references(results)
+    assert len(refs) == 2
+    records = store.load_records(results)
+    md = (results / "REPORT.md").read_text()
+    assert "## Optimality gap" in md
+    assert (results / "figures" / "power_sweep.png").stat().st_size > 0
+    for ref in refs.values():
+        reach = ref["bounds"]["reachable"]["value"]
+        for r in records:
+            if r.job["scenario_label"] == ref["label"]:
+                assert r.metrics["ee"] <= reach, r.key
+        assert ref["power_sweep"]["fractions"][-1] == 1.0
+    table = tables.ee_table(records, _references(results)).set_index("method")
+    main = table[table.experiment == "main"]
+    assert (main["bound (Mbit/J)"] != "-").all()
+    assert (main["certified"] == "2/2").all()  # hover and loiter: feasible, from the start
+    ablation = table[table.experiment == "reward-ablation"]
+    assert (ablation["bound (Mbit/J)"] == "-").all()  # not asked for
+
+
+def _references(root):
+    from uavbench.report.build import _references as refs
+
+    return refs(root)[0]

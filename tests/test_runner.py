@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from uavbench import store
 from uavbench.runner import (
     Job,
     ProfileError,
+    bound_experiments,
     expand_jobs,
     load_profile,
     plan_digest,
@@ -41,8 +43,8 @@ def test_shipped_profiles_are_valid():
 def test_quick_profile_covers_every_installed_method():
     jobs, _ = expand_jobs(load_profile("quick"))
     assert {j.method for j in jobs} == set(ub.methods())
-    assert {j.scenario_label for j in jobs} == {"paper", "paper-u4"}
-    assert {j.seed for j in jobs} == {0, 1}
+    assert {j.scenario_label for j in jobs} == {"paper", "paper-accel", "paper-u4"}
+    assert {j.seed for j in jobs} == {0, 1, 2, 3, 4}
 
 
 def test_filters_narrow_a_profile():
@@ -126,9 +128,40 @@ def test_records_carry_provenance_and_plan(tmp_path):
 def test_rerun_skips_finished_jobs(tmp_path):
     jobs, _ = expand_jobs(load_profile(TINY_PROFILE))
     first = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)
-    assert first == {"done": len(jobs), "failed": 0, "skipped": 0}
+    assert first == {"done": len(jobs), "failed": 0, "skipped": 0, "bounds": 0}
     second = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)
-    assert second == {"done": 0, "failed": 0, "skipped": len(jobs)}
+    assert second == {"done": 0, "failed": 0, "skipped": len(jobs), "bounds": 0}
+
+
+def test_bounds_are_computed_once_per_problem_and_cached(tmp_path):
+    """Two problems ask for a bound; a problem that differs only in a parameter the bound
+    ignores (the reward weight zeta_c) shares its bound file; a rerun computes none."""
+    profile = load_profile(TINY_PROFILE)
+    profile["experiments"][1]["bounds"] = True  # reward-ablation: zeta_saf-10, zeta_c-0
+    jobs, _ = expand_jobs(profile)
+    quiet = {"n_workers": 2, "progress": False, "log": lambda *_: None}
+    first = run_jobs(jobs, tmp_path, bound_experiments=bound_experiments(profile), **quiet)
+    assert first["bounds"] == 2 and first["failed"] == 0  # tiny and tiny-u5
+    facts = {f["label"]: f for f in store.read_scenario_facts(tmp_path)}
+    assert facts["tiny"]["bound_key"] == facts["zeta_c-0"]["bound_key"]
+    assert facts["tiny"]["bound_key"] != facts["tiny-u5"]["bound_key"]
+    refs = store.read_references(tmp_path)
+    assert set(refs) == {f["bound_key"] for f in facts.values()}
+    again = run_jobs(jobs, tmp_path, bound_experiments=bound_experiments(profile), **quiet)
+    assert again["bounds"] == 0 and again["skipped"] == len(jobs)
+
+
+def test_a_failing_bound_is_reported_and_the_jobs_go_on(tmp_path, monkeypatch):
+    from uavbench import runner
+
+    task = runner.BoundTask(
+        spec={"scenario": "no-such", "user_seed": None, "overrides": None, "n_uavs": None},
+        label="x",
+        key="k",
+    )
+    out = runner.run_bound_task(task, tmp_path)
+    assert out["status"] == "failed" and "no-such" in out["error"]
+    assert "FAILED bounds/x" in runner.summary_line(out)
 
 
 def test_store_keeps_each_scenarios_deployments(tmp_path):
@@ -190,7 +223,8 @@ def test_killed_run_resumes_without_corrupt_records(tmp_path):
     assert f"{16 - len(finished)} done, 0 failed, {len(finished)} skipped" in done.stdout
     assert len(list(out.glob("runs/*/record.json"))) == 16
     assert not list(out.glob("runs/*/.*.tmp"))
-    assert "| main | loiter | paper | 8 |" in (out / "REPORT.md").read_text()
+    report = (out / "REPORT.md").read_text()
+    assert re.search(r"\| main \| loiter \| paper \| [^|]*\(n=8\) \|", report)
 
 
 def test_local_and_ray_records_are_identical(tmp_path):

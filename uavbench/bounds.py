@@ -6,12 +6,20 @@ Three kinds, loosest first. Each is a number no plan of its class can beat:
   one user directly below, ``B log2(1 + g(0) P / sigma^2)``, and it consumes at
   least ``P + P_min`` (P_min = min_v P(v), SPEC 4); a ratio of sums is at most its
   largest ratio, so ``EE <= max_P B log2(1 + g(0) P / sigma^2) / (P + P_min)``.
-* ``static`` (feasible plans, see "The power floor"): the per-slot relaxation below
-  with every UAV free to be anywhere in the area.
-* ``reachable`` (feasible plans that start from the deployment, same floor): in
-  slot t UAV m is within ``t V_max dt`` of its start, so slot t's EE is at most the
-  per-slot relaxation with those discs; the plan EE, a mean over slots, is at most the
-  mean of the slot bounds (slots are grouped; a group uses the disc of its last slot).
+* ``static`` (feasible plans that start from the deployment, see "The power floor"):
+  every UAV anywhere within the episode's reach ``T V_max dt`` of its start, in
+  every slot: the per-slot relaxation below with those discs, ignoring how the
+  positions evolve.
+* ``reachable`` (the same plans): in slot t UAV m is within ``t V_max dt`` of its
+  start, so slot t's EE is at most the per-slot relaxation with those discs; the plan
+  EE, a mean over slots, is at most the mean of the slot bounds (slots are grouped; a
+  group uses the disc of its last slot, or the smaller bound of a later group, whose
+  discs contain its own). The static bound is its last group's.
+
+A static bound with every UAV free over the whole area is not offered: the UAVs are
+interchangeable there, every user is contested, and the double counting of step 2
+makes it looser than the single-user bound (measured on ``paper``: 1.29e7 bit/J
+after 20 boxes against 1.16e7).
 
 Feasible: every user at R_min in every slot, no safety and no dynamics violation
 (SPEC 10). The per-slot relaxation (a maximisation over UAV positions in given
@@ -38,7 +46,9 @@ and bound, and every step only enlarges the feasible set or over-estimates:
    nearest point). R_min: a user can be served only if its best rate over the cell
    reaches R_min.
 4. Power inside a box: rates at the upper end of each sub-interval of a grid,
-   power cost at its lower end; consumption ``P_m + P_min`` per UAV.
+   power cost at its lower end; consumption ``P_m + P_min`` per UAV. The box that ends
+   the search is re-bounded with each UAV's grid refined around its best sub-interval
+   (``zoom_rounds``), which tightens interior power optima.
 5. Dinkelbach: ``EE <= lambda`` when ``max sum_m (S_m - lambda C_m) <= 0``; the
    maximum over counts is a small dynamic programme; lambda by bisection.
 
@@ -56,8 +66,11 @@ become contested, and the relaxation cannot tell that no other UAV can take them
 boxes with a whispering UAV never close. The static and reachable bounds therefore
 certify the plans in which every UAV transmits at least ``power_floor_frac`` P_max in
 every slot (:func:`covers` checks a plan); below the floor only the single-user bound
-holds. Lowering power lowers the EE in this model (the OPSO finding), so the floor
-excludes no good plan, but that is an observation, not a proof.
+holds. The floor is far below the powers good plans use: on ``paper`` the loiter plan
+loses EE as soon as its power drops below P_max, and even on ``tiny``, whose users are
+close enough for an interior optimum (about 0.8 P_max), 1/8 P_max costs about 11 % EE
+(``python -m uavbench bound NAME`` prints the sweep). That is an observation, not a
+proof: a plan below the floor is simply not certified.
 """
 
 from __future__ import annotations
@@ -127,12 +140,16 @@ class BoundSettings:
     """Users closer than this to a cell get the first-order (exact per-user) bound, m."""
     curvature_margin: float = 0.1
     """Relative margin on the grid supremum Lambda (step 3)."""
+    zoom_rounds: int = 2
+    """Times a resolved box at the top of the search is re-bounded with each UAV's power grid
+    refined around its best sub-interval (tightens interior power optima)."""
     max_boxes: int = 2000
     """Power boxes evaluated per slot group; when reached, the largest bound of the open
     boxes is returned (still an upper bound, only looser)."""
 
     def __post_init__(self) -> None:
         check_ints(self, "slot_group", "power_points", "max_boxes")
+        check_ints(self, "zoom_rounds", minimum=0)
         check_numbers(self, "power_floor_frac", low=0.0, high=1.0, low_open=True)
         check_numbers(self, "class_ratio", low=1.0, low_open=True)
         check_numbers(
@@ -181,10 +198,10 @@ class _Geometry:
 
 @dataclass(frozen=True)
 class _Region:
-    """Where a UAV can be in a slot: a disc (centre, radius) or the whole area (radius None)."""
+    """Where a UAV can be in a slot: a disc (intersected with the area and the safe set)."""
 
-    center: tuple[float, float] | None
-    radius_m: float | None
+    center: tuple[float, float]
+    radius_m: float
 
 
 def _rate(gain, bw, gamma):
@@ -237,12 +254,11 @@ def _cell_validity(geom, region, cx, cy, a):
         (cx + a >= x0 - tol) & (cx - a <= x1 + tol) & (cy + a >= y0 - tol) & (cy - a <= y1 + tol)
     )
     centre_ok = (cx >= x0 - tol) & (cx <= x1 + tol) & (cy >= y0 - tol) & (cy <= y1 + tol)
-    if region.radius_m is not None:
-        rx, ry = region.center
-        ddx = np.maximum(np.abs(cx - rx) - a, 0.0)
-        ddy = np.maximum(np.abs(cy - ry) - a, 0.0)
-        meets_area &= np.hypot(ddx, ddy) <= region.radius_m
-        centre_ok &= np.hypot(cx - rx, cy - ry) <= region.radius_m
+    rx, ry = region.center
+    ddx = np.maximum(np.abs(cx - rx) - a, 0.0)
+    ddy = np.maximum(np.abs(cy - ry) - a, 0.0)
+    meets_area &= np.hypot(ddx, ddy) <= region.radius_m
+    centre_ok &= np.hypot(cx - rx, cy - ry) <= region.radius_m
     for (tx, ty), radius in zip(geom.keep_out_centers, geom.keep_out_radii, strict=True):
         far_x = np.abs(cx - tx) + a
         far_y = np.abs(cy - ty) + a
@@ -301,7 +317,7 @@ def uav_table(
     ``powers_w[q]`` and each count range ``n_ranges[r] = (Nl, Nh)``: all ``forced`` users
     plus between Nl and Nh minus their number of ``contested`` ones, every one at R_min.
     -inf where no position allows it. Branch and bound over cells (module step 3); a cell
-    is refined while its bound exceeds the best value found by more than
+    is refined while its bound exceeds the best value found for some entry by more than
     max(cell_tol_bps, tol_rel x that value).
 
     ``rival_w`` (K,) is the largest power any other UAV can deliver to each user and
@@ -327,13 +343,8 @@ def uav_table(
     shape = gamma.shape
     best_lb = np.full(shape, -np.inf)
     final_ub = np.full(shape, -np.inf)
-    if region.radius_m is None:
-        x0, x1, y0, y1 = p.area_m
-        half = 0.5 * max(x1 - x0, y1 - y0)
-        cells = [(0.5 * (x0 + x1), 0.5 * (y0 + y1), half, np.full(shape, np.inf))]
-    else:
-        cells = [(*region.center, region.radius_m, np.full(shape, np.inf))]
-    tol = st.cell_tol_bps
+    cells = [(*region.center, region.radius_m, np.full(shape, np.inf))]
+    tol = np.full(shape, st.cell_tol_bps)  # per entry; nondecreasing, so pruning stays valid
     while cells:
         batch, cells = cells[:64], cells[64:]
         parent_ub = np.stack([c[3] for c in batch])
@@ -344,8 +355,7 @@ def uav_table(
         cx, cy, a = (np.array([c[i] for c in batch]) for i in range(3))
         ub, lb = _cell_bounds(geom, region, cx, cy, a, qf, qc, bw, gamma, lam, c_lo, c_hi, force)
         best_lb = np.maximum(best_lb, lb.max(axis=0))
-        found = best_lb[np.isfinite(best_lb)]
-        tol = max(st.cell_tol_bps, tol_rel * float(found.max())) if found.size else tol
+        tol = np.maximum(tol, np.where(np.isfinite(best_lb), tol_rel * best_lb, 0.0))
         above = ub > best_lb + tol
         keep = above.any(axis=(1, 2))
         # entries no cell centre has reached yet cannot prune: they stop at LBLESS_HALF_M
@@ -453,31 +463,23 @@ class _SlotProblem:
         p = geom.params
         users = geom.users
         d_lo, d_hi = [], []
-        x0, x1, y0, y1 = p.area_m
-        corners = np.array([[x0, y0], [x0, y1], [x1, y0], [x1, y1]])
         for r in regions:
-            if r.radius_m is None:
-                d_lo.append(np.zeros(len(users)))
-                d_hi.append(np.linalg.norm(users[:, None] - corners[None], axis=-1).max(1))
-            else:
-                d = np.linalg.norm(users - np.asarray(r.center), axis=1)
-                d_lo.append(np.maximum(d - r.radius_m, 0.0))
-                d_hi.append(d + r.radius_m)
+            d = np.linalg.norm(users - np.asarray(r.center), axis=1)
+            d_lo.append(np.maximum(d - r.radius_m, 0.0))
+            d_hi.append(d + r.radius_m)
         self.g_near = gain_from_sq_distance(np.stack(d_lo, 1) ** 2, p)  # (K, M)
         self.g_far = gain_from_sq_distance(np.stack(d_hi, 1) ** 2, p)
         self.cache: dict = {}
         self.inner_calls = 0
-        x0, x1, y0, y1 = p.area_m
-        self.quick_half_m = [
-            (r.radius_m if r.radius_m is not None else 0.5 * max(x1 - x0, y1 - y0)) / 2**QUICK_DEPTH
-            for r in regions
-        ]
+        self.quick_half_m = [r.radius_m / 2**QUICK_DEPTH for r in regions]
 
-    def box_bound(self, pl: np.ndarray, ph: np.ndarray, tol_rel: float) -> tuple[float, dict]:
+    def box_bound(
+        self, pl: np.ndarray, ph: np.ndarray, tol_rel: float, zoom: int = 0
+    ) -> tuple[float, dict]:
         """lambda* of a power box: no configuration in it has a higher slot EE. Inner
-        tables are computed (and cached) with cell tolerance ``tol_rel``."""
-        geom, st = self.geom, self.st
-        k, m_count = self.g_near.shape
+        tables are computed (and cached) with cell tolerance ``tol_rel``; ``zoom`` times
+        (fine bounds only, ``tol_rel <= FINE_TOL``) each UAV's power grid is then refined
+        around its best sub-interval (earlier rounds come from the cache)."""
         pl = pl.copy()
         for _ in range(8):  # candidates, forced users and least powers tighten each other
             cand = self._eligible_candidates(self._strongest_signal(pl, ph), ph)
@@ -489,29 +491,51 @@ class _SlotProblem:
             if (need <= pl).all():
                 break
             pl = np.maximum(pl, np.minimum(need, ph))
+        fine = tol_rel <= FINE_TOL
+        points = self.st.power_points if fine else max(2, self.st.power_points // 2)
+        grids = [_power_grid(lo, hi, points) for lo, hi in zip(pl, ph, strict=True)]
+        sets = self._user_sets(cand, ph)
+        propulsion = len(self.regions) * self.geom.p_min_w
+        tables = self._tables(sets, pl, grids, tol_rel)
+        value, best_q = _dinkelbach(tables, grids, len(self.geom.users), propulsion)
+        for _ in range(zoom if fine and np.isfinite(value) else 0):
+            grids = [_zoom(g, q, points) for g, q in zip(grids, best_q, strict=True)]
+            tables = self._tables(sets, pl, grids, tol_rel)
+            value, best_q = _dinkelbach(tables, grids, len(self.geom.users), propulsion)
+        return value, {"contested": int((cand.sum(axis=1) > 1).sum()), "pl": pl}
+
+    def _user_sets(self, cand: np.ndarray, ph: np.ndarray) -> list[tuple]:
+        """Per UAV: forced users, contested users, count ranges and the best power any
+        other UAV can deliver to each user (the rival of step 2)."""
+        k, m_count = cand.shape
         deliver = self.g_near * ph[None, :]  # (K, M)
         top = np.sort(deliver, axis=1)
         best_d, second_d = top[:, -1], top[:, -2] if m_count > 1 else np.zeros(k)
-        arg_d = deliver.argmax(axis=1)
-        rival_in = np.where(
-            arg_d[:, None] == np.arange(m_count)[None], second_d[:, None], best_d[:, None]
-        )  # (K, M) others' best
+        own = deliver.argmax(axis=1)[:, None] == np.arange(m_count)[None]
+        rival = np.where(own, second_d[:, None], best_d[:, None])  # (K, M)
         n_cand = cand.sum(axis=1)
-        tables, grids = [], []
+        sets = []
         for m in range(m_count):
             forced = np.flatnonzero(cand[:, m] & (n_cand == 1))
             contested = np.flatnonzero(cand[:, m] & (n_cand > 1))
             ranges = _ranges(len(forced), len(contested), zero_ok=len(forced) == 0)
-            points = st.power_points if tol_rel <= FINE_TOL else max(2, st.power_points // 2)
-            grid = _power_grid(pl[m], ph[m], points)
+            sets.append((forced, contested, ranges, rival[:, m]))
+        return sets
+
+    def _tables(self, sets, pl, grids, tol_rel) -> list[tuple]:
+        """(count ranges, sum-rate bounds (Q, R)) per UAV, from the cache when known."""
+        out = []
+        for m, ((forced, contested, ranges, rival), grid) in enumerate(
+            zip(sets, grids, strict=True)
+        ):
             key = (
                 m,
                 float(pl[m]),
-                float(ph[m]),
+                grid.tobytes(),
                 forced.tobytes(),
                 contested.tobytes(),
                 tol_rel,
-                rival_in[:, m].tobytes(),
+                rival.tobytes(),
             )
             if key not in self.cache:
                 nz = ranges[:, 1] > 0
@@ -521,23 +545,21 @@ class _SlotProblem:
                     self.inner_calls += 1
                     quick = None if tol_rel <= FINE_TOL else self.quick_half_m[m]
                     table[:, nz] = uav_table(
-                        geom,
+                        self.geom,
                         self.regions[m],
                         forced,
                         contested,
                         ranges[nz],
                         grid[1:],
-                        st,
+                        self.st,
                         tol_rel,
                         float(pl[m]),
-                        rival_in[:, m],
+                        rival,
                         quick,
                     )
                 self.cache[key] = (ranges, table)
-            tables.append(self.cache[key])
-            grids.append(grid)
-        value = _dinkelbach(tables, grids, k, m_count * geom.p_min_w)
-        return value, {"contested": int((n_cand > 1).sum()), "pl": pl}
+            out.append(self.cache[key])
+        return out
 
     def _strongest_signal(self, pl: np.ndarray, ph: np.ndarray) -> np.ndarray:
         """(K, M) True where UAV m can be user k's strongest signal (module step 1)."""
@@ -583,17 +605,23 @@ class _SlotProblem:
             cand = kept
 
 
-def _dinkelbach(tables, grids, k: int, propulsion_w: float) -> float:
+def _dinkelbach(tables, grids, k: int, propulsion_w: float) -> tuple[float, list[int]]:
     """Smallest lambda with max over counts (sum N_m = K) and powers of
-    sum_m (S_m - lambda P_m) - lambda * propulsion <= 0; -inf if no count vector fits."""
+    sum_m (S_m - lambda P_m) - lambda * propulsion <= 0 (-inf if no count vector fits),
+    and per UAV the power sub-interval that is best at that lambda."""
+
+    def per_uav(lam: float):
+        out = []
+        for (ranges, table), grid in zip(tables, grids, strict=True):
+            cost = grid[:-1, None] * np.where(ranges[:, 1] > 0, 1.0, 0.0)[None]  # (Q, R)
+            out.append(table - lam * cost)
+        return out
 
     def value(lam: float) -> float:
         dp = np.zeros(1)
-        for (ranges, table), grid in zip(tables, grids, strict=True):
-            cost = grid[:-1, None] * np.where(ranges[:, 1] > 0, 1.0, 0.0)[None]  # (Q, R)
-            per_range = (table - lam * cost).max(axis=0)  # (R,)
+        for (ranges, _), net in zip(tables, per_uav(lam), strict=True):
             v = np.full(k + 1, -np.inf)
-            for (lo, hi), val in zip(ranges, per_range, strict=True):
+            for (lo, hi), val in zip(ranges, net.max(axis=0), strict=True):
                 v[lo : hi + 1] = np.maximum(v[lo : hi + 1], val)
             dp = _max_plus(dp, v, k)
         return dp[k] - lam * propulsion_w
@@ -604,7 +632,7 @@ def _dinkelbach(tables, grids, k: int, propulsion_w: float) -> float:
         if hi > 1e15:
             raise RuntimeError("EE bound: the slot relaxation did not close (bug)")
     if not np.isfinite(value(lo)):
-        return -np.inf
+        return -np.inf, [0] * len(tables)
     for _ in range(80):
         mid = 0.5 * (lo + hi)
         if value(mid) > 0:
@@ -613,7 +641,15 @@ def _dinkelbach(tables, grids, k: int, propulsion_w: float) -> float:
             hi = mid
         if hi - lo <= 1e-9 * hi:
             break
-    return hi
+    best_q = [int(np.unravel_index(np.argmax(net), net.shape)[0]) for net in per_uav(hi)]
+    return hi, best_q
+
+
+def _zoom(grid: np.ndarray, q: int, points: int) -> np.ndarray:
+    """``grid`` plus ``points`` evenly spaced powers over the sub-intervals next to
+    sub-interval q (its lower end is grid[q], its upper end grid[q + 1])."""
+    lo, hi = grid[max(q - 1, 0)], grid[min(q + 2, len(grid) - 1)]
+    return np.unique(np.concatenate([grid, np.linspace(lo, hi, points + 1)]))
 
 
 def _max_plus(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
@@ -631,8 +667,9 @@ def slot_bound(geom: _Geometry, regions: list[_Region], st: BoundSettings) -> tu
 
     Best-first branch and bound over power boxes, split at the geometric middle of the
     widest range. Boxes are first bounded with a coarse cell tolerance; a resolved box
-    popped first is re-bounded with the fine one and pushed back, so the returned value
-    is a fine bound that no open box exceeds.
+    popped first is re-bounded with the fine one and pushed back, then (when popped
+    first again) with its power grids zoomed, ``zoom_rounds`` times, so the returned value
+    is a fully refined bound that no open box exceeds.
     """
     p = geom.params
     problem = _SlotProblem(geom, regions, st)
@@ -641,21 +678,21 @@ def slot_bound(geom: _Geometry, regions: list[_Region], st: BoundSettings) -> tu
     value, info = problem.box_bound(*root, COARSE_TOL)
     if not np.isfinite(value):
         return value, {"boxes": 1, "inner_solves": problem.inner_calls, "resolved": True}
-    heap = [(-value, 0, False, (info["pl"], root[1]))]
+    heap = [(-value, 0, -1, (info["pl"], root[1]))]  # stage -1: coarse, >= 0: fine + zooms
     counter, boxes = 1, 1
     while True:
-        neg, _, fine, (pl, ph) = heapq.heappop(heap)
+        neg, _, stage, (pl, ph) = heapq.heappop(heap)
         open_dims = ph / pl > st.class_ratio
         done = {
             "boxes": boxes,
             "inner_solves": problem.inner_calls,
             "resolved": not open_dims.any(),
         }
-        if boxes >= st.max_boxes or (fine and not open_dims.any()):
+        if boxes >= st.max_boxes or (stage == st.zoom_rounds and not open_dims.any()):
             return -neg, done  # the largest bound of any open box
         if not open_dims.any():
-            val, _ = problem.box_bound(pl, ph, FINE_TOL)
-            heapq.heappush(heap, (-min(val, -neg), counter, True, (pl, ph)))
+            val, _ = problem.box_bound(pl, ph, FINE_TOL, zoom=stage + 1)
+            heapq.heappush(heap, (-min(val, -neg), counter, stage + 1, (pl, ph)))
             counter += 1
             continue
         j = int(np.argmax(np.where(open_dims, ph / pl, 0.0)))
@@ -666,7 +703,7 @@ def slot_bound(geom: _Geometry, regions: list[_Region], st: BoundSettings) -> tu
             val, info = problem.box_bound(cpl, cph, COARSE_TOL)
             boxes += 1
             if np.isfinite(val):  # else no feasible configuration in the box
-                heapq.heappush(heap, (-min(val, -neg), counter, False, (info["pl"], cph)))
+                heapq.heappush(heap, (-min(val, -neg), counter, -1, (info["pl"], cph)))
                 counter += 1
         if not heap:
             return -np.inf, done
@@ -693,56 +730,116 @@ def ee_upper_bound(
     settings: BoundSettings | None = None,
     progress=None,
 ) -> Bound:
-    """A certified upper bound on the plan EE (module docstring).
-
-    ``deployment`` gives M and, for ``reachable``, the start positions. ``progress``
-    is called with (done, total) slot groups.
-    """
-    st = settings or BoundSettings()
+    """A certified upper bound of one kind on the plan EE (module docstring)."""
     if kind not in KINDS:
         raise ValueError(f"bound kind must be one of {', '.join(KINDS)}, got {kind!r}")
     if kind == "single-user":
         return single_user_bound(scenario)
+    return ee_upper_bounds(scenario, deployment, settings, progress)[kind]
+
+
+def ee_upper_bounds(
+    scenario,
+    deployment,
+    settings: BoundSettings | None = None,
+    progress=None,
+    n_workers: int = 1,
+) -> dict[str, Bound]:
+    """All three bounds of the module docstring from one computation.
+
+    ``deployment`` gives M and the start positions. The reachable bound averages the
+    slot-group bounds, each replaced by the smallest bound of its own or a later group (a
+    later group's discs contain its own); the static bound is the last group's (every UAV
+    anywhere within the episode's reach ``T V_max dt`` of its start, in every slot).
+    ``progress`` is called with (done, total) slot groups; ``n_workers`` > 1 bounds the
+    groups in that many processes (the result is identical).
+    """
+    st = settings or BoundSettings()
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+        raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
     t0 = time.perf_counter()
     geom = _geometry(scenario, st)
     p = scenario.params
-    m = deployment.n_uavs
-    common = {"settings": asdict(st), "power_floor_w": st.power_floor_frac * p.p_max_w}
-    if kind == "static":
-        value, info = slot_bound(geom, [_Region(None, None)] * m, st)
-        return Bound(value, kind, {**common, **info, "wall_s": time.perf_counter() - t0})
-    t_slots = p.n_slots
-    ends = [*range(st.slot_group, t_slots, st.slot_group), t_slots]
-    groups, total, prev = [], 0.0, 0
-    for i, end in enumerate(ends):
-        radius = end * (p.max_step_m + DIST_TOL_M)
-        regions = [_Region((float(c[0]), float(c[1])), radius) for c in deployment.start]
-        value, info = slot_bound(geom, regions, st)
-        groups.append({"slots": [prev + 1, end], "radius_m": radius, "bound": value, **info})
-        total += (end - prev) * value
-        prev = end
-        if progress is not None:
-            progress(i + 1, len(ends))
-    start = np.asarray(deployment.start, dtype=np.float64).tolist()
-    return Bound(
-        total / t_slots,
-        kind,
-        {**common, "groups": groups, "start_m": start, "wall_s": time.perf_counter() - t0},
-    )
+    common = {
+        "settings": asdict(st),
+        "power_floor_w": st.power_floor_frac * p.p_max_w,
+        "start_m": np.asarray(deployment.start, dtype=np.float64).tolist(),
+    }
+    ends = [*range(st.slot_group, p.n_slots, st.slot_group), p.n_slots]
+    starts = [1, *(e + 1 for e in ends[:-1])]
+    regions = [
+        [
+            _Region((float(c[0]), float(c[1])), end * (p.max_step_m + DIST_TOL_M))
+            for c in deployment.start
+        ]
+        for end in ends
+    ]
+    found = _map_groups(geom, regions, st, n_workers, progress)
+    groups = [
+        {"slots": [a, b], "radius_m": reg[0].radius_m, "bound": value, **info}
+        for a, b, reg, (value, info) in zip(starts, ends, regions, found, strict=True)
+    ]
+    # a later group's discs contain an earlier group's, so its bound holds there too
+    total, tightest = 0.0, math.inf
+    for g in reversed(groups):
+        tightest = min(tightest, g["bound"])
+        g["used"] = tightest
+        total += (g["slots"][1] - g["slots"][0] + 1) * tightest
+    wall = time.perf_counter() - t0
+    reach = {**common, "groups": groups, "wall_s": wall}
+    static = {**common, "radius_m": groups[-1]["radius_m"], "wall_s": wall}
+    return {
+        "single-user": single_user_bound(scenario),
+        "static": Bound(groups[-1]["bound"], "static", static),
+        "reachable": Bound(total / p.n_slots, "reachable", reach),
+    }
+
+
+def _map_groups(geom, regions, st, n_workers: int, progress) -> list[tuple[float, dict]]:
+    """:func:`slot_bound` of every slot group, in order; the largest discs (the slowest)
+    go first to a process pool when ``n_workers`` > 1."""
+    out: list = [None] * len(regions)
+    if n_workers == 1:
+        for i, reg in enumerate(regions):
+            out[i] = slot_bound(geom, reg, st)
+            if progress is not None:
+                progress(i + 1, len(regions))
+        return out
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+        futures = {
+            pool.submit(slot_bound, geom, regions[i], st): i for i in reversed(range(len(regions)))
+        }
+        for done, fut in enumerate(as_completed(futures), start=1):
+            out[futures[fut]] = fut.result()
+            if progress is not None:
+                progress(done, len(regions))
+    return out
 
 
 def covers(bound: Bound, plan, metrics) -> bool:
     """True when ``bound`` is certified for ``plan`` (with its evaluator ``metrics``).
 
-    single-user: every plan. static: feasible plans whose every transmit power is at
-    least the power floor. reachable: the same, starting from the bound's start.
+    single-user: every plan. static and reachable: feasible plans that start from the
+    bound's start and whose every transmit power is at least the power floor.
     """
-    if bound.kind == "single-user":
+    return covers_facts(
+        bound.to_dict(), plan.positions[0], float(np.min(plan.tx_power_w)), metrics.feasible
+    )
+
+
+def covers_facts(bound: dict, start_m, min_tx_power_w: float, feasible: bool) -> bool:
+    """:func:`covers` from a stored bound (:meth:`Bound.to_dict`) and a plan's stored facts:
+    its start positions, lowest transmit power and feasibility."""
+    if bound["kind"] == "single-user":
         return True
-    if not bool(metrics.feasible):
+    if not bool(feasible):
         return False
-    if float(np.min(plan.tx_power_w)) < bound.details["power_floor_w"] * (1.0 - 1e-12):
+    if min_tx_power_w < bound["details"]["power_floor_w"] * (1.0 - 1e-12):
         return False
-    if bound.kind == "reachable":
-        return bool(np.allclose(plan.positions[0], bound.details["start_m"], rtol=0, atol=1e-6))
-    return True
+    start, want = np.asarray(start_m, dtype=np.float64), np.asarray(bound["details"]["start_m"])
+    # both discs are centred on the deployment's start
+    return start.shape == want.shape and bool(np.allclose(start, want, rtol=0, atol=1e-6))

@@ -127,6 +127,44 @@ def cmd_deploy(args) -> int:
     return 0
 
 
+def cmd_bound(args) -> int:
+    from tqdm import tqdm
+
+    from .bounds import BoundSettings
+    from .methods import make_problem
+    from .references import compute_references
+
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    sc = load_scenario(args.name, user_seed=args.user_seed)
+    problem = make_problem(sc, n_uavs=args.n_uavs)
+    bar = tqdm(total=None, desc="slot groups", unit="group", disable=args.json)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    refs = compute_references(sc, problem, BoundSettings(), n_workers=args.jobs, progress=progress)
+    bar.close()
+    if args.json:
+        _print_json(refs)
+        return 0
+    b = refs["bounds"]
+    print(f"{sc.name}: K = {sc.n_users}, M = {problem.n_uavs}, TAKM start")
+    for kind in ("single-user", "static", "reachable"):
+        print(f"  {kind:12s} {b[kind]['value']:.6g} bit/J")
+    floor = b["reachable"]["details"]["power_floor_w"]
+    print(
+        f"static and reachable certify feasible plans from the TAKM start with every power "
+        f">= {floor:.4g} W; {refs['wall_s']:.0f} s"
+    )
+    sw = refs["power_sweep"]
+    print("loiter plan, power / P_max -> EE bit/J (coverage):")
+    for frac, ee, cov in zip(sw["fractions"], sw["ee"], sw["coverage"], strict=True):
+        print(f"  {frac:5.3f}  {ee:.6g}  ({100 * cov:.1f} %)")
+    return 0
+
+
 def cmd_evaluate(args) -> int:
     sc = load_scenario(args.scenario, user_seed=args.user_seed)
     plan = Plan.load(args.plan)
@@ -191,7 +229,7 @@ def cmd_run_all(args) -> int:
     import time
 
     from .report.build import build_report
-    from .runner import expand_jobs, load_profile, run_jobs
+    from .runner import bound_experiments, expand_jobs, load_profile, run_jobs
 
     profile = load_profile(args.profile)
     jobs, notes = expand_jobs(
@@ -208,6 +246,7 @@ def cmd_run_all(args) -> int:
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
     print(f"profile {profile['name']}: {len(jobs)} job(s) -> {out}")
     t0 = time.perf_counter()
+    with_bounds = set() if args.no_bounds else bound_experiments(profile)
     counts = run_jobs(
         jobs,
         out,
@@ -215,10 +254,11 @@ def cmd_run_all(args) -> int:
         n_workers=args.jobs,
         address=args.address,
         progress=not args.no_progress,
+        bound_experiments=with_bounds,
     )
     print(
-        f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped "
-        f"in {time.perf_counter() - t0:.0f} s"
+        f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped, "
+        f"{counts['bounds']} bound(s) computed in {time.perf_counter() - t0:.0f} s"
     )
     if not args.no_report:
         written = build_report(out, pdf=args.pdf)
@@ -278,6 +318,16 @@ def build_parser() -> argparse.ArgumentParser:
     _json_arg(p)
     p.set_defaults(func=cmd_deploy)
 
+    p = sub.add_parser(
+        "bound", help="certified EE upper bounds of a scenario (and the loiter power sweep)"
+    )
+    p.add_argument("name", help="shipped scenario name or path to a YAML file")
+    p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
+    _user_seed_arg(p)
+    p.add_argument("--jobs", type=int, default=2, help="processes (default %(default)s)")
+    _json_arg(p)
+    p.set_defaults(func=cmd_bound)
+
     p = sub.add_parser("evaluate", help="score a plan (.npz with positions, tx_power_w)")
     p.add_argument("plan", type=Path, help="plan file written by Plan.save or a method run")
     p.add_argument("--scenario", required=True, help="scenario the plan is for")
@@ -313,6 +363,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", help="comma-separated scenario names or labels to keep")
     p.add_argument("--seeds", help="comma-separated seeds to keep")
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    p.add_argument(
+        "--no-bounds",
+        action="store_true",
+        help="skip the certified EE bounds of experiments with `bounds: true` "
+        "(the report then shows no gap)",
+    )
     p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run_all)

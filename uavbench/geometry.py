@@ -103,7 +103,8 @@ def limit_move(move_m, prev_move_m, max_step_m: float, max_step_change_m: float)
     # the two points where the circles cross
     d = np.linalg.norm(prev, axis=-1, keepdims=True)
     safe_d = np.maximum(d, 1e-300)
-    along = (d * d + r1 * r1 - r2 * r2) / (2.0 * safe_d)
+    # (no crossing point is used when prev is 0: the discs are then concentric)
+    along = np.where(d > 1e-12, (d * d + r1 * r1 - r2 * r2) / (2.0 * safe_d), 0.0)
     half = np.sqrt(np.maximum(r1 * r1 - along * along, 0.0))
     unit = prev / safe_d
     normal = np.stack([-unit[..., 1], unit[..., 0]], axis=-1)

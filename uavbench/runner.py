@@ -17,6 +17,8 @@ experiments; each is the product of its methods, scenarios and seeds::
           #   also: overrides: {system: {zeta_e: 0}}
         method_config:            # optional: config for a method wherever it appears
           matd3: {train_scenario: paper}
+        bounds: true              # optional: certified EE bounds of its problems,
+        #   computed once per problem beside the jobs (uavbench.references)
 
 ``--experiments``, ``--methods``, ``--scenarios`` (names or labels) and
 ``--seeds`` narrow a profile. A
@@ -102,7 +104,7 @@ class Job:
 # --------------------------------------------------------------------------- profiles
 
 _PROFILE_KEYS = {"name", "description", "budget", "seeds", "experiments"}
-_EXPERIMENT_KEYS = {"name", "methods", "scenarios", "seeds", "budget", "method_config"}
+_EXPERIMENT_KEYS = {"name", "methods", "scenarios", "seeds", "budget", "method_config", "bounds"}
 _METHOD_KEYS = {"method", "label", "config", "budget"}
 _SCENARIO_KEYS = {"scenario", "label", "user_seed", "overrides", "n_uavs"}
 
@@ -140,6 +142,8 @@ def load_profile(name_or_path: str | Path) -> dict:
             _seeds(exp["seeds"], f"{where}.seeds")
         if not isinstance(exp.get("method_config", {}), dict):
             raise ProfileError(f"{where}.method_config must map method names to configs")
+        if not isinstance(exp.get("bounds", False), bool):
+            raise ProfileError(f"{where}.bounds must be true or false")
     return raw
 
 
@@ -255,6 +259,11 @@ def expand_jobs(
     return jobs, sorted(set(notes))
 
 
+def bound_experiments(profile: dict) -> set[str]:
+    """Names of the profile's experiments with ``bounds: true``."""
+    return {e["name"] for e in profile["experiments"] if e.get("bounds", False)}
+
+
 # --------------------------------------------------------------------------- one job
 
 
@@ -315,6 +324,10 @@ def _fill_ok(record: store.Record, result, scenario) -> None:
     record.deployment = result.deployment.to_dict(scenario)
     record.dims = asdict(result.dims)
     record.r_min_bps = scenario.params.r_min_bps
+    record.plan_facts = {
+        "start_m": result.plan.positions[0],
+        "min_tx_power_w": float(result.plan.tx_power_w.min()),
+    }
     record.stats = result.stats
 
 
@@ -331,7 +344,9 @@ def _summary(record: store.Record) -> dict:
 
 
 def summary_line(s: dict) -> str:
-    """One line per finished job."""
+    """One line per finished job or bound task."""
+    if s["status"] == "ok" and "bound" in s:
+        return f"done   {s['key']}: EE upper bound {s['bound']:.4g} bit/J ({s['wall_s']:.1f} s)"
     if s["status"] == "ok":
         flag = "" if s["valid"] else "  INVALID"
         return (
@@ -358,7 +373,7 @@ def _run_local(jobs: list[Job], root: Path, n_workers: int, on_done) -> None:
     with ProcessPoolExecutor(
         max_workers=n_workers, mp_context=ctx, initializer=_worker_init
     ) as pool:
-        futures = {pool.submit(run_job, job, root): job for job in jobs}
+        futures = {pool.submit(run_task, job, root): job for job in jobs}
         for fut in as_completed(futures):
             job = futures[fut]
             try:
@@ -380,7 +395,7 @@ def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, o
         ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(run_job)
+        remote = ray.remote(num_cpus=1)(run_task)
         pending = {remote.remote(job, str(root)): job for job in jobs}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
@@ -394,7 +409,9 @@ def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, o
             ray.shutdown()
 
 
-def _record_crash(job: Job, root: Path, exc: BaseException) -> dict:
+def _record_crash(job, root: Path, exc: BaseException) -> dict:
+    if isinstance(job, BoundTask):
+        return {"key": job.name, "status": "failed", "error": f"worker crashed: {exc}"}
     record = store.Record(
         job=asdict(job),
         key=job.key,
@@ -416,38 +433,128 @@ def scenario_spec(job: Job) -> dict:
     }
 
 
-def record_scenarios(jobs: list[Job], root: Path) -> None:
-    """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
-    once, for the report's maps and clustering facts. A scenario that cannot be loaded
-    or deployed is skipped here; its jobs record the error."""
-    from .deploy import DEPLOY_SEED, DeploymentError, deploy
-    from .scenario import ScenarioError
+@dataclass(frozen=True)
+class BoundTask:
+    """Compute one problem's references (certified bounds, power sweep) into the store."""
 
-    done = {json.dumps(f["spec"], sort_keys=True) for f in store.read_scenario_facts(root)}
+    spec: dict
+    """The problem, as :func:`scenario_spec` gives it."""
+    label: str
+    """The scenario label of the first job that asked for it (for messages)."""
+    key: str
+    """:func:`uavbench.references.bound_key` of the problem: its file name in the store."""
+
+    @property
+    def name(self) -> str:
+        """Readable identity."""
+        return f"bounds/{self.label}"
+
+
+def load_spec(spec: dict):
+    """The scenario of a :func:`scenario_spec`."""
+    from .scenario import load_scenario
+
+    return load_scenario(spec["scenario"], user_seed=spec["user_seed"], overrides=spec["overrides"])
+
+
+def record_scenarios(
+    jobs: list[Job], root: Path, bound_experiments: frozenset[str] | set[str] = frozenset()
+) -> list[BoundTask]:
+    """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
+    once, for the report's maps and clustering facts; returns the bound tasks still to
+    compute, one per problem a job of ``bound_experiments`` runs on (problems that share a
+    bound key share the task). A scenario that cannot be loaded or deployed is skipped
+    here; its jobs record the error."""
+    existing = {json.dumps(f["spec"], sort_keys=True): f for f in store.read_scenario_facts(root)}
+    stored_bounds = set(store.read_references(root))
+    wants_bound = {
+        json.dumps(scenario_spec(j), sort_keys=True)
+        for j in jobs
+        if j.experiment in bound_experiments
+    }
+    tasks: dict[str, BoundTask] = {}
+    seen = set()
     for job in jobs:
         spec = scenario_spec(job)
         key = json.dumps(spec, sort_keys=True)
-        if key in done:
+        if key in seen:
             continue
-        done.add(key)
-        try:
-            sc = job.load_scenario()
-            takm = deploy(sc, seed=DEPLOY_SEED, clustering="takm", n_uavs=job.n_uavs)
-            ckm = deploy(sc, seed=DEPLOY_SEED, clustering="ckm", n_uavs=takm.n_uavs)
-        except (ScenarioError, DeploymentError):
-            continue
-        name = f"{job.scenario_label}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
-        store.write_scenario_facts(
-            root,
-            name,
-            {
-                "spec": spec,
-                "label": job.scenario_label,
-                "scenario_hash": sc.hash,
-                "takm": takm.to_dict(sc),
-                "ckm": ckm.to_dict(sc),
-            },
-        )
+        seen.add(key)
+        facts = existing.get(key)
+        if facts is None or (key in wants_bound and "bound_key" not in facts):
+            facts = _problem_facts(job, with_bound_key=key in wants_bound)
+            if facts is None:
+                continue
+            name = f"{job.scenario_label}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
+            store.write_scenario_facts(root, name, facts)
+        if key in wants_bound and facts["bound_key"] not in stored_bounds:
+            tasks.setdefault(
+                facts["bound_key"], BoundTask(spec, job.scenario_label, facts["bound_key"])
+            )
+    return list(tasks.values())
+
+
+def _problem_facts(job: Job, with_bound_key: bool) -> dict | None:
+    """A job's problem: spec, scenario hash, TAKM and CKM deployments (and bound key)."""
+    from .bounds import BoundSettings
+    from .deploy import DEPLOY_SEED, DeploymentError, deploy
+    from .references import bound_key
+    from .scenario import ScenarioError
+
+    try:
+        sc = job.load_scenario()
+        takm = deploy(sc, seed=DEPLOY_SEED, clustering="takm", n_uavs=job.n_uavs)
+        ckm = deploy(sc, seed=DEPLOY_SEED, clustering="ckm", n_uavs=takm.n_uavs)
+    except (ScenarioError, DeploymentError):
+        return None
+    facts = {
+        "spec": scenario_spec(job),
+        "label": job.scenario_label,
+        "scenario_hash": sc.hash,
+        "takm": takm.to_dict(sc),
+        "ckm": ckm.to_dict(sc),
+    }
+    if with_bound_key:
+        facts["bound_key"] = bound_key(sc, takm, BoundSettings())
+    return facts
+
+
+def run_bound_task(task: BoundTask, root: str | Path) -> dict:
+    """Compute and store one problem's references; never raises. Returns a summary."""
+    from .bounds import BoundSettings
+    from .methods import make_problem
+    from .references import compute_references
+
+    t0 = time.perf_counter()
+    try:
+        sc = load_spec(task.spec)
+        problem = make_problem(sc, n_uavs=task.spec["n_uavs"])
+        refs = compute_references(sc, problem, BoundSettings())
+        if refs["key"] != task.key:
+            raise RuntimeError(f"bound key changed from {task.key} to {refs['key']}")
+        store.write_references(Path(root), {**refs, "spec": task.spec, "label": task.label})
+        bound = refs["bounds"]["reachable"]["value"]
+        return {
+            "key": task.name,
+            "status": "ok",
+            "wall_s": time.perf_counter() - t0,
+            "bound": bound,
+        }
+    except Exception as exc:  # a failing bound is reported, the jobs go on
+        err = f"{type(exc).__name__}: {exc}"
+        return {
+            "key": task.name,
+            "status": "failed",
+            "error": err,
+            "wall_s": time.perf_counter() - t0,
+        }
+
+
+def run_task(task, root: str | Path) -> dict:
+    """A pool task: a :class:`Job` or a :class:`BoundTask`."""
+    if isinstance(task, BoundTask):
+        return run_bound_task(task, root)
+    return run_job(task, root)
 
 
 def run_jobs(
@@ -458,8 +565,11 @@ def run_jobs(
     address: str | None = None,
     progress: bool = True,
     log=print,
+    bound_experiments: frozenset[str] | set[str] = frozenset(),
 ) -> dict:
-    """Run the jobs not yet finished; returns counts {done, failed, skipped}."""
+    """Run the jobs not yet finished, and the bound tasks (:class:`BoundTask`) of the
+    problems that jobs of ``bound_experiments`` run on and the store lacks, first (they
+    are the longest); returns counts {done, failed, skipped, bounds}."""
     from tqdm import tqdm
 
     root = Path(root)
@@ -472,17 +582,20 @@ def run_jobs(
             skipped += 1
         else:
             todo.append(job)
-    counts = {"done": 0, "failed": 0, "skipped": skipped}
+    counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0}
     if skipped:
         log(f"{skipped} finished job(s) found in {root}, skipped")
-    record_scenarios(jobs, root)
+    todo = [*record_scenarios(jobs, root, bound_experiments), *todo]
     if not todo:
         return counts
     n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo)))
-    bar = tqdm(total=len(todo), desc="jobs", unit="job", disable=not progress)
+    bar = tqdm(total=len(todo), desc="tasks", unit="task", disable=not progress)
 
     def on_done(summary: dict) -> None:
-        counts["done" if summary["status"] == "ok" else "failed"] += 1
+        if summary["key"].startswith("bounds/"):
+            counts["bounds" if summary["status"] == "ok" else "failed"] += 1
+        else:
+            counts["done" if summary["status"] == "ok" else "failed"] += 1
         bar.write(summary_line(summary)) if progress else log(summary_line(summary))
         bar.update(1)
 

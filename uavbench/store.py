@@ -6,6 +6,9 @@ Layout under the store root (``--out``, default ``reports/<profile>/``)::
     runs/<job-dir>/curves.csv    per-episode training curves (learners only)
     runs/<job-dir>/record.json   job, status, metrics, stats, provenance
     scenarios/<label>-<id>.json  per scenario of the jobs: its TAKM and CKM deployments
+                                 (and the key of its bound file)
+    bounds/<key>.json            certified EE bounds and the power sweep of a problem
+                                 (experiments with ``bounds: true``; uavbench.references)
 
 ``record.json`` is written last, through a temporary file and ``os.replace``,
 so its presence means the job is complete: a run killed at any moment leaves
@@ -31,6 +34,7 @@ import numpy as np
 from .atomic import TMP_SUFFIX, atomic_open, atomic_write_text
 
 SCENARIOS = "scenarios"
+BOUNDS = "bounds"
 RECORD = "record.json"
 PLAN = "plan.npz"
 CURVES = "curves.csv"
@@ -86,6 +90,9 @@ class Record:
     dims: dict = field(default_factory=dict)
     """M, K, T, N and the k-means iterations (:class:`~uavbench.methods.Dims`)."""
     r_min_bps: float | None = None
+    plan_facts: dict = field(default_factory=dict)
+    """What a bound's :func:`~uavbench.bounds.covers` reads of the plan: ``start_m`` (M, 2)
+    and ``min_tx_power_w`` (empty in records written before it existed: not covered)."""
     stats: dict = field(default_factory=dict)
     """The method's stats plus run_method's common fields (timing, op counts, settings)."""
     error: str | None = None
@@ -224,10 +231,33 @@ def read_scenario_facts(root: Path) -> list[dict]:
     return out
 
 
+def write_references(root: Path, refs: dict) -> None:
+    """A problem's bounds and power sweep (:mod:`uavbench.references`) under ``bounds/``,
+    named by their key, atomically."""
+    folder = Path(root) / BOUNDS
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(folder / f"{refs['key']}.json", json.dumps(to_jsonable(refs), indent=1))
+
+
+def read_references(root: Path) -> dict[str, dict]:
+    """Every stored problem's references, by key."""
+    out = {}
+    for path in sorted((Path(root) / BOUNDS).glob("*.json")):
+        try:
+            refs = json.loads(path.read_text())
+            out[refs["key"]] = refs
+        except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+            raise StoreError(
+                f"{path}: unreadable bound file ({exc}); delete it and run the same "
+                "run-all again to recompute it"
+            ) from exc
+    return out
+
+
 def clean_partial(root: Path) -> int:
     """Remove temporary files a killed run left behind; returns how many."""
     removed = 0
-    patterns = (f"runs/*/.*{TMP_SUFFIX}", f"{SCENARIOS}/.*{TMP_SUFFIX}")
+    patterns = (f"runs/*/.*{TMP_SUFFIX}", f"{SCENARIOS}/.*{TMP_SUFFIX}", f"{BOUNDS}/.*{TMP_SUFFIX}")
     for tmp in [path for pattern in patterns for path in root.glob(pattern)]:
         tmp.unlink(missing_ok=True)
         removed += 1

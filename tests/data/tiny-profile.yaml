@@ -5,6 +5,7 @@ seeds: [0, 1]
 experiments:
   - name: main
     methods: [hover, loiter]
+    bounds: true
     scenarios:
       - tiny
       - {scenario: tiny, label: tiny-u5, user_seed: 5}

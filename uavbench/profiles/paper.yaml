@@ -2,10 +2,11 @@
 name: paper
 description: "The paper's experiments at the paper's budgets"
 budget: paper
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]
 experiments:
   - name: main                       # six-way learner comparison + every baseline
-    scenarios: [paper]
+    scenarios: [paper, paper-accel]
+    bounds: true
     methods:
       - hover
       - loiter
@@ -22,6 +23,7 @@ experiments:
       - {method: maddpg, label: maddpg-random, config: {init: random}}
       - {method: maddpg, label: maddpg-ckm, config: {init: ckm}}
   - name: unseen-users               # trained on paper (user seed 1), no retraining
+    bounds: true
     methods:
       - hover
       - loiter
@@ -37,6 +39,7 @@ experiments:
       - {scenario: paper, label: paper-u27, user_seed: 27, n_uavs: 4}
       - {scenario: paper, label: paper-u30, user_seed: 30, n_uavs: 4}
   - name: threats-2                  # the second threat set, policy trained on paper
+    bounds: true
     methods:
       - hover
       - loiter

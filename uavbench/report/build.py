@@ -10,6 +10,7 @@ checked against the one recorded at run time.
 from __future__ import annotations
 
 import datetime as dt
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -21,14 +22,23 @@ from ..plan import Plan
 from . import figures, tables
 
 COLUMNS = """\
-Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate /
-fleet power (paper eq. 16), in Mbit/J, mean over seeds with a 95 % percentile-bootstrap
-confidence interval (2000 resamples; none for one seed); **coverage** is the mean share
-of users with R_k >= R_min; **unsafe slots** is the share of slots with any collision,
-threat or bounds violation; **rate viol.** the share of user-slots below R_min;
-**valid** counts seeds whose plan respects the speed and power limits; **offline** is
-training or compilation time and **online** the time to decide the episode's plan, in
-seconds, on the machine that ran the job.
+Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate / fleet
+power (paper eq. 16), in Mbit/J, mean over seeds with a 95 % percentile-bootstrap
+confidence interval (2000 resamples; none for one seed) and the number of seeds n;
+**feasible** counts the runs with every user at R_min in every slot and no safety or
+dynamics violation (SPEC 10); **rank** orders the methods of one experiment and
+scenario: methods whose every run is feasible by mean EE, then methods with some
+feasible runs by the mean EE of those runs (marked *); methods without a feasible run
+are not ranked; **bound** is the problem's certified reachable EE upper bound (see
+"Optimality gap"), **EE/bound** the mean EE over it, and **certified** the runs the
+bound provably covers (feasible, from the TAKM start, every power at or above the
+bound's power floor); **EE/best** is the mean EE over the best feasible EE any run in
+this store reached on the same problem; **coverage** is the mean share of users with
+R_k >= R_min; **unsafe slots** the share of slots with any collision, threat or bounds
+violation; **rate viol.** the share of user-slots below R_min; **valid** counts seeds
+whose plan respects the speed, power and acceleration limits; **offline** is training
+or compilation time and **online** the time to decide the episode's plan, in seconds,
+on the machine that ran the job.
 """
 
 
@@ -42,8 +52,13 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     tex_dir = root / "tables"
     tex_dir.mkdir(parents=True, exist_ok=True)
     facts = _deployment_facts(root)
+    references, labels = _references(root)
     named = {
-        "ee": (tables.ee_table(records), "Energy efficiency by method and scenario"),
+        "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
+        "gap": (
+            tables.gap_table(records, references, labels),
+            "Certified EE upper bounds and the optimality gap of the best known plan",
+        ),
         "violations": (tables.violation_table(records), "Constraint violations by kind"),
         "operations": (tables.ops_table(records), "Operation counts: paper formulas and measured"),
         "paper": (tables.paper_table(records, facts), "The paper's numbers beside the suite's"),
@@ -55,7 +70,13 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         tex_parts.append(tex)
     atomic_write_text(root / "tables.tex", "\n".join(tex_parts))
     figs = _figures(records, facts, fig_dir, pdf)
-    md = _markdown(root, records, named, figs)
+    names = defaultdict(list)  # problems sharing a bound file share one sweep line
+    for key, refs in references.items():
+        names[refs["key"]].append(labels.get(key, key))
+    sweeps = {" = ".join(names[r["key"]]): r["power_sweep"] for r in references.values()}
+    if sweeps:
+        figs += figures.power_sweep(sweeps, fig_dir / "power_sweep.png", pdf)
+    md = _markdown(root, records, named, figs, _paper_sweep(references))
     atomic_write_text(root / "REPORT.md", md)
     return {"report": root / "REPORT.md", "tables": root / "tables.tex", "figures": figs}
 
@@ -91,6 +112,25 @@ def _deployment_facts(root: Path) -> dict | None:
         "takm": takm,
         "ckm": ckm,
     }
+
+
+def _references(root: Path) -> tuple[dict[str, dict], dict[str, str]]:
+    """(problem key -> its stored references, problem key -> scenario label), from the
+    scenario facts' bound keys; problems without a stored bound file are left out."""
+    refs = store.read_references(root)
+    found, labels = {}, {}
+    for f in store.read_scenario_facts(root):
+        key = json.dumps(f["spec"], sort_keys=True)
+        labels[key] = f["label"]
+        if f.get("bound_key") in refs:
+            found[key] = refs[f["bound_key"]]
+    return found, labels
+
+
+def _paper_sweep(references: dict[str, dict]) -> dict | None:
+    """The power sweep of the unmodified ``paper`` problem, if stored."""
+    refs = references.get(json.dumps(PAPER_SPEC, sort_keys=True))
+    return None if refs is None else refs["power_sweep"]
 
 
 def _scenario_of(record):
@@ -169,7 +209,7 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
     return written
 
 
-def _markdown(root: Path, records, named, figs) -> str:
+def _markdown(root: Path, records, named, figs, paper_sweep: dict | None) -> str:
     ok = tables.ok_records(records)
     failed = [r for r in records if not r.ok]
     prov = next((r.provenance for r in ok), {})
@@ -186,10 +226,18 @@ def _markdown(root: Path, records, named, figs) -> str:
         "",
         tables.to_markdown(named["ee"][0]),
         COLUMNS,
+        "## Optimality gap",
+        "",
+        tables.GAP_TEXT,
+        "",
+        tables.to_markdown(named["gap"][0]),
         "## Violations by kind",
         "",
         "Safety kinds are % of slots; rate is % of user-slots; dynamics counts UAV-slots "
-        "over the speed or power limit (a valid plan has 0).",
+        "over the speed, power or acceleration limit (a valid plan has 0), and accel. the "
+        "acceleration part of it; max accel. and max turn are the largest velocity change "
+        "per slot over the slot time and the largest turn between two moves of one UAV, over "
+        "all seeds.",
         "",
         tables.to_markdown(named["violations"][0]),
         "## Operation counts",
@@ -206,7 +254,7 @@ def _markdown(root: Path, records, named, figs) -> str:
         tables.to_markdown(named["paper"][0]),
         "Known inconsistencies in the paper:",
         "",
-        *[f"- {item}" for item in tables.INCONSISTENCIES],
+        *[f"- {item}" for item in tables.inconsistencies(paper_sweep)],
         "",
         "## Figures",
         "",

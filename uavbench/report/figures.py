@@ -198,3 +198,23 @@ def sweep(
     ax.tick_params(axis="x", rotation=30)
     ax.legend(fontsize=7)
     return save(fig, path, pdf)
+
+
+def power_sweep(sweeps: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
+    """EE and coverage of the loiter plan against its transmit power, P / P_max (the
+    measured dEE/dP behind the OPSO-vs-GPSO finding); one line per problem."""
+    plt = _plt()
+    fig, (ax_ee, ax_cov) = plt.subplots(1, 2, figsize=(9, 3.4))
+    for name, sw in sweeps.items():
+        frac = np.asarray(sw["fractions"])
+        ax_ee.plot(frac, np.asarray(sw["ee"]) / 1e6, marker="o", ms=3, label=name)
+        ax_cov.plot(frac, 100 * np.asarray(sw["coverage"]), marker="o", ms=3, label=name)
+    ax_ee.set_xlabel("transmit power / P_max")
+    ax_ee.set_ylabel("EE (Mbit/J)")
+    ax_ee.set_title("Loiter plan: EE against power")
+    ax_cov.set_xlabel("transmit power / P_max")
+    ax_cov.set_ylabel("coverage (%)")
+    ax_cov.set_title("Loiter plan: coverage against power")
+    ax_ee.legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, path, pdf)

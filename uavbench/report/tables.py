@@ -72,23 +72,98 @@ def _fmt(value: float, digits: int = 3) -> str:
 def _ee_cell(values) -> str:
     mean, lo, hi = mean_ci(values)
     if math.isnan(lo):
-        return f"{mean / 1e6:.3f}"
-    return f"{mean / 1e6:.3f} [{lo / 1e6:.3f}, {hi / 1e6:.3f}]"
+        return f"{mean / 1e6:.3f} (n={len(values)})"
+    return f"{mean / 1e6:.3f} [{lo / 1e6:.3f}, {hi / 1e6:.3f}] (n={len(values)})"
 
 
-def ee_table(records: list[Record]) -> pd.DataFrame:
-    """Method x scenario: EE mean and 95 % CI over seeds, coverage, violations, validity, time."""
+SPEC_KEYS = ("scenario", "user_seed", "overrides", "n_uavs")
+"""The job fields that define its problem (:func:`uavbench.runner.scenario_spec`)."""
+
+
+def problem_key(job: dict) -> str:
+    """A job's problem, as the key of the store's scenario facts and references."""
+    return json.dumps({k: job.get(k) for k in SPEC_KEYS}, sort_keys=True)
+
+
+def best_known(records: list[Record]) -> dict[str, tuple[float, str]]:
+    """Per problem: the highest EE of any feasible run in the store, and its method label."""
+    best: dict[str, tuple[float, str]] = {}
+    for r in ok_records(records):
+        if r.metrics.get("feasible"):
+            key, ee = problem_key(r.job), float(r.metrics["ee"])
+            if key not in best or ee > best[key][0]:
+                best[key] = (ee, r.job["label"])
+    return best
+
+
+def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
+    """Rank of each (experiment, label, scenario) cell among the cells of its experiment and
+    scenario. Cells whose every run is feasible come first, by mean EE; then cells with
+    some feasible runs, by the mean EE of those runs, marked ``*``; cells without a
+    feasible run are not ranked ("infeasible"). An infeasible run never lifts a cell."""
+    tiers: dict[tuple, list] = defaultdict(list)
+    for cell, recs in groups.items():
+        ees = [float(r.metrics["ee"]) for r in recs if r.metrics.get("feasible")]
+        if ees:
+            tier = 0 if len(ees) == len(recs) else 1
+            tiers[(cell[0], cell[2])].append((tier, -float(np.mean(ees)), cell))
+    out = {cell: "infeasible" for cell in groups}
+    for entries in tiers.values():
+        for rank, (tier, _, cell) in enumerate(sorted(entries), start=1):
+            out[cell] = f"{rank}{'*' if tier else ''}"
+    return out
+
+
+def _bound_of(refs: dict | None, kind: str = "reachable") -> dict | None:
+    return None if refs is None else refs["bounds"].get(kind)
+
+
+def _covered(bound: dict | None, recs: list[Record]) -> str:
+    if bound is None:
+        return "-"
+    from ..bounds import covers_facts
+
+    n = sum(
+        bool(r.plan_facts)
+        and covers_facts(
+            bound, r.plan_facts["start_m"], r.plan_facts["min_tx_power_w"], r.metrics["feasible"]
+        )
+        for r in recs
+    )
+    return f"{n}/{len(recs)}"
+
+
+def _pct_of(value: float, ref: float | None) -> str:
+    return "-" if not ref else f"{100 * value / ref:.1f}"
+
+
+def ee_table(records: list[Record], references: dict[str, dict] | None = None) -> pd.DataFrame:
+    """Method x scenario: EE mean and 95 % CI over seeds (n), feasibility and rank, EE over
+    the certified reachable bound and over the best known feasible EE, coverage,
+    violations, validity, time. ``references``: problem key -> stored references."""
+    references = references or {}
+    groups = group_records(ok_records(records))
+    ranks = feasibility_ranks(groups)
+    best = best_known(records)
     rows = []
-    for (exp, label, scen), recs in group_records(ok_records(records)).items():
+    for (exp, label, scen), recs in groups.items():
         m = [r.metrics for r in recs]
         st = [r.stats for r in recs]
+        key = problem_key(recs[0].job)
+        bound = _bound_of(references.get(key))
+        mean_ee = float(np.mean([x["ee"] for x in m]))
         rows.append(
             {
                 "experiment": exp,
                 "method": label,
                 "scenario": scen,
-                "seeds": len(recs),
-                "EE (Mbit/J) [95% CI]": _ee_cell([x["ee"] for x in m]),
+                "EE (Mbit/J) [95% CI] (n)": _ee_cell([x["ee"] for x in m]),
+                "feasible": f"{sum(bool(x.get('feasible')) for x in m)}/{len(m)}",
+                "rank": ranks[(exp, label, scen)],
+                "bound (Mbit/J)": "-" if bound is None else f"{bound['value'] / 1e6:.3f}",
+                "EE/bound (%)": _pct_of(mean_ee, bound and bound["value"]),
+                "certified": _covered(bound, recs),
+                "EE/best (%)": _pct_of(mean_ee, best.get(key, (None,))[0]),
                 "coverage (%)": _fmt(100 * np.mean([x["coverage"] for x in m]), 4),
                 "unsafe slots (%)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
                 "rate viol. (%)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
@@ -121,6 +196,40 @@ def violation_table(records: list[Record]) -> pd.DataFrame:
                 "any safety (% slots)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
                 "rate (% user-slots)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
                 "dynamics (UAV-slots)": _fmt(np.mean([x["dynamics_violations"] for x in m])),
+                "accel. (UAV-slots)": _fmt(np.mean([x.get("accel_violations", 0) for x in m])),
+                "max accel. (m/s^2)": _fmt(_max(x.get("max_accel_mps2") for x in m)),
+                "max turn (deg)": _fmt(_max(x.get("max_heading_change_deg") for x in m)),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def _max(values) -> float:
+    """Largest of the known values (NaN when none is known)."""
+    known = [float(v) for v in values if v is not None]
+    return max(known) if known else math.nan
+
+
+def gap_table(records: list[Record], references: dict[str, dict], labels: dict[str, str]):
+    """Per problem with stored bounds: the three certified bounds, the best known feasible
+    EE (and who found it), and the optimality gap 1 - best known / reachable bound.
+    ``labels``: problem key -> scenario label."""
+    best = best_known(records)
+    rows = []
+    for key, refs in references.items():
+        b = refs["bounds"]
+        ee, who = best.get(key, (None, "-"))
+        reach = b["reachable"]["value"]
+        rows.append(
+            {
+                "scenario": labels.get(key, refs.get("label", "?")),
+                "single-user (Mbit/J)": f"{b['single-user']['value'] / 1e6:.3f}",
+                "static (Mbit/J)": f"{b['static']['value'] / 1e6:.4f}",
+                "reachable (Mbit/J)": f"{reach / 1e6:.4f}",
+                "best known (Mbit/J)": "-" if ee is None else f"{ee / 1e6:.4f}",
+                "found by": who,
+                "gap (%)": "-" if ee is None else f"{100 * (1 - ee / reach):.2f}",
+                "bound wall (s)": _fmt(b["reachable"]["details"].get("wall_s")),
             }
         )
     return pd.DataFrame(rows)
@@ -199,6 +308,46 @@ INCONSISTENCIES = [
     "The paper's EE figures are the best training episode (std over its slots); the suite "
     "reports the noise-free rollout of the final policy, mean and CI over seeds.",
 ]
+
+
+OPSO_FINDING = (
+    "OPSO (power free) cannot lose to GPSO (every power at P_max) by the paper's margin "
+    "inside the paper's own model: on `paper`, lowering the transmit power below P_max "
+    "lowers EE{measured}, and OPSO's search space contains GPSO's answer (its swarm is "
+    "seeded with the all-P_max particle), so it can at best tie GPSO there; the paper's "
+    "OPSO 3.90e6 vs. GPSO 5.30e6 bit/J gap cannot be reproduced."
+)
+
+
+def inconsistencies(power_sweep: dict | None = None) -> list[str]:
+    """The paper's known inconsistencies, with the OPSO-vs-GPSO finding measured on the
+    stored power sweep of ``paper`` when there is one."""
+    measured = ""
+    if power_sweep:
+        frac = [round(f, 6) for f in power_sweep["fractions"]]
+        ee = dict(zip(frac, power_sweep["ee"], strict=True))
+        cov = dict(zip(frac, power_sweep["coverage"], strict=True))
+        if 1.0 in ee:
+            parts = [
+                f"{f:g} P_max gives {100 * (ee[f] / ee[1.0] - 1):+.1f} % EE "
+                f"({100 * cov[f]:.1f} % coverage)"
+                for f in (0.9, 0.5)
+                if f in ee
+            ]
+            measured = f" (loiter plan on `paper`: {', '.join(parts)}; power-sweep figure)"
+    return [*INCONSISTENCIES, OPSO_FINDING.format(measured=measured)]
+
+
+GAP_TEXT = (
+    'Certified upper bounds on the EE of a class of plans (docs/model.md, "EE upper '
+    'bounds"), computed once per problem and stored in `bounds/`: **single-user** holds '
+    "for any plan; **static** and **reachable** for the feasible plans that start from the "
+    "TAKM deployment with every transmit power at or above the bound's power floor (1/8 "
+    "P_max by default). The bounds ignore an acceleration limit (a constraint only removes "
+    "plans), so a problem with one shares the bound of the same problem without. "
+    "**best known** is the highest EE of a feasible run in this store; **gap** = 1 - best "
+    "known / reachable: no certified plan beats the best known by more than that."
+)
 
 
 def _find(records, exp, method, init, scen):

@@ -1,0 +1,80 @@
+"""Per-problem reference values the report compares every method with (issue: scoring
+rigour): the certified EE upper bounds of :mod:`uavbench.bounds` and the power sweep
+(EE and coverage of the loiter plan with every transmit power scaled by a factor).
+
+They depend on the problem only (users, system parameters, threats and the TAKM start),
+so the runner computes each once, as a task beside the jobs, and caches it in the store
+under ``bounds/<key>.json``. The key hashes exactly what the bound reads, so ``paper``
+and ``paper-accel`` share one file: the bounds ignore the acceleration limit (adding a
+constraint only removes plans, so a bound without it is still a bound) and the reward
+weights (EE does not depend on them).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from .bounds import BoundSettings, ee_upper_bounds
+
+POWER_FRACTIONS = (0.125, 0.25, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
+"""Transmit power as a fraction of P_max in the power sweep."""
+IGNORED_PARAMS = ("a_max_mps2", "e_max_bit_per_j", "zeta_e", "zeta_c", "zeta_saf")
+"""System parameters neither bound nor sweep reads (dynamics and reward only)."""
+
+
+def bound_key(scenario, deployment, settings: BoundSettings) -> str:
+    """sha256 (16 hex) of what the references read: users, threats, the relevant system
+    parameters, the start positions and the bound settings."""
+    params = {k: v for k, v in asdict(scenario.params).items() if k not in IGNORED_PARAMS}
+    h = hashlib.sha256()
+    h.update(json.dumps(params, sort_keys=True, default=str).encode())
+    h.update(json.dumps(asdict(settings), sort_keys=True).encode())
+    for arr in (
+        scenario.users,
+        scenario.threat_centers_m,
+        scenario.keep_out_radii_m,
+        deployment.start,
+    ):
+        h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def power_sweep(scenario, problem, fractions=POWER_FRACTIONS) -> dict:
+    """EE and coverage of the loiter plan with every power at ``fraction x P_max``: the
+    measured dEE/dP behind the OPSO-vs-GPSO finding (docs/model.md)."""
+    from .baselines.heuristics import loiter_plan
+    from .evaluator import evaluate_batch
+
+    plan, _ = loiter_plan(problem)
+    frac = np.asarray(fractions, dtype=np.float64)
+    positions = np.broadcast_to(plan.positions, (len(frac), *plan.positions.shape))
+    powers = frac[:, None, None] * plan.tx_power_w[None]
+    batch = evaluate_batch(scenario, positions, powers)
+    return {
+        "fractions": frac.tolist(),
+        "ee": np.asarray(batch.ee, dtype=np.float64).tolist(),
+        "coverage": np.asarray(batch.coverage, dtype=np.float64).tolist(),
+        "feasible": np.asarray(batch.feasible, dtype=bool).tolist(),
+    }
+
+
+def compute_references(
+    scenario, problem, settings: BoundSettings | None = None, n_workers: int = 1, progress=None
+) -> dict:
+    """The bounds (three kinds) and the power sweep of one problem, JSON-ready
+    (``n_workers`` and ``progress`` as in :func:`~uavbench.bounds.ee_upper_bounds`)."""
+    st = settings or BoundSettings()
+    t0 = time.perf_counter()
+    found = ee_upper_bounds(scenario, problem.deployment, st, progress, n_workers)
+    return {
+        "key": bound_key(scenario, problem.deployment, st),
+        "scenario_hash": scenario.hash,
+        "bounds": {kind: b.to_dict() for kind, b in found.items()},
+        "power_sweep": power_sweep(scenario, problem),
+        "wall_s": time.perf_counter() - t0,
+    }
