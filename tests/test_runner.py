@@ -243,10 +243,13 @@ def test_local_and_ray_records_are_identical(tmp_path):
 
 
 def test_run_all_exit_code_reports_failures(tmp_path):
+    """An impossible rate target only shows when Algorithm 2 runs: a recorded failure,
+    exit 1, the other jobs done (a fleet larger than K is refused up front instead)."""
     profile = tmp_path / "bad.yaml"
     profile.write_text(
         "name: bad\nexperiments: [{name: e, methods: [hover], scenarios: "
-        "[tiny, {scenario: tiny, label: broken, overrides: {uavs: {count: 99}}}]}]\n"
+        "[tiny, {scenario: tiny, label: broken, overrides: "
+        "{uavs: {count: auto, max: 2}, system: {r_min_bps: 1.0e8}}}]}]\n"
     )
     proc = subprocess.run(
         [

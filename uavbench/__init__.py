@@ -8,7 +8,7 @@ from .deploy import Deployment, DeploymentError, deploy
 from .evaluator import Metrics, SlotMetrics, evaluate, evaluate_batch, reward_eq22, slot_metrics
 from .methods import MethodSpec, Problem, Result, Solution, make_problem, run_method
 from .params import SystemParams
-from .plan import Plan, PlanError
+from .plan import Plan, PlanError, identity_mismatch, plan_identity, read_plan_identity
 from .registry import MethodError, methods
 from .scenario import Scenario, ScenarioError, Threat, available_scenarios, load_scenario
 
@@ -30,6 +30,9 @@ __all__ = [
     "Metrics",
     "Plan",
     "PlanError",
+    "identity_mismatch",
+    "plan_identity",
+    "read_plan_identity",
     "Problem",
     "Result",
     "Scenario",

@@ -41,6 +41,11 @@ def atomic_open(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:  # name the file the caller asked for, not the temporary one
+        tmp.unlink(missing_ok=True)
+        if exc.filename in (None, str(tmp)):
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -50,3 +55,26 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_open(path, "w") as fh:
         fh.write(text)
+
+
+def commit_texts(files: list[tuple[str | Path, str]]) -> None:
+    """Write several text files so that none changes until all are written: each goes to
+    its temporary sibling first (fsync), then all are renamed in the given order, so the
+    last one (say REPORT.md) is never older than the others. On an error nothing moves
+    and the temporary files are removed."""
+    staged: list[tuple[Path, Path]] = []
+    try:
+        for path, text in files:
+            path = Path(path)
+            tmp = temporary_path(path)
+            staged.append((tmp, path))
+            with open(tmp, "w") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+    except BaseException:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+        raise
+    for tmp, path in staged:
+        os.replace(tmp, path)

@@ -22,9 +22,18 @@ from .plan import Plan
 from .registry import methods
 from .scenario import available_scenarios, load_scenario
 
-USER_ERRORS = (ValueError, FileNotFoundError, RuntimeError)
-"""ScenarioError, PlanError, DeploymentError, MethodError, ProfileError and StoreError
-are ValueErrors; a bad --config or budget raises ValueError too."""
+USER_ERRORS = (ValueError, OSError)
+"""ScenarioError, PlanError, DeploymentError, MethodError, ProfileError, SettingsError and
+StoreError are ValueErrors; filesystem problems (a missing or unwritable path, a full
+disk) are OSErrors. Anything else, RuntimeError included, is a bug and keeps its
+traceback."""
+
+
+def _one_line(exc: BaseException) -> str:
+    """The error as one line; an OSError names its file and the reason."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"cannot use {exc.filename}: {exc.strerror}"
+    return " ".join(str(exc).split())
 
 
 def _print_json(obj) -> None:
@@ -166,8 +175,13 @@ def cmd_bound(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    from .plan import identity_mismatch, read_plan_identity
+
     sc = load_scenario(args.scenario, user_seed=args.user_seed)
     plan = Plan.load(args.plan)
+    why = identity_mismatch(read_plan_identity(args.plan), sc, plan)
+    if why is not None and not args.force:
+        raise ValueError(f"{args.plan}: {why}; pass --force to score it anyway")
     metrics = evaluate(sc, plan).summary()
     if args.json:
         _print_json({"scenario": sc.name, "plan": str(args.plan), **metrics})
@@ -206,12 +220,13 @@ def cmd_run(args) -> int:
         n_uavs=args.n_uavs,
         seed=args.seed,
     )
-    from .registry import get_method
+    from . import store
+    from .runner import validate_jobs
 
-    spec = get_method(args.method)  # unknown method or budget: fail before any work
-    spec.resolve_budget(args.budget, job.config)
-    job.load_scenario()
-    summary = run_job(job, args.out)
+    validate_jobs([job])  # seed, method, budget, settings, scenario, M: before any work
+
+    with store.locked(Path(args.out)):
+        summary = run_job(job, args.out)
     record = json.loads((Path(args.out) / "runs" / job.dirname / "record.json").read_text())
     if args.json:
         _print_json({k: record.get(k) for k in ("key", "status", "error", "metrics", "stats")})
@@ -221,28 +236,36 @@ def cmd_run(args) -> int:
     return 0 if summary["status"] == "ok" else 1
 
 
-def _csv(value: str | None, cast=str):
-    return None if value is None else [cast(v) for v in value.split(",") if v]
+def _csv(value: str | None, cast=str, option: str = ""):
+    if value is None:
+        return None
+    try:
+        return [cast(v) for v in value.split(",") if v]
+    except ValueError:
+        raise ValueError(f"{option} expects comma-separated integers, got {value!r}") from None
 
 
 def cmd_run_all(args) -> int:
     import time
 
     from .report.build import build_report
-    from .runner import bound_experiments, expand_jobs, load_profile, run_jobs
+    from .runner import bound_experiments, expand_jobs, load_profile, run_jobs, validate_jobs
 
     profile = load_profile(args.profile)
     jobs, notes = expand_jobs(
         profile,
         methods=_csv(args.methods),
         scenarios=_csv(args.scenarios),
-        seeds=_csv(args.seeds, int),
+        seeds=_csv(args.seeds, int, "--seeds"),
         experiments=_csv(args.experiments),
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     if not jobs:
         raise ValueError("the profile and filters select no job")
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    validate_jobs(jobs)
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
     print(f"profile {profile['name']}: {len(jobs)} job(s) -> {out}")
     t0 = time.perf_counter()
@@ -255,6 +278,7 @@ def cmd_run_all(args) -> int:
         address=args.address,
         progress=not args.no_progress,
         bound_experiments=with_bounds,
+        wait=args.wait,
     )
     print(
         f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped, "
@@ -332,6 +356,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("plan", type=Path, help="plan file written by Plan.save or a method run")
     p.add_argument("--scenario", required=True, help="scenario the plan is for")
     _user_seed_arg(p)
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="score a plan saved for another scenario, user seed, M or T",
+    )
     _json_arg(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -364,6 +393,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", help="comma-separated seeds to keep")
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     p.add_argument(
+        "--wait",
+        action="store_true",
+        help="when another run-all holds --out, wait for it instead of refusing",
+    )
+    p.add_argument(
         "--no-bounds",
         action="store_true",
         help="skip the certified EE bounds of experiments with `bounds: true` "
@@ -387,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     except USER_ERRORS as exc:
         if os.environ.get("UAVBENCH_DEBUG"):
             raise
-        print(f"uavbench: error: {exc}", file=sys.stderr)
+        print(f"uavbench: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("uavbench: interrupted", file=sys.stderr)

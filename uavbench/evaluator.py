@@ -31,7 +31,7 @@ import numpy as np
 from .channel import gain_from_sq_distance, rate_bps
 from .energy import propulsion_power_w
 from .geometry import inside_area, outside_threats, separated
-from .plan import Plan, PlanError, check_plan_arrays
+from .plan import Plan, PlanError, check_plan_arrays, real_array
 
 DIST_TOL_M = 1e-6
 POWER_TOL_W = 1e-9
@@ -278,8 +278,8 @@ def evaluate_batch(scenario, positions_m, tx_power_w) -> Metrics:
     Identical to B calls of :func:`evaluate`; the B*T slots are scored in
     chunks of about ``CHUNK_LINKS`` links.
     """
-    pos = np.asarray(positions_m, dtype=np.float64)
-    pw = np.asarray(tx_power_w, dtype=np.float64)
+    pos = real_array(positions_m, "positions")
+    pw = real_array(tx_power_w, "tx_power_w")
     check_plan_arrays(pos, pw)
     b, t1, m, _ = pos.shape
     t = t1 - 1

@@ -167,3 +167,67 @@ def check_params(p: SystemParams) -> None:
             raise ValueError(f"system.{name} must be >= 0, got {getattr(p, name)}")
     if not isinstance(p.n_slots, int) or isinstance(p.n_slots, bool):
         raise ValueError(f"n_slots must be an integer, got {p.n_slots!r}")
+    for name in ("noise_dbm", "p_max_dbm"):
+        try:
+            watts = dbm_to_w(getattr(p, name))
+        except OverflowError:
+            watts = math.inf
+        if not (0.0 < watts < math.inf):
+            raise ValueError(
+                f"system.{name} = {getattr(p, name):g} dBm is not representable in watts"
+            )
+
+
+PLAUSIBLE_RANGES: dict[str, tuple[float, float]] = {
+    "altitude_m": (10.0, 3000.0),
+    "d_safe_m": (0.0, 10_000.0),
+    "d_min_m": (0.0, 10_000.0),
+    "v_max_mps": (0.1, 100.0),
+    "slot_s": (0.01, 60.0),
+    "n_slots": (1, 100_000),
+    "bandwidth_hz": (1e3, 1e10),
+    "carrier_hz": (1e7, 1e11),
+    "noise_dbm": (-200.0, -30.0),
+    "p_max_dbm": (-30.0, 50.0),
+    "r_min_bps": (1.0, 1e10),
+    "los_a": (0.01, 100.0),
+    "los_b": (0.001, 10.0),
+    "loss_los_db": (0.0, 100.0),
+    "loss_nlos_db": (0.0, 100.0),
+    "blade_power_w": (0.0, 10_000.0),
+    "induced_power_w": (0.0, 10_000.0),
+    "tip_speed_mps": (1.0, 400.0),
+    "hover_induced_velocity_mps": (0.01, 100.0),
+    "fuselage_drag_ratio": (0.0, 10.0),
+    "air_density_kgpm3": (0.1, 2.0),
+    "rotor_solidity": (0.001, 1.0),
+    "rotor_disc_area_m2": (0.001, 100.0),
+    "e_max_bit_per_j": (1.0, 1e12),
+    "zeta_e": (0.0, 1000.0),
+    "zeta_c": (0.0, 1000.0),
+    "zeta_saf": (0.0, 1000.0),
+    "a_max_mps2": (0.01, 100.0),
+}
+"""Plausible range of every system parameter for a UAV base station: from a micro-UAV to a
+heavy multirotor, 10 m to 3 km of altitude, 10 MHz to 100 GHz, 1 uW to 100 W of transmit
+power, thermal noise from -200 to -30 dBm. A scenario outside them is refused unless it
+sets ``allow_unphysical: true`` (the range checks of :func:`check_params` still hold)."""
+MAX_AREA_SIDE_M = 1e6
+"""Plausible largest side of the area, m (1000 km)."""
+
+
+def check_plausible(p: SystemParams) -> None:
+    """Raise ``ValueError`` naming the first field outside :data:`PLAUSIBLE_RANGES`."""
+    for name, (lo, hi) in PLAUSIBLE_RANGES.items():
+        value = getattr(p, name)
+        if value is not None and not lo <= value <= hi:
+            raise ValueError(
+                f"system.{name} = {value:g} is outside its plausible range [{lo:g}, {hi:g}]; "
+                "set allow_unphysical: true in the scenario to run it anyway"
+            )
+    x0, x1, y0, y1 = p.area_m
+    if max(x1 - x0, y1 - y0) > MAX_AREA_SIDE_M:
+        raise ValueError(
+            f"area_m spans more than {MAX_AREA_SIDE_M:g} m; set allow_unphysical: true in "
+            "the scenario to run it anyway"
+        )

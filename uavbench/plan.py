@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,8 +28,8 @@ class Plan:
     tx_power_w: np.ndarray
 
     def __post_init__(self) -> None:
-        pos = np.array(self.positions, dtype=np.float64)
-        pw = np.array(self.tx_power_w, dtype=np.float64)
+        pos = real_array(self.positions, "positions", copy=True)
+        pw = real_array(self.tx_power_w, "tx_power_w", copy=True)
         check_plan_arrays(pos[None], pw[None], batched=False)
         pos.setflags(write=False)
         pw.setflags(write=False)
@@ -45,10 +46,12 @@ class Plan:
         """M."""
         return self.tx_power_w.shape[1]
 
-    def save(self, path: str | Path) -> None:
-        """Write ``positions`` and ``tx_power_w`` to an ``.npz`` file atomically."""
+    def save(self, path: str | Path, identity: dict | None = None) -> None:
+        """Write ``positions`` and ``tx_power_w`` to an ``.npz`` file atomically, with the
+        ``identity`` of the problem it was made for (:func:`plan_identity`) when given."""
+        extra = {} if identity is None else {"identity": np.array(json.dumps(identity))}
         with atomic_open(path, "wb") as fh:
-            np.savez(fh, positions=self.positions, tx_power_w=self.tx_power_w)
+            np.savez(fh, positions=self.positions, tx_power_w=self.tx_power_w, **extra)
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
@@ -65,7 +68,68 @@ class Plan:
         except (OSError, ValueError) as exc:
             if isinstance(exc, PlanError):
                 raise
-            raise PlanError(f"{path}: cannot read plan ({exc})") from exc
+            if "pickled" in str(exc) or "Object arrays" in str(exc):
+                reason = "not a plan .npz (pickled or object data is never loaded)"
+            else:
+                reason = " ".join(str(exc).split())
+            raise PlanError(f"{path}: cannot read plan: {reason}") from None
+
+
+def real_array(value, name: str, copy: bool = False) -> np.ndarray:
+    """``value`` as a float64 array; :class:`PlanError` for complex, object, string or
+    boolean input (numbers that do not fit an integer type arrive as object arrays)."""
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as exc:  # ragged nesting
+        raise PlanError(f"{name}: not a numeric array ({exc})") from None
+    if arr.dtype.kind not in "fiu":
+        raise PlanError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    return np.array(arr, dtype=np.float64) if copy else arr.astype(np.float64, copy=False)
+
+
+def plan_identity(scenario, plan: Plan) -> dict:
+    """What a plan was made for: the scenario (name, content hash, user seed), M and T."""
+    return {
+        "scenario": scenario.name,
+        "scenario_hash": scenario.hash,
+        "user_seed": scenario.user_seed,
+        "n_uavs": plan.n_uavs,
+        "n_slots": plan.n_slots,
+    }
+
+
+def read_plan_identity(path: str | Path) -> dict | None:
+    """The identity a plan file was saved with (None for a plan saved without one)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "identity" not in data.files:
+                return None
+            return json.loads(str(data["identity"]))
+    except (OSError, ValueError) as exc:
+        raise PlanError(f"{path}: cannot read the plan's identity ({exc})") from exc
+
+
+def identity_mismatch(identity: dict | None, scenario, plan: Plan) -> str | None:
+    """Why ``plan`` (saved with ``identity``) was not made for ``scenario``, or None. The
+    episode length is always checked; the rest only when the file carries an identity."""
+    if plan.n_slots != scenario.params.n_slots:
+        t = scenario.params.n_slots
+        return f"the plan has T = {plan.n_slots} slots, scenario {scenario.name!r} has {t}"
+    if identity is None:
+        return None
+    if identity.get("n_uavs") != plan.n_uavs or identity.get("n_slots") != plan.n_slots:
+        return "the plan's arrays do not match the M and T it was saved with"
+    if identity.get("scenario_hash") != scenario.hash:
+        what = (
+            f"user seed {identity.get('user_seed')}"
+            if identity.get("scenario") == scenario.name
+            else f"scenario {identity.get('scenario')!r}"
+        )
+        return (
+            f"the plan was made for {what} (hash {identity.get('scenario_hash')}), not for "
+            f"{scenario.name!r} with user seed {scenario.user_seed} (hash {scenario.hash})"
+        )
+    return None
 
 
 def check_plan_arrays(positions: np.ndarray, tx_power_w: np.ndarray, batched: bool = True) -> None:

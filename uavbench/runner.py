@@ -264,6 +264,43 @@ def bound_experiments(profile: dict) -> set[str]:
     return {e["name"] for e in profile["experiments"] if e.get("bounds", False)}
 
 
+def validate_jobs(jobs: list[Job]) -> None:
+    """Check everything that can be checked before any work starts, naming the job:
+    seeds, each method's budget and settings, every scenario (with its user seed and
+    overrides), the fleet size against K, and a learner's training scenario. Raises
+    :class:`ProfileError` (a ValueError: one line and exit 2 on the command line)."""
+    from .registry import get_method
+    from .scenario import load_scenario
+
+    scenarios: dict[str, Any] = {}
+    for job in jobs:
+        where = f"{job.key}"
+        if isinstance(job.seed, bool) or not isinstance(job.seed, int) or job.seed < 0:
+            raise ProfileError(f"{where}: the seed must be an integer >= 0, got {job.seed!r}")
+        try:
+            settings = get_method(job.method).resolve_budget(job.budget, job.config)
+        except ValueError as exc:
+            raise ProfileError(f"{where}: {exc}") from None
+        key = json.dumps(scenario_spec(job), sort_keys=True)
+        if key not in scenarios:
+            try:
+                scenarios[key] = job.load_scenario()
+            except ValueError as exc:
+                raise ProfileError(f"{where}: scenario {job.scenario!r}: {exc}") from None
+        sc = scenarios[key]
+        if job.n_uavs is not None and not 1 <= job.n_uavs <= sc.n_users:
+            raise ProfileError(
+                f"{where}: n_uavs must be between 1 and the K = {sc.n_users} users, "
+                f"got {job.n_uavs}"
+            )
+        train = getattr(settings, "train_scenario", None)
+        if train is not None and train not in scenarios:
+            try:
+                scenarios[train] = load_scenario(train)
+            except ValueError as exc:
+                raise ProfileError(f"{where}: train_scenario {train!r}: {exc}") from None
+
+
 # --------------------------------------------------------------------------- one job
 
 
@@ -271,6 +308,7 @@ def run_job(job: Job, root: str | Path) -> dict:
     """Run one job and write its :class:`~uavbench.store.Record`; never raises for a failing
     method. Returns the one-line summary of :func:`summary_line`."""
     from .methods import run_method
+    from .plan import plan_identity
 
     root = Path(root)
     job_dir = root / "runs" / job.dirname
@@ -296,10 +334,13 @@ def run_job(job: Job, root: str | Path) -> dict:
                 f"plan has {result.plan.n_slots} slots, scenario "
                 f"{scenario.name!r} has {scenario.params.n_slots}"
             )
-        store.save_plan(job_dir / store.PLAN, result.plan)
+        identity = plan_identity(scenario, result.plan)
+        store.save_plan(job_dir / store.PLAN, result.plan, identity)
+        (job_dir / store.CURVES).unlink(missing_ok=True)  # a stale one from an earlier try
         if result.curves:
             store.write_curves(job_dir / store.CURVES, result.curves)
         _fill_ok(record, result, scenario)
+        store.seal(record, job_dir, identity)
     except Exception as exc:  # a failing job is recorded, the others go on
         record.error = f"{type(exc).__name__}: {exc}"
         record.traceback = traceback.format_exc(limit=20)
@@ -384,11 +425,16 @@ def _run_local(jobs: list[Job], root: Path, n_workers: int, on_done) -> None:
                 on_done(_record_crash(job, root, exc))
 
 
-def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, on_done) -> None:
+def _require_ray():
     try:
         import ray
-    except ImportError as exc:
-        raise RuntimeError("--executor ray needs ray: pip install 'uavbench[ray]'") from exc
+    except ImportError:
+        raise ValueError("--executor ray needs ray: pip install 'uavbench[ray]'") from None
+    return ray
+
+
+def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, on_done) -> None:
+    ray = _require_ray()
     started = False
     if not ray.is_initialized():
         kwargs = {"address": address} if address else {"num_cpus": n_workers}
@@ -557,6 +603,20 @@ def run_task(task, root: str | Path) -> dict:
     return run_job(task, root)
 
 
+def finished_or_why(job_dir: Path) -> str | None:
+    """None for a job whose record is ok and verifies (:func:`store.verify_record`), else
+    why it must run: "not run", "failed before", or what is wrong with its files."""
+    try:
+        rec = store.read_record(job_dir)
+    except store.StoreError as exc:
+        return str(exc)
+    if rec is None:
+        return "not run"
+    if not rec.ok:
+        return "failed before"
+    return store.verify_record(rec)
+
+
 def run_jobs(
     jobs: list[Job],
     root: str | Path,
@@ -566,22 +626,40 @@ def run_jobs(
     progress: bool = True,
     log=print,
     bound_experiments: frozenset[str] | set[str] = frozenset(),
+    wait: bool = False,
 ) -> dict:
     """Run the jobs not yet finished, and the bound tasks (:class:`BoundTask`) of the
     problems that jobs of ``bound_experiments`` run on and the store lacks, first (they
-    are the longest); returns counts {done, failed, skipped, bounds}."""
+    are the longest); returns counts {done, failed, skipped, bounds}. The store is locked
+    meanwhile (:func:`store.locked`; ``wait`` queues behind another run)."""
+    if isinstance(n_workers, bool) or (
+        n_workers is not None and not (isinstance(n_workers, int) and n_workers >= 1)
+    ):
+        raise ValueError(f"--jobs must be an integer >= 1, got {n_workers!r}")
+    if executor not in ("local", "ray"):
+        raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
+    if executor == "ray":
+        _require_ray()
+    with store.locked(Path(root), wait=wait):
+        return _run_jobs(
+            jobs, Path(root), executor, n_workers, address, progress, log, bound_experiments
+        )
+
+
+def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_experiments):
     from tqdm import tqdm
 
-    root = Path(root)
     (root / "runs").mkdir(parents=True, exist_ok=True)
     store.clean_partial(root)
     todo, skipped = [], 0
     for job in jobs:
-        rec = store.read_record(root / "runs" / job.dirname)
-        if rec is not None and rec.ok:
+        why = finished_or_why(root / "runs" / job.dirname)
+        if why is None:
             skipped += 1
         else:
             todo.append(job)
+            if why != "not run":
+                log(f"redo   {job.key}: {why}")
     counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0}
     if skipped:
         log(f"{skipped} finished job(s) found in {root}, skipped")

@@ -38,7 +38,7 @@ import yaml
 
 from . import scenarios as _shipped_scenarios
 from .geometry import inside_area, outside_threats, safe_grid
-from .params import OPTIONAL_FIELDS, SystemParams, check_params, field_names
+from .params import OPTIONAL_FIELDS, SystemParams, check_params, check_plausible, field_names
 
 SCENARIO_DIR = Path(next(iter(_shipped_scenarios.__path__)))
 """The shipped scenario files: the repository's top-level ``scenarios/``, installed as the
@@ -199,6 +199,7 @@ _TOP_KEYS = {
     "episode",
     "system",
     "deploy",
+    "allow_unphysical",
 }
 
 
@@ -307,9 +308,14 @@ def _params(raw: dict) -> SystemParams:
     for key, value in system.items():
         none_ok = value is None and key in OPTIONAL_FIELDS
         values[key] = None if none_ok else _num(value, f"system.{key}")
+    unphysical = raw.get("allow_unphysical", False)
+    if not isinstance(unphysical, bool):
+        raise ScenarioError(f"allow_unphysical must be true or false, got {unphysical!r}")
     try:
         params = SystemParams(**values)
         check_params(params)
+        if not unphysical:
+            check_plausible(params)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
     return params

@@ -13,14 +13,19 @@ Layout under the store root (``--out``, default ``reports/<profile>/``)::
 ``record.json`` is written last, through a temporary file and ``os.replace``,
 so its presence means the job is complete: a run killed at any moment leaves
 either a whole record or none (stray ``*.tmp`` files are removed on the next
-run). A job whose record says ``"status": "ok"`` is skipped when the same
-command runs again; a failed job is retried.
+run). A job whose record says ``"status": "ok"`` and verifies
+(:func:`verify_record`: the sha256 of its plan, curves and results, and the plan's
+identity) is skipped when the same command runs again; any other job is redone.
+``ROOT/.lock`` keeps a second run-all out (:func:`locked`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import hashlib
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -95,6 +100,10 @@ class Record:
     and ``min_tx_power_w`` (empty in records written before it existed: not covered)."""
     stats: dict = field(default_factory=dict)
     """The method's stats plus run_method's common fields (timing, op counts, settings)."""
+    integrity: dict = field(default_factory=dict)
+    """What :func:`verify_record` checks: sha256 of ``plan.npz``, of ``curves.csv`` (None
+    without one) and of the published results (:func:`results_sha256`), and the plan's
+    identity (scenario, scenario hash, user seed, M, T)."""
     error: str | None = None
     traceback: str | None = None
     path: Path | None = field(default=None, compare=False)
@@ -171,23 +180,99 @@ def write_curves(path: Path, curves: dict[str, list]) -> None:
 
 
 def read_curves(path: Path) -> dict[str, list[float]]:
-    """Curves written by :func:`write_curves` (numeric columns as floats)."""
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        names = next(reader)
-        cols: dict[str, list] = {n: [] for n in names}
-        for row in reader:
-            for n, v in zip(names, row, strict=True):
-                try:
-                    cols[n].append(float(v))
-                except ValueError:
-                    cols[n].append(v)
+    """Curves written by :func:`write_curves` (numeric columns as floats); a
+    :class:`StoreError` naming the file and the row for anything else."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except UnicodeDecodeError:
+        raise StoreError(f"{path}: not a text CSV file") from None
+    except csv.Error as exc:
+        raise StoreError(f"{path}: not a CSV file ({exc})") from None
+    if not rows:
+        raise StoreError(f"{path}: empty curves file (no header)")
+    names = rows[0]
+    cols: dict[str, list] = {n: [] for n in names}
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(names):
+            raise StoreError(f"{path}: row {i} has {len(row)} field(s), the header {len(names)}")
+        for n, v in zip(names, row, strict=True):
+            try:
+                cols[n].append(float(v))
+            except ValueError:
+                cols[n].append(v)
     return cols
 
 
-def save_plan(path: Path, plan) -> None:
-    """The plan as ``.npz``, atomically (Plan.save writes through a temp file)."""
-    plan.save(path)
+def save_plan(path: Path, plan, identity: dict | None = None) -> None:
+    """The plan as ``.npz`` with its identity, atomically (Plan.save writes through a temp
+    file)."""
+    plan.save(path, identity)
+
+
+def file_sha256(path: Path) -> str:
+    """sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+RESULT_FIELDS = ("metrics", "per_slot", "final_rates_bps", "users_per_uav_final", "plan_facts")
+"""The record fields the report publishes, covered by :func:`results_sha256`."""
+
+
+def results_sha256(record: Record) -> str:
+    """sha256 of the record's published results (canonical JSON of RESULT_FIELDS)."""
+    blob = {name: to_jsonable(getattr(record, name)) for name in RESULT_FIELDS}
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
+
+
+def seal(record: Record, job_dir: Path, identity: dict) -> None:
+    """Fill ``record.integrity`` from the files in ``job_dir`` and the results."""
+    curves = job_dir / CURVES
+    record.integrity = {
+        "plan_sha256": file_sha256(job_dir / PLAN),
+        "curves_sha256": file_sha256(curves) if curves.is_file() else None,
+        "results_sha256": results_sha256(record),
+        **identity,
+    }
+
+
+def verify_record(record: Record) -> str | None:
+    """Why a finished record cannot be trusted, or None: its plan or curves are missing,
+    unreadable or changed since the run, its results were edited, or its plan was made
+    for another problem. Failed records have nothing to verify."""
+    if not record.ok:
+        return None
+    from .plan import PlanError, read_plan_identity
+
+    seal_ = record.integrity
+    if not seal_:
+        return "the record has no integrity seal (written by an older uavbench)"
+    job_dir = Path(record.path)
+    plan = job_dir / PLAN
+    if not plan.is_file():
+        return f"{PLAN} is missing"
+    if file_sha256(plan) != seal_.get("plan_sha256"):
+        return f"{PLAN} changed since the run (sha256 mismatch)"
+    curves = job_dir / CURVES
+    want_curves = seal_.get("curves_sha256")
+    if want_curves is not None and not curves.is_file():
+        return f"{CURVES} is missing"
+    if want_curves is not None and file_sha256(curves) != want_curves:
+        return f"{CURVES} changed since the run (sha256 mismatch)"
+    if results_sha256(record) != seal_.get("results_sha256"):
+        return "the record's metrics were edited since the run (sha256 mismatch)"
+    try:
+        identity = read_plan_identity(plan)
+    except PlanError as exc:
+        return str(exc)
+    keys = ("scenario_hash", "user_seed", "n_uavs", "n_slots")
+    if identity is None or any(identity.get(k) != seal_.get(k) for k in keys):
+        return f"{PLAN} was made for another problem than the record's"
+    return None
 
 
 def write_record(job_dir: Path, record: Record) -> None:
@@ -254,6 +339,35 @@ def read_references(root: Path) -> dict[str, dict]:
     return out
 
 
+LOCK = ".lock"
+
+
+@contextlib.contextmanager
+def locked(root: Path, wait: bool = False):
+    """Hold the store's lock (``ROOT/.lock``, an exclusive ``flock`` released when the
+    process ends, however it ends) for the block. Another holder is a :class:`StoreError`
+    naming its PID, or, with ``wait``, a wait until it lets go."""
+    import fcntl
+
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            raise StoreError(
+                f"{root} is in use by another run-all (PID {holder}); wait for it, or pass "
+                "--wait to queue behind it"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def clean_partial(root: Path) -> int:
     """Remove temporary files a killed run left behind; returns how many."""
     removed = 0
@@ -264,17 +378,39 @@ def clean_partial(root: Path) -> int:
     return removed
 
 
-def load_records(root: str | Path) -> list[Record]:
+REDO_HINT = (
+    "re-run the run-all that wrote this store with the same --out (finished jobs are "
+    "skipped, this one is redone), or delete the job's directory"
+)
+
+
+def load_records(root: str | Path, verify: bool = True) -> list[Record]:
     """Every finished record under ``root`` (ok and failed), sorted by experiment, method,
-    scenario and seed."""
+    scenario and seed. With ``verify`` (the report), a record that cannot be read or does
+    not verify (:func:`verify_record`) is a :class:`StoreError` naming the job and the fix:
+    the report never publishes a number it cannot check."""
     root = Path(root)
     if not (root / "runs").is_dir():
         raise StoreError(f"{root}: no results store here (expected {root / 'runs'})")
-    records = []
+    records, bad = [], []
     for job_dir in sorted((root / "runs").iterdir()):
-        rec = read_record(job_dir) if job_dir.is_dir() else None
-        if rec is not None:
+        if not job_dir.is_dir():
+            continue
+        try:
+            rec = read_record(job_dir)
+        except StoreError as exc:
+            bad.append(str(exc))
+            continue
+        why = verify_record(rec) if (rec is not None and verify) else None
+        if why is not None:
+            bad.append(f"{rec.key} ({job_dir.name}): {why}")
+        elif rec is not None:
             records.append(rec)
+    if bad:
+        more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+        raise StoreError(
+            f"{root}: {len(bad)} job(s) cannot be verified: {'; '.join(bad[:3])}{more}; {REDO_HINT}"
+        )
     job_order = ("experiment", "label", "scenario_label", "seed")
     return sorted(records, key=lambda r: tuple(str(r.job.get(k)) for k in job_order))
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import store
-from ..atomic import atomic_write_text
+from ..atomic import commit_texts
 from ..plan import Plan
 from . import figures, tables
 
@@ -63,12 +63,10 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         "operations": (tables.ops_table(records), "Operation counts: paper formulas and measured"),
         "paper": (tables.paper_table(records, facts), "The paper's numbers beside the suite's"),
     }
-    tex_parts = []
-    for name, (df, caption) in named.items():
-        tex = tables.to_latex(df, caption, f"tab:{name}")
-        atomic_write_text(tex_dir / f"{name}.tex", tex)
-        tex_parts.append(tex)
-    atomic_write_text(root / "tables.tex", "\n".join(tex_parts))
+    texts = [
+        (tex_dir / f"{name}.tex", tables.to_latex(df, caption, f"tab:{name}"))
+        for name, (df, caption) in named.items()
+    ]
     figs = _figures(records, facts, fig_dir, pdf)
     names = defaultdict(list)  # problems sharing a bound file share one sweep line
     for key, refs in references.items():
@@ -77,7 +75,9 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     if sweeps:
         figs += figures.power_sweep(sweeps, fig_dir / "power_sweep.png", pdf)
     md = _markdown(root, records, named, figs, _paper_sweep(references))
-    atomic_write_text(root / "REPORT.md", md)
+    # tables and the report move into place together, REPORT.md last
+    texts += [(root / "tables.tex", "\n".join(t for _, t in texts)), (root / "REPORT.md", md)]
+    commit_texts(texts)
     return {"report": root / "REPORT.md", "tables": root / "tables.tex", "figures": figs}
 
 

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_open
+
 
 def _plt():
     import matplotlib
@@ -58,12 +60,13 @@ def save(fig, path: str | Path, pdf: bool = False) -> list[Path]:
     plt = _plt()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150, bbox_inches="tight")
-    written = [path]
-    if pdf:
-        fig.savefig(path.with_suffix(".pdf"), bbox_inches="tight")
-        written.append(path.with_suffix(".pdf"))
-    plt.close(fig)
+    written = [path, path.with_suffix(".pdf")] if pdf else [path]
+    try:
+        for out in written:  # atomically: a killed report never leaves a partial figure
+            with atomic_open(out, "wb") as fh:
+                fig.savefig(fh, format=out.suffix[1:], dpi=150, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return written
 
 

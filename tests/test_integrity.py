@@ -1,0 +1,269 @@
+"""The store verifies itself: a record whose plan, curves or metrics changed, or whose
+files are missing or unreadable, is redone on resume and refused by the report; plans
+carry their problem's identity; report files appear whole; one run-all per store."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import uavbench as ub
+from uavbench import store
+from uavbench.atomic import commit_texts
+from uavbench.cli import main
+from uavbench.plan import PlanError
+from uavbench.report.build import build_report
+from uavbench.runner import expand_jobs, load_profile, run_jobs
+
+TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pristine")
+    jobs, _ = expand_jobs(load_profile(TINY_PROFILE), experiments=["main"], seeds=[0])
+    run_jobs(jobs, root, n_workers=1, progress=False, log=lambda *_: None)
+    return root, jobs
+
+
+@pytest.fixture
+def copy(pristine, tmp_path):
+    root, jobs = pristine
+    dest = tmp_path / "store"
+    shutil.copytree(root, dest)
+    return dest, jobs
+
+
+def _dirs(root):
+    return sorted(p for p in (root / "runs").iterdir() if p.is_dir())
+
+
+def _edit_ee(job_dir):
+    data = json.loads((job_dir / store.RECORD).read_text())
+    data["metrics"]["ee"] *= 1.5
+    (job_dir / store.RECORD).write_text(json.dumps(data))
+
+
+def _delete_plan(job_dir):
+    (job_dir / store.PLAN).unlink()
+
+
+def _truncate_record(job_dir):
+    text = (job_dir / store.RECORD).read_text()
+    (job_dir / store.RECORD).write_text(text[: len(text) // 2])
+
+
+def _bare_ok_record(job_dir):
+    (job_dir / store.RECORD).write_text('{"status": "ok"}')
+
+
+def _fake_curves(job_dir, change):
+    """Give the job curves (resealed as a run would), then change or delete them."""
+    rec = store.read_record(job_dir)
+    store.write_curves(job_dir / store.CURVES, {"episode": [1, 2], "ee": [1.0, 2.0]})
+    store.seal(rec, job_dir, {k: rec.integrity[k] for k in _IDENTITY})
+    store.write_record(job_dir, rec)
+    if change:
+        store.write_curves(job_dir / store.CURVES, {"episode": [1, 2], "ee": [1.0, 9.0]})
+    else:
+        (job_dir / store.CURVES).unlink()
+
+
+_IDENTITY = ("scenario", "scenario_hash", "user_seed", "n_uavs", "n_slots")
+
+CORRUPTIONS = {
+    "edited EE": (_edit_ee, "metrics were edited"),
+    "deleted plan": (_delete_plan, "plan.npz is missing"),
+    "half-written record": (_truncate_record, "unreadable record"),
+    "status-only record": (_bare_ok_record, "the record lacks"),
+    "edited curves": (lambda d: _fake_curves(d, True), "curves.csv changed"),
+    "deleted curves": (lambda d: _fake_curves(d, False), "curves.csv is missing"),
+}
+
+
+@pytest.mark.parametrize("case", list(CORRUPTIONS))
+def test_a_corrupt_job_is_refused_by_the_report_and_redone(copy, case):
+    root, jobs = copy
+    corrupt, message = CORRUPTIONS[case]
+    victim = _dirs(root)[0]
+    corrupt(victim)
+    with pytest.raises(store.StoreError, match=message) as err:
+        build_report(root)
+    assert victim.name in str(err.value) and "re-run the run-all" in str(err.value)
+    lines = []
+    counts = run_jobs(jobs, root, n_workers=1, progress=False, log=lines.append)
+    assert counts["done"] == 1 and counts["skipped"] == len(jobs) - 1, counts
+    assert any(line.startswith("redo ") and message in line for line in lines), lines
+    build_report(root)  # verifies again, and publishes
+
+
+def test_swapped_plans_are_detected(copy):
+    root, jobs = copy
+    a, b = _dirs(root)[:2]
+    pa, pb = a / store.PLAN, b / store.PLAN
+    tmp = a / "swap.npz"
+    os.replace(pa, tmp)
+    os.replace(pb, pa)
+    os.replace(tmp, pb)
+    with pytest.raises(store.StoreError, match="2 job\\(s\\) cannot be verified"):
+        build_report(root)
+    counts = run_jobs(jobs, root, n_workers=1, progress=False, log=lambda *_: None)
+    assert counts["done"] == 2
+
+
+def test_records_carry_the_seal(pristine):
+    root, _ = pristine
+    for rec in store.load_records(root):
+        seal = rec.integrity
+        assert seal["plan_sha256"] == store.file_sha256(rec.path / store.PLAN)
+        assert seal["results_sha256"] == store.results_sha256(rec)
+        assert seal["n_uavs"] == rec.dims["n_uavs"] and seal["n_slots"] == rec.dims["n_slots"]
+        assert seal["scenario_hash"] == rec.provenance["scenario_hash"]
+
+
+# --------------------------------------------------------------------------- plan identity
+
+
+@pytest.fixture
+def saved_plan(tmp_path, tiny):
+    res = ub.run_method("loiter", tiny)
+    path = tmp_path / "plan.npz"
+    res.plan.save(path, ub.plan_identity(tiny, res.plan))
+    return path
+
+
+def test_evaluate_refuses_a_plan_for_another_user_seed(saved_plan, capsys):
+    code = main(["evaluate", str(saved_plan), "--scenario", "tiny", "--user-seed", "5"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "user seed" in err and "--force" in err and err.count("\n") == 1
+    assert (
+        main(
+            [
+                "evaluate",
+                str(saved_plan),
+                "--scenario",
+                "tiny",
+                "--user-seed",
+                "5",
+                "--force",
+                "--json",
+            ]
+        )
+        == 0
+    )
+
+
+def test_evaluate_refuses_a_plan_for_another_scenario_or_length(saved_plan, tiny, capsys):
+    t = tiny.params.n_slots
+    assert main(["evaluate", str(saved_plan), "--scenario", "paper"]) == 2
+    assert f"the plan has T = {t} slots" in capsys.readouterr().err
+    other = saved_plan.parent / "other.yaml"
+    raw = dict(tiny.config, name="tiny-copy", altitude_m=250)
+    other.write_text(json.dumps(raw))
+    assert main(["evaluate", str(saved_plan), "--scenario", str(other)]) == 2
+    assert "made for scenario 'tiny'" in capsys.readouterr().err
+    assert main(["evaluate", str(saved_plan), "--scenario", "tiny"]) == 0
+
+
+def test_plan_identity_round_trip(saved_plan, tiny):
+    ident = ub.read_plan_identity(saved_plan)
+    assert ident["scenario"] == "tiny" and ident["scenario_hash"] == tiny.hash
+    assert ub.identity_mismatch(ident, tiny, ub.Plan.load(saved_plan)) is None
+
+
+@pytest.mark.parametrize(
+    "positions",
+    [
+        lambda p: p.astype(np.complex128),
+        lambda p: np.array([[[2**80, 0]]] * len(p), dtype=object),
+        lambda p: p.astype(str),
+        lambda p: p > 0,
+    ],
+)
+def test_non_real_plan_arrays_are_refused(tiny, positions):
+    plan = ub.run_method("loiter", tiny).plan
+    with pytest.raises(PlanError, match="real numbers"):
+        ub.Plan(positions=positions(plan.positions), tx_power_w=plan.tx_power_w)
+
+
+# --------------------------------------------------------------------------- atomic report
+
+
+def test_a_failing_figure_leaves_no_partial_file(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from uavbench.report import figures
+
+    def broken(self, fh, **kwargs):
+        fh.write(b"\x89PNG partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(Figure, "savefig", broken)
+    with pytest.raises(OSError, match="disk full"):
+        figures.ee_per_slot({"a": np.ones(3)}, tmp_path / "x.png")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_commit_texts_moves_nothing_on_error(tmp_path):
+    (tmp_path / "REPORT.md").write_text("old")
+    with pytest.raises(TypeError):  # the second text is not a string: nothing moves
+        commit_texts([(tmp_path / "a.tex", "new"), (tmp_path / "REPORT.md", 5)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["REPORT.md"]
+    assert (tmp_path / "REPORT.md").read_text() == "old"
+    commit_texts([(tmp_path / "a.tex", "new"), (tmp_path / "REPORT.md", "new")])
+    assert (tmp_path / "REPORT.md").stat().st_mtime_ns >= (tmp_path / "a.tex").stat().st_mtime_ns
+
+
+# --------------------------------------------------------------------------- one run per store
+
+
+def test_a_second_run_all_on_the_same_store_refuses(tmp_path):
+    with store.locked(tmp_path):
+        cmd = [
+            sys.executable,
+            "-m",
+            "uavbench",
+            "run-all",
+            "--profile",
+            str(TINY_PROFILE),
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+            "--no-report",
+        ]
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert f"PID {os.getpid()}" in out.stderr and "--wait" in out.stderr
+    assert out.stderr.count("\n") == 1
+
+
+def test_wait_queues_behind_the_holder(tmp_path):
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from uavbench import store\n"
+            f"with store.locked(__import__('pathlib').Path({str(tmp_path)!r})):\n"
+            "    print('held', flush=True); time.sleep(2)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert holder.stdout.readline().strip() == "held"
+    t0 = time.time()
+    with store.locked(tmp_path, wait=True):
+        waited = time.time() - t0
+    holder.wait(timeout=30)
+    assert waited > 0.5
+    with pytest.raises(store.StoreError, match="in use"), store.locked(tmp_path):
+        with store.locked(tmp_path):
+            pass
