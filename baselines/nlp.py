@@ -33,6 +33,7 @@ from uavbench.geometry import hull_vertices
 from uavbench.mathops import casadi_ops
 from uavbench.methods import MethodSpec, Problem, Solution
 from uavbench.plan import Plan
+from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, check_bools, check_choice, check_ints, check_numbers
 
 POS_SCALE_M = 1000.0
@@ -414,9 +415,11 @@ def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
     warm_met = evaluate(problem.scenario, warm)
     association, init = fixed_association(problem), plan_to_scaled(problem, warm)
     rounds, best, changed = [], None, 0
+    bar = progress_bar(settings.outer_rounds, "nlp (IPOPT solves)", "rounds")
     for r in range(settings.outer_rounds):
         rnd, plan, met = run_round(problem, association, init, settings, warm_met, changed)
         rounds.append(rnd)
+        bar.update()
         if plan is None:
             break  # an infeasible plan is no basis for the next association
         if best is None or met.ee > best[1].ee:
@@ -426,6 +429,7 @@ def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
         if changed == 0:
             break
         association, init = new_association, plan_to_scaled(problem, plan)
+    bar.close()
     return _solution(problem, settings, warm, warm_met, rounds, best)
 
 
@@ -500,4 +504,5 @@ NLP = MethodSpec(
     budgets={"quick": {"max_iter": 40, "outer_rounds": 1, "max_wall_s": 120.0}, "paper": {}},
     description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
     "loiter warm start",
+    bytes_per_link=2000.0,  # measured 1.3 kB per link (peak RSS, paper, quick budget)
 )

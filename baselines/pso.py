@@ -65,6 +65,7 @@ from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, score_slots
 from uavbench.geometry import decode_actions
 from uavbench.methods import Dims, MethodSpec, Problem, Solution, deployment_ops
 from uavbench.plan import Plan
+from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, check_choice, check_ints, check_numbers
 
 BOUNDARY_STRATEGY = "nearest"
@@ -359,6 +360,7 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
         SlotObjective(sc, m, optimise_power, settings.threads) as objective,
         seeded_global_numpy(swarm_seq),
     ):
+        bar = progress_bar(t_slots, f"{'opso' if optimise_power else 'gpso'}", "slots")
         for t in range(t_slots):
             init = initial_swarm(rng, settings.n_particles, m, optimise_power, previous)
             last_move = positions[t] - positions[t - 1] if t > 0 else None
@@ -367,6 +369,8 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
             previous = result.decision
             new_pos, new_power = objective.decode(previous[None], positions[t], last_move)
             positions[t + 1], power[t] = new_pos[0], new_power[0]
+            bar.update()
+        bar.close()
     wall = time.perf_counter() - t0
     _check_dynamics(positions, power, p)
     links = objective.evals * m * sc.n_users

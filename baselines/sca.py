@@ -40,6 +40,7 @@ from uavbench.energy import blade_power_w, induced_root, parasite_coefficient, p
 from uavbench.geometry import hull_vertices
 from uavbench.methods import MethodSpec, Problem, Solution
 from uavbench.params import SystemParams
+from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, check_choice, check_ints, check_numbers
 
 RATE_SCALE = 1e-6
@@ -586,9 +587,11 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     build_s = time.perf_counter() - t0
     log: list[Iteration] = []
     status, rho = "max_iters", settings.trust_region_m
+    bar = progress_bar(settings.max_iters, "sca", "iterations")
     for _ in range(settings.max_iters):
         rec, new, failure = sca_iteration(problem, fleet, sub, cur, rho, settings)
         log.append(rec)
+        bar.update()
         if failure is not None:
             status = failure
             break
@@ -600,6 +603,7 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
         if gain < settings.tol:
             status = "converged"
             break
+    bar.close()
     return _solution(fleet, sub, cur, log, status, build_s, warm_metrics, seed)
 
 
@@ -690,4 +694,5 @@ SCA = MethodSpec(
     budgets={"quick": {"max_iters": 3, "tol": 1e-4}, "paper": {}},
     description="SCA (Wu 2018 rate bound, Zeng 2019 propulsion slack) + Dinkelbach power, "
     "cvxpy/Clarabel, fixed TAKM association, loiter warm start",
+    bytes_per_link=4000.0,  # measured 2.7 kB per link (peak RSS, paper, quick budget)
 )

@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,7 +35,6 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
-from tqdm.auto import tqdm
 
 from uavbench.atomic import atomic_open
 from uavbench.deploy import Deployment
@@ -46,6 +44,7 @@ from uavbench.learners.buffer import Batch, ReplayBuffer
 from uavbench.learners.matd3 import MATD3Agent, MATD3Config
 from uavbench.methods import Problem, Solution
 from uavbench.plan import Plan
+from uavbench.progress import progress_bar
 from uavbench.scenario import Scenario, load_scenario
 
 CHECKPOINT_VERSION = 1
@@ -238,8 +237,7 @@ def _train(
         state = load_checkpoint(ckpt)
         _restore(loop, state)
         source = "cache" if state["finished"] else "resumed"
-    show = cfg.progress and sys.stderr.isatty()
-    bar = tqdm(total=cfg.episodes, initial=loop.episode, desc=algo, disable=not show, leave=False)
+    bar = progress_bar(cfg.episodes, f"{algo} training", "episodes", loop.episode, cfg.progress)
     while loop.episode < cfg.episodes:
         row = _episode(loop, cfg)
         for k in CURVE_KEYS:

@@ -97,7 +97,7 @@ def test_fresh_import_writes_no_log(tmp_path):
         " 'iterations': 2})\n"
         "print(len(logging.getLogger().handlers), sorted(os.listdir('.')))\n"
     )
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "PYTHONPATH": str(REPO), "UAVBENCH_PROGRESS": "0"}  # no progress lines
     out = subprocess.run(
         [sys.executable, "-c", code],
         cwd=tmp_path,

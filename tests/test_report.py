@@ -135,11 +135,11 @@ def test_paper_table_matches_learners_by_init():
         _fake("matd3", "takm", "paper-u10", 3.0e6, exp="unseen-users"),
     ]
     df = tables.paper_table(records).set_index("quantity")
-    assert df.loc["MATD3 + TAKM test, same users (rng 1): EE (bit/J)", "suite"] == "5e+06"
-    assert df.loc["MATD3 + CKM: EE (bit/J)", "suite"] == "4e+06"
-    assert df.loc["MATD3 + CKM: EE (bit/J)", "ratio"] == f"{4.0e6 / 4.45e6:.2f}"
-    assert df.loc["MATD3 test, unseen users (rng 10): EE (bit/J)", "suite"] == "3e+06"
-    assert df.loc["MATD3 + random pre-placement: EE (bit/J)", "suite"] == "not run"
+    assert df.loc["MATD3 + TAKM test, same users (rng 1): EE (Mbit/J)", "suite"] == "5.000"
+    assert df.loc["MATD3 + CKM: EE (Mbit/J)", "suite"] == "4.000"
+    assert df.loc["MATD3 + CKM: EE (Mbit/J)", "ratio"] == f"{4.0e6 / 4.45e6:.2f}"
+    assert df.loc["MATD3 test, unseen users (rng 10): EE (Mbit/J)", "suite"] == "3.000"
+    assert df.loc["MATD3 + random pre-placement: EE (Mbit/J)", "suite"] == "not run"
 
 
 def test_report_reads_the_deployment_from_the_records(results, monkeypatch):

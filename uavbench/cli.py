@@ -161,16 +161,16 @@ def cmd_bound(args) -> int:
     b = refs["bounds"]
     print(f"{sc.name}: K = {sc.n_users}, M = {problem.n_uavs}, TAKM start")
     for kind in ("single-user", "static", "reachable"):
-        print(f"  {kind:12s} {b[kind]['value']:.6g} bit/J")
+        print(f"  {kind:12s} {b[kind]['value'] / 1e6:.4f} Mbit/J")
     floor = b["reachable"]["details"]["power_floor_w"]
     print(
         f"static and reachable certify feasible plans from the TAKM start with every power "
         f">= {floor:.4g} W; {refs['wall_s']:.0f} s"
     )
     sw = refs["power_sweep"]
-    print("loiter plan, power / P_max -> EE bit/J (coverage):")
+    print("loiter plan, power / P_max -> EE Mbit/J (coverage):")
     for frac, ee, cov in zip(sw["fractions"], sw["ee"], sw["coverage"], strict=True):
-        print(f"  {frac:5.3f}  {ee:.6g}  ({100 * cov:.1f} %)")
+        print(f"  {frac:5.3f}  {ee / 1e6:.4f}  ({100 * cov:.1f} %)")
     return 0
 
 

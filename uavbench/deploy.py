@@ -97,9 +97,10 @@ class Deployment:
 
 
 def _sq_dists(points: np.ndarray, centroids: np.ndarray) -> np.ndarray:
-    """(K, M) squared distances."""
-    diff = points[:, None, :] - centroids[None, :, :]
-    return np.einsum("kmi,kmi->km", diff, diff)
+    """(K, M) squared distances (per axis, no (K, M, 2) temporary; exact)."""
+    dx = points[:, 0:1] - centroids[None, :, 0]
+    dy = points[:, 1:2] - centroids[None, :, 1]
+    return dx * dx + dy * dy
 
 
 def _kmeans_pp(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
@@ -202,20 +203,66 @@ def clustering_rates_bps(scenario, clustering: Clustering) -> np.ndarray:
     return rate_bps(channel_gain(horiz, p), p.p_max_w / sizes, p.bandwidth_hz / sizes, p)
 
 
+def max_users_per_uav(scenario) -> int:
+    """The most users one UAV can give R_min at once, directly above all of them at P_max:
+    the largest N with ``(B/N) log2(1 + g(0) P_max / (N sigma^2)) >= R_min`` (the rate
+    falls with N). 0 when not even one user can be served."""
+    p = scenario.params
+    g0 = float(channel_gain(np.zeros(1), p)[0])
+
+    def ok(n: int) -> bool:
+        return bool(rate_bps(g0, p.p_max_w / n, p.bandwidth_hz / n, p) >= p.r_min_bps)
+
+    if not ok(1):
+        return 0
+    hi = 1
+    while hi < scenario.n_users and ok(min(2 * hi, scenario.n_users)):
+        hi = min(2 * hi, scenario.n_users)
+    if hi == scenario.n_users:
+        return hi
+    lo, hi = hi, min(2 * hi, scenario.n_users)  # ok(lo), not ok(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
 def min_fleet(scenario, seed: int = 0, cap: int | None = None) -> tuple[int, Clustering]:
-    """Algorithm 2: the first M in 1..cap whose TAKM clustering serves every user at R_min."""
+    """Algorithm 2: the first M in 1..cap whose TAKM clustering serves every user at R_min.
+
+    Fleets below ``ceil(K / max_users_per_uav)`` cannot serve everyone (some cluster would
+    hold more users than any UAV can serve), so the search starts there and a cap below
+    it fails at once; the result is that of the plain search from M = 1. A progress bar
+    appears when the search runs longer than 2 s.
+    """
+    from tqdm import tqdm
+
     cap = scenario.max_uavs if cap is None else cap
     cap = min(cap, scenario.n_users)
+    p = scenario.params
+    per_uav = max_users_per_uav(scenario)
+    first = -(-scenario.n_users // per_uav) if per_uav else cap + 1
+    if first > cap:
+        raise DeploymentError(
+            f"no fleet of up to {cap} UAVs gives every user R_min = {p.r_min_bps:g} bit/s: "
+            f"one UAV serves at most {per_uav} users at R_min even directly above them, so "
+            f"the K = {scenario.n_users} users need at least {first}; raise uavs.max or "
+            "lower r_min_bps"
+        )
     worst = None
-    for m in range(1, cap + 1):
+    bar = tqdm(
+        range(first, cap + 1), desc="Algorithm 2: fleet size M", unit="M", delay=2.0, leave=False
+    )
+    for m in bar:
         result = takm(scenario, m, seed=seed)
         rates = clustering_rates_bps(scenario, result)
-        if (rates >= scenario.params.r_min_bps).all():
+        if (rates >= p.r_min_bps).all():
+            bar.close()
             return m, result
         worst = rates.min()
     raise DeploymentError(
         f"no fleet of up to {cap} UAVs gives every user R_min = "
-        f"{scenario.params.r_min_bps:g} bit/s (worst user at M={cap}: {worst:.4g} bit/s); "
+        f"{p.r_min_bps:g} bit/s (worst user at M={cap}: {worst:.4g} bit/s); "
         "raise uavs.max or lower r_min_bps"
     )
 

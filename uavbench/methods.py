@@ -20,6 +20,7 @@ complexity formula for the run (``op_formula``).
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -136,6 +137,9 @@ class MethodSpec:
     {"offline": ops, "online": ops}."""
     paper_ops_key: str | None = None
     """Key of the paper's published operation counts (paper reference ``operations``)."""
+    bytes_per_link: float = 0.0
+    """Memory the method holds per (slot, UAV, user) link at once, bytes (0: it works in
+    chunks); :func:`check_memory` refuses a problem that would not fit."""
 
     def resolve_budget(self, budget: str | dict = "quick", config: dict | None = None):
         """The settings of one run: a named budget, or a dict merged over ``quick``, with
@@ -178,6 +182,39 @@ def deployment_ops(dims: Dims) -> int:
     return dims.n_uavs * dims.n_users * dims.kmeans_iterations + dims.n_uavs**3
 
 
+BYTES_PER_USER_SLOT = 64.0
+"""The evaluator's per-plan outputs (rates, association and their temporaries), bytes per
+(slot, user)."""
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the OS can give now (Linux ``SC_AVPHYS_PAGES``), None where unknown."""
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def memory_estimate_bytes(spec: MethodSpec, dims: Dims) -> float:
+    """What a run holds at once: T x M x K links at the method's ``bytes_per_link`` plus
+    the evaluator's T x K outputs (documented in docs/performance.md)."""
+    links = dims.n_slots * dims.n_uavs * dims.n_users
+    return links * spec.bytes_per_link + dims.n_slots * dims.n_users * BYTES_PER_USER_SLOT
+
+
+def check_memory(spec: MethodSpec, dims: Dims, available: int | None = None) -> None:
+    """:class:`SettingsError` when the run's :func:`memory_estimate_bytes` exceeds 80 % of
+    the available memory (or ``available``)."""
+    available = available_memory_bytes() if available is None else available
+    need = memory_estimate_bytes(spec, dims)
+    if available is not None and need > 0.8 * available:
+        raise SettingsError(
+            f"{spec.name}: T x M x K = {dims.n_slots} x {dims.n_uavs} x {dims.n_users} links "
+            f"need about {need / 2**30:.1f} GiB, {available / 2**30:.1f} GiB are available; "
+            "use a smaller scenario or a method that works in chunks"
+        )
+
+
 def make_problem(
     scenario, clustering: str = "takm", n_uavs: int | None = None, work_dir: Path | None = None
 ) -> Problem:
@@ -201,6 +238,7 @@ def run_method(
     problem = make_problem(
         scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
     )
+    check_memory(spec, problem.dims)
     t0 = time.perf_counter()
     solution = spec.solve(problem, settings, seed)
     wall = time.perf_counter() - t0

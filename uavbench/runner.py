@@ -387,12 +387,14 @@ def _summary(record: store.Record) -> dict:
 def summary_line(s: dict) -> str:
     """One line per finished job or bound task."""
     if s["status"] == "ok" and "bound" in s:
-        return f"done   {s['key']}: EE upper bound {s['bound']:.4g} bit/J ({s['wall_s']:.1f} s)"
+        bound = s["bound"] / 1e6
+        return f"done   {s['key']}: EE upper bound {bound:.4f} Mbit/J ({s['wall_s']:.1f} s)"
     if s["status"] == "ok":
         flag = "" if s["valid"] else "  INVALID"
         return (
-            f"done   {s['key']}: EE {s['ee']:.4g} bit/J, coverage {100 * s['coverage']:.1f} %, "
-            f"unsafe slots {s['safety']:.1f} % ({s['wall_s']:.1f} s){flag}"
+            f"done   {s['key']}: EE {s['ee'] / 1e6:.4f} Mbit/J, "
+            f"coverage {100 * s['coverage']:.1f} %, unsafe slots {s['safety']:.1f} % "
+            f"({s['wall_s']:.1f} s){flag}"
         )
     return f"FAILED {s['key']}: {s['error']}"
 
@@ -401,6 +403,7 @@ def summary_line(s: dict) -> str:
 
 
 def _worker_init() -> None:
+    os.environ["UAVBENCH_PROGRESS"] = "0"  # the runner's bar counts the jobs
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
 

@@ -183,13 +183,7 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
             series[r.job["label"]].append(r.per_slot["ee"])
         mean_series = {lab: np.mean(v, axis=0) for lab, v in series.items()}
         written += figures.ee_per_slot(mean_series, fig_dir / f"ee_per_slot__{stem}.png", pdf)
-    learning, iterative = {}, {}
-    for r in ok:
-        path = r.path / store.CURVES
-        if path.is_file():
-            name = f"{r.job['label']}/{r.job['scenario_label']}/s{r.job['seed']}"
-            c = store.read_curves(path)
-            (learning if "episode" in c else iterative)[name] = c
+    learning, iterative = curve_sets(ok)
     if learning:
         written += figures.learning_curves(learning, fig_dir / "learning_curves.png", pdf)
     if iterative:
@@ -207,6 +201,24 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
         if pts:
             written += figures.sweep(pts, xlabel, fig_dir / f"sweep__{exp}.png", pdf)
     return written
+
+
+def curve_sets(records) -> tuple[dict, dict]:
+    """(learning curves, iteration curves) of the records, each training drawn once: a
+    policy rolled out on another scenario carries its training run's curves (the same
+    file content), which are kept once and named by the training scenario."""
+    learning, iterative, drawn = {}, {}, set()
+    for r in records:
+        path = r.path / store.CURVES
+        digest = r.integrity.get("curves_sha256")
+        if not path.is_file() or digest in drawn:
+            continue
+        drawn.add(digest)
+        c = store.read_curves(path)
+        trained_on = r.stats.get("settings", {}).get("train_scenario") or r.job["scenario_label"]
+        name = f"{r.job['label']}/{trained_on}/s{r.job['seed']}"
+        (learning if "episode" in c else iterative)[name] = c
+    return learning, iterative
 
 
 def _markdown(root: Path, records, named, figs, paper_sweep: dict | None) -> str:

@@ -109,7 +109,9 @@ def trajectories(scenario, plans: dict, path: str | Path, pdf: bool = False) -> 
     n = max(1, len(plans))
     cols = min(3, n)
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.2 * cols, 4.4 * rows), squeeze=False, layout="constrained"
+    )
     for ax, (name, plan) in zip(axes.ravel(), plans.items(), strict=False):
         draw_threats(ax, scenario)
         ax.scatter(scenario.users[:, 0], scenario.users[:, 1], s=2, c="0.6")
@@ -128,16 +130,17 @@ def learning_curves(curves: dict[str, dict], path: str | Path, pdf: bool = False
     plt = _plt()
     panels = [
         ("return", "episode return"),
-        ("ee", "mean EE (bit/J)"),
+        ("ee", "mean EE (Mbit/J)"),
         ("safety_violation_pct", "unsafe slots (%)"),
         ("rate_violation_pct", "rate violations (%)"),
     ]
-    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4), layout="constrained")
     for ax, (key, title) in zip(axes, panels, strict=True):
         for name, c in curves.items():
             if key not in c or "episode" not in c:
                 raise KeyError(f"learning curves of {name} lack {key!r} (have {sorted(c)})")
-            ax.plot(c["episode"], c[key], lw=1, label=name)
+            scale = 1e-6 if key == "ee" else 1.0
+            ax.plot(c["episode"], np.asarray(c[key], dtype=float) * scale, lw=1, label=name)
         ax.set_xlabel("episode")
         ax.set_title(title)
     axes[0].legend(fontsize=7)
@@ -169,6 +172,10 @@ def rate_distribution(
         ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", lw=1.2, label=name)
     ax.axvline(r_min_bps / 1e6, color="k", ls="--", lw=1, label="R_min")
     ax.set_xscale("log")
+    from matplotlib.ticker import LogLocator, NullFormatter
+
+    ax.xaxis.set_major_locator(LogLocator(base=10.0, numticks=8))  # decades only
+    ax.xaxis.set_minor_formatter(NullFormatter())  # no labels on minor ticks: no overlap
     ax.set_xlabel("user rate at the final slot (Mbit/s)")
     ax.set_ylabel("fraction of users")
     ax.legend(fontsize=7)

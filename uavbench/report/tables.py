@@ -371,10 +371,14 @@ def paper_table(records: list[Record], deployment_facts: dict | None = None) -> 
     ok = ok_records(records)
     rows = []
     for key, text, exp, method, init, scen in PAPER_ROWS:
-        rows.append(_paper_row(text, ee_ref[key], _find(ok, exp, method, init, scen), "EE (bit/J)"))
+        rows.append(
+            _paper_row(text, ee_ref[key], _find(ok, exp, method, init, scen), "EE (Mbit/J)")
+        )
     for seed, value in ee_ref["matd3_test_unseen_users"].items():
         recs = _find(ok, "unseen-users", "matd3", "takm", f"paper-u{seed}")
-        rows.append(_paper_row(f"MATD3 test, unseen users (rng {seed})", value, recs, "EE (bit/J)"))
+        rows.append(
+            _paper_row(f"MATD3 test, unseen users (rng {seed})", value, recs, "EE (Mbit/J)")
+        )
     if deployment_facts:
         clus = ref["clustering"]
         rows.append(
@@ -416,15 +420,15 @@ def _paper_row(text, paper_value, recs, unit):
     if not recs:
         return {
             "quantity": f"{text}: {unit}",
-            "paper": _fmt(paper_value),
+            "paper": f"{paper_value / 1e6:.3f}",
             "suite": "not run",
             "ratio": "-",
         }
     mean = float(np.mean([r.metrics["ee"] for r in recs]))
     return {
         "quantity": f"{text}: {unit}",
-        "paper": _fmt(paper_value),
-        "suite": _fmt(mean),
+        "paper": f"{paper_value / 1e6:.3f}",
+        "suite": f"{mean / 1e6:.3f}",
         "ratio": f"{mean / paper_value:.2f}",
     }
 

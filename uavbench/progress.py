@@ -1,0 +1,72 @@
+"""Progress of long work inside a method: a tqdm bar on a terminal, one line every
+``LINE_EVERY_S`` seconds on stderr elsewhere (logs, CI), nothing when the environment
+sets ``UAVBENCH_PROGRESS=0`` (the runner's workers do: its own bar counts the jobs)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+LINE_EVERY_S = 10.0
+
+
+class _Lines:
+    """A progress reporter for a non-terminal stderr: one line now and then."""
+
+    def __init__(self, total: int, desc: str, unit: str, initial: int = 0):
+        self.total, self.desc, self.unit, self.n = total, desc, unit, initial
+        self.t0 = self.last = time.monotonic()
+        self.shown = None
+        self.postfix = ""
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        now = time.monotonic()
+        if now - self.last >= LINE_EVERY_S or self.n == self.total:
+            self._line(now)
+
+    def set_postfix(self, **values) -> None:
+        """Extra values shown at the end of the next line (tqdm's ``set_postfix``)."""
+        self.postfix = ", ".join(f"{k}={v}" for k, v in values.items())
+
+    def close(self) -> None:
+        """A last line when the work ended early (converged) or was never shown."""
+        if self.shown != self.n:
+            self._line(time.monotonic())
+
+    def _line(self, now: float) -> None:
+        self.last, self.shown = now, self.n
+        print(
+            f"{self.desc}: {self.n}/{self.total} {self.unit} ({now - self.t0:.0f} s)"
+            + (f" {self.postfix}" if self.postfix else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+class _Silent:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_postfix(self, **values) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def enabled() -> bool:
+    """False when ``UAVBENCH_PROGRESS=0``."""
+    return os.environ.get("UAVBENCH_PROGRESS", "1") != "0"
+
+
+def progress_bar(total: int, desc: str, unit: str = "it", initial: int = 0, show: bool = True):
+    """An object with ``update(n)`` and ``close()`` reporting progress to stderr."""
+    if not (show and enabled()):
+        return _Silent()
+    if sys.stderr.isatty():
+        from tqdm.auto import tqdm
+
+        return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False)
+    return _Lines(total, desc, unit, initial)
