@@ -134,3 +134,18 @@ def test_bound_against_brute_force_on_one_slot(users, n_uavs):
 def test_bad_kind_is_an_error(tiny):
     with pytest.raises(ValueError, match="bound kind"):
         bounds.ee_upper_bound(tiny, ub.deploy(tiny), "exact")
+
+
+@pytest.mark.slow
+def test_paper_bound_is_above_every_quick_method_and_close(paper):
+    """paper (K = 400, M = 4): the reachable bound, two processes, is above every covered
+    quick plan and within 2 % of the best of them (a looser bound would be useless)."""
+    found = bounds.ee_upper_bounds(paper, ub.deploy(paper), n_workers=2)
+    reach = found["reachable"]
+    best = 0.0
+    for name in ub.methods():
+        res = ub.run_method(name, paper, seed=0, budget="quick")
+        if bounds.covers(reach, res.plan, res.metrics):
+            assert res.metrics.ee <= reach.value, name
+            best = max(best, res.metrics.ee)
+    assert best > 0 and reach.value <= 1.02 * best, (reach.value, best)
