@@ -207,3 +207,20 @@ def test_rate_axis_tick_labels_do_not_overlap(monkeypatch):
     for i, a in enumerate(labels):
         for b in labels[i + 1 :]:
             assert not _overlap(a, b)
+
+
+def test_one_unit_for_ee_on_the_console():
+    from uavbench.runner import summary_line
+
+    job = {
+        "key": "k",
+        "status": "ok",
+        "wall_s": 1.0,
+        "ee": 5.4916e6,
+        "coverage": 1.0,
+        "safety": 0.0,
+        "valid": True,
+    }
+    assert "EE 5.4916 Mbit/J" in summary_line(job)
+    bound = {"key": "bounds/paper", "status": "ok", "wall_s": 1.0, "bound": 5.5656e6}
+    assert "5.5656 Mbit/J" in summary_line(bound)

@@ -68,7 +68,9 @@ def test_report_numbers_equal_rescored_plans(results):
 
 def test_latex_is_well_formed(results):
     tex_files = [results / "tables.tex", *sorted((results / "tables").glob("*.tex"))]
-    assert len(tex_files) == 6  # tables.tex + ee, gap, violations, operations, paper
+    assert (
+        len(tex_files) == 8
+    )  # tables.tex + ee, gap, iqm, improvement, violations, operations, paper
     for path in tex_files:
         text = path.read_text()
         begins = re.findall(r"\\begin\{(\w+)\}", text)

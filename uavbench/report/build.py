@@ -53,11 +53,20 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     tex_dir.mkdir(parents=True, exist_ok=True)
     facts = _deployment_facts(root)
     references, labels = _references(root)
+    scores, normalised_by = tables.normalised_scores(records, references)
     named = {
         "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
         "gap": (
             tables.gap_table(records, references, labels),
             "Certified EE upper bounds and the optimality gap of the best known plan",
+        ),
+        "iqm": (
+            tables.iqm_table(scores),
+            "Interquartile mean of the normalised EE (stratified bootstrap 95 % CI)",
+        ),
+        "improvement": (
+            tables.improvement_table(scores),
+            "Probability of improvement P(row > column) on shared tasks",
         ),
         "violations": (tables.violation_table(records), "Constraint violations by kind"),
         "operations": (tables.ops_table(records), "Operation counts: paper formulas and measured"),
@@ -74,7 +83,13 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     sweeps = {" = ".join(names[r["key"]]): r["power_sweep"] for r in references.values()}
     if sweeps:
         figs += figures.power_sweep(sweeps, fig_dir / "power_sweep.png", pdf)
-    md = _markdown(root, records, named, figs, _paper_sweep(references))
+    if scores:
+        from .rlstats import performance_profile
+
+        tau = np.linspace(0.7, 1.0, 61)
+        curves = {m: performance_profile(t, tau) for m, t in sorted(scores.items())}
+        figs += figures.performance_profiles(curves, tau, fig_dir / "performance_profiles.png", pdf)
+    md = _markdown(root, records, named, figs, _paper_sweep(references), normalised_by)
     # tables and the report move into place together, REPORT.md last
     texts += [(root / "tables.tex", "\n".join(t for _, t in texts)), (root / "REPORT.md", md)]
     commit_texts(texts)
@@ -221,7 +236,7 @@ def curve_sets(records) -> tuple[dict, dict]:
     return learning, iterative
 
 
-def _markdown(root: Path, records, named, figs, paper_sweep: dict | None) -> str:
+def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict) -> str:
     ok = tables.ok_records(records)
     failed = [r for r in records if not r.ok]
     prov = next((r.provenance for r in ok), {})
@@ -243,6 +258,22 @@ def _markdown(root: Path, records, named, figs, paper_sweep: dict | None) -> str
         tables.GAP_TEXT,
         "",
         tables.to_markdown(named["gap"][0]),
+        "## RL-standard statistics",
+        "",
+        "The protocol of Agarwal et al. (NeurIPS 2021) on the normalised EE: each run's EE "
+        "over its problem's certified reachable bound, or over the best known feasible EE "
+        "where no bound is stored; an infeasible run scores 0 ("
+        + (", ".join(f"{t}: {h}" for t, h in sorted(normalised_by.items())) or "none")
+        + "). A task is a problem, its runs the seeds; intervals are 95 % percentile "
+        "intervals of a stratified bootstrap (2000 resamples, runs drawn per task). The "
+        "**runs** and **tasks** columns say how much each row rests on; the performance "
+        "profiles are in the figures (`performance_profiles.png`).",
+        "",
+        tables.to_markdown(named["iqm"][0]),
+        "Probability of improvement: the chance that a run of the row method beats a run of "
+        "the column method on a shared task, averaged over the tasks both ran.",
+        "",
+        tables.to_markdown(named["improvement"][0]),
         "## Violations by kind",
         "",
         "Safety kinds are % of slots; rate is % of user-slots; dynamics counts UAV-slots "

@@ -228,3 +228,20 @@ def power_sweep(sweeps: dict[str, dict], path: str | Path, pdf: bool = False) ->
     ax_ee.legend(fontsize=7)
     fig.tight_layout()
     return save(fig, path, pdf)
+
+
+def performance_profiles(
+    profiles: dict[str, tuple], thresholds: np.ndarray, path: str | Path, pdf: bool = False
+) -> list[Path]:
+    """Share of runs whose normalised EE exceeds each threshold, one line per method with
+    its 95 % stratified bootstrap band (Agarwal et al. 2021)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+    for name, (frac, low, high) in profiles.items():
+        (line,) = ax.plot(thresholds, frac, lw=1.2, label=name)
+        ax.fill_between(thresholds, low, high, color=line.get_color(), alpha=0.15, lw=0)
+    ax.set_xlabel("EE / reference (certified bound, else best known)")
+    ax.set_ylabel("fraction of runs above")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=7)
+    return save(fig, path, pdf)

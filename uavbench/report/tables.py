@@ -235,6 +235,70 @@ def gap_table(records: list[Record], references: dict[str, dict], labels: dict[s
     return pd.DataFrame(rows)
 
 
+def normalised_scores(
+    records: list[Record], references: dict[str, dict]
+) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, str]]:
+    """Per method label: {task: (seeds,) EE normalised} and how each task was normalised.
+    A task is a problem (scenario label); its EE is divided by the certified reachable
+    bound where one is stored, else by the best known feasible EE of the store; an
+    infeasible run scores 0 (it failed the task's constraints, SPEC 10), so no aggregate
+    lifts it above a feasible one. Every experiment's runs of a label and problem pool as
+    one task."""
+    best = best_known(records)
+    scores: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    how: dict[str, str] = {}
+    for r in ok_records(records):
+        key = problem_key(r.job)
+        bound = _bound_of(references.get(key))
+        ref = bound["value"] if bound else best.get(key, (None,))[0]
+        if not ref:
+            continue
+        task = r.job["scenario_label"]
+        how[task] = "bound" if bound else "best known"
+        feasible = bool(r.metrics.get("feasible"))  # an infeasible run failed the task: 0
+        scores[r.job["label"]][task].append(float(r.metrics["ee"]) / ref if feasible else 0.0)
+    out = {m: {t: np.asarray(v) for t, v in tasks.items()} for m, tasks in scores.items()}
+    return out, how
+
+
+def iqm_table(scores: dict[str, dict[str, np.ndarray]]) -> pd.DataFrame:
+    """Per method: IQM of the normalised EE over all its runs, 95 % stratified bootstrap
+    interval, and the runs and tasks it rests on."""
+    from .rlstats import iqm_ci
+
+    rows = []
+    for label, tasks in sorted(scores.items()):
+        point, low, high = iqm_ci(tasks)
+        rows.append(
+            {
+                "method": label,
+                "IQM of EE / reference [95% CI]": f"{point:.4f} [{low:.4f}, {high:.4f}]",
+                "runs": int(sum(len(x) for x in tasks.values())),
+                "tasks": len(tasks),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def improvement_table(scores: dict[str, dict[str, np.ndarray]]) -> pd.DataFrame:
+    """P(row > column): the probability that a run of the row method beats a run of the
+    column method on the same task, averaged over their shared tasks (with 95 % CI)."""
+    from .rlstats import probability_of_improvement
+
+    labels = sorted(scores)
+    rows = []
+    for a in labels:
+        row = {"P(row > column)": a}
+        for b in labels:
+            if a == b:
+                row[b] = "-"
+                continue
+            point, low, high = probability_of_improvement(scores[a], scores[b])
+            row[b] = "-" if np.isnan(point) else f"{point:.2f} [{low:.2f}, {high:.2f}]"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 # --------------------------------------------------------------------------- operation counts
 
 MEASURED_KEYS = ("flops", "evals", "iterations", "link", "solves")

@@ -1,0 +1,81 @@
+"""The RL-standard estimators (uavbench/report/rlstats.py) against hand-computed values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uavbench import store
+from uavbench.report import rlstats, tables
+
+
+def test_iqm_by_hand():
+    # 1..8: drop the lowest and highest two, mean of 3, 4, 5, 6 = 4.5
+    assert rlstats.iqm(np.arange(1, 9)) == 4.5
+    assert rlstats.iqm(np.array([0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 100.0, 100.0])) == 1.0
+
+
+def test_probability_of_improvement_by_hand():
+    # task a: X = [1, 2], Y = [0, 3]: pairs 1>0, 1<3, 2>0, 2<3 -> 2/4 = 0.5
+    # task b: X = [5], Y = [5]: a tie counts half -> 0.5; task c only in X: ignored
+    x = {"a": np.array([1.0, 2.0]), "b": np.array([5.0]), "c": np.array([9.0])}
+    y = {"a": np.array([0.0, 3.0]), "b": np.array([5.0])}
+    point, low, high = rlstats.probability_of_improvement(x, y)
+    assert point == 0.5 and low <= point <= high
+    p_xy = rlstats.probability_of_improvement({"a": np.array([2.0])}, {"a": np.array([1.0])})
+    assert p_xy == (1.0, 1.0, 1.0)
+    assert np.isnan(rlstats.probability_of_improvement({"a": x["a"]}, {"z": y["a"]})[0])
+
+
+def test_performance_profile_by_hand():
+    tasks = {"a": np.array([0.8, 0.9, 1.0]), "b": np.array([0.95])}
+    frac, low, high = rlstats.performance_profile(tasks, np.array([0.7, 0.85, 0.99, 1.0]))
+    np.testing.assert_allclose(frac, [1.0, 0.75, 0.25, 0.0])
+    assert (low <= frac).all() and (frac <= high).all()
+
+
+def test_stratified_bootstrap_keeps_each_task_size_and_is_seeded():
+    """Resamples draw within each task: a task of constant scores stays constant, so the
+    pooled mean of two constant tasks has a zero-width interval."""
+    tasks = {"a": np.full(5, 1.0), "b": np.full(3, 3.0)}
+    point, low, high = rlstats.stratified_ci(tasks, np.mean)
+    assert point == low == high == pytest.approx((5 * 1 + 3 * 3) / 8)
+    noisy = {"a": np.random.default_rng(1).normal(size=10)}
+    assert rlstats.iqm_ci(noisy, seed=3) == rlstats.iqm_ci(noisy, seed=3)
+    _, lo, hi = rlstats.iqm_ci(noisy)
+    assert lo < hi
+
+
+def _rec(label, scen, ee, feasible=True, seed=0):
+    job = {
+        "label": label,
+        "scenario_label": scen,
+        "scenario": "paper",
+        "user_seed": None,
+        "overrides": None,
+        "n_uavs": None,
+        "seed": seed,
+        "experiment": "main",
+    }
+    return store.Record(
+        job=job,
+        key=f"{label}{seed}",
+        config_hash="h",
+        status="ok",
+        metrics={"ee": ee, "feasible": feasible},
+    )
+
+
+def test_scores_are_normalised_and_infeasible_runs_score_zero():
+    records = [
+        _rec("a", "paper", 5.0e6),
+        _rec("a", "paper", 4.0e6, seed=1),
+        _rec("b", "paper", 9.0e6, feasible=False),
+    ]
+    scores, how = tables.normalised_scores(records, {})
+    assert how == {"paper": "best known"}
+    np.testing.assert_allclose(scores["a"]["paper"], [1.0, 0.8])
+    np.testing.assert_array_equal(scores["b"]["paper"], [0.0])
+    poi = tables.improvement_table(scores).set_index("P(row > column)")
+    assert poi.loc["a", "b"].startswith("1.00")
+    assert tables.iqm_table(scores).set_index("method").loc["a", "runs"] == 2
