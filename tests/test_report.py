@@ -150,8 +150,13 @@ def test_report_reads_the_deployment_from_the_records(results, monkeypatch):
     def no_deploy(*args, **kwargs):
         raise AssertionError("the report must not re-run the deployment")
 
-    for module in ("uavbench.deploy", "uavbench.methods", "uavbench.env"):
-        monkeypatch.setattr(importlib.import_module(module), "deploy", no_deploy)
+    # import every module before patching any: a module first imported while deploy is
+    # patched would bind the patch as its own original, and keep it after the test
+    modules = [
+        importlib.import_module(m) for m in ("uavbench.deploy", "uavbench.methods", "uavbench.env")
+    ]
+    for module in modules:
+        monkeypatch.setattr(module, "deploy", no_deploy)
     build_report(results)
     for rec in store.load_records(results):
         if rec.ok:
