@@ -192,3 +192,43 @@ def _references(root):
     from uavbench.report.build import _references as refs
 
     return refs(root)[0]
+
+
+def test_tables_compile_in_a_two_column_page_without_overfull_boxes(results, tmp_path):
+    """pdflatex, booktabs and adjustbox: tables.tex inside a minimal two-column document
+    compiles with no error and no overfull box. Skipped, with the reason, without TeX."""
+    import shutil
+    import subprocess
+
+    if shutil.which("pdflatex") is None:
+        pytest.skip("pdflatex is not installed (apt-get install texlive-latex-extra)")
+    doc = tmp_path / "doc.tex"
+    doc.write_text(
+        "\\documentclass[twocolumn]{article}\n"
+        f"{tables.LATEX_PREAMBLE}\n"
+        "\\begin{document}\n"
+        f"\\input{{{results / 'tables.tex'}}}\n"
+        "\\end{document}\n"
+    )
+    out = subprocess.run(
+        ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", doc.name],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    log = (tmp_path / "doc.log").read_text(errors="replace")
+    if "File `adjustbox.sty' not found" in log or "File `booktabs.sty' not found" in log:
+        pytest.skip("booktabs or adjustbox is missing (apt-get install texlive-latex-extra)")
+    assert out.returncode == 0, log[-2000:]
+    assert "Overfull \\hbox" not in log, [line for line in log.splitlines() if "Overfull" in line]
+    assert (tmp_path / "doc.pdf").stat().st_size > 1000
+
+
+def test_numeric_columns_are_right_aligned():
+    import pandas as pd
+
+    df = pd.DataFrame({"method": ["a", "b"], "x (s)": ["1.5", "-"], "y": ["2 [1, 3]", "4"]})
+    tex = tables.to_latex(df, "c", "tab:c")
+    assert "\\begin{tabular}{lrl}" in tex
+    assert "\\begin{table*}" in tex and "max width=\\textwidth" in tex

@@ -301,8 +301,17 @@ def improvement_table(scores: dict[str, dict[str, np.ndarray]]) -> pd.DataFrame:
 
 # --------------------------------------------------------------------------- operation counts
 
-MEASURED_KEYS = ("flops", "evals", "iterations", "link", "solves")
-"""Substrings of the op_counts keys shown in the operation-count table's measured column."""
+MEASURED_COLUMNS = (
+    ("FLOPs per decision", ("actor_flops_per_decision",)),
+    ("offline FLOPs", ("offline_flops_est",)),
+    ("particle evals", ("particle_evals",)),
+    ("link evals", ("link_evals",)),
+    ("solver iterations", ("ipopt_iterations", "sca_iterations")),
+    ("function evals", ("evals_f",)),
+    ("convex solves", ("clarabel_solves",)),
+)
+"""The measured operation counts, one named numeric column each: (header, the op_counts
+keys that fill it, first found)."""
 
 
 def ops_table(records: list[Record]) -> pd.DataFrame:
@@ -316,25 +325,20 @@ def ops_table(records: list[Record]) -> pd.DataFrame:
         seen.add(label)
         st = recs[0].stats
         formula, paper_key = st["formula_ops"], st["paper_ops_key"]
-        measured = ", ".join(
-            f"{key} {_fmt(val, 3)}"
-            for key, val in st["op_counts"].items()
-            if isinstance(val, (int, float))
-            and not isinstance(val, bool)
-            and any(w in key for w in MEASURED_KEYS)
-        )
-        rows.append(
-            {
-                "method": label,
-                "scenario": scen,
-                "formula offline": _fmt(formula.get("offline")),
-                "formula online": _fmt(formula.get("online")),
-                "paper offline": _fmt(ref.get(f"{paper_key}_offline")) if paper_key else "-",
-                "paper online": _fmt(ref.get(f"{paper_key}_online")) if paper_key else "-",
-                "measured": measured or "-",
-                "online s/slot": _fmt(st["online_per_slot_s"]),
-            }
-        )
+        counts = st["op_counts"]
+        row = {
+            "method": label,
+            "scenario": scen,
+            "formula offline (ops)": _fmt(formula.get("offline")),
+            "formula online (ops)": _fmt(formula.get("online")),
+            "paper offline (ops)": _fmt(ref.get(f"{paper_key}_offline")) if paper_key else "-",
+            "paper online (ops)": _fmt(ref.get(f"{paper_key}_online")) if paper_key else "-",
+        }
+        for header, keys in MEASURED_COLUMNS:
+            value = next((counts[k] for k in keys if _is_number(counts.get(k))), None)
+            row[header] = "-" if value is None else _fmt(value)
+        row["online (s/slot)"] = _fmt(st["online_per_slot_s"])
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -514,16 +518,55 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+def _numeric_column(values) -> bool:
+    """True when every cell is a number or "-" (and at least one is a number)."""
+    cells = [str(v).strip() for v in values]
+    numbers = 0
+    for c in cells:
+        if c == "-":
+            continue
+        try:
+            float(c)
+        except ValueError:
+            return False
+        numbers += 1
+    return numbers > 0
+
+
+LATEX_PREAMBLE = "\\usepackage{booktabs}\n\\usepackage{adjustbox}"
+"""What a document needs to ``\\input`` the tables (every table is a ``table*`` whose
+tabular is shrunk to the text width when wider: it fits a two-column page by
+construction)."""
+
+
 def to_latex(df: pd.DataFrame, caption: str, label: str) -> str:
-    """One ``\\input``-able booktabs table (strings escaped for LaTeX)."""
+    """One ``\\input``-able booktabs ``table*`` (strings escaped for LaTeX): numeric
+    columns right-aligned (their cells share the significant digits of :func:`_fmt`),
+    text columns left-aligned, and the tabular capped at the text width."""
     if df.empty:
         df = pd.DataFrame({"note": ["no rows"]})
-    body = df.to_latex(
-        index=False,
-        escape=True,
-        caption=caption,
-        label=label,
-        position="htbp",
-        column_format="l" * len(df.columns),
+    align = "".join("r" if _numeric_column(df[c]) else "l" for c in df.columns)
+    tabular = df.to_latex(index=False, escape=True, column_format=align)
+    return (
+        "\\begin{table*}[htbp]\n\\centering\\small\n"
+        f"\\caption{{{_latex_escape(caption)}}}\n\\label{{{label}}}\n"
+        "\\begin{adjustbox}{max width=\\textwidth}\n"
+        f"{tabular}"
+        "\\end{adjustbox}\n\\end{table*}\n"
     )
-    return body.replace("\\begin{table}[htbp]", "\\begin{table}[htbp]\n\\centering\\small", 1)
+
+
+def _latex_escape(text: str) -> str:
+    for a, b in (
+        ("\\", "\\textbackslash{}"),
+        ("&", "\\&"),
+        ("%", "\\%"),
+        ("_", "\\_"),
+        ("#", "\\#"),
+    ):
+        text = text.replace(a, b)
+    return text
