@@ -232,3 +232,45 @@ def test_numeric_columns_are_right_aligned():
     tex = tables.to_latex(df, "c", "tab:c")
     assert "\\begin{tabular}{lrl}" in tex
     assert "\\begin{table*}" in tex and "max width=\\textwidth" in tex
+
+
+def test_html_page_is_self_contained(results):
+    page = (results / "index.html").read_text()
+    assert "http://" not in page and "https://" not in page  # no network
+    srcs = re.findall(r'<img src="([^"]+)"', page)
+    pngs = sorted((results / "figures").glob("*.png"))
+    assert len(srcs) == len(pngs) > 0
+    assert all((results / s).is_file() for s in srcs)
+    tex = list((results / "tables").glob("*.tex"))
+    assert page.count("<table") == page.count('sortable">') == len(tex) == 7  # every table
+    assert (results / "index.html").stat().st_mtime <= (results / "REPORT.md").stat().st_mtime
+
+
+def test_html_page_in_a_real_browser(results, tmp_path):
+    """Headless Chromium loads the page: no console error, every figure decodes, and a
+    screenshot is taken. Skipped, with the reason, without Chromium."""
+    import shutil
+    import subprocess
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    url = (results / "index.html").resolve().as_uri()
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000"]
+    dom = subprocess.run(
+        [browser, *flags, "--enable-logging=stderr", "--v=0", "--dump-dom", url],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    n_png = len(list((results / "figures").glob("*.png")))
+    assert f'data-figures="ok {n_png}"' in dom.stdout, dom.stdout[-500:]
+    console = [line for line in dom.stderr.splitlines() if "CONSOLE" in line]
+    assert not [line for line in console if "Uncaught" in line or "ERROR" in line], console
+    shot = tmp_path / "page.png"
+    subprocess.run(
+        [browser, *flags, f"--screenshot={shot}", "--window-size=1280,2000", url],
+        capture_output=True,
+        timeout=120,
+    )
+    assert shot.stat().st_size > 10_000

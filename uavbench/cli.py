@@ -295,7 +295,7 @@ def cmd_report(args) -> int:
 
     written = build_report(args.results, pdf=args.pdf)
     print(
-        f"report: {written['report']}\ntables: {written['tables']}\n"
+        f"report: {written['report']}\ntables: {written['tables']}\npage: {written['html']}\n"
         f"figures: {len(written['figures'])} file(s) in {Path(args.results) / 'figures'}"
     )
     return 0
@@ -407,7 +407,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run_all)
 
-    p = sub.add_parser("report", help="REPORT.md, tables.tex and figures from a results store")
+    p = sub.add_parser(
+        "report", help="REPORT.md, tables.tex, index.html and figures from a results store"
+    )
     p.add_argument("results", type=Path, help="results store directory (run-all --out)")
     p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
     p.set_defaults(func=cmd_report)

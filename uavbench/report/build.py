@@ -1,4 +1,5 @@
-"""``python -m uavbench report DIR``: REPORT.md, tables.tex and figures from a results store.
+"""``python -m uavbench report DIR``: REPORT.md, tables.tex, index.html and figures from a
+results store.
 
 Reads only the store: metrics come from the records the shared evaluator
 wrote, deployments from the records, plans from the stored ``.npz`` files.
@@ -20,6 +21,7 @@ from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
 from . import figures, tables
+from . import html as html_page
 
 COLUMNS = """\
 Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate / fleet
@@ -90,10 +92,21 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         curves = {m: performance_profile(t, tau) for m, t in sorted(scores.items())}
         figs += figures.performance_profiles(curves, tau, fig_dir / "performance_profiles.png", pdf)
     md = _markdown(root, records, named, figs, _paper_sweep(references), normalised_by)
-    # tables and the report move into place together, REPORT.md last
-    texts += [(root / "tables.tex", "\n".join(t for _, t in texts)), (root / "REPORT.md", md)]
+    intro = md.split("\n")[2]  # the "Generated ... by ... from N records" line
+    page = html_page.render(f"uavbench report: {root.name}", intro, named, figs)
+    # tables, the page and the report move into place together, REPORT.md last
+    texts += [
+        (root / "tables.tex", "\n".join(t for _, t in texts)),
+        (root / "index.html", page),
+        (root / "REPORT.md", md),
+    ]
     commit_texts(texts)
-    return {"report": root / "REPORT.md", "tables": root / "tables.tex", "figures": figs}
+    return {
+        "report": root / "REPORT.md",
+        "tables": root / "tables.tex",
+        "html": root / "index.html",
+        "figures": figs,
+    }
 
 
 PAPER_SPEC = {"scenario": "paper", "user_seed": None, "overrides": None, "n_uavs": None}
