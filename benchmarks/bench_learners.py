@@ -52,14 +52,14 @@ def env_steps_per_s(sc, n_envs: int, observation: str, n_steps: int) -> float:
 def decision_us(agent: MATD3Agent, hidden, repeat: int = 2000) -> tuple[float, float]:
     """(stacked, per-agent loop) wall time of one fleet decision, microseconds."""
     m, d = agent.n_agents, agent.obs_dim
-    obs = torch.rand(1, m, d)
+    obs = torch.rand(1, m, d).to(agent.device)
     sizes = (d, *hidden, 3)
     loop_nets = []
     for _ in range(m):
         layers = []
         for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
             layers += [nn.Linear(a, b), nn.ReLU() if k < len(sizes) - 2 else nn.Sigmoid()]
-        loop_nets.append(nn.Sequential(*layers))
+        loop_nets.append(nn.Sequential(*layers).to(agent.device))
 
     def stacked():
         agent.act(obs)
@@ -81,7 +81,7 @@ def decision_us(agent: MATD3Agent, hidden, repeat: int = 2000) -> tuple[float, f
 
 def updates_per_s(cfg: MATD3Config, m: int, d: int, n: int = 200) -> float:
     agent = MATD3Agent(cfg, m, d, seed=0)
-    buf = ReplayBuffer(cfg.buffer_size, m, d, 3)
+    buf = ReplayBuffer(cfg.buffer_size, m, d, 3, device=agent.device)
     g = torch.Generator().manual_seed(0)
     k = 5000
     buf.add(
@@ -93,10 +93,17 @@ def updates_per_s(cfg: MATD3Config, m: int, d: int, n: int = 200) -> float:
     )
     for _ in range(20):
         agent.update(buf.sample(cfg.batch_size, agent.generator))
+    _sync(agent.device)
     t0 = time.perf_counter()
     for _ in range(n):
         agent.update(buf.sample(cfg.batch_size, agent.generator))
+    _sync(agent.device)
     return n / (time.perf_counter() - t0)
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
 
 
 def estimate_training_min(sc, cfg: MATD3Config, episodes: int, algo: str) -> tuple[float, float]:
@@ -135,6 +142,12 @@ def main() -> None:
     )
     ap.add_argument("--algo", nargs="+", default=["matd3", "maddpg"], choices=["matd3", "maddpg"])
     ap.add_argument(
+        "--device",
+        default="auto",
+        choices=["auto", "cpu", "cuda"],
+        help="where networks, buffer and updates live (cuda: an error without a GPU)",
+    )
+    ap.add_argument(
         "--full",
         action="store_true",
         help="run one whole paper-budget training of the first --algo",
@@ -158,7 +171,9 @@ def main() -> None:
 
     registered = {"matd3": specs.MATD3, "maddpg": specs.MADDPG}
     paper_cfg = {
-        a: registered[a].resolve_budget("paper", {"torch_threads": args.threads, "progress": False})
+        a: registered[a].resolve_budget(
+            "paper", {"torch_threads": args.threads, "progress": False, "device": args.device}
+        )
         for a in args.algo
     }
     cfg0 = paper_cfg[args.algo[0]]
@@ -169,7 +184,7 @@ def main() -> None:
         f"loop over agents {looped:.0f} us ({looped / stacked:.1f}x)"
     )
 
-    print(f"\nupdates (batch {cfg0.batch_size}, paper networks)")
+    print(f"\nupdates (batch {cfg0.batch_size}, paper networks, device {cfg0.torch_device})")
     for algo in args.algo:
         cfg = paper_cfg[algo]
         flops = train.op_counts(MATD3Agent(cfg, m, 2, seed=0), cfg)["update_flops_mean"]

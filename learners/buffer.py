@@ -33,13 +33,17 @@ class Batch(NamedTuple):
 class ReplayBuffer:
     """Ring buffer of ``capacity`` transitions of shape (M, D) / (M, A)."""
 
-    def __init__(self, capacity: int, n_agents: int, obs_dim: int, act_dim: int) -> None:
+    def __init__(
+        self, capacity: int, n_agents: int, obs_dim: int, act_dim: int, device="cpu"
+    ) -> None:
         self.capacity = int(capacity)
-        self.obs = torch.zeros(self.capacity, n_agents, obs_dim)
-        self.actions = torch.zeros(self.capacity, n_agents, act_dim)
-        self.rewards = torch.zeros(self.capacity)
-        self.next_obs = torch.zeros(self.capacity, n_agents, obs_dim)
-        self.terminations = torch.zeros(self.capacity)
+        self.device = torch.device(device)
+        zeros = lambda *shape: torch.zeros(*shape, device=self.device)  # noqa: E731
+        self.obs = zeros(self.capacity, n_agents, obs_dim)
+        self.actions = zeros(self.capacity, n_agents, act_dim)
+        self.rewards = zeros(self.capacity)
+        self.next_obs = zeros(self.capacity, n_agents, obs_dim)
+        self.terminations = zeros(self.capacity)
         self.pos = 0
         self.size = 0
 
@@ -49,20 +53,24 @@ class ReplayBuffer:
     def add(self, obs, actions, rewards, next_obs, terminations) -> None:
         """Store n transitions: obs (n, M, D), actions (n, M, A), rewards (n,), next_obs
         (n, M, D), terminations (n,); numpy arrays or tensors."""
-        obs = torch.as_tensor(obs, dtype=torch.float32)
+
+        def put(x):
+            return torch.as_tensor(x, dtype=torch.float32, device=self.device)
+
+        obs = put(obs)
         n = obs.shape[0]
-        idx = (self.pos + torch.arange(n)) % self.capacity
+        idx = (self.pos + torch.arange(n, device=self.device)) % self.capacity
         self.obs[idx] = obs
-        self.actions[idx] = torch.as_tensor(actions, dtype=torch.float32)
-        self.rewards[idx] = torch.as_tensor(rewards, dtype=torch.float32)
-        self.next_obs[idx] = torch.as_tensor(next_obs, dtype=torch.float32)
-        self.terminations[idx] = torch.as_tensor(terminations, dtype=torch.float32)
+        self.actions[idx] = put(actions)
+        self.rewards[idx] = put(rewards)
+        self.next_obs[idx] = put(next_obs)
+        self.terminations[idx] = put(terminations)
         self.pos = (self.pos + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
     def sample(self, batch_size: int, generator: torch.Generator) -> Batch:
         """``batch_size`` transitions drawn uniformly with replacement."""
-        idx = torch.randint(0, self.size, (batch_size,), generator=generator)
+        idx = torch.randint(0, self.size, (batch_size,), generator=generator, device=self.device)
         return Batch(
             self.obs[idx],
             self.actions[idx],
@@ -88,6 +96,6 @@ class ReplayBuffer:
         """Restore :meth:`state_dict` into a buffer of the same capacity and shapes."""
         n = int(state["size"])
         for name in ("obs", "actions", "rewards", "next_obs", "terminations"):
-            getattr(self, name)[:n] = state[name]
+            getattr(self, name)[:n] = state[name].to(self.device)
         self.pos = int(state["pos"])
         self.size = n

@@ -58,6 +58,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -128,7 +129,10 @@ class MATD3Config:
     checkpoint_every: int = 10
     """Episodes between checkpoints (one is always written at the end)."""
     progress: bool = True
-    """tqdm progress bar (only shown when stderr is a terminal)."""
+    """Progress on stderr (:mod:`uavbench.progress`)."""
+    device: str = "auto"
+    """Where networks, replay buffer and updates live: auto (CUDA when torch sees a GPU,
+    else the CPU) | cpu | cuda (an error without a GPU)."""
 
     method_name: ClassVar[str] = "matd3"
 
@@ -172,6 +176,19 @@ class MATD3Config:
             low=0.0,
         )
         check_bools(self, "random_warmup", "twin_critics", "critic_per_agent", "progress")
+        check_choice(self, "device", DEVICES)
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise SettingsError(
+                "matd3: device 'cuda' asked for, but torch sees no CUDA GPU "
+                "(torch.cuda.is_available() is False); use device=auto or cpu"
+            )
+
+    @property
+    def torch_device(self) -> torch.device:
+        """The resolved device: ``auto`` is CUDA when available, else the CPU."""
+        if self.device == "auto":
+            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return torch.device(self.device)
 
     @property
     def clustering(self) -> str:
@@ -183,6 +200,8 @@ class MATD3Config:
         """JSON-ready fields."""
         return as_dict(self)
 
+
+DEVICES = ("auto", "cpu", "cuda")
 
 MADDPG_PRESET = {
     "twin_critics": False,
@@ -216,8 +235,11 @@ class StackedMLP(nn.Module):
         self.biases = nn.ParameterList()
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
             bound = 1.0 / math.sqrt(fan_in)  # torch.nn.Linear's default initialisation
-            w = torch.empty(n, fan_in, fan_out).uniform_(-bound, bound, generator=generator)
-            b = torch.empty(n, 1, fan_out).uniform_(-bound, bound, generator=generator)
+            dev = generator.device
+            w = torch.empty(n, fan_in, fan_out, device=dev).uniform_(
+                -bound, bound, generator=generator
+            )
+            b = torch.empty(n, 1, fan_out, device=dev).uniform_(-bound, bound, generator=generator)
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(b))
 
@@ -263,7 +285,8 @@ class MATD3Agent:
     ) -> None:
         self.cfg = cfg
         self.n_agents, self.obs_dim, self.act_dim = n_agents, obs_dim, act_dim
-        self.generator = torch.Generator().manual_seed(int(seed))
+        self.device = cfg.torch_device
+        self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
         self.actor = StackedMLP(
             n_agents, (obs_dim, *cfg.actor_hidden, act_dim), True, self.generator
         )
@@ -282,13 +305,17 @@ class MATD3Agent:
         self.actor_critic_rows = (
             slice(0, None, self.n_heads) if cfg.critic_per_agent else slice(0, 1)
         )
-        self.own_action = torch.eye(n_agents)[:, None, :, None]  # (M, 1, M, 1)
+        self.own_action = torch.eye(n_agents, device=self.device)[:, None, :, None]  # (M,1,M,1)
         self.n_updates = 0
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic actions (B, M, A) in [0, 1] for observations (B, M, D)."""
         return self.actor(obs.transpose(0, 1)).transpose(0, 1)
+
+    def act_numpy(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`act` for a numpy batch (B, M, D) on the agent's device; numpy back."""
+        return self.act(torch.from_numpy(obs).to(self.device)).cpu().numpy()
 
     def update(self, batch) -> dict:
         """One critic update and, every ``policy_delay``-th call, one actor + target update.
@@ -305,7 +332,10 @@ class MATD3Agent:
         with torch.no_grad():
             next_a = self.actor_target(batch.next_obs.transpose(0, 1))  # (M, S, A)
             if cfg.target_noise > 0:
-                eps = torch.randn(next_a.shape, generator=self.generator) * cfg.target_noise
+                eps = (
+                    torch.randn(next_a.shape, generator=self.generator, device=self.device)
+                    * cfg.target_noise
+                )
                 next_a = (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
             next_x = torch.cat([batch.next_obs.flatten(1), next_a.transpose(0, 1).flatten(1)], 1)
             q_next = self.critic_target(next_x.expand(n_critics, s, -1))

@@ -66,8 +66,16 @@ CURVE_KEYS = (
 """Per-episode training log (Solution.curves): mean EE in bit/J, coverage in [0, 1],
 violation percentages of the episode's T slots (rate: of its K T user-slots), mean losses
 of the episode's updates (None before the first), exploration std, env steps per second."""
-RESULT_IRRELEVANT = ("progress", "checkpoint_dir", "checkpoint_every", "train_scenario")
-"""Config fields that do not change a training run's result (left out of the cache key)."""
+RESULT_IRRELEVANT = (
+    "progress",
+    "checkpoint_dir",
+    "checkpoint_every",
+    "train_scenario",
+    "device",
+)
+"""Config fields that do not change a training run's result (left out of the cache key).
+``device`` enters the key resolved, and only when it is not the CPU, so that CPU caches
+written before the setting existed stay valid."""
 
 
 @dataclass
@@ -96,6 +104,8 @@ class _Loop:
 def cache_key(algo: str, scenario: Scenario, n_uavs: int, cfg: MATD3Config, seed: int) -> str:
     """16 hex digits identifying a training run's result."""
     fields = {k: v for k, v in cfg.to_dict().items() if k not in RESULT_IRRELEVANT}
+    if cfg.torch_device.type != "cpu":  # another device gives other weights
+        fields["device"] = cfg.torch_device.type
     blob = json.dumps(
         {
             "algo": algo,
@@ -153,7 +163,7 @@ def save_checkpoint(path: Path, loop: _Loop, cfg: MATD3Config, finished: bool) -
 
 def load_checkpoint(path: Path) -> dict:
     """A checkpoint written by :func:`save_checkpoint` (tensors and plain types only)."""
-    return torch.load(path, weights_only=True)
+    return torch.load(path, weights_only=True, map_location="cpu")  # load_state_dict moves it
 
 
 def _restore(loop: _Loop, state: dict) -> None:
@@ -225,9 +235,10 @@ def _train(
 ) -> TrainResult:
     """Algorithm 3's outer loop: episodes of :func:`_episode`, checkpoints, progress."""
     m, d = env.n_uavs, env.obs_dim
+    agent = MATD3Agent(cfg, m, d, ACTION_DIM, seed=seed)
     loop = _Loop(
-        agent=MATD3Agent(cfg, m, d, ACTION_DIM, seed=seed),
-        buffer=ReplayBuffer(cfg.buffer_size, m, d, ACTION_DIM),
+        agent=agent,
+        buffer=ReplayBuffer(cfg.buffer_size, m, d, ACTION_DIM, device=agent.device),
         noise_rng=np.random.default_rng([seed, 0]),
         env=env,
         curves={k: [] for k in CURVE_KEYS},
@@ -247,7 +258,7 @@ def _train(
         if ckpt is not None and (finished or loop.episode % cfg.checkpoint_every == 0):
             save_checkpoint(ckpt, loop, cfg, finished)
         bar.update(1)
-        bar.set_postfix(ret=f"{row['return']:.2f}", ee=f"{row['ee']:.3g}")
+        bar.set_postfix(ret=f"{row['return']:.2f}", ee=f"{row['ee'] / 1e6:.3f} Mbit/J")
         if callback is not None:
             callback(loop.episode - 1, row)
     bar.close()
@@ -277,7 +288,7 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
         if cfg.random_warmup and loop.env_steps < cfg.learning_starts:
             action = rng.uniform(size=(1, env.n_uavs, ACTION_DIM))
         else:
-            mu = agent.act(torch.from_numpy(obs)).numpy()
+            mu = agent.act_numpy(obs)
             action = np.clip(mu + rng.normal(0.0, sigma, size=mu.shape), 0.0, 1.0)
         next_obs, reward, _, info = env.step(action)
         buffer.add(obs, action, reward, next_obs, term)
@@ -349,7 +360,7 @@ def rollout(
         actor_s = 0.0
         for _ in range(scenario.params.n_slots):
             t1 = time.perf_counter()
-            action = agent.act(torch.from_numpy(obs)).numpy()
+            action = agent.act_numpy(obs)
             actor_s += time.perf_counter() - t1
             obs, *_ = env.step(action)
         wall = time.perf_counter() - t0
@@ -361,12 +372,14 @@ def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
     network sizes."""
     m, d, a = agent.n_agents, agent.obs_dim, agent.act_dim
     with FlopCounterMode(display=False) as counter:
-        agent.act(torch.zeros(1, m, d))
+        agent.act(torch.zeros(1, m, d, device=agent.device))
     decision = counter.get_total_flops()
     probe = MATD3Agent(cfg, m, d, a, seed=0)  # a throwaway agent: counting must not train
     s = cfg.batch_size
+    dev = agent.device
     batch = Batch(
-        torch.rand(s, m, d), torch.rand(s, m, a), torch.rand(s), torch.rand(s, m, d), torch.zeros(s)
+        *(torch.rand(*shape).to(dev) for shape in ((s, m, d), (s, m, a), (s,), (s, m, d))),
+        torch.zeros(s, device=dev),
     )
     per_update = []
     for _ in range(max(2, cfg.policy_delay)):  # a critic-only step and an actor step

@@ -309,3 +309,47 @@ def test_quick_paper_budget_is_quick(paper):
     res = ub.run_method("matd3", paper, seed=0, budget="quick", config={"progress": False})
     assert res.stats["wall_offline_s"] < 30, res.stats["wall_offline_s"]
     assert res.stats["torch_threads"] == 1 and res.metrics.valid
+
+
+# --------------------------------------------------------------------------- device
+
+
+def test_device_auto_is_the_cpu_here_and_bit_for_bit(tiny):
+    import torch
+
+    from uavbench.learners.matd3 import MATD3Config
+    from uavbench.learners.train import cache_key
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU: auto is CUDA")
+    budget = {"episodes": 3, "learning_starts": 20, "batch_size": 16, "progress": False}
+    auto = ub.run_method("matd3", tiny, seed=0, budget=budget)
+    cpu = ub.run_method("matd3", tiny, seed=0, budget={**budget, "device": "cpu"})
+    assert auto.metrics.ee == cpu.metrics.ee
+    np.testing.assert_array_equal(auto.plan.positions, cpu.plan.positions)
+    cfg = MATD3Config(device="auto")
+    assert cfg.torch_device.type == "cpu"
+    # the CPU cache key is the one written before the setting existed
+    assert cache_key("matd3", tiny, 2, cfg, 0) == cache_key(
+        "matd3", tiny, 2, MATD3Config(device="cpu"), 0
+    )
+
+
+def test_device_cuda_without_a_gpu_is_one_line_and_exit_2(tmp_path, capsys):
+    import torch
+
+    from uavbench.cli import main
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    argv = ["run", "matd3", "--scenario", "tiny", "--config", "device=cuda", "--out", str(tmp_path)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "torch sees no CUDA GPU" in err and err.count("\n") == 1
+    assert (
+        main(
+            ["run", "matd3", "--scenario", "tiny", "--config", "device=tpu", "--out", str(tmp_path)]
+        )
+        == 2
+    )
+    assert "device must be one of auto, cpu, cuda" in capsys.readouterr().err
