@@ -229,17 +229,24 @@ def test_killed_run_resumes_without_corrupt_records(tmp_path):
 
 def test_local_and_ray_records_are_identical(tmp_path):
     pytest.importorskip("ray")
-    jobs, _ = expand_jobs(load_profile(TINY_PROFILE), seeds=[0])
-    run_jobs(jobs, tmp_path / "local", n_workers=2, progress=False, log=lambda *_: None)
-    run_jobs(
-        jobs, tmp_path / "ray", executor="ray", n_workers=2, progress=False, log=lambda *_: None
-    )
+    profile = load_profile(TINY_PROFILE)
+    jobs, _ = expand_jobs(profile, seeds=[0])
+    quiet = {"n_workers": 2, "progress": False, "log": lambda *_: None}
+    bounds = bound_experiments(profile)
+    run_jobs(jobs, tmp_path / "local", bound_experiments=bounds, **quiet)
+    run_jobs(jobs, tmp_path / "ray", executor="ray", bound_experiments=bounds, **quiet)
     local = store.load_records(tmp_path / "local")
     remote = store.load_records(tmp_path / "ray")
     assert len(local) == len(remote) == len(jobs)
     for a, b in zip(local, remote, strict=True):
         assert record_fingerprint(a) == record_fingerprint(b), a.key
         assert plan_digest(a.path) == plan_digest(b.path)
+    refs_local = store.read_references(tmp_path / "local")
+    refs_ray = store.read_references(tmp_path / "ray")  # bound tasks run as Ray tasks too
+    assert set(refs_local) == set(refs_ray) and len(refs_local) == 2
+    for key, ref in refs_local.items():
+        for kind, bound in ref["bounds"].items():  # values equal; wall times differ
+            assert bound["value"] == refs_ray[key]["bounds"][kind]["value"], (key, kind)
 
 
 def test_run_all_exit_code_reports_failures(tmp_path):
