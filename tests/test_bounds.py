@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 import uavbench as ub
 from uavbench import bounds
@@ -149,3 +151,43 @@ def test_paper_bound_is_above_every_quick_method_and_close(paper):
             assert res.metrics.ee <= reach.value, name
             best = max(best, res.metrics.ee)
     assert best > 0 and reach.value <= 1.02 * best, (reach.value, best)
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 10_000), alt=st.sampled_from([100.0, 200.0, 300.0]))
+def test_bound_is_sound_on_random_one_slot_problems(seed, alt):
+    """Random users, fleet sizes and altitudes (100, 200, 300 m): the reachable bound is
+    above the brute-force optimum over positions and powers, and within 2 % of it."""
+    rng = np.random.default_rng(seed)
+    n_uavs, k = int(rng.integers(1, 3)), int(rng.integers(2, 6))
+    sc = ub.load_scenario(
+        "tiny",
+        overrides={
+            "users": {
+                "hotspots": [],
+                "trapped": {"count": 0},
+                "points": rng.uniform(300, 700, (k, 2)).round(1).tolist(),
+            },
+            "threats": [],
+            "uavs": {"count": n_uavs},
+            "episode": {"slots": 1},
+            "altitude_m": alt,
+        },
+    )
+    dep = ub.deploy(sc)
+    p = sc.params
+    b = bounds.ee_upper_bound(sc, dep, "reachable")
+    r = np.linspace(0.0, p.max_step_m, 6)
+    a = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    offsets = np.concatenate([[[0.0, 0.0]], (r[1:, None, None] * _unit(a)[None]).reshape(-1, 2)])
+    powers = np.linspace(b.details["power_floor_w"], p.p_max_w, 24 if n_uavs == 1 else 8)
+    grids = np.meshgrid(
+        *([np.arange(len(offsets))] * n_uavs + [np.arange(len(powers))] * n_uavs), indexing="ij"
+    )
+    idx = np.stack([g.ravel() for g in grids], axis=1)
+    pos = dep.start[None] + offsets[idx[:, :n_uavs]]
+    s = ub.slot_metrics(sc, pos, np.broadcast_to(dep.start, pos.shape), powers[idx[:, n_uavs:]])
+    ok = (s.n_covered == sc.n_users) & ~s.safety
+    assume(ok.any())  # some feasible configuration on the grid
+    best = float(s.ee[ok].max())
+    assert best <= b.value <= 1.02 * best, (alt, n_uavs, k, b.value, best)
