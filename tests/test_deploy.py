@@ -87,3 +87,27 @@ def test_deployment_orders_uavs_by_matching(tiny):
     # tiny launches UAV 0 at (0, 0) and UAV 1 at (1000, 1000)
     assert dep.centroids[0].sum() < dep.centroids[1].sum()
     assert np.bincount(dep.assignment).tolist() == dep.cluster_sizes.tolist()
+
+
+def test_fast_kmeans_pieces_equal_the_naive_ones():
+    """The in-place distances and the incremental k-means++ give exactly the numbers of the
+    plain formulas (deployments stay bit-for-bit)."""
+    from uavbench.deploy import _kmeans_pp, _sq_dists
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform(0, 4000, (500, 2))
+    cents = rng.uniform(0, 4000, (7, 2))
+    diff = points[:, None, :] - cents[None]
+    np.testing.assert_array_equal(_sq_dists(points, cents), (diff * diff).sum(-1))
+
+    def naive_pp(points, m, rng):
+        seeds = [points[rng.integers(len(points))]]
+        for _ in range(1, m):
+            d2 = _sq_dists(points, np.array(seeds)).min(axis=1)
+            seeds.append(points[rng.choice(len(points), p=d2 / d2.sum())])
+        return np.array(seeds)
+
+    np.testing.assert_array_equal(
+        _kmeans_pp(points, 6, np.random.default_rng(3)),
+        naive_pp(points, 6, np.random.default_rng(3)),
+    )

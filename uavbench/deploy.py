@@ -97,20 +97,27 @@ class Deployment:
 
 
 def _sq_dists(points: np.ndarray, centroids: np.ndarray) -> np.ndarray:
-    """(K, M) squared distances (per axis, no (K, M, 2) temporary; exact)."""
-    dx = points[:, 0:1] - centroids[None, :, 0]
+    """(K, M) squared distances: per axis, in place, so the only temporaries are two
+    (K, M) arrays (exact: the same products and sum as ``dx * dx + dy * dy``)."""
+    d2 = points[:, 0:1] - centroids[None, :, 0]
+    np.multiply(d2, d2, out=d2)
     dy = points[:, 1:2] - centroids[None, :, 1]
-    return dx * dx + dy * dy
+    np.multiply(dy, dy, out=dy)
+    d2 += dy
+    return d2
 
 
 def _kmeans_pp(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    """k-means++ seeds drawn from the points."""
+    """k-means++ seeds drawn from the points (each user's squared distance to its nearest
+    seed so far is kept and lowered by every new seed: the same numbers as recomputing
+    it against all seeds, in O(K M))."""
     seeds = [points[rng.integers(len(points))]]
+    d2 = _sq_dists(points, seeds[0][None])[:, 0]
     for _ in range(1, m):
-        d2 = _sq_dists(points, np.array(seeds)).min(axis=1)
         total = d2.sum()
         probs = d2 / total if total > 0 else np.full(len(points), 1.0 / len(points))
         seeds.append(points[rng.choice(len(points), p=probs)])
+        np.minimum(d2, _sq_dists(points, seeds[-1][None])[:, 0], out=d2)
     return np.array(seeds, dtype=np.float64)
 
 
