@@ -96,9 +96,7 @@ class Job:
 
     def load_scenario(self):
         """The job's scenario, with its user seed and overrides."""
-        from .scenario import load_scenario
-
-        return load_scenario(self.scenario, user_seed=self.user_seed, overrides=self.overrides)
+        return load_spec(scenario_spec(self))
 
 
 # --------------------------------------------------------------------------- profiles
@@ -281,7 +279,7 @@ def validate_jobs(jobs: list[Job]) -> None:
             settings = get_method(job.method).resolve_budget(job.budget, job.config)
         except ValueError as exc:
             raise ProfileError(f"{where}: {exc}") from None
-        key = json.dumps(scenario_spec(job), sort_keys=True)
+        key = store.problem_key(asdict(job))
         if key not in scenarios:
             try:
                 scenarios[key] = job.load_scenario()
@@ -473,13 +471,8 @@ def _record_crash(job, root: Path, exc: BaseException) -> dict:
 
 
 def scenario_spec(job: Job) -> dict:
-    """What defines a job's problem: scenario, user seed, overrides, fleet size."""
-    return {
-        "scenario": job.scenario,
-        "user_seed": job.user_seed,
-        "overrides": job.overrides,
-        "n_uavs": job.n_uavs,
-    }
+    """What defines a job's problem (:func:`store.problem_spec`)."""
+    return store.problem_spec(asdict(job))
 
 
 @dataclass(frozen=True)
@@ -514,18 +507,14 @@ def record_scenarios(
     compute, one per problem a job of ``bound_experiments`` runs on (problems that share a
     bound key share the task). A scenario that cannot be loaded or deployed is skipped
     here; its jobs record the error."""
-    existing = {json.dumps(f["spec"], sort_keys=True): f for f in store.read_scenario_facts(root)}
+    existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
-    wants_bound = {
-        json.dumps(scenario_spec(j), sort_keys=True)
-        for j in jobs
-        if j.experiment in bound_experiments
-    }
+    wants_bound = {store.problem_key(asdict(j)) for j in jobs if j.experiment in bound_experiments}
     tasks: dict[str, BoundTask] = {}
     seen = set()
     for job in jobs:
         spec = scenario_spec(job)
-        key = json.dumps(spec, sort_keys=True)
+        key = store.problem_key(spec)
         if key in seen:
             continue
         seen.add(key)
@@ -683,10 +672,8 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     try:
         if executor == "local":
             _run_local(todo, root, n_workers, on_done)
-        elif executor == "ray":
+        else:  # "ray": checked by run_jobs
             _run_ray(todo, root, n_workers, address, on_done)
-        else:
-            raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
     finally:
         bar.close()
     return counts

@@ -295,6 +295,21 @@ def read_record(job_dir: Path) -> Record | None:
     return record
 
 
+PROBLEM_FIELDS = ("scenario", "user_seed", "overrides", "n_uavs")
+"""The job fields that define its problem: scenario, user seed, overrides, fleet size."""
+
+
+def problem_spec(job: dict) -> dict:
+    """A job's (or a spec's) problem fields."""
+    return {k: job.get(k) for k in PROBLEM_FIELDS}
+
+
+def problem_key(job: dict) -> str:
+    """The problem of a job (or of a spec) as the key that the scenario facts, the bound
+    files' owners and the report's per-problem tables share."""
+    return json.dumps(problem_spec(job), sort_keys=True)
+
+
 def write_scenario_facts(root: Path, name: str, facts: dict) -> None:
     """A scenario's facts (its spec, hash and deployments) under ``scenarios/``, atomically."""
     folder = Path(root) / SCENARIOS

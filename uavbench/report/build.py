@@ -11,7 +11,6 @@ checked against the one recorded at run time.
 from __future__ import annotations
 
 import datetime as dt
-import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -92,8 +91,9 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         curves = {m: performance_profile(t, tau) for m, t in sorted(scores.items())}
         figs += figures.performance_profiles(curves, tau, fig_dir / "performance_profiles.png", pdf)
     md = _markdown(root, records, named, figs, _paper_sweep(references), normalised_by)
-    intro = md.split("\n")[2]  # the "Generated ... by ... from N records" line
-    page = html_page.render(f"uavbench report: {root.name}", intro, named, figs)
+    page = html_page.render(
+        f"uavbench report: {root.name}", _provenance_line(root, records), named, figs
+    )
     # tables, the page and the report move into place together, REPORT.md last
     texts += [
         (root / "tables.tex", "\n".join(t for _, t in texts)),
@@ -148,7 +148,7 @@ def _references(root: Path) -> tuple[dict[str, dict], dict[str, str]]:
     refs = store.read_references(root)
     found, labels = {}, {}
     for f in store.read_scenario_facts(root):
-        key = json.dumps(f["spec"], sort_keys=True)
+        key = store.problem_key(f["spec"])
         labels[key] = f["label"]
         if f.get("bound_key") in refs:
             found[key] = refs[f["bound_key"]]
@@ -157,7 +157,7 @@ def _references(root: Path) -> tuple[dict[str, dict], dict[str, str]]:
 
 def _paper_sweep(references: dict[str, dict]) -> dict | None:
     """The power sweep of the unmodified ``paper`` problem, if stored."""
-    refs = references.get(json.dumps(PAPER_SPEC, sort_keys=True))
+    refs = references.get(store.problem_key(PAPER_SPEC))
     return None if refs is None else refs["power_sweep"]
 
 
@@ -249,18 +249,25 @@ def curve_sets(records) -> tuple[dict, dict]:
     return learning, iterative
 
 
-def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict) -> str:
+def _provenance_line(root: Path, records) -> str:
+    """When, by which command, from how many records and with which code."""
     ok = tables.ok_records(records)
-    failed = [r for r in records if not r.ok]
     prov = next((r.provenance for r in ok), {})
     wall = sum(r.wall_s or 0 for r in records)
+    return (
+        f"Generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC by "
+        f"`python -m uavbench report {root}` from {len(records)} job record(s): "
+        f"{len(ok)} ok, {len(records) - len(ok)} failed; summed job wall time {wall:.0f} s. "
+        f"uavbench {prov.get('uavbench', '?')}, commit `{prov.get('git_commit', '?')}`."
+    )
+
+
+def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict) -> str:
+    failed = [r for r in records if not r.ok]
     lines = [
         f"# uavbench report: {root.name}",
         "",
-        f"Generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC by "
-        f"`python -m uavbench report {root}` from {len(records)} job record(s): "
-        f"{len(ok)} ok, {len(failed)} failed; summed job wall time {wall:.0f} s. "
-        f"uavbench {prov.get('uavbench', '?')}, commit `{prov.get('git_commit', '?')}`.",
+        _provenance_line(root, records),
         "",
         "## Energy efficiency",
         "",

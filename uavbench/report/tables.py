@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sstats
 
-from ..store import Record
+from ..store import Record, problem_key
 
 GROUP = ("experiment", "label", "scenario_label")
 
@@ -74,15 +74,6 @@ def _ee_cell(values) -> str:
     if math.isnan(lo):
         return f"{mean / 1e6:.3f} (n={len(values)})"
     return f"{mean / 1e6:.3f} [{lo / 1e6:.3f}, {hi / 1e6:.3f}] (n={len(values)})"
-
-
-SPEC_KEYS = ("scenario", "user_seed", "overrides", "n_uavs")
-"""The job fields that define its problem (:func:`uavbench.runner.scenario_spec`)."""
-
-
-def problem_key(job: dict) -> str:
-    """A job's problem, as the key of the store's scenario facts and references."""
-    return json.dumps({k: job.get(k) for k in SPEC_KEYS}, sort_keys=True)
 
 
 def best_known(records: list[Record]) -> dict[str, tuple[float, str]]:
