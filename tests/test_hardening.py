@@ -224,3 +224,15 @@ def test_one_unit_for_ee_on_the_console():
     assert "EE 5.4916 Mbit/J" in summary_line(job)
     bound = {"key": "bounds/paper", "status": "ok", "wall_s": 1.0, "bound": 5.5656e6}
     assert "5.5656 Mbit/J" in summary_line(bound)
+
+
+def test_progress_of_short_work_within_the_delay_stays_silent(capsys, monkeypatch):
+    """Progress with a delay shows nothing of work that ends within it: Algorithm 2's
+    search (2 s delay) on paper prints nothing."""
+    monkeypatch.setenv("UAVBENCH_PROGRESS", "1")
+    bar = progress_bar(5, "x", delay_s=60.0)
+    bar.update()
+    bar.close()
+    assert capsys.readouterr().err == ""
+    min_fleet(ub.load_scenario("paper"))
+    assert capsys.readouterr().err == ""

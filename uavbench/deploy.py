@@ -27,6 +27,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from .channel import channel_gain, rate_bps
+from .progress import progress_bar
 
 DEPLOY_SEED = 0
 """Seed of the shared deployment: fixed, so every method and seed of a scenario gets the
@@ -239,11 +240,9 @@ def min_fleet(scenario, seed: int = 0, cap: int | None = None) -> tuple[int, Clu
 
     Fleets below ``ceil(K / max_users_per_uav)`` cannot serve everyone (some cluster would
     hold more users than any UAV can serve), so the search starts there and a cap below
-    it fails at once; the result is that of the plain search from M = 1. A progress bar
-    appears when the search runs longer than 2 s.
+    it fails at once; the result is that of the plain search from M = 1. Progress
+    (:mod:`uavbench.progress`) appears when the search runs longer than 2 s.
     """
-    from tqdm import tqdm
-
     cap = scenario.max_uavs if cap is None else cap
     cap = min(cap, scenario.n_users)
     p = scenario.params
@@ -257,16 +256,17 @@ def min_fleet(scenario, seed: int = 0, cap: int | None = None) -> tuple[int, Clu
             "lower r_min_bps"
         )
     worst = None
-    bar = tqdm(
-        range(first, cap + 1), desc="Algorithm 2: fleet size M", unit="M", delay=2.0, leave=False
-    )
-    for m in bar:
-        result = takm(scenario, m, seed=seed)
-        rates = clustering_rates_bps(scenario, result)
-        if (rates >= p.r_min_bps).all():
-            bar.close()
-            return m, result
-        worst = rates.min()
+    bar = progress_bar(cap + 1 - first, "Algorithm 2: fleet size M", "M", delay_s=2.0)
+    try:
+        for m in range(first, cap + 1):
+            result = takm(scenario, m, seed=seed)
+            rates = clustering_rates_bps(scenario, result)
+            if (rates >= p.r_min_bps).all():
+                return m, result
+            worst = rates.min()
+            bar.update()
+    finally:
+        bar.close()
     raise DeploymentError(
         f"no fleet of up to {cap} UAVs gives every user R_min = "
         f"{p.r_min_bps:g} bit/s (worst user at M={cap}: {worst:.4g} bit/s); "

@@ -14,8 +14,9 @@ LINE_EVERY_S = 10.0
 class _Lines:
     """A progress reporter for a non-terminal stderr: one line now and then."""
 
-    def __init__(self, total: int, desc: str, unit: str, initial: int = 0):
+    def __init__(self, total: int, desc: str, unit: str, initial: int = 0, delay_s: float = 0.0):
         self.total, self.desc, self.unit, self.n = total, desc, unit, initial
+        self.delay_s = delay_s
         self.t0 = self.last = time.monotonic()
         self.shown = None
         self.postfix = ""
@@ -23,6 +24,8 @@ class _Lines:
     def update(self, n: int = 1) -> None:
         self.n += n
         now = time.monotonic()
+        if now - self.t0 < self.delay_s:
+            return
         if now - self.last >= LINE_EVERY_S or self.n == self.total:
             self._line(now)
 
@@ -31,9 +34,11 @@ class _Lines:
         self.postfix = ", ".join(f"{k}={v}" for k, v in values.items())
 
     def close(self) -> None:
-        """A last line when the work ended early (converged) or was never shown."""
-        if self.shown != self.n:
-            self._line(time.monotonic())
+        """A last line when the work ended early (converged) or was never shown (unless it
+        ended within the delay)."""
+        now = time.monotonic()
+        if self.shown != self.n and (self.shown is not None or now - self.t0 >= self.delay_s):
+            self._line(now)
 
     def _line(self, now: float) -> None:
         self.last, self.shown = now, self.n
@@ -61,12 +66,20 @@ def enabled() -> bool:
     return os.environ.get("UAVBENCH_PROGRESS", "1") != "0"
 
 
-def progress_bar(total: int, desc: str, unit: str = "it", initial: int = 0, show: bool = True):
-    """An object with ``update(n)`` and ``close()`` reporting progress to stderr."""
+def progress_bar(
+    total: int,
+    desc: str,
+    unit: str = "it",
+    initial: int = 0,
+    show: bool = True,
+    delay_s: float = 0.0,
+):
+    """An object with ``update(n)`` and ``close()`` reporting progress to stderr; nothing
+    is shown of work that ends within ``delay_s`` seconds."""
     if not (show and enabled()):
         return _Silent()
     if sys.stderr.isatty():
         from tqdm.auto import tqdm
 
-        return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False)
-    return _Lines(total, desc, unit, initial)
+        return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False, delay=delay_s)
+    return _Lines(total, desc, unit, initial, delay_s)
