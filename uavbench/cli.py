@@ -137,24 +137,25 @@ def cmd_deploy(args) -> int:
 
 
 def cmd_bound(args) -> int:
-    from tqdm import tqdm
-
     from .bounds import BoundSettings
     from .methods import make_problem
+    from .progress import progress_bar
     from .references import compute_references
 
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     sc = load_scenario(args.name, user_seed=args.user_seed)
     problem = make_problem(sc, n_uavs=args.n_uavs)
-    bar = tqdm(total=None, desc="slot groups", unit="group", disable=args.json)
+    bars = []  # the total is known at the first slot group
 
     def progress(done: int, total: int) -> None:
-        bar.total = total
-        bar.update(done - bar.n)
+        if not bars:
+            bars.append(progress_bar(total, "bound: slot groups", "groups", show=not args.json))
+        bars[0].update()
 
     refs = compute_references(sc, problem, BoundSettings(), n_workers=args.jobs, progress=progress)
-    bar.close()
+    for bar in bars:
+        bar.close()
     if args.json:
         _print_json(refs)
         return 0
