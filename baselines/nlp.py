@@ -504,5 +504,5 @@ NLP = MethodSpec(
     budgets={"quick": {"max_iter": 40, "outer_rounds": 1, "max_wall_s": 120.0}, "paper": {}},
     description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
     "loiter warm start",
-    bytes_per_link=2000.0,  # measured 1.3 kB per link (peak RSS, paper, quick budget)
+    bytes_per_link=2000.0,  # measured ~1.2 kB (benchmarks/bench_scale_costs.py)
 )

@@ -694,5 +694,5 @@ SCA = MethodSpec(
     budgets={"quick": {"max_iters": 3, "tol": 1e-4}, "paper": {}},
     description="SCA (Wu 2018 rate bound, Zeng 2019 propulsion slack) + Dinkelbach power, "
     "cvxpy/Clarabel, fixed TAKM association, loiter warm start",
-    bytes_per_link=4000.0,  # measured 2.7 kB per link (peak RSS, paper, quick budget)
+    bytes_per_link=4000.0,  # measured ~2.4 kB (benchmarks/bench_scale_costs.py)
 )

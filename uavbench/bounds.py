@@ -18,8 +18,8 @@ Three kinds, loosest first. Each is a number no plan of its class can beat:
 
 A static bound with every UAV free over the whole area is not offered: the UAVs are
 interchangeable there, every user is contested, and the double counting of step 2
-makes it looser than the single-user bound (measured on ``paper``: 1.29e7 bit/J
-after 20 boxes against 1.16e7).
+makes it looser than the single-user bound (as found on ``paper`` while this module
+was written; no command here computes that variant).
 
 Feasible: every user at R_min in every slot, no safety and no dynamics violation
 (SPEC 10). The per-slot relaxation (a maximisation over UAV positions in given
@@ -738,6 +738,12 @@ def ee_upper_bound(
     return ee_upper_bounds(scenario, deployment, settings, progress)[kind]
 
 
+def slot_groups(n_slots: int, st: BoundSettings) -> list[tuple[int, int]]:
+    """The reachable bound's slot groups: (first, last) slot, ``slot_group`` slots each."""
+    ends = [*range(st.slot_group, n_slots, st.slot_group), n_slots]
+    return list(zip([1, *(e + 1 for e in ends[:-1])], ends, strict=True))
+
+
 def ee_upper_bounds(
     scenario,
     deployment,
@@ -765,8 +771,7 @@ def ee_upper_bounds(
         "power_floor_w": st.power_floor_frac * p.p_max_w,
         "start_m": np.asarray(deployment.start, dtype=np.float64).tolist(),
     }
-    ends = [*range(st.slot_group, p.n_slots, st.slot_group), p.n_slots]
-    starts = [1, *(e + 1 for e in ends[:-1])]
+    starts, ends = zip(*slot_groups(p.n_slots, st), strict=True)
     regions = [
         [
             _Region((float(c[0]), float(c[1])), end * (p.max_step_m + DIST_TOL_M))

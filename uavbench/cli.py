@@ -137,7 +137,7 @@ def cmd_deploy(args) -> int:
 
 
 def cmd_bound(args) -> int:
-    from .bounds import BoundSettings
+    from .bounds import BoundSettings, slot_groups
     from .methods import make_problem
     from .progress import progress_bar
     from .references import compute_references
@@ -146,16 +146,13 @@ def cmd_bound(args) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     sc = load_scenario(args.name, user_seed=args.user_seed)
     problem = make_problem(sc, n_uavs=args.n_uavs)
-    bars = []  # the total is known at the first slot group
-
-    def progress(done: int, total: int) -> None:
-        if not bars:
-            bars.append(progress_bar(total, "bound: slot groups", "groups", show=not args.json))
-        bars[0].update()
-
-    refs = compute_references(sc, problem, BoundSettings(), n_workers=args.jobs, progress=progress)
-    for bar in bars:
-        bar.close()
+    settings = BoundSettings()
+    n_groups = len(slot_groups(sc.params.n_slots, settings))
+    bar = progress_bar(n_groups, "bound: slot groups", "groups", show=not args.json)
+    refs = compute_references(
+        sc, problem, settings, n_workers=args.jobs, progress=lambda done, total: bar.update()
+    )
+    bar.close()
     if args.json:
         _print_json(refs)
         return 0

@@ -1,0 +1,93 @@
+"""Benchmark of what decides whether a problem fits: memory per link and deployment time.
+
+    python benchmarks/bench_scale_costs.py                 # everything below
+    python benchmarks/bench_scale_costs.py --skip-memory   # deployment only
+
+Prints
+* per method with ``bytes_per_link > 0`` (the whole-horizon solvers), the peak-RSS growth
+  of one quick run on ``paper`` over its T x M x K links, each in a fresh process, beside
+  the ``MethodSpec.bytes_per_link`` that ``methods.check_memory`` assumes;
+* TAKM (10 restarts) on 10^5 uniform users at M = 10, with R_min lowered so a fleet
+  exists (the k-means cost per Algorithm 2 step);
+* the time for Algorithm 2 to refuse 10^5 users at the paper's R_min with at most 20 UAVs
+  (its lower bound ``ceil(K / max_users_per_uav)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+import uavbench as ub
+from uavbench.deploy import DeploymentError, min_fleet, takm
+from uavbench.registry import get_method
+
+UNIFORM_1E5 = {"hotspots": [], "trapped": {"count": 0}, "uniform": {"count": 100_000}}
+
+RSS_PROBE = """
+import resource, uavbench as ub
+sc = ub.load_scenario("paper")
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+ub.run_method("{name}", sc, seed=0, budget="quick")
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print((after - before) * 1024)
+"""
+
+
+def memory_per_link() -> None:
+    sc = ub.load_scenario("paper")
+    dims = ub.make_problem(sc).dims
+    links = dims.n_slots * dims.n_uavs * dims.n_users
+    print(f"peak RSS growth of one quick run on paper ({links} links), fresh process each")
+    for name in ub.methods():
+        spec = get_method(name)
+        if spec.bytes_per_link <= 0:
+            continue
+        out = subprocess.run(
+            [sys.executable, "-c", RSS_PROBE.format(name=name)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "UAVBENCH_PROGRESS": "0"},
+        )
+        grown = int(out.stdout.strip().splitlines()[-1])
+        print(
+            f"  {name:4s}: {grown / 2**20:6.0f} MiB, {grown / links:6.0f} B per link "
+            f"(bytes_per_link assumed: {spec.bytes_per_link:.0f})"
+        )
+
+
+def deployment() -> None:
+    sc = ub.load_scenario(
+        "paper", overrides={"users": UNIFORM_1E5, "system": {"r_min_bps": 2000.0}}
+    )
+    t0 = time.perf_counter()
+    result = takm(sc, 10, seed=0)
+    print(
+        f"TAKM, K = 10^5 uniform users, M = 10, 10 restarts: {time.perf_counter() - t0:.1f} s "
+        f"(best restart: {result.iterations} Lloyd iterations)"
+    )
+    sc = ub.load_scenario("paper", overrides={"users": UNIFORM_1E5})
+    t0 = time.perf_counter()
+    try:
+        min_fleet(sc)
+    except DeploymentError as exc:
+        wall = time.perf_counter() - t0
+        print(f"Algorithm 2 refuses K = 10^5 at R_min = 128 kbit/s in {wall:.2f} s:")
+        print(f"  {exc}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--skip-memory", action="store_true", help="deployment timings only")
+    args = ap.parse_args()
+    if not args.skip_memory:
+        memory_per_link()
+    deployment()
+
+
+if __name__ == "__main__":
+    main()
