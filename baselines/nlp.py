@@ -27,6 +27,7 @@ import numpy as np
 
 from uavbench.baselines.heuristics import loiter_plan
 from uavbench.channel import gain_from_sq_distance, rate_bps
+from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import propulsion_power_w
 from uavbench.evaluator import evaluate
 from uavbench.geometry import hull_vertices
@@ -411,7 +412,7 @@ def run_round(
 def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
     """Outer rounds of :func:`run_round`, re-associating on each accepted plan, then the
     best feasible plan visited (module docstring)."""
-    warm, _ = loiter_plan(problem)
+    warm = problem.warm_start if problem.warm_start is not None else loiter_plan(problem)[0]
     warm_met = evaluate(problem.scenario, warm)
     association, init = fixed_association(problem), plan_to_scaled(problem, warm)
     rounds, best, changed = [], None, 0
@@ -487,14 +488,31 @@ class NLPSettings:
     max_wall_s: float = 600.0
     """IPOPT's ``max_wall_time`` per round, s: a safety net only (results would depend on
     the machine if it ever bound)."""
+    mpc_horizon: int = 20
+    """Closed-loop track (``controller: replan``): slots of each receding-horizon solve."""
+    mpc_every: int = 10
+    """Closed-loop track: re-solve every this many slots."""
     clustering: str = "takm"
     """Deployment (start and round-1 association): takm | ckm."""
 
     def __post_init__(self) -> None:
-        check_ints(self, "max_iter", "outer_rounds")
+        check_ints(self, "max_iter", "outer_rounds", "mpc_horizon", "mpc_every")
         check_numbers(self, "tol", "eps_speed", "max_wall_s", low=0.0, low_open=True)
         check_bools(self, "rate_constraints")
         check_choice(self, "clustering", CLUSTERINGS)
+
+
+def solve_flops(op_counts: dict, links: int) -> float:
+    """FLOPs of one solve, a lower bound: every IPOPT function, gradient, Jacobian and
+    Hessian evaluation counted as one evaluation of every link (closed-loop delay)."""
+    evals = sum(v for k, v in op_counts.items() if k.startswith("evals_"))
+    return float(evals * links * FLOP_PER_LINK)
+
+
+def _mpc(problem: Problem, settings: NLPSettings, seed: int) -> MpcController:
+    return MpcController(
+        _solve, problem, settings, seed, settings.mpc_horizon, settings.mpc_every, solve_flops
+    )
 
 
 NLP = MethodSpec(
@@ -505,4 +523,5 @@ NLP = MethodSpec(
     description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
     "loiter warm start",
     bytes_per_link=2000.0,  # measured ~1.2 kB (benchmarks/bench_scale_costs.py)
+    controller=_mpc,
 )

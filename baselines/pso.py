@@ -61,12 +61,22 @@ from typing import ClassVar
 
 import numpy as np
 
+from uavbench.closedloop import FLOP_PER_LINK, Command
 from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, score_slots
 from uavbench.geometry import decode_actions
-from uavbench.methods import Dims, MethodSpec, Problem, Solution, deployment_ops
+from uavbench.methods import (
+    LINK_EVALS_LIMIT,
+    Dims,
+    MethodSpec,
+    Problem,
+    Solution,
+    check_work,
+    deployment_ops,
+)
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, check_choice, check_ints, check_numbers
+from uavbench.sim import SlotWorld
 
 BOUNDARY_STRATEGY = "nearest"
 MAX_PART_LINKS = 1 << 18
@@ -100,11 +110,15 @@ class PSOSettings:
     """Largest |velocity| per entry and iteration, as a fraction of [0, 1]; None = off."""
     threads: int = 2
     """Threads that score the swarm (results do not depend on it)."""
+    max_link_evals: float = LINK_EVALS_LIMIT
+    """Refuse, before any work, an episode of more than N_p x I x T x M x K link
+    evaluations (city-sized problems; :func:`uavbench.methods.check_work`)."""
     clustering: str = "takm"
     """Deployment the swarm starts from: takm | ckm."""
 
     def __post_init__(self) -> None:
         check_ints(self, "n_particles", "iterations", "threads")
+        check_numbers(self, "max_link_evals", low=0.0, low_open=True)
         check_numbers(self, "w", "c1", "c2", low=0.0)
         if self.velocity_clamp is not None:
             check_numbers(self, "velocity_clamp", low=0.0, low_open=True)
@@ -191,6 +205,9 @@ class SlotObjective:
         self.step_max_m = scenario.params.v_max_mps * scenario.params.slot_s
         self.p_max_w = scenario.params.p_max_w
         self._pool = ThreadPoolExecutor(threads, "pso-objective") if threads > 1 else None
+        self.world: SlotWorld | None = None
+        """The slot's users, activity and threats as the closed-loop track observes them
+        (a one-slot :class:`~uavbench.sim.SlotWorld`); None: the scenario's."""
         self.calls = self.evals = self.nonfinite = 0
         self.seconds = 0.0
 
@@ -225,7 +242,11 @@ class SlotObjective:
         parts = swarm_parts(len(positions), self.n_uavs * self.scenario.n_users, self.threads)
 
         def score(part: slice) -> np.ndarray:
-            return score_slots(self.scenario, positions[part], prev[part], power[part]).reward
+            n = part.stop - part.start
+            world = None if self.world is None else self.world.broadcast(n)
+            return score_slots(
+                self.scenario, positions[part], prev[part], power[part], world
+            ).reward
 
         if self._pool is None or len(parts) == 1:
             return np.concatenate([score(part) for part in parts])
@@ -348,6 +369,7 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
     """Plan the episode slot by slot; GPSO with ``optimise_power=False``, OPSO with True."""
     sc, p = problem.scenario, problem.scenario.params
     m, t_slots = problem.n_uavs, p.n_slots
+    check_episode_work(problem, settings)
     positions = np.empty((t_slots + 1, m, 2))
     positions[0] = problem.start
     power = np.empty((t_slots, m))
@@ -393,12 +415,74 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
     )
 
 
+def check_episode_work(problem: Problem, settings: PSOSettings) -> None:
+    """Refuse an episode beyond ``settings.max_link_evals`` link evaluations."""
+    d = problem.dims
+    links = settings.n_particles * settings.iterations * d.n_slots * d.n_uavs * d.n_users
+    check_work("pso", links, settings.max_link_evals, "N_p x I x T x M x K")
+
+
 def _solve_gpso(problem: Problem, settings: PSOSettings, seed: int) -> Solution:
     return solve_pso(problem, settings, seed, optimise_power=False)
 
 
 def _solve_opso(problem: Problem, settings: PSOSettings, seed: int) -> Solution:
     return solve_pso(problem, settings, seed, optimise_power=True)
+
+
+@dataclass
+class ReplanController:
+    """GPSO / OPSO in closed loop (the paper's description): every decision re-runs the
+    slot's swarm from the measured positions, with the users, activity and threats the
+    fleet knows then (no wind model: moves are planned in still air), on one thread.
+    ``last_flops``:
+    the decision's particle evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
+
+    scenario: object
+    n_uavs: int
+    settings: PSOSettings
+    seed: int
+    optimise_power: bool
+    last_flops: float = 0.0
+
+    def reset(self, obs) -> None:
+        init_seq, self._swarm_seq = np.random.SeedSequence(self.seed).spawn(2)
+        self._rng = np.random.default_rng(init_seq)
+        self._previous = None
+        self._objective = SlotObjective(self.scenario, self.n_uavs, self.optimise_power)
+        _global_best_pso()
+
+    def act(self, obs) -> Command:
+        obj, m = self._objective, self.n_uavs
+        n_threats = len(obs.keep_out_m)
+        obj.world = SlotWorld(
+            users_m=obs.users_m[None],
+            active=None if obs.active is None else obs.active[None],
+            threat_centers_m=obs.threat_centers_m,
+            keep_out_m=obs.keep_out_m,
+            threat_active=np.ones((1, n_threats), dtype=bool),
+        )
+        init = initial_swarm(
+            self._rng, self.settings.n_particles, m, self.optimise_power, self._previous
+        )
+        evals = obj.evals
+        with seeded_global_numpy(self._swarm_seq.spawn(1)[0]):
+            result = optimise_slot(obj, obs.positions_m, init, self.settings, obs.last_air_move_m)
+        self._previous = result.decision
+        new_pos, power = obj.decode(result.decision[None], obs.positions_m, obs.last_air_move_m)
+        k = len(obs.users_m)
+        links = (obj.evals - evals) * (m * k + m * m + m * n_threats)
+        self.last_flops = float(links * FLOP_PER_LINK)
+        move = new_pos[0] - obs.positions_m
+        return Command(move / self.scenario.params.slot_s, power[0])
+
+
+def _replan(optimise_power: bool):
+    def controller(problem: Problem, settings: PSOSettings, seed: int) -> ReplanController:
+        check_episode_work(problem, settings)
+        return ReplanController(problem.scenario, problem.n_uavs, settings, seed, optimise_power)
+
+    return controller
 
 
 def pso_formula(op_counts: dict, dims: Dims) -> dict:
@@ -421,6 +505,7 @@ GPSO = MethodSpec(
     description="per-slot PSO over UAV moves at P_max (paper's GPSO benchmark)",
     op_formula=pso_formula,
     paper_ops_key="pso",
+    controller=_replan(optimise_power=False),
 )
 OPSO = MethodSpec(
     name="opso",
@@ -430,4 +515,5 @@ OPSO = MethodSpec(
     description="per-slot PSO over UAV moves and transmit powers (paper's OPSO benchmark)",
     op_formula=pso_formula,
     paper_ops_key="pso",
+    controller=_replan(optimise_power=True),
 )

@@ -36,6 +36,7 @@ import scipy.sparse as sp
 import uavbench as ub
 from uavbench.baselines.heuristics import loiter_plan
 from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_bps
+from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import blade_power_w, induced_root, parasite_coefficient, propulsion_power_w
 from uavbench.geometry import hull_vertices
 from uavbench.methods import MethodSpec, Problem, Solution
@@ -578,7 +579,7 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     """Warm start from loiter, then :func:`sca_iteration` until converged or out of budget;
     a rejected step (solver inaccuracy) halves the trust region and retries."""
     fleet = Fleet.from_problem(problem)
-    warm, _ = loiter_plan(problem)
+    warm = problem.warm_start if problem.warm_start is not None else loiter_plan(problem)[0]
     cur = Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 0.0)
     cur.ee = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)[0]
     warm_metrics = ub.evaluate(problem.scenario, warm)
@@ -676,15 +677,33 @@ class SCASettings:
     elsewhere) | off."""
     dinkelbach_iters: int = 20
     """Dinkelbach updates per power block."""
+    mpc_horizon: int = 20
+    """Closed-loop track (``controller: replan``): slots of each receding-horizon solve."""
+    mpc_every: int = 10
+    """Closed-loop track: re-solve every this many slots."""
     clustering: str = "takm"
     """Deployment (start and fixed association): takm | ckm."""
 
     def __post_init__(self) -> None:
-        check_ints(self, "max_iters", "dinkelbach_iters")
+        check_ints(self, "max_iters", "dinkelbach_iters", "mpc_horizon", "mpc_every")
         check_numbers(self, "tol", low=0.0)
         check_numbers(self, "trust_region_m", low=0.0, low_open=True)
         check_choice(self, "rate_constraints", ("hard", "keep", "off"))
         check_choice(self, "clustering", CLUSTERINGS)
+
+
+def solve_flops(op_counts: dict, links: int) -> float:
+    """FLOPs of one solve, a lower bound: each SCA iteration and each evaluator call
+    counted as one evaluation of every link; Clarabel's factorisations are not counted
+    (closed-loop delay)."""
+    evals = op_counts["sca_iterations"] + op_counts["evaluator_evals"]
+    return float(evals * links * FLOP_PER_LINK)
+
+
+def _mpc(problem: Problem, settings: SCASettings, seed: int) -> MpcController:
+    return MpcController(
+        _solve_sca, problem, settings, seed, settings.mpc_horizon, settings.mpc_every, solve_flops
+    )
 
 
 SCA = MethodSpec(
@@ -695,4 +714,5 @@ SCA = MethodSpec(
     description="SCA (Wu 2018 rate bound, Zeng 2019 propulsion slack) + Dinkelbach power, "
     "cvxpy/Clarabel, fixed TAKM association, loiter warm start",
     bytes_per_link=4000.0,  # measured ~2.4 kB (benchmarks/bench_scale_costs.py)
+    controller=_mpc,
 )

@@ -122,6 +122,11 @@ class MATD3Config:
     train_scenario: str | None = None
     """None = train on the problem's scenario; a scenario name or path = train there (with the
     problem's M) and roll out on the problem's scenario without retraining."""
+    train_disturbances: dict | None = None
+    """A ``disturbances:`` section (as in a scenario file, :mod:`uavbench.disturbances`)
+    to train under: every training episode draws a fresh world from it (wind, GPS noise,
+    walking and switching users, a pop-up threat), the way a learner earns robustness.
+    None = train in the undisturbed world."""
     checkpoint_dir: str | None = None
     """Checkpoint / policy cache folder; None = ``$UAVBENCH_CHECKPOINT_DIR`` if set, else the
     problem's ``work_dir`` (``run-all`` sets ``<store>/policies``), else none.
@@ -130,6 +135,17 @@ class MATD3Config:
     """Episodes between checkpoints (one is always written at the end)."""
     progress: bool = True
     """Progress on stderr (:mod:`uavbench.progress`)."""
+    share_actor: bool = False
+    """One actor for every UAV (parameter sharing): the actor count stays 1 as M grows
+    (large fleets; the paper has one actor per UAV)."""
+    critic: str = "joint"
+    """Critic input: joint (the paper: every observation and action, M (D + A) inputs) |
+    mean_field (the UAV's own observation and action plus the fleet's mean observation
+    and mean action, 2 (D + A) inputs whatever M; one shared critic evaluated per UAV)."""
+    max_link_evals: float = 1e11
+    """Refuse, before any work, a training of more than episodes x T x M x K link
+    evaluations (the environment scores every slot; city-sized problems,
+    :func:`uavbench.methods.check_work`)."""
     device: str = "auto"
     """Where networks, replay buffer and updates live: auto (CUDA when torch sees a GPU,
     else the CPU) | cpu | cuda (an error without a GPU)."""
@@ -152,6 +168,17 @@ class MATD3Config:
             object.__setattr__(self, name, tuple(widths))
         check_choice(self, "init", INITS)
         check_choice(self, "observation", OBSERVATIONS)
+        check_choice(self, "critic", CRITICS)
+        check_bools(self, "share_actor")
+        if self.critic == "mean_field" and self.critic_per_agent:
+            raise SettingsError(
+                "matd3: critic mean_field is one shared critic; set critic_per_agent false"
+            )
+        if self.train_disturbances is not None and not isinstance(self.train_disturbances, dict):
+            raise SettingsError(
+                "matd3: train_disturbances must be a disturbances mapping or null, got "
+                f"{self.train_disturbances!r}"
+            )
         check_ints(
             self,
             "episodes",
@@ -163,6 +190,7 @@ class MATD3Config:
             "checkpoint_every",
         )
         check_numbers(self, "tau", low=0.0, high=1.0, low_open=True)
+        check_numbers(self, "max_link_evals", low=0.0, low_open=True)
         check_numbers(self, "gamma", "noise_decay", low=0.0, high=1.0)
         if self.gamma == 1.0:
             raise SettingsError("matd3: gamma must be < 1 (the task has no terminal state)")
@@ -202,6 +230,10 @@ class MATD3Config:
 
 
 DEVICES = ("auto", "cpu", "cuda")
+CRITICS = ("joint", "mean_field")
+SCALE_DEFAULTS = {"share_actor": False, "critic": "joint"}
+"""The large-fleet options at their defaults (the paper's architecture); left out of the
+policy cache key there, so caches written before the options existed stay valid."""
 
 MADDPG_PRESET = {
     "twin_critics": False,
@@ -288,11 +320,15 @@ class MATD3Agent:
         self.device = cfg.torch_device
         self.generator = torch.Generator(device=self.device).manual_seed(int(seed))
         self.actor = StackedMLP(
-            n_agents, (obs_dim, *cfg.actor_hidden, act_dim), True, self.generator
+            1 if cfg.share_actor else n_agents,
+            (obs_dim, *cfg.actor_hidden, act_dim),
+            True,
+            self.generator,
         )
         self.n_heads = 2 if cfg.twin_critics else 1  # Q per critic group
         self.n_groups = n_agents if cfg.critic_per_agent else 1
-        critic_in = n_agents * (obs_dim + act_dim)
+        self.mean_field = cfg.critic == "mean_field"
+        critic_in = (2 if self.mean_field else n_agents) * (obs_dim + act_dim)
         self.critic = StackedMLP(
             self.n_groups * self.n_heads, (critic_in, *cfg.critic_hidden, 1), False, self.generator
         )
@@ -308,10 +344,18 @@ class MATD3Agent:
         self.own_action = torch.eye(n_agents, device=self.device)[:, None, :, None]  # (M,1,M,1)
         self.n_updates = 0
 
+    def policy(self, net: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
+        """Actions (B, M, A) of actor stack ``net`` for observations (B, M, D): one MLP per
+        UAV, or one shared MLP over all B M rows (``share_actor``)."""
+        if net.n == 1 and self.n_agents > 1:
+            b, m, d = obs.shape
+            return net(obs.reshape(1, b * m, d)).view(b, m, -1)
+        return net(obs.transpose(0, 1)).transpose(0, 1)
+
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic actions (B, M, A) in [0, 1] for observations (B, M, D)."""
-        return self.actor(obs.transpose(0, 1)).transpose(0, 1)
+        return self.policy(self.actor, obs)
 
     def act_numpy(self, obs: np.ndarray) -> np.ndarray:
         """:meth:`act` for a numpy batch (B, M, D) on the agent's device; numpy back."""
@@ -323,6 +367,8 @@ class MATD3Agent:
         batch: :class:`learners.buffer.Batch` of S transitions. Returns the losses
         (``actor_loss`` is None on a critic-only step).
         """
+        if self.mean_field:
+            return self._update_mean_field(batch)
         cfg = self.cfg
         s = batch.rewards.shape[0]
         n_critics = self.n_groups * self.n_heads
@@ -330,7 +376,7 @@ class MATD3Agent:
 
         # TD target with target policy smoothing (detail 3).
         with torch.no_grad():
-            next_a = self.actor_target(batch.next_obs.transpose(0, 1))  # (M, S, A)
+            next_a = self.policy(self.actor_target, batch.next_obs).transpose(0, 1)  # (M, S, A)
             if cfg.target_noise > 0:
                 eps = (
                     torch.randn(next_a.shape, generator=self.generator, device=self.device)
@@ -354,7 +400,7 @@ class MATD3Agent:
         actor_loss = None
         if self.n_updates % cfg.policy_delay == 0:
             # Delayed actor update (detail 4): agent i replaces its own buffer action by mu_i(o_i).
-            mu = self.actor(batch.obs.transpose(0, 1))  # (M, S, A)
+            mu = self.policy(self.actor, batch.obs).transpose(0, 1)  # (M, S, A)
             eye = self.own_action
             joint = mu[:, :, None, :] * eye + batch.actions[None] * (1.0 - eye)  # (M, S, M, A)
             xi = torch.cat([obs_all.expand(self.n_agents, s, -1), joint.flatten(2)], 2)
@@ -367,15 +413,62 @@ class MATD3Agent:
             self.actor_opt.step()
             actor_loss = loss.item() / self.n_agents
 
-            # Soft target updates (detail 5).
-            with torch.no_grad():
-                for net, target in (
-                    (self.actor, self.actor_target),
-                    (self.critic, self.critic_target),
-                ):
-                    for p, p_t in zip(net.parameters(), target.parameters(), strict=True):
-                        p_t.lerp_(p, cfg.tau)
+            self._soft_update()
         return {"critic_loss": critic_loss.item() / n_critics, "actor_loss": actor_loss}
+
+    def _soft_update(self) -> None:
+        """Soft target updates (detail 5)."""
+        with torch.no_grad():
+            for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
+                for p, p_t in zip(net.parameters(), target.parameters(), strict=True):
+                    p_t.lerp_(p, self.cfg.tau)
+
+    @staticmethod
+    def _mean_field_input(obs: torch.Tensor, own_a: torch.Tensor, mean_a: torch.Tensor):
+        """(1, S M, 2 (D + A)) rows [o_i, a_i, mean_j o_j, mean action] per transition and UAV."""
+        s, m, _ = obs.shape
+        mean_o = obs.mean(dim=1, keepdim=True).expand_as(obs)
+        return torch.cat([obs, own_a, mean_o, mean_a], dim=2).reshape(1, s * m, -1)
+
+    def _update_mean_field(self, batch) -> dict:
+        """:meth:`update` with the mean-field critic (``critic="mean_field"``): one shared
+        (twin) critic Q(o_i, a_i, mean o, mean a) per UAV, the team reward as every UAV's
+        target; actor i ascends it with its own action mu_i(o_i) in both a_i and the mean."""
+        cfg = self.cfg
+        s, m = batch.rewards.shape[0], self.n_agents
+        h = self.n_heads
+        with torch.no_grad():
+            next_a = self.policy(self.actor_target, batch.next_obs)  # (S, M, A)
+            if cfg.target_noise > 0:
+                eps = (
+                    torch.randn(next_a.shape, generator=self.generator, device=self.device)
+                    * cfg.target_noise
+                )
+                next_a = (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
+            mean_next = next_a.mean(dim=1, keepdim=True).expand_as(next_a)
+            x_next = self._mean_field_input(batch.next_obs, next_a, mean_next)
+            q_next = self.critic_target(x_next.expand(h, -1, -1)).view(h, s, m).min(dim=0).values
+            y = batch.rewards[:, None] + cfg.gamma * (1.0 - batch.terminations)[:, None] * q_next
+        mean_a = batch.actions.mean(dim=1, keepdim=True).expand_as(batch.actions)
+        x = self._mean_field_input(batch.obs, batch.actions, mean_a)
+        q = self.critic(x.expand(h, -1, -1)).view(h, s, m)
+        critic_loss = ((q - y[None]) ** 2).mean(dim=(1, 2)).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.n_updates += 1
+        actor_loss = None
+        if self.n_updates % cfg.policy_delay == 0:
+            mu = self.policy(self.actor, batch.obs)  # (S, M, A)
+            own_mean = batch.actions.mean(dim=1, keepdim=True) + (mu - batch.actions) / m
+            q_pi = self.critic(self._mean_field_input(batch.obs, mu, own_mean), rows=slice(0, 1))
+            loss = -q_pi.view(s, m).mean(dim=0).sum()
+            self.actor_opt.zero_grad(set_to_none=True)
+            loss.backward(inputs=list(self.actor.parameters()))
+            self.actor_opt.step()
+            actor_loss = loss.item() / m
+            self._soft_update()
+        return {"critic_loss": critic_loss.item() / h, "actor_loss": actor_loss}
 
     # ------------------------------------------------------------------ state
 

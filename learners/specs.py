@@ -14,7 +14,7 @@ EE 4.79e6 vs 4.68e6 bit/J).
 from __future__ import annotations
 
 from uavbench.learners.matd3 import MADDPG_PRESET, MATD3Config
-from uavbench.learners.train import solve_problem
+from uavbench.learners.train import policy_controller, solve_problem
 from uavbench.methods import Dims, MethodSpec, deployment_ops
 
 PAPER: dict = {}
@@ -51,6 +51,13 @@ def _solve(algo: str):
     return solve
 
 
+def _controller(algo: str):
+    def controller(problem, settings: MATD3Config, seed: int):
+        return policy_controller(problem, settings, seed, algo)
+
+    return controller
+
+
 def _layer_products(sizes: list[int]) -> int:
     """sum_i N_i N_(i+1) over consecutive layer sizes."""
     return int(sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True)))
@@ -84,6 +91,7 @@ MATD3 = MethodSpec(
     description="MATD3 (paper Alg. 3): decentralised actors, shared twin centralised critics",
     op_formula=learner_formula(4),
     paper_ops_key="matd3",
+    controller=_controller("matd3"),
 )
 MADDPG = MethodSpec(
     name="maddpg",
@@ -93,4 +101,5 @@ MADDPG = MethodSpec(
     description="MADDPG: MATD3 without twin critics, policy delay and target smoothing",
     op_formula=learner_formula(2),
     paper_ops_key="maddpg",
+    controller=_controller("maddpg"),
 )

@@ -41,11 +41,11 @@ from uavbench.deploy import Deployment
 from uavbench.env import ACTION_DIM, BatchedUAVEnv
 from uavbench.evaluator import metrics_from_steps
 from uavbench.learners.buffer import Batch, ReplayBuffer
-from uavbench.learners.matd3 import MATD3Agent, MATD3Config
-from uavbench.methods import Problem, Solution
+from uavbench.learners.matd3 import SCALE_DEFAULTS, MATD3Agent, MATD3Config
+from uavbench.methods import Problem, Solution, check_work
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
-from uavbench.scenario import Scenario, load_scenario
+from uavbench.scenario import Scenario, load_scenario, with_disturbances, without_disturbances
 
 CHECKPOINT_VERSION = 1
 CURVE_KEYS = (
@@ -71,10 +71,13 @@ RESULT_IRRELEVANT = (
     "checkpoint_dir",
     "checkpoint_every",
     "train_scenario",
+    "train_disturbances",
     "device",
+    "max_link_evals",
 )
 """Config fields that do not change a training run's result (left out of the cache key).
-``device`` enters the key resolved, and only when it is not the CPU, so that CPU caches
+``train_scenario`` and ``train_disturbances`` enter it through the training scenario's
+hash. ``device`` enters the key resolved, and only when it is not the CPU, so that CPU caches
 written before the setting existed stay valid."""
 
 
@@ -104,6 +107,9 @@ class _Loop:
 def cache_key(algo: str, scenario: Scenario, n_uavs: int, cfg: MATD3Config, seed: int) -> str:
     """16 hex digits identifying a training run's result."""
     fields = {k: v for k, v in cfg.to_dict().items() if k not in RESULT_IRRELEVANT}
+    for name, default in SCALE_DEFAULTS.items():  # keys of caches older than the options
+        if fields.get(name) == default:
+            fields.pop(name)
     if cfg.torch_device.type != "cpu":  # another device gives other weights
         fields["device"] = cfg.torch_device.type
     blob = json.dumps(
@@ -394,10 +400,49 @@ def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
         "actor_params_per_uav": agent.actor.params_per_net(),
         "critic_params_per_critic": agent.critic.params_per_net(),
         "n_critics": agent.critic.n,
-        "n_actors": m,
+        "n_actors": agent.actor.n,
         "actor_layers": [d, *cfg.actor_hidden, a],
-        "critic_layers": [m * (d + a), *cfg.critic_hidden, 1],
+        "critic_layers": list(agent.critic.sizes),
         "episodes": cfg.episodes,
+    }
+
+
+def training_problem(problem: Problem, cfg: MATD3Config) -> tuple[Scenario, Deployment | None]:
+    """Where a policy is trained: ``cfg.train_scenario`` (with its own deployment) or the
+    problem's scenario without its disturbances (from the problem's deployment), under
+    ``cfg.train_disturbances`` when given."""
+    if cfg.train_scenario is None:
+        train_sc, train_dep = without_disturbances(problem.scenario), problem.deployment
+    else:
+        train_sc, train_dep = load_scenario(cfg.train_scenario), None
+    if cfg.train_disturbances is not None:
+        train_sc = with_disturbances(train_sc, cfg.train_disturbances)
+    return train_sc, train_dep
+
+
+def trained_agent(problem: Problem, cfg: MATD3Config, seed: int, algo: str):
+    """Train (or load from the cache) the policy of a problem; (result, training scenario,
+    offline wall time s)."""
+    train_sc, train_dep = training_problem(problem, cfg)
+    m = problem.n_uavs
+    links = cfg.episodes * train_sc.params.n_slots * m * train_sc.n_users
+    check_work(algo, links, cfg.max_link_evals, "episodes x T x M x K")
+    ckpt = checkpoint_path(cfg, algo, train_sc, m, seed, default_dir=problem.work_dir)
+    t0 = time.perf_counter()
+    result = train(train_sc, cfg, seed, n_uavs=m, checkpoint=ckpt, algo=algo, deployment=train_dep)
+    return result, train_sc, time.perf_counter() - t0
+
+
+def _learner_stats(result: TrainResult, cfg: MATD3Config, algo: str, seed: int, train_sc) -> dict:
+    return {
+        **result.stats,
+        "status": "ok",
+        "algo": algo,
+        "seed": seed,
+        "torch_threads": cfg.torch_threads,
+        "train_scenario": train_sc.name,
+        "train_scenario_hash": train_sc.hash,
+        "init": cfg.init,
     }
 
 
@@ -406,18 +451,12 @@ def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "ma
 
     Training runs on ``cfg.train_scenario`` when given (with the problem's M and
     that scenario's own deployment), else on the problem's scenario from the
-    problem's deployment; the rollout is always on the problem's scenario from
-    the problem's deployment (the ``init`` variant decides the start).
+    problem's deployment (:func:`training_problem`); the rollout is always on the
+    problem's scenario from the problem's deployment (the ``init`` variant decides the
+    start).
     """
-    sc, m = problem.scenario, problem.n_uavs
-    if cfg.train_scenario is None:
-        train_sc, train_dep = sc, problem.deployment
-    else:
-        train_sc, train_dep = load_scenario(cfg.train_scenario), None
-    ckpt = checkpoint_path(cfg, algo, train_sc, m, seed, default_dir=problem.work_dir)
-    t0 = time.perf_counter()
-    result = train(train_sc, cfg, seed, n_uavs=m, checkpoint=ckpt, algo=algo, deployment=train_dep)
-    wall_offline = time.perf_counter() - t0
+    sc = problem.scenario
+    result, train_sc, wall_offline = trained_agent(problem, cfg, seed, algo)
     plans, timing = rollout(result.agent, sc, cfg, seed=seed, deployment=problem.deployment)
     t = sc.params.n_slots
     ops = op_counts(result.agent, cfg)
@@ -427,15 +466,8 @@ def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "ma
     )
     ops["online_flops"] = t * ops["actor_flops_per_decision"]
     stats = {
-        **result.stats,
-        "status": "ok",
-        "algo": algo,
-        "seed": seed,
+        **_learner_stats(result, cfg, algo, seed, train_sc),
         "actor_per_slot_s": timing["actor_s"] / t,
-        "torch_threads": cfg.torch_threads,
-        "train_scenario": train_sc.name,
-        "train_scenario_hash": train_sc.hash,
-        "init": cfg.init,
     }
     return Solution(
         plan=plans[0],
@@ -444,4 +476,63 @@ def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "ma
         offline_s=wall_offline,
         online_s=timing["wall_s"],
         op_counts=ops,
+    )
+
+
+@dataclass
+class PolicyController:
+    """MATD3 / MADDPG in closed loop (:mod:`uavbench.closedloop`): each UAV's actor acts on
+    the observation of its *measured* position, and its action becomes an air velocity
+    (``speed_frac * V_max`` along ``heading_frac * 2 pi``) and a power; ``last_flops``
+    is the fleet decision's FLOPs (``torch.utils.flop_counter``). ``start_m`` is where the
+    ``init`` variant starts the fleet; ``curves`` and ``stats`` are the training's."""
+
+    agent: MATD3Agent
+    env: BatchedUAVEnv
+    cfg: MATD3Config
+    flops: float
+    start_m: np.ndarray
+    curves: dict | None = None
+    stats: dict | None = None
+    last_flops: float = 0.0
+
+    def reset(self, obs) -> None:
+        pass
+
+    def act(self, obs):
+        from uavbench.closedloop import Command
+
+        env, p = self.env, self.env.params
+        seen = np.clip(
+            env.observation_of(obs.positions_m[None]), env.observation_low, env.observation_high
+        )
+        with _Threads(self.cfg.torch_threads):
+            a = self.agent.act_numpy(seen)[0].astype(np.float64)
+        speed, heading = a[:, 0] * p.v_max_mps, a[:, 1] * (2.0 * np.pi)
+        velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=-1)
+        self.last_flops = self.flops
+        return Command(velocity, a[:, 2] * p.p_max_w)
+
+
+def policy_controller(problem: Problem, cfg: MATD3Config, seed: int, algo: str) -> PolicyController:
+    """The ``replan`` controller of a learner: the trained (or cached) policy."""
+    result, train_sc, wall_offline = trained_agent(problem, cfg, seed, algo)
+    env = BatchedUAVEnv(
+        problem.scenario,
+        deployment=problem.deployment,
+        init=cfg.init,
+        observation=cfg.observation,
+        seed=[seed, 2],
+    )
+    if env.n_uavs != result.agent.n_agents or env.obs_dim != result.agent.obs_dim:
+        raise ValueError(
+            f"the policy takes {result.agent.n_agents} UAVs with {result.agent.obs_dim}-dim "
+            f"observations, this problem gives {env.n_uavs} with {env.obs_dim}"
+        )
+    env.reset()
+    start = env.pos[0].copy()
+    ops = op_counts(result.agent, cfg)
+    stats = {**_learner_stats(result, cfg, algo, seed, train_sc), "wall_train_s": wall_offline}
+    return PolicyController(
+        result.agent, env, cfg, float(ops["actor_flops_per_decision"]), start, result.curves, stats
     )

@@ -305,9 +305,14 @@ def test_paper_policy_on_threats_2_without_retraining(paper, tmp_path):
     assert res.plan.n_slots == threats2.params.n_slots
 
 
-def test_quick_paper_budget_is_quick(paper):
+def test_quick_paper_budget_is_small(paper):
+    """The quick budget's work, counted (its speed is measured in
+    benchmarks/bench_learners.py, never timed here): 30 episodes of T = 100 steps, one
+    update per step after the warm-up, 2 x 64 networks, one torch thread."""
     res = ub.run_method("matd3", paper, seed=0, budget="quick", config={"progress": False})
-    assert res.stats["wall_offline_s"] < 30, res.stats["wall_offline_s"]
+    assert res.stats["env_steps"] == 30 * paper.params.n_slots
+    assert res.stats["updates"] <= res.stats["env_steps"]
+    assert res.stats["settings"]["actor_hidden"] == [64, 64]
     assert res.stats["torch_threads"] == 1 and res.metrics.valid
 
 

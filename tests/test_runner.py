@@ -43,7 +43,10 @@ def test_shipped_profiles_are_valid():
 def test_quick_profile_covers_every_installed_method():
     jobs, _ = expand_jobs(load_profile("quick"))
     assert {j.method for j in jobs} == set(ub.methods())
-    assert {j.scenario_label for j in jobs} == {"paper", "paper-accel", "paper-u4"}
+    static = {j.scenario_label for j in jobs if j.controller is None}
+    assert static == {"paper", "paper-accel", "paper-u4"}
+    loop = {j.scenario_label for j in jobs if j.controller is not None}
+    assert loop == {"calm", "wind-6", "gps-20", "users-1.5", "onoff-20", "popup", "stm32h7"}
     assert {j.seed for j in jobs} == {0, 1, 2, 3, 4}
 
 

@@ -21,6 +21,8 @@ SHIPPED = [
     "altitude-200",
     "altitude-250",
     "tiny",
+    "city-20k",
+    "city-100k",
 ]
 
 

@@ -90,6 +90,8 @@ def cmd_scenario_show(args) -> int:
         "slots": sc.params.n_slots,
         "slot_s": sc.params.slot_s,
     }
+    if sc.disturbances.any:
+        info["disturbances"] = sc.config["disturbances"]
     if args.csv:
         np.savetxt(args.csv, sc.users, delimiter=",", header="x_m,y_m", comments="", fmt="%.3f")
         info["csv"] = str(args.csv)
@@ -180,7 +182,17 @@ def cmd_evaluate(args) -> int:
     why = identity_mismatch(read_plan_identity(args.plan), sc, plan)
     if why is not None and not args.force:
         raise ValueError(f"{args.plan}: {why}; pass --force to score it anyway")
-    metrics = evaluate(sc, plan).summary()
+    world = None
+    if sc.disturbances.any:
+        if args.world_seed is None:
+            raise ValueError(
+                f"scenario {sc.name!r} has disturbances: pass --world-seed (the job's seed) "
+                "to score the plan in that world"
+            )
+        from .sim import make_world
+
+        world = make_world(sc, plan.n_uavs, args.world_seed)
+    metrics = evaluate(sc, plan, world).summary()
     if args.json:
         _print_json({"scenario": sc.name, "plan": str(args.plan), **metrics})
     else:
@@ -217,6 +229,7 @@ def cmd_run(args) -> int:
         user_seed=args.user_seed,
         n_uavs=args.n_uavs,
         seed=args.seed,
+        controller=args.controller,
     )
     from . import store
     from .runner import validate_jobs
@@ -359,6 +372,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="score a plan saved for another scenario, user seed, M or T",
     )
+    p.add_argument(
+        "--world-seed",
+        type=int,
+        help="a scenario with disturbances: score in the world of this seed (a closed-loop "
+        "job's seed)",
+    )
     _json_arg(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -370,6 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="method settings")
     _user_seed_arg(p)
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
+    p.add_argument(
+        "--controller",
+        choices=("replay", "track", "replan", "auto"),
+        help="closed-loop track: fly the method in the scenario's disturbed world "
+        "(auto = replan where the method has a feedback form, else replay)",
+    )
     p.add_argument("--out", default="reports/single", help="results store (default %(default)s)")
     _json_arg(p)
     p.set_defaults(func=cmd_run)

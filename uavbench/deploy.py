@@ -108,6 +108,26 @@ def _sq_dists(points: np.ndarray, centroids: np.ndarray) -> np.ndarray:
     return d2
 
 
+KDTREE_PAIRS = 2_000_000
+"""Above this many (user, centroid) pairs the nearest centroid comes from a k-d tree over
+the centroids (O(K log M), no (K, M) matrix) instead of the full distance matrix. Both
+give the same labels except at exact distance ties (the matrix takes the lowest index)
+and the same squared distances (the same products and sum), so every shipped scenario
+below the threshold is bit-for-bit unchanged."""
+
+
+def _nearest(points: np.ndarray, centroids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's nearest centroid (K,) and its squared distance (K,)."""
+    if len(points) * len(centroids) <= KDTREE_PAIRS:
+        d2 = _sq_dists(points, centroids)
+        labels = d2.argmin(axis=1)
+        return labels, d2[np.arange(len(points)), labels]
+    labels = cKDTree(centroids).query(points)[1]
+    diff = points - centroids[labels]
+    np.multiply(diff, diff, out=diff)
+    return labels, diff[:, 0] + diff[:, 1]
+
+
 def _kmeans_pp(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
     """k-means++ seeds drawn from the points (each user's squared distance to its nearest
     seed so far is kept and lowered by every new seed: the same numbers as recomputing
@@ -127,8 +147,7 @@ def _lloyd(points, centroids, max_iter, tol_m, project=None) -> Clustering:
     m = len(centroids)
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 - iteration count is reported
-        d2 = _sq_dists(points, centroids)
-        labels = d2.argmin(axis=1)
+        labels, d2_own = _nearest(points, centroids)
         counts = np.bincount(labels, minlength=m)
         sums = np.stack(
             [np.bincount(labels, weights=points[:, i], minlength=m) for i in range(2)], axis=1
@@ -137,7 +156,7 @@ def _lloyd(points, centroids, max_iter, tol_m, project=None) -> Clustering:
         nonempty = counts > 0
         new[nonempty] = sums[nonempty] / counts[nonempty, None]
         if (~nonempty).any():  # re-seed empty clusters at the worst-served users
-            worst = np.argsort(d2[np.arange(len(points)), labels])[::-1]
+            worst = np.argsort(d2_own)[::-1]
             new[~nonempty] = points[worst[: (~nonempty).sum()]]
         if project is not None:
             new = project(new)
@@ -145,9 +164,8 @@ def _lloyd(points, centroids, max_iter, tol_m, project=None) -> Clustering:
         centroids = new
         if moved < tol_m:
             break
-    d2 = _sq_dists(points, centroids)
-    labels = d2.argmin(axis=1)
-    sse = float(d2[np.arange(len(points)), labels].sum())
+    labels, d2_own = _nearest(points, centroids)
+    sse = float(d2_own.sum())
     return Clustering(centroids=centroids, labels=labels, sse=sse, iterations=it)
 
 
@@ -240,8 +258,13 @@ def min_fleet(scenario, seed: int = 0, cap: int | None = None) -> tuple[int, Clu
 
     Fleets below ``ceil(K / max_users_per_uav)`` cannot serve everyone (some cluster would
     hold more users than any UAV can serve), so the search starts there and a cap below
-    it fails at once; the result is that of the plain search from M = 1. Progress
-    (:mod:`uavbench.progress`) appears when the search runs longer than 2 s.
+    it fails at once; the result is that of the plain search from M = 1. With the
+    scenario's ``deploy.fleet_search: bisect`` M grows by 25 % (at least 1) from there
+    until a fleet serves everyone, then bisects between the last failing and the first
+    serving M: the same M as the linear search whenever coverage is monotone in M, and
+    in any case a serving M whose M - 1 was tried and failed, in O(log M) clusterings
+    instead of O(M) (city-sized scenarios). Progress (:mod:`uavbench.progress`) appears
+    when the search runs longer than 2 s.
     """
     cap = scenario.max_uavs if cap is None else cap
     cap = min(cap, scenario.n_users)
@@ -255,23 +278,49 @@ def min_fleet(scenario, seed: int = 0, cap: int | None = None) -> tuple[int, Clu
             f"the K = {scenario.n_users} users need at least {first}; raise uavs.max or "
             "lower r_min_bps"
         )
-    worst = None
+    tried: dict[int, tuple[Clustering, float]] = {}
+
+    def serves(m: int) -> bool:
+        if m not in tried:
+            result = takm(scenario, m, seed=seed)
+            tried[m] = (result, float(clustering_rates_bps(scenario, result).min()))
+            bar.update()
+        return tried[m][1] >= p.r_min_bps
+
+    bisect = scenario.deploy.fleet_search == "bisect"
     bar = progress_bar(cap + 1 - first, "Algorithm 2: fleet size M", "M", delay_s=2.0)
     try:
-        for m in range(first, cap + 1):
-            result = takm(scenario, m, seed=seed)
-            rates = clustering_rates_bps(scenario, result)
-            if (rates >= p.r_min_bps).all():
-                return m, result
-            worst = rates.min()
-            bar.update()
+        found = _bisect_fleet(serves, first, cap) if bisect else _linear_fleet(serves, first, cap)
     finally:
         bar.close()
+    if found is not None:
+        return found, tried[found][0]
+    worst = tried[max(tried)][1]
     raise DeploymentError(
         f"no fleet of up to {cap} UAVs gives every user R_min = "
-        f"{p.r_min_bps:g} bit/s (worst user at M={cap}: {worst:.4g} bit/s); "
+        f"{p.r_min_bps:g} bit/s (worst user at M={max(tried)}: {worst:.4g} bit/s); "
         "raise uavs.max or lower r_min_bps"
     )
+
+
+def _linear_fleet(serves, first: int, cap: int) -> int | None:
+    """The paper's search: the first serving M of first, first + 1, ..., cap."""
+    return next((m for m in range(first, cap + 1) if serves(m)), None)
+
+
+def _bisect_fleet(serves, first: int, cap: int) -> int | None:
+    """Grow M by 25 % from ``first`` until it serves, then bisect down to a serving M
+    whose M - 1 fails (or ``first``)."""
+    low, m = first - 1, first  # low: the largest M known (or assumed) to fail
+    while not serves(m):
+        if m == cap:
+            return None
+        low, m = m, min(cap, max(m + 1, int(m * 1.25)))
+    high = m
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (low, mid) if serves(mid) else (mid, high)
+    return high
 
 
 def match_launch(launch_m: np.ndarray, centroids: np.ndarray) -> np.ndarray:

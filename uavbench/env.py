@@ -35,6 +35,18 @@ Observations (float32):
 Observation bounds are exact: no UAV can travel farther than
 ``T * V_max * slot_s`` from a start inside the area.
 
+Disturbances (SPEC 10). When the scenario has a ``disturbances:`` section
+(:mod:`uavbench.disturbances`), every episode of the batch draws its own world
+(:func:`uavbench.sim.make_world`, seeded from the environment's generator): the
+action's move is an *air* move, the wind adds ``w_t * slot_s``, users walk and switch
+on and off, a pop-up threat counts from its slot, and the observation is built from
+the GPS-measured positions (scoring uses the true ones). The acceleration limit then
+applies to the air moves. The bounds widen by the reach of the wind (mean + 6 gust
+std) and 6 GPS std, and an observation beyond them is clipped. A decision delay
+(``compute``) is a property of a controller's operation count and applies in
+:func:`uavbench.closedloop.rollout`, not here: the environment applies each action in
+its slot.
+
 Initial positions (``init``):
 
 * ``takm``: the TAKM deployment (SPEC 8): the ``deployment`` given to the
@@ -65,6 +77,7 @@ from .evaluator import score_slots
 from .geometry import decode_actions, separated
 from .plan import Plan
 from .scenario import Scenario, load_scenario
+from .sim import SlotWorld, make_world
 
 INITS = ("takm", "ckm", "preplace", "random")
 OBSERVATIONS = ("own", "rich")
@@ -255,6 +268,8 @@ class BatchedUAVEnv:
         self._threat_c = (scenario.threat_centers_m - self._lo) / self._extent  # (N, 2)
         self._threat_r = (scenario.threat_radii_m + p.d_safe_m) / self._extent.max()
         self._density = self._user_density()
+        self.disturbed = scenario.disturbances.any
+        self._worlds = None
         self.obs_dim = len(self.observation_low)
         self.t = 0
         self.pos = np.zeros((self.n_envs, self.n_uavs, 2))
@@ -276,7 +291,8 @@ class BatchedUAVEnv:
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
         p = self.params
-        reach = p.n_slots * p.v_max_mps * p.slot_s / self._extent + 1e-4  # (2,) normalised
+        reach = p.n_slots * (p.v_max_mps + self._wind_reach_mps()) * p.slot_s / self._extent
+        reach = reach + self._gps_reach_m() / self._extent + 1e-4  # (2,) normalised
         lo, hi = [-reach], [1.0 + reach]
         if self.observation == "rich":
             m = self.n_uavs
@@ -291,6 +307,16 @@ class BatchedUAVEnv:
         low = np.concatenate([np.ravel(x) for x in lo]).astype(np.float32)
         high = np.concatenate([np.ravel(x) for x in hi]).astype(np.float32)
         return low, high
+
+    def _wind_reach_mps(self) -> float:
+        wind = self.scenario.disturbances.wind
+        if wind is None:
+            return 0.0
+        return float(np.hypot(*wind.mean_mps)) + 6.0 * np.sqrt(2.0) * wind.gust_sigma_mps
+
+    def _gps_reach_m(self) -> float:
+        gps = self.scenario.disturbances.gps
+        return 0.0 if gps is None else 6.0 * np.sqrt(2.0) * gps.sigma_m
 
     def _user_density(self) -> np.ndarray:
         """(G^2,) fraction of users per cell, row-major from (x_min, y_min), x fastest."""
@@ -317,8 +343,47 @@ class BatchedUAVEnv:
             )
         self.t = 0
         self._traj[0] = self.pos
+        self._air_move = None
+        if self.disturbed:
+            self._draw_worlds()
         self._started = True
         return self.observe()
+
+    def _draw_worlds(self) -> None:
+        """One world per episode, seeded from the generator; stacked slot-major."""
+        seeds = self.rng.integers(0, 2**32, size=self.n_envs)
+        worlds = [make_world(self.scenario, self.n_uavs, int(x)) for x in seeds]
+        first = worlds[0]
+
+        def stack(name):
+            if getattr(first, name) is None:
+                return None
+            return np.stack([getattr(w, name) for w in worlds], axis=1)  # (T, B, ...)
+
+        self._worlds = {
+            "users_m": stack("users_m"),
+            "active": stack("active"),
+            "wind_mps": stack("wind_mps"),
+            "gps_noise_m": stack("gps_noise_m"),
+            "world": first,
+        }
+
+    def _slot_world(self, t: int) -> SlotWorld | None:
+        """The batch's world in slot t + 1 (index t), or None without disturbances."""
+        if self._worlds is None or not self.disturbed:
+            return None
+        w = self._worlds
+        first = w["world"]
+        dynamic = not bool((first.threat_from_slot <= 1).all())
+        live = first.threat_from_slot <= t + 1
+        return SlotWorld(
+            users_m=None if w["users_m"] is None else w["users_m"][t],
+            active=None if w["active"] is None else w["active"][t],
+            wind_mps=None if w["wind_mps"] is None else w["wind_mps"][t],
+            threat_centers_m=first.threat_centers_m if dynamic else None,
+            keep_out_m=first.keep_out_m if dynamic else None,
+            threat_active=np.broadcast_to(live, (self.n_envs, len(live))) if dynamic else None,
+        )
 
     def step(self, actions: np.ndarray):
         """Apply actions (B, M, 3) in [0, 1] to one slot (SPEC 5: move, then score).
@@ -339,6 +404,9 @@ class BatchedUAVEnv:
         p = self.params
         prev = self.pos
         last_move = self._traj[self.t] - self._traj[self.t - 1] if self.t > 0 else None
+        world = self._slot_world(self.t)
+        if world is not None:
+            last_move = self._air_move
         pos, power = decode_actions(
             a[..., 0],
             a[..., 1],
@@ -349,7 +417,11 @@ class BatchedUAVEnv:
             last_move,
             p.max_step_change_m,
         )
-        s = score_slots(self.scenario, pos, prev, power)
+        if world is not None:
+            self._air_move = pos - prev
+            if world.wind_mps is not None:
+                pos = pos + world.wind_mps[:, None, :] * p.slot_s
+        s = score_slots(self.scenario, pos, prev, power, world)
         self.pos = pos
         self._power[self.t] = power
         self.t += 1
@@ -364,7 +436,7 @@ class BatchedUAVEnv:
             "threat": s.threat,
             "bounds": s.bounds,
             "safety": s.safety,
-            "rate_violations": self.scenario.n_users - s.n_covered,
+            "rate_violations": s.n_active - s.n_covered,
             "reward": s.reward,
             "slot": self.t,
             "slot_metrics": s,
@@ -391,18 +463,31 @@ class BatchedUAVEnv:
         return a
 
     def observe(self) -> np.ndarray:
-        """Observations (B, M, D) float32 of the current positions."""
-        own = (self.pos - self._lo) / self._extent  # (B, M, 2)
+        """Observations (B, M, D) float32 of the current positions (GPS-measured when the
+        scenario has a ``gps`` disturbance, clipped to the bounds when disturbed)."""
+        pos = self.pos
+        if self._worlds is not None and self._worlds["gps_noise_m"] is not None:
+            pos = pos + self._worlds["gps_noise_m"][self.t]
+        obs = self.observation_of(pos)
+        if self.disturbed:
+            obs = np.clip(obs, self.observation_low, self.observation_high)
+        return obs
+
+    def observation_of(self, positions_m: np.ndarray) -> np.ndarray:
+        """Observations (B, M, D) float32 of fleet positions (B, M, 2) m, as the UAVs would
+        see them there (the closed-loop track feeds measured positions)."""
+        pos = np.asarray(positions_m, dtype=np.float64)
+        own = (pos - self._lo) / self._extent  # (B, M, 2)
         if self.observation == "own":
             return own.astype(np.float32)
-        b, m = self.n_envs, self.n_uavs
-        rel = (self.pos[:, None, :, :] - self.pos[:, :, None, :]) / self._extent  # (B, M, M, 2)
+        b, m = pos.shape[0], self.n_uavs
+        rel = (pos[:, None, :, :] - pos[:, :, None, :]) / self._extent  # (B, M, M, 2)
         others = rel[:, np.arange(m)[:, None], self._others].reshape(b, m, -1)
         threat_rel = self._threat_c[None, None] - own[:, :, None, :]  # (B, M, N, 2)
         radii = np.broadcast_to(self._threat_r[:, None], threat_rel.shape[:-1] + (1,))
         threats = np.concatenate([threat_rel, radii], axis=-1).reshape(b, m, -1)
         density = np.broadcast_to(self._density, (b, m, len(self._density)))
-        d2 = ((self.pos[:, :, None, :] - self.scenario.users[None, None]) ** 2).sum(-1)
+        d2 = ((pos[:, :, None, :] - self.scenario.users[None, None]) ** 2).sum(-1)
         nearest = d2.argmin(axis=1)  # (B, K)
         flat = nearest + m * np.arange(b)[:, None]
         share = np.bincount(flat.ravel(), minlength=b * m).reshape(b, m, 1) / d2.shape[-1]

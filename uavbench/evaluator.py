@@ -32,11 +32,18 @@ from .channel import gain_from_sq_distance, rate_bps
 from .energy import propulsion_power_w
 from .geometry import inside_area, outside_threats, separated
 from .plan import Plan, PlanError, check_plan_arrays, real_array
+from .sim import SlotWorld, World
+
+_STATIC = SlotWorld()
 
 DIST_TOL_M = 1e-6
 POWER_TOL_W = 1e-9
 CHUNK_LINKS = 1 << 16
 """Links (slot x UAV x user) per chunk in evaluate_batch; keeps buffers in cache."""
+MAX_LINKS_AT_ONCE = 1 << 22
+"""Most links one (N, M, K) block of :func:`_rates` holds (about 34 MB per float64 array):
+larger blocks (a city-sized slot) are processed in chunks of users, which gives the same
+numbers (every link and user is computed elementwise) with memory O(N M K_chunk + N K)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +54,9 @@ class SlotMetrics:
     users_per_uav (N, M); speeds_mps, propulsion_w, comm_power_w (N, M);
     sum_rate_bps, total_power_w, ee, coverage, reward (N,);
     collision, threat, bounds, safety (N,) bool; n_covered (N,) users >= R_min;
-    speed_violations, power_violations (N,) UAV counts.
+    speed_violations, power_violations (N,) UAV counts; n_active (N,) users switched
+    on (K without an activity disturbance, SPEC 10); worst_rate_bps (N,) lowest rate
+    of an active user (inf when none is active).
     """
 
     rates_bps: np.ndarray
@@ -68,6 +77,8 @@ class SlotMetrics:
     speed_violations: np.ndarray
     power_violations: np.ndarray
     reward: np.ndarray
+    n_active: np.ndarray
+    worst_rate_bps: np.ndarray
 
 
 def slot_metrics(scenario, positions_m, prev_positions_m, tx_power_w) -> SlotMetrics:
@@ -89,27 +100,46 @@ def slot_metrics(scenario, positions_m, prev_positions_m, tx_power_w) -> SlotMet
     return score_slots(scenario, pos, prev, pw)
 
 
-def score_slots(scenario, pos: np.ndarray, prev: np.ndarray, pw: np.ndarray) -> SlotMetrics:
+def score_slots(
+    scenario, pos: np.ndarray, prev: np.ndarray, pw: np.ndarray, world: SlotWorld | None = None
+) -> SlotMetrics:
     """:func:`slot_metrics` without its input checks: the evaluator's fast path.
 
     pos, prev (N, M, 2) float64 m, pw (N, M) float64 W, finite and pw >= 0. For
     callers that build valid input by construction; anything else goes through
-    :func:`slot_metrics`.
+    :func:`slot_metrics`. ``world`` (:class:`~uavbench.sim.SlotWorld`, SPEC 10): the
+    slots' user positions, active users, wind and threats; None is the static world
+    of SPEC 1-9, scored by exactly the same operations as before the extensions.
+
+    With activity, an inactive user is not associated, takes no bandwidth, has rate 0
+    and is left out of coverage (active users covered / active users; 1 when none is
+    active) and R_min. With wind, ``speeds_mps`` is the airspeed |(q_t - q_(t-1)) / dt -
+    w_t|: propulsion and the speed limit use it (SPEC 10).
     """
     p = scenario.params
     n, m, _ = pos.shape
-    rates, assoc, counts = _rates(scenario, pos, pw)
+    w = world if world is not None else _STATIC
+    rates, assoc, counts = _rates(scenario, pos, pw, w.users_m, w.active)
     k = rates.shape[1]
-    speeds = np.linalg.norm(pos - prev, axis=-1) / p.slot_s
+    if w.wind_mps is None:
+        speeds = np.linalg.norm(pos - prev, axis=-1) / p.slot_s
+    else:
+        speeds = np.linalg.norm((pos - prev) / p.slot_s - w.wind_mps[:, None, :], axis=-1)
     propulsion = propulsion_power_w(speeds, p)
     comm = np.where(counts > 0, pw, 0.0)
     total = (propulsion + comm).sum(axis=1)
     sum_rate = rates.sum(axis=1)
     ee = sum_rate / total
-    n_covered = (rates >= p.r_min_bps).sum(axis=1)
-    coverage = n_covered / k
+    if w.active is None:
+        n_covered = (rates >= p.r_min_bps).sum(axis=1)
+        n_active = np.full(n, k)
+        coverage = n_covered / k
+    else:
+        n_covered = ((rates >= p.r_min_bps) & w.active).sum(axis=1)
+        n_active = w.active.sum(axis=1)
+        coverage = np.where(n_active > 0, n_covered / np.maximum(n_active, 1), 1.0)
 
-    collision, threat, bounds = _safety_flags(scenario, pos)
+    collision, threat, bounds = _safety_flags(scenario, pos, w)
     safety = collision | threat | bounds
     step_limit = p.v_max_mps * p.slot_s + DIST_TOL_M
     speed_viol = (speeds * p.slot_s > step_limit).sum(axis=1)
@@ -134,41 +164,80 @@ def score_slots(scenario, pos: np.ndarray, prev: np.ndarray, pw: np.ndarray) -> 
         speed_violations=speed_viol,
         power_violations=power_viol,
         reward=reward,
+        n_active=n_active,
+        worst_rate_bps=rates.min(axis=1)
+        if w.active is None
+        else np.where(w.active, rates, np.inf).min(axis=1),
     )
 
 
-def _rates(scenario, pos: np.ndarray, pw: np.ndarray):
-    """Association and user rates of SPEC 3 for (N, M, 2) positions, (N, M) powers.
+def _rates(scenario, pos: np.ndarray, pw: np.ndarray, users_m=None, active=None):
+    """Association and user rates of SPEC 3 for (N, M, 2) positions, (N, M) powers, with
+    per-slot users (N, K, 2) and activity (N, K) when given (SPEC 10).
 
     Returns rates (N, K) bit/s, association (N, K) int, users per UAV (N, M).
     """
     p = scenario.params
-    users = scenario.users
+    if users_m is None:
+        ux, uy = scenario.users[None, None, :, 0], scenario.users[None, None, :, 1]
+    else:
+        ux, uy = users_m[:, None, :, 0], users_m[:, None, :, 1]
     n, m, _ = pos.shape
-    h2 = pos[:, :, 0, None] - users[None, None, :, 0]  # (N, M, K)
+    k = ux.shape[-1]
+    per = max(1, MAX_LINKS_AT_ONCE // (n * m))
+    if per >= k:
+        assoc, g_user = _strongest(pos, pw, ux, uy, p)
+    else:  # a city-sized block: chunks of users, the same numbers
+        parts = [
+            _strongest(pos, pw, ux[..., a : a + per], uy[..., a : a + per], p)
+            for a in range(0, k, per)
+        ]
+        assoc = np.concatenate([x[0] for x in parts], axis=1)
+        g_user = np.concatenate([x[1] for x in parts], axis=1)
+    flat = assoc + (m * np.arange(n))[:, None]
+    if active is None:
+        counts = np.bincount(flat.ravel(), minlength=n * m).reshape(n, m)
+        n_user = np.take_along_axis(counts, assoc, axis=1)
+    else:
+        weights = active.ravel().astype(np.float64)
+        counts = np.bincount(flat.ravel(), weights, n * m).astype(np.int64).reshape(n, m)
+        n_user = np.maximum(np.take_along_axis(counts, assoc, axis=1), 1)
+    p_user = np.take_along_axis(pw, assoc, axis=1) / n_user
+    rates = rate_bps(g_user, p_user, p.bandwidth_hz / n_user, p)
+    if active is not None:
+        rates = np.where(active, rates, 0.0)
+    return rates, assoc, counts
+
+
+def _strongest(pos: np.ndarray, pw: np.ndarray, ux, uy, p):
+    """Association (N, K) and the serving UAV's gain (N, K) of users ``ux``, ``uy``
+    (broadcastable to (N, 1, K)), SPEC 2-3; ties go to the lowest UAV index."""
+    h2 = pos[:, :, 0, None] - ux  # (N, M, K)
     h2 *= h2
-    dy = pos[:, :, 1, None] - users[None, None, :, 1]
+    dy = pos[:, :, 1, None] - uy
     dy *= dy
     h2 += dy
     gain = gain_from_sq_distance(h2, p)
     rx = np.multiply(gain, pw[:, :, None], out=h2)  # received power, reuses h2
     assoc = rx.argmax(axis=1)  # ties -> lowest index
-    g_user = np.take_along_axis(gain, assoc[:, None, :], axis=1)[:, 0, :]
-    flat = assoc + (m * np.arange(n))[:, None]
-    counts = np.bincount(flat.ravel(), minlength=n * m).reshape(n, m)
-    n_user = np.take_along_axis(counts, assoc, axis=1)
-    p_user = np.take_along_axis(pw, assoc, axis=1) / n_user
-    rates = rate_bps(g_user, p_user, p.bandwidth_hz / n_user, p)
-    return rates, assoc, counts
+    return assoc, np.take_along_axis(gain, assoc[:, None, :], axis=1)[:, 0, :]
 
 
-def _safety_flags(scenario, pos: np.ndarray):
-    """Per-slot collision, threat and bounds flags (SPEC 6) for (N, M, 2) positions."""
+def _safety_flags(scenario, pos: np.ndarray, world: SlotWorld | None = None):
+    """Per-slot collision, threat and bounds flags (SPEC 6) for (N, M, 2) positions; the
+    threats in force per slot when ``world`` has a pop-up threat (SPEC 10)."""
     p = scenario.params
+    world = _STATIC if world is None else world
     collision = ~separated(pos, p.d_min_m, DIST_TOL_M)
-    threat = ~outside_threats(
-        pos, scenario.threat_centers_m, scenario.keep_out_radii_m, DIST_TOL_M
-    ).all(axis=1)
+    if world.threat_active is None:
+        clear = outside_threats(
+            pos, scenario.threat_centers_m, scenario.keep_out_radii_m, DIST_TOL_M
+        )
+    else:
+        clear = outside_threats(
+            pos, world.threat_centers_m, world.keep_out_m, DIST_TOL_M, world.threat_active[:, None]
+        )
+    threat = ~clear.all(axis=1)
     bounds = ~inside_area(pos, p.area_m, DIST_TOL_M).all(axis=1)
     return collision, threat, bounds
 
@@ -272,8 +341,9 @@ class Metrics:
         return out
 
 
-def evaluate_batch(scenario, positions_m, tx_power_w) -> Metrics:
-    """Score B plans: positions (B, T+1, M, 2) m, tx_power_w (B, T, M) W.
+def evaluate_batch(scenario, positions_m, tx_power_w, world: World | None = None) -> Metrics:
+    """Score B plans: positions (B, T+1, M, 2) m, tx_power_w (B, T, M) W, all in the same
+    ``world`` (:class:`~uavbench.sim.World`; None: the static world of SPEC 1-9).
 
     Identical to B calls of :func:`evaluate`; the B*T slots are scored in
     chunks of about ``CHUNK_LINKS`` links.
@@ -286,23 +356,36 @@ def evaluate_batch(scenario, positions_m, tx_power_w) -> Metrics:
     cur = pos[:, 1:].reshape(b * t, m, 2)
     prev = pos[:, :-1].reshape(b * t, m, 2)
     flat_pw = pw.reshape(b * t, m)
+    if world is not None and world.n_slots != t:
+        raise PlanError(f"the world has {world.n_slots} slots, the plans have {t}")
+    world = None if world is None or world.is_static else world
     step = max(1, CHUNK_LINKS // (m * scenario.users.shape[0]))
     parts = [
-        score_slots(scenario, cur[s : s + step], prev[s : s + step], flat_pw[s : s + step])
+        score_slots(
+            scenario,
+            cur[s : s + step],
+            prev[s : s + step],
+            flat_pw[s : s + step],
+            None if world is None else world.slots(np.arange(s, min(s + step, b * t)) % t),
+        )
         for s in range(0, b * t, step)
     ]
     slots = {
         f.name: np.concatenate([getattr(x, f.name) for x in parts]) for f in fields(SlotMetrics)
     }
-    return _aggregate(slots, b, t, scenario.users.shape[0], motion_metrics(scenario, pos))
+    wind = None if world is None else world.wind_mps
+    return _aggregate(slots, b, t, scenario.users.shape[0], motion_metrics(scenario, pos, wind))
 
 
-def motion_metrics(scenario, positions_m: np.ndarray) -> dict[str, np.ndarray]:
+def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str, np.ndarray]:
     """Plan-level motion checks of B plans (B, T+1, M, 2) m: acceleration violations
-    (SPEC 10), the largest acceleration and the largest turn, each (B,)."""
+    (SPEC 10), the largest acceleration and the largest turn, each (B,). With wind (T, 2)
+    m/s they apply to the air moves (ground move - w_t dt), which the UAV controls."""
     pos = np.asarray(positions_m, dtype=np.float64)
     b = pos.shape[0]
     moves = np.diff(pos, axis=1)  # (B, T, M, 2)
+    if wind_mps is not None:
+        moves = moves - np.asarray(wind_mps)[None, :, None, :] * scenario.params.slot_s
     if moves.shape[1] < 2:
         zero = np.zeros(b)
         return {
@@ -350,7 +433,8 @@ def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -
         return arr.reshape((b, t) + arr.shape[1:])
 
     safety = per_plan("safety")
-    rate_viol = t * k - per_plan("n_covered").sum(axis=1)
+    user_slots = per_plan("n_active").sum(axis=1)
+    rate_viol = user_slots - per_plan("n_covered").sum(axis=1)
     speed_viol = per_plan("speed_violations").sum(axis=1)
     power_viol = per_plan("power_violations").sum(axis=1)
     dyn = speed_viol + power_viol + motion["accel_violations"]
@@ -372,14 +456,14 @@ def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -
         bounds_slots=per_plan("bounds").sum(axis=1),
         safety_violation_pct=100.0 * safety.mean(axis=1),
         rate_violations=rate_viol,
-        rate_violation_pct=100.0 * rate_viol / (t * k),
+        rate_violation_pct=100.0 * rate_viol / np.maximum(user_slots, 1),
         speed_violations=speed_viol,
         power_violations=power_viol,
         accel_violations=motion["accel_violations"],
         dynamics_violations=dyn,
         valid=dyn == 0,
         feasible=(dyn == 0) & (safe_slots == 0) & (rate_viol == 0),
-        worst_rate_bps=rates.min(axis=(1, 2)),
+        worst_rate_bps=per_plan("worst_rate_bps").min(axis=1),
         max_accel_mps2=motion["max_accel_mps2"],
         max_heading_change_deg=motion["max_heading_change_deg"],
         total_power_w=per_plan("total_power_w"),
@@ -391,8 +475,9 @@ def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -
     )
 
 
-def evaluate(scenario, plan: Plan) -> Metrics:
-    """Score one plan (SPEC 3-7). The single source of every reported metric."""
+def evaluate(scenario, plan: Plan, world: World | None = None) -> Metrics:
+    """Score one plan (SPEC 3-7), in ``world`` when given (SPEC 10). The single source of
+    every reported metric."""
     if not isinstance(plan, Plan):
         raise PlanError(f"evaluate() takes a uavbench.Plan, got {type(plan).__name__}")
-    return evaluate_batch(scenario, plan.positions[None], plan.tx_power_w[None])[0]
+    return evaluate_batch(scenario, plan.positions[None], plan.tx_power_w[None], world)[0]

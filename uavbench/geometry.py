@@ -27,14 +27,18 @@ def inside_area(points_m, area_m, tol_m: float = 0.0) -> np.ndarray:
     return (x >= x0 - tol_m) & (x <= x1 + tol_m) & (y >= y0 - tol_m) & (y <= y1 + tol_m)
 
 
-def outside_threats(points_m, centers_m, keep_out_m, tol_m: float = 0.0) -> np.ndarray:
+def outside_threats(points_m, centers_m, keep_out_m, tol_m: float = 0.0, active=None) -> np.ndarray:
     """(...,) True where a point (..., 2) is at least ``keep_out_m[n] - tol_m`` from every
-    threat centre ``centers_m[n]`` (SPEC 6 threat check; keep-out radius r_n + d_safe)."""
+    threat centre ``centers_m[n]`` (SPEC 6 threat check; keep-out radius r_n + d_safe).
+    ``active`` (..., N) bool, broadcastable to the points' leading shape plus one threat
+    axis, limits the check to the threats in force (SPEC 10 pop-up threats)."""
     pts = np.asarray(points_m, dtype=np.float64)
     ok = np.ones(pts.shape[:-1], dtype=bool)
-    for (cx, cy), radius in zip(np.reshape(centers_m, (-1, 2)), np.ravel(keep_out_m), strict=True):
+    threats = zip(np.reshape(centers_m, (-1, 2)), np.ravel(keep_out_m), strict=True)
+    for n, ((cx, cy), radius) in enumerate(threats):
         dx, dy = pts[..., 0] - cx, pts[..., 1] - cy
-        ok &= np.sqrt(dx * dx + dy * dy) >= radius - tol_m
+        clear = np.sqrt(dx * dx + dy * dy) >= radius - tol_m
+        ok &= clear if active is None else clear | ~active[..., n]
     return ok
 
 

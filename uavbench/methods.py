@@ -58,6 +58,9 @@ class Problem:
     deployment: Deployment
     work_dir: Path | None = None
     """Where a method may cache artefacts between jobs (e.g. trained policies); None = none."""
+    warm_start: Plan | None = None
+    """A plan to start from instead of the method's own warm start (the closed-loop
+    track's receding-horizon re-solves pass the rest of the previous solution)."""
 
     @property
     def start(self):
@@ -140,6 +143,10 @@ class MethodSpec:
     bytes_per_link: float = 0.0
     """Memory the method holds per (slot, UAV, user) link at once, bytes (0: it works in
     chunks); :func:`check_memory` refuses a problem that would not fit."""
+    controller: Callable[[Problem, Any, int], Any] | None = None
+    """The method's feedback form for the closed-loop track, (problem, settings, seed) ->
+    :class:`~uavbench.closedloop.Controller` (``controller: replan``); None: the method
+    only flies its offline plan (``replay`` or ``track``)."""
 
     def resolve_budget(self, budget: str | dict = "quick", config: dict | None = None):
         """The settings of one run: a named budget, or a dict merged over ``quick``, with
@@ -215,6 +222,22 @@ def check_memory(spec: MethodSpec, dims: Dims, available: int | None = None) -> 
         )
 
 
+LINK_EVALS_LIMIT = 1e11
+"""Default ``max_link_evals`` of the methods whose work grows as T x M x K times their
+budget (PSO, learners): about 40 min at the evaluator's 4e7 links/s."""
+
+
+def check_work(name: str, link_evals: float, limit: float, what: str) -> None:
+    """:class:`SettingsError` (one line, before any work) when a run would evaluate more
+    than ``limit`` links; ``what`` says how the count is made up."""
+    if link_evals > limit:
+        raise SettingsError(
+            f"{name}: {what} = {link_evals:.3g} link evaluations exceed max_link_evals = "
+            f"{limit:.3g} (about {link_evals / 4e7 / 3600:.1f} h at 4e7 links/s); lower the "
+            "budget or raise max_link_evals"
+        )
+
+
 def make_problem(
     scenario, clustering: str = "takm", n_uavs: int | None = None, work_dir: Path | None = None
 ) -> Problem:
@@ -235,6 +258,11 @@ def run_method(
     """Solve ``scenario`` with method ``name`` and score the plan with the shared evaluator."""
     spec = get_method(name)
     settings = spec.resolve_budget(budget, config)
+    if scenario.disturbances.any:
+        raise SettingsError(
+            f"scenario {scenario.name!r} has disturbances: score it in closed loop "
+            "(uavbench.closedloop.run_closed_loop, or an experiment with closed_loop: true)"
+        )
     problem = make_problem(
         scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
     )

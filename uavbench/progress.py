@@ -4,6 +4,7 @@ sets ``UAVBENCH_PROGRESS=0`` (the runner's workers do: its own bar counts the jo
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -61,9 +62,23 @@ class _Silent:
         pass
 
 
+_QUIET = [0]
+
+
 def enabled() -> bool:
-    """False when ``UAVBENCH_PROGRESS=0``."""
-    return os.environ.get("UAVBENCH_PROGRESS", "1") != "0"
+    """False when ``UAVBENCH_PROGRESS=0`` or inside :func:`quiet`."""
+    return os.environ.get("UAVBENCH_PROGRESS", "1") != "0" and _QUIET[0] == 0
+
+
+@contextlib.contextmanager
+def quiet():
+    """No progress bars inside the block (work nested in a task with its own bar, such as
+    the closed-loop track's receding-horizon re-solves)."""
+    _QUIET[0] += 1
+    try:
+        yield
+    finally:
+        _QUIET[0] -= 1
 
 
 def progress_bar(

@@ -38,35 +38,51 @@ def propulsion(v: float, p: SystemParams) -> float:
     )
 
 
-def slot(users, threats, p: SystemParams, pos, prev, power) -> dict:
-    """One slot: users [(x, y)], threats [((x, y), r)], pos/prev [(x, y)] per UAV, power [W].
+def slot(users, threats, p: SystemParams, pos, prev, power, active=None, wind=(0.0, 0.0)) -> dict:
+    """One slot: users [(x, y)], threats [((x, y), r)], pos/prev [(x, y)] per UAV, power [W];
+    SPEC 10: ``active`` [bool] per user (None: all on) and the slot's ``wind`` (x, y) m/s.
 
     Returns every field of the evaluator's ``SlotMetrics`` under the same name, for
     one slot (lists per UAV or per user, scalars otherwise).
     """
     m_count = len(pos)
+    on = [True] * len(users) if active is None else [bool(a) for a in active]
     assoc, gains = [], []
-    for q in users:
+    for k, q in enumerate(users):
         best, best_rx, best_g = 0, -1.0, 0.0
+        if not on[k]:
+            assoc.append(0)
+            gains.append(0.0)
+            continue
         for m in range(m_count):
             g = gain(math.dist(pos[m], q), p)
             if g * power[m] > best_rx:
                 best, best_rx, best_g = m, g * power[m], g
         assoc.append(best)
         gains.append(best_g)
-    counts = [assoc.count(m) for m in range(m_count)]
+    counts = [sum(1 for k in range(len(users)) if on[k] and assoc[k] == m) for m in range(m_count)]
     rates = []
     for k in range(len(users)):
+        if not on[k]:
+            rates.append(0.0)
+            continue
         n = counts[assoc[k]]
         snr = gains[k] * (power[assoc[k]] / n) / p.noise_w
         rates.append(p.bandwidth_hz / n * math.log2(1 + snr))
-    speeds = [math.dist(pos[m], prev[m]) / p.slot_s for m in range(m_count)]
+    air = [
+        (
+            (pos[m][0] - prev[m][0]) / p.slot_s - wind[0],
+            (pos[m][1] - prev[m][1]) / p.slot_s - wind[1],
+        )
+        for m in range(m_count)
+    ]
+    speeds = [math.hypot(*u) for u in air]
     prop = [propulsion(v, p) for v in speeds]
     comm = [power[m] if counts[m] > 0 else 0.0 for m in range(m_count)]
     total = sum(prop) + sum(comm)
     ee = sum(rates) / total
-    covered = sum(r >= p.r_min_bps for r in rates)
-    coverage = covered / len(users)
+    covered = sum(r >= p.r_min_bps for r, a in zip(rates, on, strict=True) if a)
+    coverage = covered / sum(on) if any(on) else 1.0
     tol = 1e-6
     collision = any(
         math.dist(pos[i], pos[j]) < p.d_min_m - tol
@@ -77,9 +93,7 @@ def slot(users, threats, p: SystemParams, pos, prev, power) -> dict:
     x0, x1, y0, y1 = p.area_m
     bounds = any(not (x0 - tol <= x <= x1 + tol and y0 - tol <= y <= y1 + tol) for x, y in pos)
     safety = collision or threat or bounds
-    speed_viol = sum(
-        math.dist(pos[m], prev[m]) > p.v_max_mps * p.slot_s + tol for m in range(m_count)
-    )
+    speed_viol = sum(speeds[m] * p.slot_s > p.v_max_mps * p.slot_s + tol for m in range(m_count))
     power_viol = sum(w > 10 ** ((p.p_max_dbm - 30) / 10) + 1e-9 for w in power)
     reward = p.zeta_e / p.e_max_bit_per_j * ee - p.zeta_c * (1 - coverage) - p.zeta_saf * safety
     return {
@@ -101,4 +115,6 @@ def slot(users, threats, p: SystemParams, pos, prev, power) -> dict:
         "speed_violations": speed_viol,
         "power_violations": power_viol,
         "reward": reward,
+        "n_active": sum(on),
+        "worst_rate_bps": min((r for r, a in zip(rates, on, strict=True) if a), default=math.inf),
     }

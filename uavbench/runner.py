@@ -19,6 +19,14 @@ experiments; each is the product of its methods, scenarios and seeds::
           matd3: {train_scenario: paper}
         bounds: true              # optional: certified EE bounds of its problems,
         #   computed once per problem beside the jobs (uavbench.references)
+      - name: robustness
+        closed_loop: true         # the closed-loop track (uavbench.closedloop)
+        methods:
+          - {method: loiter, label: loiter-track, controller: track}  # replay | track |
+          - gpso                  # replan; default: replan where the method has it
+        scenarios:
+          - {scenario: paper, label: wind-3, disturbance: wind, level: 3,
+             overrides: {disturbances: {wind: {mean_mps: [3, 0]}}}}
 
 ``--experiments``, ``--methods``, ``--scenarios`` (names or labels) and
 ``--seeds`` narrow a profile. A
@@ -76,11 +84,20 @@ class Job:
     overrides: dict | None = None
     n_uavs: int | None = None
     seed: int = 0
+    controller: str | None = None
+    """Closed-loop track: replay | track | replan | auto (replan where the method has a
+    feedback form, else replay); None = the open-loop static benchmark."""
+    disturbance: str | None = None
+    """Closed-loop sweeps: the disturbance this scenario entry varies (report grouping)."""
+    level: float | None = None
+    """... and its level, in the disturbance's own unit."""
 
     @property
     def config_hash(self) -> str:
-        """Hash of everything that defines the job."""
-        blob = json.dumps(asdict(self), sort_keys=True, default=str)
+        """Hash of everything that defines the job (the closed-loop fields only when set,
+        so that open-loop jobs keep the hashes they had before the track existed)."""
+        fields = {k: v for k, v in asdict(self).items() if v is not None or k not in _LOOP}
+        blob = json.dumps(fields, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
 
     @property
@@ -101,10 +118,21 @@ class Job:
 
 # --------------------------------------------------------------------------- profiles
 
+_LOOP = ("controller", "disturbance", "level")
 _PROFILE_KEYS = {"name", "description", "budget", "seeds", "experiments"}
-_EXPERIMENT_KEYS = {"name", "methods", "scenarios", "seeds", "budget", "method_config", "bounds"}
-_METHOD_KEYS = {"method", "label", "config", "budget"}
-_SCENARIO_KEYS = {"scenario", "label", "user_seed", "overrides", "n_uavs"}
+_EXPERIMENT_KEYS = {
+    "name",
+    "methods",
+    "scenarios",
+    "seeds",
+    "budget",
+    "method_config",
+    "bounds",
+    "closed_loop",
+}
+_METHOD_KEYS = {"method", "label", "config", "budget", "controller"}
+_SCENARIO_KEYS = {"scenario", "label", "user_seed", "overrides", "n_uavs", "disturbance", "level"}
+CONTROLLER_CHOICES = ("replay", "track", "replan", "auto")
 
 
 def load_profile(name_or_path: str | Path) -> dict:
@@ -142,7 +170,43 @@ def load_profile(name_or_path: str | Path) -> dict:
             raise ProfileError(f"{where}.method_config must map method names to configs")
         if not isinstance(exp.get("bounds", False), bool):
             raise ProfileError(f"{where}.bounds must be true or false")
+        _check_closed_loop(exp, where)
     return raw
+
+
+def _level(value) -> float | None:
+    """A level as a finite float (YAML 1.1 reads ``9.6e8`` as a string), None if not one."""
+    if isinstance(value, bool):
+        return None
+    try:
+        level = float(value)
+    except (TypeError, ValueError):
+        return None
+    return level if np.isfinite(level) else None
+
+
+def _check_closed_loop(exp: dict, where: str) -> None:
+    """``closed_loop`` is a bool; ``controller`` (methods) and ``disturbance`` / ``level``
+    (scenarios) belong to closed-loop experiments and have the right types."""
+    loop = exp.get("closed_loop", False)
+    if not isinstance(loop, bool):
+        raise ProfileError(f"{where}.closed_loop must be true or false")
+    methods = [] if exp["methods"] == "all" else exp["methods"]
+    for j, entry in enumerate(e for e in methods if isinstance(e, dict)):
+        if "controller" not in entry:
+            continue
+        if not loop:
+            raise ProfileError(f"{where}.methods[{j}]: controller needs closed_loop: true")
+        if entry["controller"] not in CONTROLLER_CHOICES:
+            raise ProfileError(
+                f"{where}.methods[{j}].controller must be one of {CONTROLLER_CHOICES}, "
+                f"got {entry['controller']!r}"
+            )
+    for j, entry in enumerate(e for e in exp["scenarios"] if isinstance(e, dict)):
+        if entry.get("level") is not None and _level(entry["level"]) is None:
+            raise ProfileError(f"{where}.scenarios[{j}].level must be a number")
+        if "disturbance" in entry and not isinstance(entry["disturbance"], str):
+            raise ProfileError(f"{where}.scenarios[{j}].disturbance must be a name")
 
 
 def _check_entries(entries: list, where: str, allowed: set, name_key: str) -> None:
@@ -248,6 +312,11 @@ def expand_jobs(
                             overrides=sc.get("overrides"),
                             n_uavs=sc.get("n_uavs"),
                             seed=seed,
+                            controller=m.get("controller", "auto")
+                            if exp.get("closed_loop", False)
+                            else None,
+                            disturbance=sc.get("disturbance"),
+                            level=None if sc.get("level") is None else _level(sc["level"]),
                         )
                     )
     keys = [j.key for j in jobs]
@@ -286,17 +355,57 @@ def validate_jobs(jobs: list[Job]) -> None:
             except ValueError as exc:
                 raise ProfileError(f"{where}: scenario {job.scenario!r}: {exc}") from None
         sc = scenarios[key]
+        _check_job_loop(job, sc, where)
         if job.n_uavs is not None and not 1 <= job.n_uavs <= sc.n_users:
             raise ProfileError(
                 f"{where}: n_uavs must be between 1 and the K = {sc.n_users} users, "
                 f"got {job.n_uavs}"
             )
+        _check_train_disturbances(settings, sc, where)
         train = getattr(settings, "train_scenario", None)
         if train is not None and train not in scenarios:
             try:
                 scenarios[train] = load_scenario(train)
             except ValueError as exc:
                 raise ProfileError(f"{where}: train_scenario {train!r}: {exc}") from None
+
+
+def _check_train_disturbances(settings, scenario, where: str) -> None:
+    """A learner's ``train_disturbances`` must be a valid disturbances section."""
+    from .scenario import with_disturbances, without_disturbances
+
+    extra = getattr(settings, "train_disturbances", None)
+    if extra is None:
+        return
+    try:
+        with_disturbances(without_disturbances(scenario), extra)
+    except ValueError as exc:
+        raise ProfileError(f"{where}: train_disturbances: {exc}") from None
+
+
+def _check_job_loop(job: Job, scenario, where: str) -> None:
+    """A disturbed scenario needs the closed-loop track, and ``replan`` a method with a
+    feedback form."""
+    from .registry import get_method
+
+    if job.controller is None and scenario.disturbances.any:
+        raise ProfileError(
+            f"{where}: scenario {job.scenario_label!r} has disturbances; put it in an "
+            "experiment with closed_loop: true"
+        )
+    if job.controller == "replan" and get_method(job.method).controller is None:
+        raise ProfileError(
+            f"{where}: {job.method} has no feedback form (controller replan); use replay or track"
+        )
+
+
+def resolved_controller(job: Job) -> str:
+    """The job's controller with ``auto`` resolved (replan where the method has one)."""
+    from .registry import get_method
+
+    if job.controller != "auto":
+        return job.controller
+    return "replan" if get_method(job.method).controller is not None else "replay"
 
 
 # --------------------------------------------------------------------------- one job
@@ -318,7 +427,8 @@ def run_job(job: Job, root: str | Path) -> dict:
     try:
         scenario = job.load_scenario()
         record.provenance = store.provenance(scenario)
-        result = run_method(
+        run = run_method if job.controller is None else _closed_loop(resolved_controller(job))
+        result = run(
             job.method,
             scenario,
             seed=job.seed,
@@ -345,6 +455,15 @@ def run_job(job: Job, root: str | Path) -> dict:
     record.wall_s = time.perf_counter() - t0
     store.write_record(job_dir, record)
     return _summary(record)
+
+
+def _closed_loop(controller: str):
+    from .closedloop import run_closed_loop
+
+    def run(*args, **kwargs):
+        return run_closed_loop(*args, controller=controller, **kwargs)
+
+    return run
 
 
 def _fill_ok(record: store.Record, result, scenario) -> None:

@@ -18,6 +18,11 @@ file's ``seed`` or by ``load_scenario(..., user_seed=N)``), in this order:
 * ``uniform``: uniform background over the area;
 * ``points``: explicit positions, for hand-made test scenarios.
 
+An optional ``disturbances:`` section (wind, GPS noise, user mobility and activity, a
+pop-up threat, an onboard compute rate; :mod:`uavbench.disturbances`, SPEC 10) makes
+the scenario a closed-loop one; without it the scenario is the static world of SPEC
+1-9.
+
 YAML 1.1 reads ``10e6`` (no dot) as a string; numeric fields accept such
 strings when they parse as a float, so ``bandwidth_hz: 10e6`` works.
 """
@@ -37,6 +42,7 @@ import numpy as np
 import yaml
 
 from . import scenarios as _shipped_scenarios
+from .disturbances import NO_DISTURBANCES, Disturbances, parse_disturbances
 from .geometry import inside_area, outside_threats, safe_grid
 from .params import OPTIONAL_FIELDS, SystemParams, check_params, check_plausible, field_names
 
@@ -70,6 +76,11 @@ class DeployConfig:
     """I_max, Lloyd iterations per restart."""
     tol_m: float = 1e-3
     """epsilon: stop when every centroid moves less than this, m."""
+    fleet_search: str = "linear"
+    """How Algorithm 2 searches M: ``linear`` (the paper: M = lower bound, +1, ...) or
+    ``bisect`` (grow M by 25 % until a fleet serves everyone, then bisect; the same M
+    when coverage is monotone in M, and always a feasible M whose M - 1 failed; for
+    city-sized scenarios, see :func:`uavbench.deploy.min_fleet`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,6 +106,8 @@ class Scenario:
     """The validated configuration (after overrides), for provenance."""
     hash: str
     """sha256 of the configuration, user seed and user positions."""
+    disturbances: Disturbances = NO_DISTURBANCES
+    """The optional ``disturbances:`` section (SPEC 10; :mod:`uavbench.disturbances`)."""
 
     @property
     def n_users(self) -> int:
@@ -161,6 +174,19 @@ def load_scenario(
         raise ScenarioError(f"{path.name}: {exc}") from None
 
 
+def without_disturbances(scenario: Scenario) -> Scenario:
+    """The same scenario in the static world of SPEC 1-9 (its hash is that of the file
+    without the ``disturbances:`` section)."""
+    if "disturbances" not in scenario.config:
+        return scenario
+    return build_scenario({k: v for k, v in scenario.config.items() if k != "disturbances"})
+
+
+def with_disturbances(scenario: Scenario, disturbances: dict) -> Scenario:
+    """``scenario`` with its ``disturbances:`` section replaced by ``disturbances``."""
+    return build_scenario({**scenario.config, "disturbances": disturbances})
+
+
 def _resolve(name_or_path: str | Path) -> Path:
     candidate = Path(name_or_path)
     if candidate.suffix in (".yaml", ".yml") or candidate.exists():
@@ -200,6 +226,7 @@ _TOP_KEYS = {
     "system",
     "deploy",
     "allow_unphysical",
+    "disturbances",
 }
 
 
@@ -216,6 +243,7 @@ def build_scenario(raw: dict) -> Scenario:
     _check_safe_space(params, threats, deploy.grid_m)
     users = _users(raw["users"], params, threats, seed)
     n_uavs, max_uavs, launch = _uavs(raw.get("uavs", {}), params, users.shape[0])
+    disturbances = parse_disturbances(raw.get("disturbances"), params)
     users.setflags(write=False)
     launch.setflags(write=False)
     config = json.loads(json.dumps(raw, default=str))
@@ -236,6 +264,7 @@ def build_scenario(raw: dict) -> Scenario:
         deploy=deploy,
         config=config,
         hash=digest.hexdigest()[:16],
+        disturbances=disturbances,
     )
 
 
@@ -334,13 +363,17 @@ def _threats(block: Any, where: str = "threats") -> tuple[Threat, ...]:
 
 
 def _deploy(block: Any) -> DeployConfig:
-    _keys(block, "deploy", {"grid_m", "restarts", "max_iter", "tol_m"})
+    _keys(block, "deploy", {"grid_m", "restarts", "max_iter", "tol_m", "fleet_search"})
     d = DeployConfig()
+    search = _str(block.get("fleet_search", d.fleet_search), "deploy.fleet_search")
+    if search not in ("linear", "bisect"):
+        raise ScenarioError(f"deploy.fleet_search must be linear or bisect, got {search!r}")
     return DeployConfig(
         grid_m=_num(block.get("grid_m", d.grid_m), "deploy.grid_m", 0.0, strict=True),
         restarts=_int(block.get("restarts", d.restarts), "deploy.restarts", minimum=1),
         max_iter=_int(block.get("max_iter", d.max_iter), "deploy.max_iter", minimum=1),
         tol_m=_num(block.get("tol_m", d.tol_m), "deploy.tol_m", 0.0, strict=True),
+        fleet_search=search,
     )
 
 

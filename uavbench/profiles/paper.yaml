@@ -74,3 +74,58 @@ experiments:
       - {scenario: paper, label: zeta_saf-5, overrides: {system: {zeta_saf: 5}}}
       - {scenario: paper, label: zeta_saf-10, overrides: {system: {zeta_saf: 10}}}
       - {scenario: paper, label: zeta_saf-15, overrides: {system: {zeta_saf: 15}}}
+  - name: robustness                 # closed-loop track: every disturbance over levels
+    closed_loop: true
+    methods:
+      - {method: hover, controller: replay}
+      - {method: loiter, label: loiter-replay, controller: replay}
+      - {method: loiter, label: loiter-track, controller: track}
+      - gpso
+      - opso
+      - {method: nlp, label: nlp-replay, controller: replay}
+      - {method: nlp, label: nlp-track, controller: track}
+      - {method: nlp, label: nlp-mpc, controller: replan}
+      - {method: sca, label: sca-mpc, controller: replan}
+      - {method: matd3, label: matd3-takm, config: {init: takm}}
+      - {method: maddpg, label: maddpg-takm, config: {init: takm}}
+      - {method: matd3, label: matd3-dr, config: {init: takm, train_disturbances: {wind: {gust_sigma_mps: 3}, gps: {sigma_m: 10}, mobility: {speed_mps: 1.5}}}}
+    scenarios:
+      - {scenario: paper, label: calm, disturbance: none, level: 0}
+      - {scenario: paper, label: wind-3, disturbance: wind, level: 3,
+         overrides: {disturbances: {wind: {mean_mps: [3, 0], gust_sigma_mps: 1}}}}
+      - {scenario: paper, label: wind-6, disturbance: wind, level: 6,
+         overrides: {disturbances: {wind: {mean_mps: [6, 0], gust_sigma_mps: 1}}}}
+      - {scenario: paper, label: wind-9, disturbance: wind, level: 9,
+         overrides: {disturbances: {wind: {mean_mps: [9, 0], gust_sigma_mps: 1}}}}
+      - {scenario: paper, label: gps-5, disturbance: gps, level: 5,
+         overrides: {disturbances: {gps: {sigma_m: 5}}}}
+      - {scenario: paper, label: gps-20, disturbance: gps, level: 20,
+         overrides: {disturbances: {gps: {sigma_m: 20}}}}
+      - {scenario: paper, label: gps-50, disturbance: gps, level: 50,
+         overrides: {disturbances: {gps: {sigma_m: 50}}}}
+      - {scenario: paper, label: users-1.5, disturbance: mobility, level: 1.5,
+         overrides: {disturbances: {mobility: {speed_mps: 1.5}}}}
+      - {scenario: paper, label: users-5, disturbance: mobility, level: 5,
+         overrides: {disturbances: {mobility: {speed_mps: 5}}}}
+      - {scenario: paper, label: onoff-20, disturbance: activity, level: 20,
+         overrides: {disturbances: {activity: {off_fraction: 0.2}}}}
+      - {scenario: paper, label: popup, disturbance: popup, level: 1,
+         overrides: {disturbances: {popup_threat: {center: [3240, 600], radius_m: 25, slot: 20}}}}
+      - {scenario: paper, label: jetson, disturbance: compute, level: 1.28e12,
+         overrides: {disturbances: {compute: {preset: jetson-orin-nano}}}}
+      - {scenario: paper, label: stm32h7, disturbance: compute, level: 9.6e8,
+         overrides: {disturbances: {compute: {preset: stm32h7}}}}
+  - name: scaling                    # city-20k at Algorithm 2's M = 129: what runs, what refuses
+    seeds: [0, 1, 2]
+    methods:
+      - hover
+      - loiter
+      - {method: gpso, budget: {n_particles: 10, iterations: 10, threads: 2}}
+      - {method: opso, budget: {n_particles: 10, iterations: 10, threads: 2}}
+      - nlp                          # refuses: T x M x K links exceed its memory estimate
+      - sca                          # likewise
+      - {method: matd3, label: matd3-takm, config: {init: takm}}  # refuses: max_link_evals
+      - {method: matd3, label: matd3-shared-mf, budget: quick,
+         config: {share_actor: true, critic: mean_field}}
+    scenarios:                       # M fixed at Algorithm 2's 129 (the same clustering,
+      - {scenario: city-20k, label: city-20k, n_uavs: 129}  # without 14 searches per job)

@@ -19,8 +19,10 @@ import numpy as np
 from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
-from . import figures, tables
+from . import figures, robustness, tables
 from . import html as html_page
+
+ROBUSTNESS_MARK = "<!-- robustness -->"
 
 COLUMNS = """\
 Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate / fleet
@@ -46,9 +48,11 @@ on the machine that ran the job.
 def build_report(root: str | Path, pdf: bool = False) -> dict:
     """Write REPORT.md, tables.tex, tables/*.tex and figures/*.png under ``root``."""
     root = Path(root)
-    records = store.load_records(root)
-    if not records:
+    every = store.load_records(root)
+    if not every:
         raise store.StoreError(f"{root}: the store holds no finished jobs")
+    records = [r for r in every if not r.job.get("controller")]  # the static benchmark
+    loop = [r for r in every if r.job.get("controller")]  # the closed-loop track
     fig_dir = root / "figures"
     tex_dir = root / "tables"
     tex_dir.mkdir(parents=True, exist_ok=True)
@@ -73,6 +77,8 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         "operations": (tables.ops_table(records), "Operation counts: paper formulas and measured"),
         "paper": (tables.paper_table(records, facts), "The paper's numbers beside the suite's"),
     }
+    for dist, df in robustness.disturbance_tables(loop).items():
+        named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
     texts = [
         (tex_dir / f"{name}.tex", tables.to_latex(df, caption, f"tab:{name}"))
         for name, (df, caption) in named.items()
@@ -90,9 +96,15 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         tau = np.linspace(0.7, 1.0, 61)
         curves = {m: performance_profile(t, tau) for m, t in sorted(scores.items())}
         figs += figures.performance_profiles(curves, tau, fig_dir / "performance_profiles.png", pdf)
-    md = _markdown(root, records, named, figs, _paper_sweep(references), normalised_by)
+    loop_curves = robustness.curves(loop)
+    if loop_curves:
+        figs += figures.robustness(
+            loop_curves, fig_dir / "robustness.png", pdf, units=robustness.UNITS
+        )
+    md = _markdown(root, every, named, figs, _paper_sweep(references), normalised_by)
+    md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
     page = html_page.render(
-        f"uavbench report: {root.name}", _provenance_line(root, records), named, figs
+        f"uavbench report: {root.name}", _provenance_line(root, every), named, figs
     )
     # tables, the page and the report move into place together, REPORT.md last
     texts += [
@@ -262,6 +274,30 @@ def _provenance_line(root: Path, records) -> str:
     )
 
 
+ROBUSTNESS_TEXT = (
+    "Closed-loop track (SPEC 10): each method flies through the scenario's disturbed world "
+    "(for a seed every method meets the same wind, GPS errors and users), as its controller "
+    "(**replay**: the offline plan open loop; **track**: waypoint tracking; **replan**: "
+    "the method's own feedback -- PSO re-optimises every slot, NLP / SCA re-solve a "
+    "receding horizon, learners act on their observation). **level 0** is the method "
+    "undisturbed; **EE retained** the mean over seeds of EE / undisturbed EE of the same "
+    "method and seed; **FLOP per decision** the counted FLOPs of the pre-flight decision and "
+    "**delay** the decision delay in slots they give at the onboard rate (1 without one)."
+)
+
+
+def _robustness_markdown(named: dict, sentences: list[str]) -> str:
+    """The closed-loop section: the measured sentences, then one table per disturbance."""
+    parts = [name for name in named if name.startswith("robustness-")]
+    if not parts:
+        return ""
+    lines = ["## Closed loop: disturbances and onboard latency", "", ROBUSTNESS_TEXT, ""]
+    lines += [f"- {s}" for s in sentences] + [""]
+    for name in parts:
+        lines += [f"### {name.split('-', 1)[1]}", "", tables.to_markdown(named[name][0])]
+    return "\n".join(lines)
+
+
 def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict) -> str:
     failed = [r for r in records if not r.ok]
     lines = [
@@ -319,6 +355,7 @@ def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict
         "",
         *[f"- {item}" for item in tables.inconsistencies(paper_sweep)],
         "",
+        ROBUSTNESS_MARK,
         "## Figures",
         "",
         *[f"![{p.stem}](figures/{p.name})" for p in figs if p.suffix == ".png"],

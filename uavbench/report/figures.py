@@ -245,3 +245,49 @@ def performance_profiles(
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize=7)
     return save(fig, path, pdf)
+
+
+def robustness(
+    curves: dict[str, dict[str, list[tuple]]],
+    path: str | Path,
+    pdf: bool = False,
+    units: dict[str, str] | None = None,
+    log_x: tuple[str, ...] = ("compute",),
+) -> list[Path]:
+    """EE (top row) and unsafe slots (bottom row) against each disturbance's level, one
+    line per method with its 95 % bootstrap band over seeds (closed-loop track). A
+    disturbance in ``log_x`` gets a log axis and no level-0 point (its undisturbed case
+    is the infinitely fast processor)."""
+    plt = _plt()
+    dists = sorted(curves)
+    fig, axes = plt.subplots(
+        2, len(dists), figsize=(3.2 * len(dists), 5.6), squeeze=False, sharey="row"
+    )
+    for col, dist in enumerate(dists):
+        for label, pts in sorted(curves[dist].items()):
+            if dist in log_x:
+                pts = [p for p in pts if p[0] > 0]
+            x = np.array([p[0] for p in pts])
+            order = np.argsort(x)
+            pts = [pts[i] for i in order]
+            x = x[order]
+            for row, (mid, lo, hi) in enumerate(((1, 2, 3), (4, 5, 6))):
+                scale = 1e6 if row == 0 else 1.0
+                y = np.array([p[mid] for p in pts]) / scale
+                (line,) = axes[row, col].plot(x, y, marker="o", lw=1.2, label=label)
+                low = np.array([p[lo] for p in pts]) / scale
+                high = np.array([p[hi] for p in pts]) / scale
+                if np.isfinite(low).all():
+                    axes[row, col].fill_between(x, low, high, color=line.get_color(), alpha=0.15)
+        if dist in log_x:
+            for row in range(2):
+                axes[row, col].set_xscale("log")
+        axes[0, col].set_title(dist)
+        unit = (units or {}).get(dist, "")
+        axes[1, col].set_xlabel(f"level ({unit})" if unit else "level")
+    axes[0, 0].set_ylabel("EE (Mbit/J)")
+    axes[1, 0].set_ylabel("unsafe slots (%)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=7)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return save(fig, path, pdf)

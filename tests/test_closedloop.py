@@ -1,0 +1,689 @@
+"""The closed-loop track (SPEC 10): disturbances, the per-slot world, the evaluator on it,
+controllers, decision delays, the runner and the report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import hover
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import uavbench as ub
+from uavbench import reference
+from uavbench.closedloop import (
+    Command,
+    ControllerError,
+    ReplayController,
+    decision_delay,
+    observe,
+    rollout,
+    run_closed_loop,
+)
+from uavbench.disturbances import COMPUTE_PRESETS, Compute
+from uavbench.evaluator import SlotMetrics, score_slots
+from uavbench.registry import get_method
+from uavbench.scenario import ScenarioError, without_disturbances
+from uavbench.sim import SlotWorld, fly, make_world, static_world, walk_users
+
+DIST = "disturbances"
+
+
+def disturbed(name: str, **parts):
+    return ub.load_scenario(name, overrides={DIST: parts})
+
+
+def _same(a, b) -> None:
+    """Every field of two Metrics bit for bit."""
+    for f in dataclasses.fields(a):
+        x, y = np.asarray(getattr(a, f.name)), np.asarray(getattr(b, f.name))
+        assert x.shape == y.shape and np.array_equal(x, y), f.name
+
+
+# --------------------------------------------------------------------------- equivalence
+
+
+def test_static_world_is_bit_for_bit(paper):
+    plan = ub.run_method("loiter", paper).plan
+    _same(ub.evaluate(paper, plan), ub.evaluate(paper, plan, static_world(paper, plan.n_uavs)))
+
+
+def test_empty_section_and_compute_only_leave_scoring_unchanged(paper):
+    plan = ub.run_method("loiter", paper).plan
+    base = ub.evaluate(paper, plan)
+    for d in ({}, {"gps": {"sigma_m": 0}}, {"compute": {"preset": "stm32h7"}}):
+        sc = ub.load_scenario("paper", overrides={DIST: d})
+        _same(base, ub.evaluate(sc, plan, make_world(sc, plan.n_uavs, seed=3)))
+
+
+def test_explicit_calm_world_matches_the_static_path(paper):
+    """The per-slot code path with today's users, everyone active, zero wind and every
+    threat in force gives today's numbers (to rounding of the airspeed)."""
+    plan = ub.run_method("loiter", paper).plan
+    t, m = plan.n_slots, plan.n_uavs
+    pos, prev = plan.positions[1:], plan.positions[:-1]
+    world = SlotWorld(
+        users_m=np.broadcast_to(paper.users, (t,) + paper.users.shape),
+        active=np.ones((t, paper.n_users), dtype=bool),
+        wind_mps=np.zeros((t, 2)),
+        threat_centers_m=paper.threat_centers_m,
+        keep_out_m=paper.keep_out_radii_m,
+        threat_active=np.ones((t, len(paper.threats)), dtype=bool),
+    )
+    a = score_slots(paper, pos, prev, plan.tx_power_w)
+    b = score_slots(paper, pos, prev, plan.tx_power_w, world)
+    for f in dataclasses.fields(SlotMetrics):
+        np.testing.assert_allclose(getattr(b, f.name), getattr(a, f.name), rtol=1e-12)
+    assert m == 4
+
+
+def test_replay_in_a_calm_world_reproduces_the_open_loop_scores(paper):
+    result = ub.run_method("loiter", paper)
+    run = rollout(
+        paper, ReplayController(result.plan, paper.params.slot_s), result.plan.positions[0], 0
+    )
+    assert run.delay_slots == 1 and run.n_decisions == paper.params.n_slots
+    np.testing.assert_allclose(run.plan.positions, result.plan.positions, atol=1e-9)
+    again = ub.evaluate(paper, run.plan, run.world)
+    assert again.ee == pytest.approx(result.metrics.ee, rel=1e-12)
+    assert again.feasible == result.metrics.feasible
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**16),
+    off=st.floats(0.0, 0.9),
+    wind=st.floats(-8.0, 8.0),
+)
+def test_disturbed_slot_matches_the_reference_loop(tiny, seed, off, wind):
+    """score_slots with moving users, activity and wind against the naive loop."""
+    rng = np.random.default_rng(seed)
+    p = tiny.params
+    prev = rng.uniform(0, 1000, size=(1, 2, 2))
+    pos = prev + rng.uniform(-3, 3, size=prev.shape)
+    power = rng.uniform(0, p.p_max_w, size=(1, 2))
+    users = tiny.users + rng.normal(0, 20, size=tiny.users.shape)
+    active = rng.uniform(size=tiny.n_users) >= off
+    world = SlotWorld(users_m=users[None], active=active[None], wind_mps=np.array([[wind, 0.5]]))
+    got = score_slots(tiny, pos, prev, power, world)
+    threats = [(t.center, t.radius_m) for t in tiny.threats]
+    want = reference.slot(
+        users.tolist(),
+        threats,
+        p,
+        pos[0].tolist(),
+        prev[0].tolist(),
+        power[0].tolist(),
+        active.tolist(),
+        (wind, 0.5),
+    )
+    for f in dataclasses.fields(SlotMetrics):
+        g = np.asarray(getattr(got, f.name))[0]
+        w = np.asarray(want[f.name])
+        if f.name == "association":  # inactive users' association is not defined
+            g, w = g[active], w[active]
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9, err_msg=f.name)
+
+
+# --------------------------------------------------------------------------- the world
+
+
+def test_wind_only_drift_by_hand(tiny):
+    """A fleet commanding zero airspeed in a steady 3 m/s east wind drifts 0.9 m per slot,
+    flies at airspeed 0 (propulsion P(0)) and is scored at its true positions."""
+    sc = disturbed("tiny", wind={"mean_mps": [3, 0]})
+    start = ub.deploy(sc, seed=0).start
+    calm = hover(tiny, start)
+    run = rollout(sc, ReplayController(calm, sc.params.slot_s), start, seed=0)
+    t = sc.params.n_slots
+    drift = np.arange(t + 1)[:, None, None] * np.array([0.9, 0.0])
+    np.testing.assert_allclose(run.plan.positions, start + drift, atol=1e-12)
+    met = ub.evaluate(sc, run.plan, run.world)
+    np.testing.assert_allclose(met.speeds_mps, 0.0, atol=1e-12)
+    p0 = float(ub.energy.propulsion_power_w(np.array(0.0), sc.params))
+    np.testing.assert_allclose(met.propulsion_power_w, p0)
+    assert met.speed_violations == 0
+    # the same plan in still air flew 3 m/s: it pays P(3)
+    still = ub.evaluate(tiny, run.plan)
+    np.testing.assert_allclose(still.speeds_mps, 3.0)
+
+
+def test_fly_saturates_airspeed_and_adds_wind(tiny):
+    p = tiny.params
+    new, air = fly(np.zeros((1, 2)), np.array([[30.0, 40.0]]), np.array([1.0, -1.0]), p)
+    assert np.linalg.norm(air) == pytest.approx(p.v_max_mps * p.slot_s, abs=1e-8)
+    np.testing.assert_allclose(new - air, [[0.3, -0.3]])
+
+
+def test_wind_can_push_a_uav_into_a_threat_and_it_counts(tiny):
+    # a UAV 5 m west of threat 1's keep-out edge, holding still in a 5 m/s east wind
+    c, r = tiny.threats[0].center, tiny.threats[0].radius_m + tiny.params.d_safe_m
+    start = np.array([[c[0] - r - 5.0, c[1]], [100.0, 100.0]])
+    sc = disturbed("tiny", wind={"mean_mps": [5, 0]})
+    run = rollout(sc, ReplayController(hover(tiny, start), 0.3), start, seed=0)
+    met = ub.evaluate(sc, run.plan, run.world)
+    assert met.threat_slots == sc.params.n_slots - 3  # 1.5 m per slot: inside from slot 4
+    assert not met.feasible
+
+
+@settings(max_examples=15, deadline=None)
+@given(speed=st.floats(0.0, 30.0), memory=st.floats(0.0, 0.99), seed=st.integers(0, 1000))
+def test_walking_users_stay_in_the_area_and_on_their_side_of_threats(paper, speed, memory, seed):
+    mob = ub.disturbances.Mobility(speed_mps=speed, memory=memory)
+    paths = walk_users(paper, mob, np.random.default_rng(seed))
+    assert paths.shape == (paper.params.n_slots, paper.n_users, 2)
+    assert ub.geometry.inside_area(paths, paper.params.area_m).all()
+    d0 = np.linalg.norm(paper.users[:, None] - paper.threat_centers_m[None], axis=-1)
+    inside0 = d0 < paper.threat_radii_m
+    d = np.linalg.norm(paths[:, :, None] - paper.threat_centers_m[None, None], axis=-1)
+    assert ((d < paper.threat_radii_m) == inside0[None]).all()
+
+
+def test_activity_chain_matches_its_stationary_share():
+    act = ub.disturbances.Activity(off_fraction=0.2, mean_off_slots=5)
+    on = ub.sim.activity_series(act, 2000, 500, np.random.SeedSequence(1))
+    assert 1 - on.mean() == pytest.approx(0.2, abs=0.01)
+    assert act.p_on_to_off / (act.p_on_to_off + act.p_off_to_on) == pytest.approx(0.2)
+
+
+def test_inactive_users_do_not_count(tiny):
+    sc = disturbed("tiny", activity={"off_fraction": 0.5})
+    plan = hover(tiny, ub.deploy(tiny, seed=0).start)
+    world = make_world(sc, plan.n_uavs, seed=0)
+    met = ub.evaluate(sc, plan, world)
+    assert (met.rates_bps[~world.active] == 0).all()
+    active_slots = world.active.sum()
+    assert met.rate_violations <= active_slots
+    served = met.users_per_uav.sum(axis=1)
+    np.testing.assert_array_equal(served, world.active.sum(axis=1))
+
+
+def test_popup_threat_counts_from_its_slot(tiny):
+    t0 = 8
+    start = np.array([[100.0, 100.0], [900.0, 900.0]])
+    sc = disturbed("tiny", popup_threat={"center": [100, 100], "radius_m": 20, "slot": t0})
+    plan = hover(tiny, start)
+    world = make_world(sc, 2, seed=0)
+    met = ub.evaluate(sc, plan, world)
+    assert met.threat_slots == sc.params.n_slots - t0 + 1
+    penalised = ub.evaluate(tiny, plan).reward_per_slot - met.reward_per_slot > 0
+    np.testing.assert_array_equal(np.flatnonzero(penalised) + 1, np.arange(t0, 21))
+    # the controllers know it from t0 on
+    assert len(observe(sc, world, plan.positions, t0 - 2, None).keep_out_m) == 1
+    assert len(observe(sc, world, plan.positions, t0 - 1, None).keep_out_m) == 2
+
+
+def test_common_random_numbers(paper):
+    both = disturbed("paper", wind={"mean_mps": [1, 1], "gust_sigma_mps": 2}, gps={"sigma_m": 5})
+    wind_only = disturbed("paper", wind={"mean_mps": [1, 1], "gust_sigma_mps": 2})
+    a, b = make_world(both, 4, seed=7), make_world(both, 4, seed=7)
+    np.testing.assert_array_equal(a.wind_mps, b.wind_mps)
+    np.testing.assert_array_equal(a.gps_noise_m, b.gps_noise_m)
+    np.testing.assert_array_equal(a.wind_mps, make_world(wind_only, 4, seed=7).wind_mps)
+    assert not np.array_equal(a.wind_mps, make_world(both, 4, seed=8).wind_mps)
+
+
+def test_gust_statistics(paper):
+    sc = disturbed("paper", wind={"gust_sigma_mps": 2.0, "gust_tau_s": 1.0})
+    w = np.concatenate([make_world(sc, 1, seed=s).wind_mps for s in range(200)])
+    assert w.std() == pytest.approx(2.0, rel=0.05)
+    assert abs(w.mean()) < 0.15
+
+
+# --------------------------------------------------------------------------- delays
+
+
+@pytest.mark.parametrize(
+    "flops, rate, want",
+    [(0, 1e9, 1), (3e8, 1e9, 1), (3e8 + 1, 1e9, 2), (9e8, 1e9, 3), (1e12, None, 1)],
+)
+def test_decision_delay_from_op_counts(flops, rate, want):
+    compute = None if rate is None else Compute(rate)
+    assert decision_delay(flops, compute, 0.3) == want
+
+
+def test_presets_are_the_documented_rates():
+    assert COMPUTE_PRESETS["jetson-orin-nano"] == 1024 * 2 * 625e6
+    assert COMPUTE_PRESETS["stm32h7"] == 2 * 480e6
+
+
+class _Counting:
+    """Decision j commands 1 m/s east times (j + 1) and costs ``flops``."""
+
+    def __init__(self, flops):
+        self.last_flops, self.flops, self.j = 0.0, flops, 0
+
+    def reset(self, obs):
+        self.j = 0
+
+    def act(self, obs):
+        self.j += 1
+        self.last_flops = self.flops
+        return Command(np.tile([[float(self.j), 0.0]], (2, 1)), np.full(2, 0.1))
+
+
+def test_rollout_holds_commands_for_the_delay(tiny):
+    # 6e8 FLOP at 1e9 FLOP/s over 0.3 s slots: d = 2
+    sc = disturbed("tiny", compute={"flops_per_s": 1e9})
+    start = np.array([[100.0, 100.0], [900.0, 900.0]])
+    run = rollout(sc, _Counting(6e8), start, seed=0)
+    assert run.delay_slots == 2
+    speeds = np.diff(run.plan.positions[:, 0, 0]) / 0.3
+    # pre-flight decision 1 flies slots 1-3; decision j (from q_(2j-2)) from slot 2j on
+    want = [1, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10]
+    np.testing.assert_allclose(speeds, want)
+    fast = rollout(sc, _Counting(1.0), start, seed=0)
+    assert fast.delay_slots == 1
+    fast_speeds = np.diff(fast.plan.positions[:, 0, 0]) / 0.3  # decision j flies slot j
+    np.testing.assert_allclose(fast_speeds, np.minimum(np.arange(1, 21), 10.0), rtol=1e-8)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        Command(np.full((2, 2), np.nan), np.ones(2)),
+        Command(np.zeros((3, 2)), np.ones(2)),
+        "not a command",
+    ],
+)
+def test_a_bad_command_is_an_error(tiny, bad):
+    class Bad:
+        last_flops = 0.0
+
+        def reset(self, obs):
+            pass
+
+        def act(self, obs):
+            return bad
+
+    with pytest.raises(ControllerError):
+        rollout(tiny, Bad(), np.array([[100.0, 100.0], [900.0, 900.0]]), seed=0)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    "section, match",
+    [
+        ({"bogus": {}}, "unknown key"),
+        ({"gps": {"sigma_m": -1}}, "sigma_m must be >= 0"),
+        ({"wind": {"gust_sigma_mps": -2}}, "gust_sigma_mps must be >= 0"),
+        ({"mobility": {"speed_mps": -1.5}}, "speed_mps must be >= 0"),
+        ({"mobility": {"memory": 1.0}}, "memory must be < 1"),
+        ({"activity": {"off_fraction": 1.0}}, "off_fraction must be < 1"),
+        ({"popup_threat": {"center": [9000, 0], "radius_m": 5, "slot": 3}}, "outside the area"),
+        ({"popup_threat": {"center": [10, 10], "radius_m": 5, "slot": 21}}, "<= T = 20"),
+        ({"compute": {"flops_per_s": 0}}, "flops_per_s must be > 0"),
+        ({"compute": {"preset": "cray"}}, "preset must be one of"),
+        ({"wind": {"mean_mps": [1]}}, "pair"),
+    ],
+)
+def test_bad_disturbances_are_one_line_errors(section, match):
+    with pytest.raises(ScenarioError, match=match) as info:
+        ub.load_scenario("tiny", overrides={DIST: section})
+    assert "\n" not in str(info.value)
+
+
+def test_open_loop_refuses_a_disturbed_scenario():
+    sc = disturbed("tiny", wind={"mean_mps": [1, 0]})
+    with pytest.raises(ValueError, match="closed loop"):
+        ub.run_method("hover", sc)
+    assert without_disturbances(sc).hash == ub.load_scenario("tiny").hash
+
+
+def test_cli_bad_disturbance_exits_2(tmp_path, capsys):
+    from uavbench.cli import main
+
+    path = tmp_path / "bad.yaml"
+    text = (ub.scenario.SCENARIO_DIR / "tiny.yaml").read_text()
+    path.write_text(text + "disturbances: {gps: {sigma_m: -5}}\n")
+    assert main(["scenario", "show", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "sigma_m must be >= 0" in err and "\n" not in err
+
+
+# --------------------------------------------------------------------------- methods
+
+
+@pytest.mark.parametrize("controller", ["replay", "track"])
+def test_heuristics_replay_and_track(controller):
+    sc = disturbed("tiny", wind={"mean_mps": [2, 0]}, gps={"sigma_m": 2})
+    res = run_closed_loop("loiter", sc, seed=1, controller=controller)
+    assert res.stats["controller"] == controller and res.stats["delay_slots"] == 1
+    again = ub.evaluate(sc, res.plan, make_world(sc, res.plan.n_uavs, 1))
+    assert again.ee == res.metrics.ee
+
+
+def test_tracking_pulls_back_against_the_wind():
+    sc = disturbed("tiny", wind={"mean_mps": [2, 0]})
+    replay = run_closed_loop("hover", sc, seed=0, controller="replay")
+    track = run_closed_loop("hover", sc, seed=0, controller="track")
+    start = replay.plan.positions[0]
+    assert np.abs(replay.plan.positions[-1] - start).max() > 10
+    assert np.abs(track.plan.positions[-1] - start).max() < 2.0
+
+
+def test_pso_replans_from_the_measured_state():
+    sc = disturbed("tiny", popup_threat={"center": [250, 300], "radius_m": 5, "slot": 5})
+    res = run_closed_loop("gpso", sc, seed=0, controller="replan")
+    assert res.stats["controller"] == "replan" and res.stats["decisions"] == 20
+    cfg = get_method("gpso").resolve_budget("quick")
+    m, k = res.plan.n_uavs, sc.n_users
+    # the pre-flight decision: one swarm of N_p x I evaluations, one threat known (the
+    # pop-up comes at slot 5), FLOP_PER_LINK = 60 per counted operation
+    evals = cfg.n_particles * cfg.iterations
+    assert res.stats["decision_flops"] == evals * (m * k + m * m + m * 1) * 60
+
+
+def test_replan_needs_a_feedback_form():
+    with pytest.raises(ValueError, match="no feedback form"):
+        run_closed_loop("hover", ub.load_scenario("tiny"), controller="replan")
+
+
+@pytest.mark.parametrize("method", ["nlp", "sca"])
+def test_mpc_re_solves_on_a_receding_horizon(method):
+    sc = disturbed("tiny", mobility={"speed_mps": 3.0})
+    cfg = {"mpc_horizon": 8, "mpc_every": 5}
+    res = run_closed_loop(method, sc, seed=0, controller="replan", config=cfg)
+    assert len(res.stats["mpc_solve_s"]) == 4  # slots 1, 6, 11, 16
+    assert len(res.stats["mpc_statuses"]) == 4
+    assert res.metrics.dynamics_violations == 0
+
+
+# --------------------------------------------------------------------------- runner
+
+
+def _profile(tmp_path, experiments) -> str:
+    path = tmp_path / "p.yaml"
+    path.write_text(
+        json.dumps({"name": "p", "budget": "quick", "seeds": [0], "experiments": experiments})
+    )
+    return str(path)
+
+
+WIND = {"disturbances": {"wind": {"mean_mps": [3, 0]}}}
+
+
+@pytest.mark.parametrize(
+    "experiment, match",
+    [
+        (
+            {
+                "name": "a",
+                "methods": [{"method": "hover", "controller": "track"}],
+                "scenarios": ["tiny"],
+            },
+            "controller needs closed_loop",
+        ),
+        (
+            {
+                "name": "a",
+                "methods": ["hover"],
+                "scenarios": [{"scenario": "tiny", "overrides": WIND}],
+            },
+            "has disturbances",
+        ),
+        (
+            {
+                "name": "a",
+                "closed_loop": True,
+                "methods": [{"method": "hover", "controller": "replan"}],
+                "scenarios": ["tiny"],
+            },
+            "no feedback form",
+        ),
+        (
+            {
+                "name": "a",
+                "closed_loop": True,
+                "methods": [{"method": "hover", "controller": "fly"}],
+                "scenarios": ["tiny"],
+            },
+            "controller must be one of",
+        ),
+        (
+            {
+                "name": "a",
+                "closed_loop": True,
+                "methods": ["hover"],
+                "scenarios": [{"scenario": "tiny", "level": "high"}],
+            },
+            "level must be a number",
+        ),
+    ],
+)
+def test_profile_errors(tmp_path, experiment, match):
+    from uavbench.runner import ProfileError, expand_jobs, load_profile, validate_jobs
+
+    with pytest.raises(ProfileError, match=match):
+        jobs, _ = expand_jobs(load_profile(_profile(tmp_path, [experiment])))
+        validate_jobs(jobs)
+
+
+def test_open_loop_job_hashes_are_unchanged():
+    from uavbench.runner import Job
+
+    job = Job(
+        experiment="main", method="loiter", label="loiter", scenario="paper", scenario_label="paper"
+    )
+    old = {
+        k: v
+        for k, v in dataclasses.asdict(job).items()
+        if k not in ("controller", "disturbance", "level")
+    }
+    import hashlib
+
+    want = hashlib.sha256(json.dumps(old, sort_keys=True, default=str).encode()).hexdigest()[:10]
+    assert job.config_hash == want
+    assert dataclasses.replace(job, controller="auto").config_hash != want
+
+
+def test_closed_loop_runner_and_report(tmp_path, monkeypatch):
+    """End to end: a sweep runs, a failing controller fails only its job, the report has a
+    table per disturbance, the figure and the sentences."""
+    from uavbench import closedloop
+    from uavbench.cli import main
+
+    experiment = {
+        "name": "robustness",
+        "closed_loop": True,
+        "methods": [
+            {"method": "hover", "controller": "replay"},
+            {"method": "loiter", "label": "loiter-track", "controller": "track"},
+        ],
+        "scenarios": [
+            {"scenario": "tiny", "label": "calm", "disturbance": "none", "level": 0},
+            {
+                "scenario": "tiny",
+                "label": "wind-3",
+                "disturbance": "wind",
+                "level": 3,
+                "overrides": WIND,
+            },
+        ],
+    }
+    out = tmp_path / "store"
+    assert (
+        main(
+            [
+                "run-all",
+                "--profile",
+                _profile(tmp_path, [experiment]),
+                "--out",
+                str(out),
+                "--jobs",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    report = (out / "REPORT.md").read_text()
+    assert "## Closed loop" in report and "### wind" in report
+    assert "**wind** at 3 m/s" in report
+    assert (out / "figures" / "robustness.png").is_file()
+    assert "robustness" in (out / "tables.tex").read_text()
+    # a controller returning NaN fails its job with a recorded error; the rest go on
+    real = closedloop.make_controller
+
+    def broken(kind, spec, *args, **kwargs):
+        ctrl = real(kind, spec, *args, **kwargs)
+        if spec.name == "hover":
+            ctrl.act = lambda obs: Command(np.full((2, 2), np.nan), np.ones(2))
+        return ctrl
+
+    monkeypatch.setattr(closedloop, "make_controller", broken)
+    from uavbench.runner import Job, run_job
+
+    job = Job(
+        experiment="x",
+        method="hover",
+        label="hover",
+        scenario="tiny",
+        scenario_label="tiny",
+        controller="replay",
+    )
+    summary = run_job(job, tmp_path / "s2")
+    assert summary["status"] == "failed"
+    record = json.loads((tmp_path / "s2" / "runs" / job.dirname / "record.json").read_text())
+    assert "ControllerError" in record["error"]
+    ok = run_job(dataclasses.replace(job, method="loiter", label="loiter"), tmp_path / "s2")
+    assert ok["status"] == "ok"
+
+
+def test_evaluate_cli_needs_the_world_seed(tmp_path, capsys):
+    from uavbench.cli import main
+    from uavbench.runner import Job, run_job
+
+    job = Job(
+        experiment="x",
+        method="loiter",
+        label="loiter",
+        scenario="tiny",
+        scenario_label="w",
+        overrides=WIND,
+        controller="replay",
+        seed=3,
+    )
+    assert run_job(job, tmp_path)["status"] == "ok"
+    plan = tmp_path / "runs" / job.dirname / "plan.npz"
+    scen = tmp_path / "w.yaml"
+    scen.write_text(
+        (ub.scenario.SCENARIO_DIR / "tiny.yaml").read_text()
+        + "disturbances: {wind: {mean_mps: [3, 0]}}\n"
+    )
+    assert main(["evaluate", str(plan), "--scenario", str(scen), "--force"]) == 2
+    assert "--world-seed" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "evaluate",
+                str(plan),
+                "--scenario",
+                str(scen),
+                "--force",
+                "--world-seed",
+                "3",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    got = json.loads(capsys.readouterr().out)
+    record = json.loads((tmp_path / "runs" / job.dirname / "record.json").read_text())
+    assert got["ee"] == record["metrics"]["ee"]
+    assert math.isfinite(got["ee"])
+
+
+# --------------------------------------------------------------------------- environment
+
+ALL = {
+    "wind": {"mean_mps": [2, 0], "gust_sigma_mps": 1},
+    "gps": {"sigma_m": 5},
+    "mobility": {"speed_mps": 1.5},
+    "activity": {"off_fraction": 0.2},
+    "popup_threat": {"center": [250, 300], "radius_m": 10, "slot": 5},
+}
+
+
+@pytest.mark.parametrize("observation", ["own", "rich"])
+def test_pettingzoo_api_with_disturbances(observation):
+    pytest.importorskip("pettingzoo")
+    from pettingzoo.test import parallel_api_test
+
+    sc = ub.load_scenario("tiny", overrides={DIST: ALL})
+    parallel_api_test(ub.parallel_env(sc, seed=0, observation=observation), num_cycles=1000)
+
+
+def test_batched_env_drifts_with_the_wind_and_scores_in_its_world():
+    from uavbench.env import BatchedUAVEnv
+
+    sc = disturbed("tiny", wind={"mean_mps": [3, 0]})
+    env = BatchedUAVEnv(sc, n_envs=3, seed=0)
+    env.reset()
+    start = env.pos.copy()
+    zero = np.zeros((3, 2, 3))
+    zero[..., 2] = 1.0
+    for _ in range(sc.params.n_slots):
+        _, _, _, info = env.step(zero)
+    np.testing.assert_allclose(env.pos - start, np.broadcast_to([0.3 * 3 * 20, 0.0], (3, 2, 2)))
+    np.testing.assert_allclose(info["speeds_mps"], 0.0, atol=1e-12)  # airspeed
+
+
+def test_env_without_disturbances_is_unchanged(tiny):
+    from uavbench.env import BatchedUAVEnv
+
+    a, b = (
+        BatchedUAVEnv(tiny, n_envs=2, seed=1, init="random"),
+        BatchedUAVEnv(
+            ub.load_scenario("tiny", overrides={DIST: {}}), n_envs=2, seed=1, init="random"
+        ),
+    )
+    rng = np.random.default_rng(0)
+    np.testing.assert_array_equal(a.reset(), b.reset())
+    for _ in range(5):
+        act = rng.uniform(size=(2, 2, 3))
+        oa, ra, _, _ = a.step(act)
+        ob, rb, _, _ = b.step(act)
+        np.testing.assert_array_equal(oa, ob)
+        np.testing.assert_array_equal(ra, rb)
+
+
+def test_learner_acts_on_its_noisy_observation(tmp_path):
+    sc = disturbed("tiny", gps={"sigma_m": 5})
+    cfg = {"episodes": 2, "learning_starts": 10, "batch_size": 8, "progress": False}
+    res = run_closed_loop("matd3", sc, seed=0, controller="replan", config=cfg, work_dir=tmp_path)
+    assert res.stats["controller"] == "replan"
+    assert res.stats["decision_flops"] > 0 and res.curves is not None
+    calm = run_closed_loop(
+        "matd3",
+        ub.load_scenario("tiny"),
+        seed=0,
+        controller="replan",
+        config=cfg,
+        work_dir=tmp_path,
+    )
+    np.testing.assert_array_equal(res.plan.positions[0], calm.plan.positions[0])
+    assert not np.array_equal(res.plan.positions, calm.plan.positions)  # the noise acts
+
+
+def test_train_disturbances_change_the_policy_cache(tmp_path):
+    from uavbench.learners.train import cache_key, training_problem
+
+    cfg = get_method("matd3").resolve_budget(
+        "quick", {"train_disturbances": {"gps": {"sigma_m": 3}}}
+    )
+    from uavbench.methods import make_problem
+
+    problem = make_problem(ub.load_scenario("tiny"))
+    train_sc, _ = training_problem(problem, cfg)
+    assert train_sc.disturbances.gps.sigma_m == 3
+    plain = get_method("matd3").resolve_budget("quick")
+    assert cache_key("matd3", train_sc, 2, cfg, 0) != cache_key(
+        "matd3", problem.scenario, 2, plain, 0
+    )

@@ -1,0 +1,427 @@
+"""The closed-loop track (SPEC 10): controllers fly the fleet through a disturbed world.
+
+A :class:`Controller` sees what a UAV knows at a decision (:class:`Observation`: its
+measured position, its own last command, the users and the threats in force) and
+returns a :class:`Command`: an air velocity and a transmit power per UAV.
+:func:`rollout` flies it through the scenario's :class:`~uavbench.sim.World` (drawn
+from the seed: for one seed every method meets the same wind, noise and users) and
+returns the *realised* trajectory as a :class:`~uavbench.plan.Plan`, which the shared
+evaluator scores in that world (:func:`run_closed_loop`).
+
+Timing (SPEC 10 decision delay). The state after slot t is q_t. The decision made
+before take-off, from q_0, flies from slot 1. With a delay of d slots the processor
+is busy for d slots per decision: decision j >= 1 is computed from q_(jd) and takes
+effect at slot jd + d; meanwhile every UAV holds its last command (air velocity and
+power). d = max(1, ceil(flops / (rate x slot_s))) with the flops of the pre-flight
+decision and the scenario's ``compute`` rate; without ``compute`` d = 1, which is the
+open-loop setting: each decision is ready for the next slot. The delay is a function
+of counted operations, never of wall time, so runs are reproducible.
+
+Commands are saturated, as a flight controller and a transmitter would: the air
+speed at V_max (and the air-velocity change at a_max dt when the scenario sets one,
+:func:`uavbench.sim.fly`), the power to [0, P_max]. A command that is not finite or
+has the wrong shape is a :class:`ControllerError`.
+
+Controllers (one per method family; ``controller:`` in a closed-loop experiment):
+
+* ``replay`` (:class:`ReplayController`): the offline plan's moves as air velocities,
+  no feedback -- how hover, loiter, the NLP and the SCA are scored today;
+* ``track`` (:class:`TrackController`): the offline plan's waypoints, followed from
+  the measured position with a proportional correction;
+* ``replan``: the method's own feedback form, ``MethodSpec.controller``: GPSO / OPSO
+  re-optimise every slot from the measured state, MATD3 / MADDPG act on their
+  (noisy) observation, the NLP and the SCA re-solve a receding horizon
+  (:class:`MpcController`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+from .evaluator import Metrics, evaluate
+from .plan import Plan
+from .progress import progress_bar, quiet
+from .sim import World, fly, make_world
+
+FLOP_PER_LINK = 60
+"""FLOPs of one (UAV, user) link evaluation in the evaluator's rate chain (SPEC 2-3),
+counted by hand with a transcendental function as 10 FLOPs: squared distance 5,
+P_LoS 6 + sqrt, atan, exp (30), excess loss and gain 6, received power and
+association 2, rate and its log2 per user (< 11 per link at M >= 1). The unit in which
+a solver's operation count (links evaluated) becomes FLOPs for the decision delay."""
+
+CONTROLLERS = ("replay", "track", "replan")
+
+
+class ControllerError(RuntimeError):
+    """A controller returned a command that cannot be flown (NaN, wrong shape)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """What the fleet knows when it decides for ``slot`` (1..T), from the state q_(slot-1)."""
+
+    slot: int
+    positions_m: np.ndarray
+    """(M, 2) measured positions (true position + GPS error), m."""
+    last_air_move_m: np.ndarray | None
+    """(M, 2) the air move flown in the last slot (its own last command), m; None at t = 0."""
+    users_m: np.ndarray
+    """(K, 2) user positions at q_(slot-1)'s time, m."""
+    active: np.ndarray | None
+    """(K,) users switched on (None: all)."""
+    threat_centers_m: np.ndarray
+    """(N, 2) threats in force in ``slot``, m."""
+    keep_out_m: np.ndarray
+    """(N,) their keep-out radii r + d_safe, m."""
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """One decision: air velocity (M, 2) m/s and transmit power (M,) W per UAV."""
+
+    air_velocity_mps: np.ndarray
+    tx_power_w: np.ndarray
+
+
+class Controller(Protocol):
+    """``reset(obs)`` once before take-off, then ``act(obs) -> Command`` per decision;
+    ``last_flops`` is the FLOPs of the last ``act`` (for the decision delay)."""
+
+    last_flops: float
+
+    def reset(self, obs: Observation) -> None: ...
+
+    def act(self, obs: Observation) -> Command: ...
+
+
+# --------------------------------------------------------------------------- controllers
+
+
+@dataclass
+class TrackController:
+    """Waypoint tracking: the plan's move of slot s plus ``gain`` x the error between the
+    plan's waypoint q_(s-1) and the measured position (gain 1 aims straight at q_s; the
+    default 0.5 halves how much GPS noise reaches the commands)."""
+
+    plan: Plan
+    slot_s: float
+    gain: float = 0.5
+    last_flops: float = 0.0
+
+    def reset(self, obs: Observation) -> None:
+        pass
+
+    def act(self, obs: Observation) -> Command:
+        s = min(obs.slot, self.plan.n_slots)
+        move = self.plan.positions[s] - self.plan.positions[s - 1]
+        if self.gain:
+            move = move + self.gain * (self.plan.positions[s - 1] - obs.positions_m)
+            self.last_flops = 6.0 * len(move)
+        return Command(move / self.slot_s, self.plan.tx_power_w[s - 1].copy())
+
+
+@dataclass
+class ReplayController(TrackController):
+    """An offline plan flown open loop: slot s commands the plan's move of slot s (a
+    tracker without feedback, 0 FLOPs)."""
+
+    gain: float = 0.0
+
+
+@dataclass
+class MpcController:
+    """Receding-horizon re-solves of a whole-horizon method (NLP, SCA).
+
+    Every ``every`` slots it solves a ``horizon``-slot problem from the measured
+    positions, with the users and threats of the moment (held fixed over the horizon:
+    no prediction) and the association of the strongest signal at P_max, warm-started
+    from the rest of the previous solution (padded with hovering); between re-solves it
+    flies that solution's moves. ``solve_times_s`` records every solve;
+    ``flops_of(op_counts, links)`` counts a solve's FLOPs.
+    """
+
+    solve: object
+    problem: object
+    settings: object
+    seed: int
+    horizon: int
+    every: int
+    flops_of: object
+    last_flops: float = 0.0
+    solve_times_s: list = field(default_factory=list)
+    statuses: list = field(default_factory=list)
+    _plan: Plan | None = None
+    _solved_at: int = 0
+
+    def reset(self, obs: Observation) -> None:
+        self._plan, self._solved_at = None, 0
+        self.solve_times_s, self.statuses = [], []
+
+    def act(self, obs: Observation) -> Command:
+        self.last_flops = 0.0
+        if self._plan is None or obs.slot - self._solved_at >= self.every:
+            self._resolve(obs)
+        i = min(obs.slot - self._solved_at, self.horizon - 1)
+        move = self._plan.positions[i + 1] - self._plan.positions[i]
+        p = self.problem.scenario.params
+        return Command(move / p.slot_s, self._plan.tx_power_w[i].copy())
+
+    def _resolve(self, obs: Observation) -> None:
+        sub = receding_problem(self.problem, obs, self.horizon, self._warm_start(obs))
+        t0 = time.perf_counter()
+        with quiet():
+            solution = self.solve(sub, self.settings, self.seed)
+        self.solve_times_s.append(time.perf_counter() - t0)
+        self.statuses.append(str(solution.stats.get("status", "ok")))
+        links = self.horizon * sub.n_uavs * sub.scenario.n_users
+        self.last_flops = float(self.flops_of(solution.op_counts, links))
+        self._plan, self._solved_at = solution.plan, obs.slot
+
+    def _warm_start(self, obs: Observation) -> Plan | None:
+        if self._plan is None:
+            return None
+        used = obs.slot - self._solved_at
+        moves = np.diff(self._plan.positions, axis=0)[used:]
+        power = self._plan.tx_power_w[used:]
+        pad = self.horizon - len(moves)
+        moves = np.concatenate([moves, np.zeros((pad,) + moves.shape[1:])])
+        power = np.concatenate([power, np.repeat(power[-1:], pad, axis=0)])
+        start = obs.positions_m[None]
+        return Plan(np.concatenate([start, start + np.cumsum(moves, axis=0)]), power)
+
+
+def receding_problem(problem, obs: Observation, horizon: int, warm_start: Plan | None):
+    """The ``horizon``-slot problem seen from ``obs``: the measured positions as start, the
+    active users and the threats in force, association by strongest signal at P_max."""
+    from .channel import gain_from_sq_distance
+    from .disturbances import NO_DISTURBANCES
+    from .scenario import Threat
+
+    sc, p = problem.scenario, problem.scenario.params
+    users = obs.users_m if obs.active is None else obs.users_m[obs.active]
+    if len(users) == 0:
+        users = obs.users_m[:1]  # nobody to serve: keep the problem well formed
+    radii = obs.keep_out_m - p.d_safe_m
+    threats = tuple(
+        Threat(center=(float(c[0]), float(c[1])), radius_m=float(r))
+        for c, r in zip(obs.threat_centers_m, radii, strict=True)
+    )
+    sub_sc = replace(
+        sc,
+        users=users,
+        threats=threats,
+        params=replace(p, n_slots=horizon),
+        disturbances=NO_DISTURBANCES,
+    )
+    start = np.asarray(obs.positions_m, dtype=np.float64)
+    d2 = ((start[:, None, :] - users[None]) ** 2).sum(-1)  # (M, K')
+    assignment = gain_from_sq_distance(d2, p).argmax(axis=0)
+    dep = replace(
+        problem.deployment,
+        centroids=start,
+        start=start,
+        assignment=assignment,
+        cluster_sizes=np.bincount(assignment, minlength=len(start)),
+    )
+    return replace(problem, scenario=sub_sc, deployment=dep, warm_start=warm_start)
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+def decision_delay(flops: float, compute, slot_s: float) -> int:
+    """d = max(1, ceil(flops / (rate x slot_s))) slots; 1 without a ``compute`` rate."""
+    if compute is None:
+        return 1
+    return max(1, math.ceil(flops / (compute.flops_per_s * slot_s)))
+
+
+def observe(scenario, world: World, positions: np.ndarray, t: int, last_move) -> Observation:
+    """The :class:`Observation` of state q_t (deciding for slot t + 1)."""
+    measured = positions[t] if world.gps_noise_m is None else positions[t] + world.gps_noise_m[t]
+    centers, keep_out = world.threats_at(t + 1)
+    return Observation(
+        slot=t + 1,
+        positions_m=measured,
+        last_air_move_m=last_move,
+        users_m=scenario.users if t == 0 else world.users_at(scenario, t),
+        active=world.active_at(max(t, 1)),
+        threat_centers_m=centers,
+        keep_out_m=keep_out,
+    )
+
+
+def check_command(cmd, n_uavs: int, p_max_w: float) -> tuple[np.ndarray, np.ndarray]:
+    """The command's air velocity (M, 2) and power (M,) clipped to [0, P_max];
+    :class:`ControllerError` for a wrong type or shape or a non-finite value."""
+    if not isinstance(cmd, Command):
+        raise ControllerError(f"a controller must return a Command, got {type(cmd).__name__}")
+    vel = np.asarray(cmd.air_velocity_mps, dtype=np.float64)
+    power = np.asarray(cmd.tx_power_w, dtype=np.float64)
+    if vel.shape != (n_uavs, 2) or power.shape != (n_uavs,):
+        raise ControllerError(
+            f"command shapes must be ({n_uavs}, 2) and ({n_uavs},), got {vel.shape}, {power.shape}"
+        )
+    if not (np.isfinite(vel).all() and np.isfinite(power).all()):
+        raise ControllerError("the controller returned a NaN or infinite command")
+    return vel, np.clip(power, 0.0, p_max_w)
+
+
+@dataclass
+class Rollout:
+    """A closed-loop episode: the realised plan, its world and where the decisions went."""
+
+    plan: Plan
+    world: World
+    delay_slots: int
+    decision_flops: float
+    """FLOPs of the pre-flight decision (which fix the delay)."""
+    n_decisions: int
+    decide_s: list
+    """Wall time of every decision, s (facts, never used for the delay)."""
+
+
+def rollout(scenario, controller: Controller, start_m, seed: int, world=None) -> Rollout:
+    """Fly ``controller`` from ``start_m`` (M, 2) through ``world`` (default: the
+    scenario's world for ``seed``), with the decision timing of the module docstring."""
+    p = scenario.params
+    start = np.asarray(start_m, dtype=np.float64)
+    m, t_slots = start.shape[0], p.n_slots
+    world = make_world(scenario, m, seed) if world is None else world
+    positions = np.empty((t_slots + 1, m, 2))
+    positions[0] = start
+    power = np.empty((t_slots, m))
+    decide_s = []
+
+    def decide(t, last_move):
+        obs = observe(scenario, world, positions, t, last_move)
+        t0 = time.perf_counter()
+        cmd = check_command(controller.act(obs), m, p.p_max_w)
+        decide_s.append(time.perf_counter() - t0)
+        return cmd
+
+    controller.reset(observe(scenario, world, positions, 0, None))
+    command = decide(0, None)
+    flops0 = float(controller.last_flops)
+    delay = decision_delay(flops0, scenario.disturbances.compute, p.slot_s)
+    pending: dict[int, tuple] = {}
+    last_move = None
+    bar = progress_bar(t_slots, "closed loop", "slots", delay_s=2.0)
+    for s in range(1, t_slots + 1):
+        if s > 1 and (s - 1) % delay == 0:
+            pending[s - 1 + delay] = decide(s - 1, last_move)
+        command = pending.pop(s, command)
+        wind = None if world.wind_mps is None else world.wind_mps[s - 1]
+        positions[s], last_move = fly(positions[s - 1], command[0], wind, p, last_move)
+        power[s - 1] = command[1]
+        bar.update()
+    bar.close()
+    return Rollout(Plan(positions, power), world, delay, flops0, len(decide_s), decide_s)
+
+
+@dataclass
+class ClosedLoopResult:
+    """:func:`run_closed_loop`'s answer, shaped like :class:`~uavbench.methods.Result`."""
+
+    plan: Plan
+    metrics: Metrics
+    stats: dict
+    curves: dict | None
+    deployment: object
+    dims: object
+    world: World
+
+
+def make_controller(kind: str, spec, problem, settings, seed: int, offline_plan=None):
+    """The controller of ``kind`` (:data:`CONTROLLERS`) for a method; ``replay`` and
+    ``track`` fly ``offline_plan`` (the method's open-loop plan)."""
+    p = problem.scenario.params
+    if kind == "replay":
+        return ReplayController(offline_plan, p.slot_s)
+    if kind == "track":
+        return TrackController(offline_plan, p.slot_s)
+    if kind == "replan":
+        if spec.controller is None:
+            raise ValueError(f"{spec.name} has no feedback form; use controller replay or track")
+        return spec.controller(problem, settings, seed)
+    raise ValueError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
+
+
+def run_closed_loop(
+    name: str,
+    scenario,
+    seed: int = 0,
+    controller: str = "replan",
+    budget="quick",
+    config: dict | None = None,
+    n_uavs: int | None = None,
+    work_dir=None,
+) -> ClosedLoopResult:
+    """Run method ``name`` in closed loop on ``scenario``'s world for ``seed`` and score
+    the realised plan there. ``replay`` / ``track`` first solve the method open loop on
+    the undisturbed scenario (what an offline planner knows), then fly that plan."""
+    from .methods import check_memory, make_problem
+    from .registry import get_method
+    from .scenario import without_disturbances
+
+    spec = get_method(name)
+    settings = spec.resolve_budget(budget, config)
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    if controller == "replan" and spec.controller is None:
+        raise ValueError(f"{name} has no feedback form; use controller replay or track")
+    problem = make_problem(
+        scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
+    )
+    check_memory(spec, problem.dims)
+    t0 = time.perf_counter()
+    offline, curves, method_stats = None, None, {}
+    if controller in ("replay", "track"):
+        calm = replace(problem, scenario=without_disturbances(scenario))
+        solution = spec.solve(calm, settings, seed)
+        offline, curves, method_stats = solution.plan, solution.curves, dict(solution.stats)
+    ctrl = make_controller(controller, spec, problem, settings, seed, offline)
+    offline_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    run = rollout(scenario, ctrl, getattr(ctrl, "start_m", problem.start), seed)
+    online_s = time.perf_counter() - t1
+    curves = getattr(ctrl, "curves", None) or curves
+    stats = {
+        **method_stats,
+        **getattr(ctrl, "stats", {}),
+        "status": method_stats.get("status", "ok"),
+        "controller": controller,
+        "delay_slots": run.delay_slots,
+        "decision_flops": run.decision_flops,
+        "decisions": run.n_decisions,
+        "decide_mean_s": float(np.mean(run.decide_s)),
+        "decide_max_s": float(np.max(run.decide_s)),
+        "wall_total_s": offline_s + online_s,
+        "wall_offline_s": offline_s,
+        "wall_online_s": online_s,
+        "online_per_slot_s": online_s / scenario.params.n_slots,
+        "op_counts": {"decision_flops": run.decision_flops},
+        "formula_ops": {},
+        "paper_ops_key": None,
+        "settings": _settings_dict(settings),
+        "n_uavs": problem.n_uavs,
+    }
+    if isinstance(ctrl, MpcController):
+        stats["mpc_solve_s"] = list(ctrl.solve_times_s)
+        stats["mpc_statuses"] = list(ctrl.statuses)
+    metrics = evaluate(scenario, run.plan, run.world)
+    return ClosedLoopResult(
+        run.plan, metrics, stats, curves, problem.deployment, problem.dims, run.world
+    )
+
+
+def _settings_dict(settings) -> dict:
+    from .settings import as_dict
+
+    return as_dict(settings)

@@ -1,0 +1,244 @@
+"""A scenario's optional ``disturbances:`` section (SPEC 10), strictly validated.
+
+Every part is off unless named; with none named a scenario is the paper's static,
+perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
+
+    disturbances:
+      wind: {mean_mps: [3, 0], gust_sigma_mps: 1.0, gust_tau_s: 5.0}
+      gps: {sigma_m: 5.0}                        # per axis, on what controllers see
+      mobility: {speed_mps: 1.5, memory: 0.9}     # Gauss-Markov walking users
+      activity: {off_fraction: 0.2, mean_off_slots: 10}
+      popup_threat: {center: [3000, 800], radius_m: 150, slot: 30}
+      compute: {preset: stm32h7}                 # or {flops_per_s: 1.0e9}
+
+* **wind**: mean vector plus Ornstein-Uhlenbeck gusts per axis (stationary std
+  ``gust_sigma_mps``, time constant ``gust_tau_s``), constant within a slot. A UAV
+  commands an air velocity; it moves by (air velocity + wind) x slot; propulsion and
+  the speed limit use the airspeed (:mod:`uavbench.sim`).
+* **gps**: controllers see each position plus N(0, sigma^2) per axis, drawn afresh
+  each slot; scoring uses the true positions.
+* **mobility**: users walk with a Gauss-Markov velocity (per axis,
+  v_t = a v_(t-1) + sqrt(1 - a^2) s e_t with ``a = memory`` and s = speed / sqrt(2),
+  so the RMS speed is ``speed_mps``). A step that would leave the area or cross a
+  threat's edge (r_n, no margin) is not taken and that velocity is reversed: users
+  outside threats stay outside, users trapped inside stay trapped.
+* **activity**: each user is a two-state Markov chain, on -> off with probability
+  p and off -> on with probability q = 1 / ``mean_off_slots`` per slot, p chosen so
+  that the stationary off share is ``off_fraction``; the first slot is drawn from
+  that stationary law. Only active users count for rates, coverage and R_min.
+* **popup_threat**: a zone known to every controller from slot ``slot`` (1..T) on;
+  the safety check counts it from that slot (with the scenario's d_safe margin).
+* **compute**: the onboard processor's rate, FLOP/s; a method's measured operations
+  per decision become a decision delay ``d = ceil(ops / (rate x slot_s))`` slots
+  (:func:`uavbench.closedloop.decision_delay`). Presets (:data:`COMPUTE_PRESETS`) are
+  peak rates, so delays are optimistic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .geometry import inside_area
+
+COMPUTE_PRESETS: dict[str, float] = {
+    "jetson-orin-nano": 1.28e12,
+    "stm32h7": 9.6e8,
+}
+"""Peak FP32 rates, FLOP/s: Jetson Orin Nano's GPU (1024 CUDA cores x 2 FLOP per FMA x
+625 MHz) and an STM32H7 flight controller (one FMA per cycle at 480 MHz)."""
+
+
+@dataclass(frozen=True)
+class Wind:
+    mean_mps: tuple[float, float] = (0.0, 0.0)
+    """Mean wind vector (x, y), m/s."""
+    gust_sigma_mps: float = 0.0
+    """Stationary std of the Ornstein-Uhlenbeck gust per axis, m/s."""
+    gust_tau_s: float = 5.0
+    """Gust time constant, s."""
+
+
+@dataclass(frozen=True)
+class Gps:
+    sigma_m: float = 0.0
+    """Std of the position error per axis, m."""
+
+
+@dataclass(frozen=True)
+class Mobility:
+    speed_mps: float = 1.5
+    """RMS walking speed, m/s."""
+    memory: float = 0.9
+    """Gauss-Markov memory a in [0, 1): 0 is a fresh random velocity every slot."""
+
+
+@dataclass(frozen=True)
+class Activity:
+    off_fraction: float = 0.2
+    """Stationary share of switched-off users, in [0, 1)."""
+    mean_off_slots: float = 10.0
+    """Mean length of an off period, slots (>= 1)."""
+
+    @property
+    def p_off_to_on(self) -> float:
+        """q: per-slot probability that an off user switches on."""
+        return 1.0 / self.mean_off_slots
+
+    @property
+    def p_on_to_off(self) -> float:
+        """p = q f / (1 - f), so that the stationary off share p / (p + q) is f."""
+        f = self.off_fraction
+        return self.p_off_to_on * f / (1.0 - f)
+
+
+@dataclass(frozen=True)
+class PopupThreat:
+    center: tuple[float, float]
+    """Centre, m."""
+    radius_m: float
+    """Radius r (the keep-out radius adds d_safe), m."""
+    slot: int
+    """First slot (1..T) in which the zone exists and every controller knows it."""
+
+
+@dataclass(frozen=True)
+class Compute:
+    flops_per_s: float
+    """Onboard processor rate, FLOP/s."""
+    preset: str | None = None
+    """The preset it came from, if any."""
+
+
+@dataclass(frozen=True)
+class Disturbances:
+    """The parsed ``disturbances:`` section; None = that disturbance is off."""
+
+    wind: Wind | None = None
+    gps: Gps | None = None
+    mobility: Mobility | None = None
+    activity: Activity | None = None
+    popup_threat: PopupThreat | None = None
+    compute: Compute | None = None
+
+    @property
+    def world_is_static(self) -> bool:
+        """True when neither users nor threats change and no wind blows (the
+        evaluator's plain path applies)."""
+        return (
+            self.wind is None
+            and self.mobility is None
+            and self.activity is None
+            and (self.popup_threat is None)
+        )
+
+    @property
+    def any(self) -> bool:
+        """True when any disturbance is on."""
+        return not (self.world_is_static and self.gps is None and self.compute is None)
+
+
+NO_DISTURBANCES = Disturbances()
+
+_SECTIONS = {"wind", "gps", "mobility", "activity", "popup_threat", "compute"}
+
+
+def parse_disturbances(block, params) -> Disturbances:
+    """Validate a ``disturbances:`` mapping against the scenario's ``params``; a
+    :class:`~uavbench.scenario.ScenarioError` names the first bad field."""
+    from .scenario import ScenarioError, _keys
+
+    if block is None:
+        return NO_DISTURBANCES
+    _keys(block, "disturbances", _SECTIONS)
+    parts = {}
+    for name, value in block.items():
+        if value is None:
+            continue
+        where = f"disturbances.{name}"
+        parts[name] = _PARSERS[name](value, where, params)
+    if "popup_threat" in parts and parts["popup_threat"].slot > params.n_slots:
+        raise ScenarioError(
+            f"disturbances.popup_threat.slot must be <= T = {params.n_slots}, "
+            f"got {parts['popup_threat'].slot}"
+        )
+    return Disturbances(**parts)
+
+
+def _wind(block, where, params) -> Wind:
+    from .scenario import _keys, _num, _point
+
+    _keys(block, where, {"mean_mps", "gust_sigma_mps", "gust_tau_s"})
+    d = Wind()
+    mean = _point(block.get("mean_mps", list(d.mean_mps)), f"{where}.mean_mps")
+    return Wind(
+        mean_mps=mean,
+        gust_sigma_mps=_num(block.get("gust_sigma_mps", 0.0), f"{where}.gust_sigma_mps", 0.0),
+        gust_tau_s=_num(block.get("gust_tau_s", d.gust_tau_s), f"{where}.gust_tau_s", 0.0, True),
+    )
+
+
+def _gps(block, where, params) -> Gps:
+    from .scenario import _keys, _num
+
+    _keys(block, where, {"sigma_m"}, required={"sigma_m"})
+    return Gps(sigma_m=_num(block["sigma_m"], f"{where}.sigma_m", 0.0))
+
+
+def _mobility(block, where, params) -> Mobility:
+    from .scenario import ScenarioError, _keys, _num
+
+    _keys(block, where, {"speed_mps", "memory"})
+    d = Mobility()
+    memory = _num(block.get("memory", d.memory), f"{where}.memory", 0.0)
+    if memory >= 1.0:
+        raise ScenarioError(f"{where}.memory must be < 1, got {memory:g}")
+    return Mobility(_num(block.get("speed_mps", d.speed_mps), f"{where}.speed_mps", 0.0), memory)
+
+
+def _activity(block, where, params) -> Activity:
+    from .scenario import ScenarioError, _keys, _num
+
+    _keys(block, where, {"off_fraction", "mean_off_slots"})
+    d = Activity()
+    off = _num(block.get("off_fraction", d.off_fraction), f"{where}.off_fraction", 0.0)
+    if off >= 1.0:
+        raise ScenarioError(f"{where}.off_fraction must be < 1, got {off:g}")
+    mean_off = _num(block.get("mean_off_slots", d.mean_off_slots), f"{where}.mean_off_slots", 1.0)
+    return Activity(off, mean_off)
+
+
+def _popup(block, where, params) -> PopupThreat:
+    from .scenario import ScenarioError, _int, _keys, _num, _point
+
+    _keys(block, where, {"center", "radius_m", "slot"}, required={"center", "radius_m", "slot"})
+    center = _point(block["center"], f"{where}.center")
+    if not inside_area(center, params.area_m):
+        raise ScenarioError(f"{where}.center {center} is outside the area {params.area_m}")
+    radius = _num(block["radius_m"], f"{where}.radius_m", 0.0, strict=True)
+    return PopupThreat(center, radius, _int(block["slot"], f"{where}.slot", minimum=1))
+
+
+def _compute(block, where, params) -> Compute:
+    from .scenario import ScenarioError, _keys, _num, _str
+
+    _keys(block, where, {"preset", "flops_per_s"})
+    if ("preset" in block) == ("flops_per_s" in block):
+        raise ScenarioError(f"{where}: give exactly one of preset, flops_per_s")
+    if "preset" in block:
+        name = _str(block["preset"], f"{where}.preset")
+        if name not in COMPUTE_PRESETS:
+            raise ScenarioError(
+                f"{where}.preset must be one of {sorted(COMPUTE_PRESETS)}, got {name!r}"
+            )
+        return Compute(COMPUTE_PRESETS[name], name)
+    return Compute(_num(block["flops_per_s"], f"{where}.flops_per_s", 0.0, strict=True))
+
+
+_PARSERS = {
+    "wind": _wind,
+    "gps": _gps,
+    "mobility": _mobility,
+    "activity": _activity,
+    "popup_threat": _popup,
+    "compute": _compute,
+}

@@ -1,0 +1,199 @@
+"""The closed-loop track's report: one table per disturbance, the robustness figure and
+one measured sentence per disturbance (SPEC 10; :mod:`uavbench.closedloop`).
+
+Records of closed-loop experiments carry the scenario entry's ``disturbance`` and
+``level``; the entry with ``disturbance: none`` is the undisturbed reference. *EE
+retained* is the mean over seeds of EE(level) / EE(undisturbed) of the same method and
+seed -- every method meets the same world for a seed, so the ratio is paired.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+import pandas as pd
+
+from .tables import _fmt, mean_ci, ok_records
+
+FAMILIES = {
+    "hover": "heuristic",
+    "loiter": "heuristic",
+    "gpso": "PSO",
+    "opso": "PSO",
+    "nlp": "whole-horizon solver",
+    "sca": "whole-horizon solver",
+    "matd3": "MARL",
+    "maddpg": "MARL",
+}
+"""Method families of the per-disturbance sentence (any other method is its own family)."""
+
+UNITS = {
+    "wind": "m/s",
+    "gps": "m",
+    "mobility": "m/s",
+    "activity": "% off",
+    "popup": "",
+    "compute": "FLOP/s",
+}
+"""Units of the levels, by the disturbance names the shipped profiles use."""
+
+
+def loop_records(records) -> list:
+    """The finished closed-loop records that belong to a sweep (they carry a disturbance)."""
+    return [r for r in ok_records(records) if r.job.get("controller") and r.job.get("disturbance")]
+
+
+def _by_cell(records) -> dict[tuple, list]:
+    """(experiment, label, disturbance, level) -> records, seeds sorted."""
+    cells = defaultdict(list)
+    for r in records:
+        j = r.job
+        cells[(j["experiment"], j["label"], j["disturbance"], j.get("level"))].append(r)
+    return {k: sorted(v, key=lambda r: r.job["seed"]) for k, v in cells.items()}
+
+
+def _retained(recs, calm) -> tuple[float, int]:
+    """Mean over shared seeds of EE(level) / EE(calm), and the number of pairs."""
+    base = {r.job["seed"]: float(r.metrics["ee"]) for r in calm}
+    ratios = [float(r.metrics["ee"]) / base[r.job["seed"]] for r in recs if r.job["seed"] in base]
+    return (float(np.mean(ratios)) if ratios else float("nan")), len(ratios)
+
+
+def disturbance_tables(records) -> dict[str, pd.DataFrame]:
+    """One table per disturbance: method x level with EE, coverage, unsafe slots, rate
+    violations, the pre-flight decision's FLOPs, the decision delay and EE retained
+    against the same method undisturbed."""
+    cells = _by_cell(loop_records(records))
+    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    out: dict[str, list] = defaultdict(list)
+    for (exp, label, dist, level), recs in sorted(cells.items(), key=_order):
+        if dist == "none":
+            continue
+        reference = calm.get((exp, label), [])
+        for lvl, group in ([(0.0, reference)] if reference else []) + [(level, recs)]:
+            out[dist].append(_row(label, lvl, group, reference))
+    tables = {}
+    for dist, rows in out.items():
+        df = pd.DataFrame(rows).drop_duplicates(subset=["method", "level"])
+        tables[dist] = df.reset_index(drop=True)
+    return tables
+
+
+def _order(item):
+    (exp, label, dist, level), _ = item
+    return (dist, label, -1.0 if level is None else level, exp)
+
+
+def _row(label: str, level, recs, reference) -> dict:
+    ee = [float(r.metrics["ee"]) for r in recs]
+    mean, low, high = mean_ci(ee)
+    ci = "" if np.isnan(low) else f" [{_fmt(low / 1e6, 4)}, {_fmt(high / 1e6, 4)}]"
+    retained, pairs = _retained(recs, reference) if reference else (float("nan"), 0)
+    delays = sorted({int(r.stats.get("delay_slots", 1)) for r in recs})
+    return {
+        "method": label,
+        "controller": recs[0].stats.get("controller", ""),
+        "level": _fmt(level, 4) if level is not None else "",
+        "EE (Mbit/J)": f"{_fmt(mean / 1e6, 4)}{ci} (n={len(ee)})",
+        "coverage (%)": _fmt(100 * np.mean([r.metrics["coverage"] for r in recs]), 4),
+        "unsafe slots (%)": _fmt(np.mean([r.metrics["safety_violation_pct"] for r in recs]), 3),
+        "rate viol. (%)": _fmt(np.mean([r.metrics["rate_violation_pct"] for r in recs]), 3),
+        "feasible": f"{sum(bool(r.metrics['feasible']) for r in recs)}/{len(recs)}",
+        "FLOP per decision": _fmt(
+            float(np.mean([r.stats.get("decision_flops", 0.0) for r in recs])), 3
+        ),
+        "delay (slots)": "/".join(map(str, delays)),
+        "EE retained (%)": "" if pairs == 0 else _fmt(100 * retained, 4),
+    }
+
+
+def curves(records) -> dict[str, dict[str, list[tuple]]]:
+    """disturbance -> label -> [(level, EE mean, low, high, unsafe mean, low, high)], the
+    undisturbed reference as level 0."""
+    cells = _by_cell(loop_records(records))
+    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for (exp, label, dist, level), recs in sorted(cells.items(), key=_order):
+        if dist == "none" or level is None:
+            continue
+        points = out[dist][label]
+        if not points and (exp, label) in calm:
+            points.append(_point(0.0, calm[(exp, label)]))
+        points.append(_point(level, recs))
+    return {d: dict(v) for d, v in out.items()}
+
+
+def _point(level: float, recs) -> tuple:
+    ee = mean_ci([float(r.metrics["ee"]) for r in recs])
+    unsafe = mean_ci([float(r.metrics["safety_violation_pct"]) for r in recs])
+    return (float(level), *ee, *unsafe)
+
+
+def sentences(records) -> list[str]:
+    """Per disturbance, at its strongest level: the method (and family) with the highest EE
+    among methods with every run feasible, the one that keeps the most of its undisturbed
+    EE, the best MARL method, and the infeasible ones -- only what the table shows."""
+    cells = _by_cell(loop_records(records))
+    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    strongest: dict[str, float] = {}
+    for _, _, dist, level in cells:
+        if dist != "none" and level is not None:
+            strongest[dist] = max(level, strongest.get(dist, level))
+    out = []
+    for dist in sorted(strongest):
+        level = strongest[dist]
+        rows = []
+        for (exp, label, d, lvl), recs in cells.items():
+            if d != dist or lvl != level:
+                continue
+            rows.append(
+                {
+                    "label": label,
+                    "family": FAMILIES.get(recs[0].job["method"], recs[0].job["method"]),
+                    "ee": float(np.mean([r.metrics["ee"] for r in recs])),
+                    "retained": _retained(recs, calm.get((exp, label), []))[0],
+                    "feasible": all(bool(r.metrics["feasible"]) for r in recs),
+                    "n_feasible": sum(bool(r.metrics["feasible"]) for r in recs),
+                    "n": len(recs),
+                    "unsafe": float(np.mean([r.metrics["safety_violation_pct"] for r in recs])),
+                }
+            )
+        out.append(_sentence(dist, level, rows))
+    return out
+
+
+def _sentence(dist: str, level: float, rows: list[dict]) -> str:
+    unit = UNITS.get(dist, "")
+    text = f"**{dist}** at {_fmt(level, 4)} {unit}".rstrip() + ": "
+    ok = [r for r in rows if r["feasible"]]
+    if ok:
+        top = max(ok, key=lambda r: r["ee"])
+        text += (
+            f"highest EE with every run feasible: {top['label']} ({top['family']}), "
+            f"{_fmt(top['ee'] / 1e6, 4)} Mbit/J"
+        )
+        kept = [r for r in ok if not np.isnan(r["retained"])]
+        if kept:
+            most = max(kept, key=lambda r: r["retained"])
+            text += (
+                f"; most EE retained: {most['label']} ({most['family']}), "
+                f"{_fmt(100 * most['retained'], 4)} %"
+            )
+    else:
+        safest = min(rows, key=lambda r: r["unsafe"])
+        text += (
+            f"no method keeps every run feasible; fewest unsafe slots: {safest['label']} "
+            f"({_fmt(safest['unsafe'], 3)} %)"
+        )
+    marl = [r for r in rows if r["family"] == "MARL"]
+    if marl:
+        best = max(marl, key=lambda r: (r["n_feasible"], r["ee"]))
+        state = (
+            f"{best['n_feasible']}/{best['n']} runs feasible, {_fmt(best['unsafe'], 3)} % unsafe"
+        )
+        text += f"; best MARL: {best['label']}, {_fmt(best['ee'] / 1e6, 4)} Mbit/J ({state})"
+    infeasible = sorted(r["label"] for r in rows if not r["feasible"])
+    if infeasible:
+        text += f"; not feasible in every run: {', '.join(infeasible)}"
+    return text + "."

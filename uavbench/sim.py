@@ -1,0 +1,230 @@
+"""The per-slot world of a disturbed scenario (SPEC 10) and the UAV motion in it.
+
+:func:`make_world` draws one episode's :class:`World` -- wind, GPS errors, user
+paths, user activity and the threat set of every slot -- from a seed. Each
+disturbance draws from its own child of ``SeedSequence([seed, WORLD_STREAM])``, so
+for one seed every method faces the identical wind, noise and user paths (common
+random numbers: comparisons are paired), and switching one disturbance on leaves
+the draws of the others unchanged. Everything is numpy, vectorised over users and
+UAVs; the only Python loops run over slots.
+
+:func:`fly` is the motion model: a UAV commands an air velocity u (|u| <= V_max,
+and |u_t - u_(t-1)| <= a_max when the scenario sets an acceleration limit; the
+flight controller saturates larger commands by projection) and moves by
+(u + w_t) x slot_s. The evaluator recovers the airspeed as ground velocity minus
+wind, so the speed limit and P(|u|) of SPEC 4 hold for the air velocity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import inside_area, limit_move
+
+WORLD_STREAM = 0x5EED
+"""Second entropy word of every world's seed sequence (keeps it apart from method seeds)."""
+
+
+@dataclass(frozen=True, eq=False)
+class SlotWorld:
+    """The world of N slots (leading axis N), as the evaluator's slot function takes it.
+    A None field is static: the scenario's users, every user active, no wind, or the
+    scenario's threats."""
+
+    users_m: np.ndarray | None = None
+    """(N, K, 2) user positions, m."""
+    active: np.ndarray | None = None
+    """(N, K) bool, users switched on."""
+    wind_mps: np.ndarray | None = None
+    """(N, 2) wind during the slot, m/s."""
+    threat_centers_m: np.ndarray | None = None
+    """(N', 2) centres of every threat that exists at some slot, m."""
+    keep_out_m: np.ndarray | None = None
+    """(N',) their keep-out radii r + d_safe, m."""
+    threat_active: np.ndarray | None = None
+    """(N, N') bool, threats in force in the slot."""
+
+    def broadcast(self, n: int) -> SlotWorld:
+        """This one-slot world (leading axis 1) for ``n`` candidate slots (read-only views)."""
+
+        def spread(a):
+            return None if a is None else np.broadcast_to(a, (n,) + a.shape[1:])
+
+        return SlotWorld(
+            spread(self.users_m),
+            spread(self.active),
+            spread(self.wind_mps),
+            self.threat_centers_m,
+            self.keep_out_m,
+            spread(self.threat_active),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """One episode's realised world (T slots; slot t is index t - 1 of every (T, ...) array).
+
+    None fields are static (see :class:`SlotWorld`); ``gps_noise_m[t]`` is the error on
+    the controllers' view of positions q_t (t = 0..T).
+    """
+
+    n_slots: int
+    users_m: np.ndarray | None
+    active: np.ndarray | None
+    wind_mps: np.ndarray | None
+    threat_centers_m: np.ndarray
+    keep_out_m: np.ndarray
+    threat_from_slot: np.ndarray
+    """(N',) first slot (1..T) of each threat: 1 for the scenario's, t0 for a pop-up."""
+    gps_noise_m: np.ndarray | None
+    """(T+1, M, 2) position errors, m."""
+
+    @property
+    def is_static(self) -> bool:
+        """True when users, activity, wind and threats never change (SPEC 1-9 scoring)."""
+        return (
+            self.users_m is None
+            and self.active is None
+            and self.wind_mps is None
+            and bool((self.threat_from_slot <= 1).all())
+        )
+
+    def threats_at(self, slot: int) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (n, 2) and keep-out radii (n,) of the threats in force in ``slot``."""
+        live = self.threat_from_slot <= slot
+        return self.threat_centers_m[live], self.keep_out_m[live]
+
+    def users_at(self, scenario, slot: int) -> np.ndarray:
+        """(K, 2) user positions in ``slot`` (1..T), m."""
+        return scenario.users if self.users_m is None else self.users_m[slot - 1]
+
+    def active_at(self, slot: int) -> np.ndarray | None:
+        """(K,) activity in ``slot`` (1..T), or None when every user is always on."""
+        return None if self.active is None else self.active[slot - 1]
+
+    def slots(self, index: np.ndarray) -> SlotWorld | None:
+        """The :class:`SlotWorld` of 0-based slot indices ``index`` (n,); None if static."""
+        if self.is_static:
+            return None
+        dynamic = not bool((self.threat_from_slot <= 1).all())
+        return SlotWorld(
+            users_m=None if self.users_m is None else self.users_m[index],
+            active=None if self.active is None else self.active[index],
+            wind_mps=None if self.wind_mps is None else self.wind_mps[index],
+            threat_centers_m=self.threat_centers_m if dynamic else None,
+            keep_out_m=self.keep_out_m if dynamic else None,
+            threat_active=(self.threat_from_slot[None, :] <= index[:, None] + 1)
+            if dynamic
+            else None,
+        )
+
+
+def static_world(scenario, n_uavs: int) -> World:
+    """The world of a scenario without disturbances."""
+    return make_world(scenario, n_uavs, seed=0, disturbances=None)
+
+
+def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
+    """Draw the world of one episode of ``scenario`` for a fleet of ``n_uavs`` (module
+    docstring); ``disturbances`` defaults to the scenario's own (None: none)."""
+    d = scenario.disturbances if disturbances is ... else disturbances
+    p = scenario.params
+    t = p.n_slots
+    wind_ss, gps_ss, walk_ss, activity_ss = np.random.SeedSequence([int(seed), WORLD_STREAM]).spawn(
+        4
+    )
+    centers, keep_out = scenario.threat_centers_m, scenario.keep_out_radii_m
+    from_slot = np.ones(len(keep_out), dtype=np.int64)
+    wind = users = active = noise = None
+    if d is not None:
+        if d.wind is not None:
+            wind = wind_series(d.wind, t, p.slot_s, np.random.default_rng(wind_ss))
+        if d.gps is not None:
+            rng = np.random.default_rng(gps_ss)
+            noise = rng.normal(0.0, d.gps.sigma_m, size=(t + 1, n_uavs, 2))
+        if d.mobility is not None:
+            users = walk_users(scenario, d.mobility, np.random.default_rng(walk_ss))
+        if d.activity is not None:
+            active = activity_series(d.activity, t, scenario.n_users, activity_ss)
+        if d.popup_threat is not None:
+            pt = d.popup_threat
+            centers = np.vstack([centers, np.array(pt.center)[None]])
+            keep_out = np.append(keep_out, pt.radius_m + p.d_safe_m)
+            from_slot = np.append(from_slot, pt.slot)
+    return World(t, users, active, wind, centers, keep_out, from_slot, noise)
+
+
+def wind_series(wind, n_slots: int, slot_s: float, rng: np.random.Generator) -> np.ndarray:
+    """(T, 2) wind per slot: the mean plus a stationary Ornstein-Uhlenbeck gust per axis,
+    g_t = g_(t-1) e^(-dt/tau) + sigma sqrt(1 - e^(-2 dt/tau)) e_t, g_1 ~ N(0, sigma^2)."""
+    decay = np.exp(-slot_s / wind.gust_tau_s)
+    shocks = rng.normal(0.0, 1.0, size=(n_slots, 2))
+    gust = np.empty((n_slots, 2))
+    gust[0] = wind.gust_sigma_mps * shocks[0]
+    scale = wind.gust_sigma_mps * np.sqrt(1.0 - decay * decay)
+    for i in range(1, n_slots):
+        gust[i] = decay * gust[i - 1] + scale * shocks[i]
+    return np.asarray(wind.mean_mps, dtype=np.float64) + gust
+
+
+def _threat_membership(points: np.ndarray, scenario) -> np.ndarray:
+    """(K, N) True where a point lies strictly inside threat n's disc (radius r_n)."""
+    d = np.linalg.norm(points[:, None, :] - scenario.threat_centers_m[None], axis=-1)
+    return d < scenario.threat_radii_m[None]
+
+
+def walk_users(scenario, mobility, rng: np.random.Generator) -> np.ndarray:
+    """(T, K, 2) Gauss-Markov user paths; slot t holds the positions after t steps. A step
+    that leaves the area or crosses a threat edge is not taken and reverses the velocity."""
+    p = scenario.params
+    k, t = scenario.n_users, p.n_slots
+    a = mobility.memory
+    sigma = mobility.speed_mps / np.sqrt(2.0)
+    vel = rng.normal(0.0, sigma, size=(k, 2))
+    shocks = rng.normal(0.0, sigma, size=(t, k, 2))
+    pos = scenario.users.copy()
+    inside = _threat_membership(pos, scenario)
+    out = np.empty((t, k, 2))
+    for i in range(t):
+        vel = a * vel + np.sqrt(1.0 - a * a) * shocks[i]
+        cand = pos + vel * p.slot_s
+        ok = inside_area(cand, p.area_m) & (_threat_membership(cand, scenario) == inside).all(-1)
+        pos = np.where(ok[:, None], cand, pos)
+        vel = np.where(ok[:, None], vel, -vel)
+        out[i] = pos
+    return out
+
+
+def activity_series(activity, n_slots: int, n_users: int, seed_seq) -> np.ndarray:
+    """(T, K) bool: two-state Markov chains (on -> off p, off -> on q), slot 1 drawn from
+    the stationary law (off with probability ``off_fraction``)."""
+    rng = np.random.default_rng(seed_seq)
+    u = rng.uniform(size=(n_slots, n_users))
+    on = np.empty((n_slots, n_users), dtype=bool)
+    on[0] = u[0] >= activity.off_fraction
+    p, q = activity.p_on_to_off, activity.p_off_to_on
+    for i in range(1, n_slots):
+        on[i] = np.where(on[i - 1], u[i] >= p, u[i] < q)
+    return on
+
+
+def fly(
+    prev_m: np.ndarray,
+    air_velocity_mps: np.ndarray,
+    wind_mps: np.ndarray | None,
+    params,
+    prev_air_move_m: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One slot of motion: the commanded air velocities (..., M, 2) saturated by the speed
+    (and acceleration, after ``prev_air_move_m``) limits, then q_t = q_(t-1) + (u + w) dt.
+    Returns the new positions and the air moves u dt actually flown, m."""
+    move = np.asarray(air_velocity_mps, dtype=np.float64) * params.slot_s
+    limit = params.max_step_m - 1e-9
+    norm = np.linalg.norm(move, axis=-1, keepdims=True)
+    move = move * np.minimum(1.0, limit / np.maximum(norm, 1e-300))
+    if params.max_step_change_m is not None and prev_air_move_m is not None:
+        move = limit_move(move, prev_air_move_m, params.max_step_m, params.max_step_change_m)
+    drift = 0.0 if wind_mps is None else np.asarray(wind_mps) * params.slot_s
+    return prev_m + move + drift, move
