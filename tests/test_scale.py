@@ -243,7 +243,9 @@ def test_city_jobs_spread_over_ray_like_the_local_pool(tmp_path):
     assert set(local) == set(remote) and len(local) == 4
     for key, a in local.items():
         b = remote[key]
-        assert a.status == b.status and a.error == b.error, key
+        assert a.status == b.status, key
+        if not a.ok:  # the same refusal (the free memory it quotes may differ)
+            assert a.error.split(" need about")[0] == b.error.split(" need about")[0], key
         if a.ok:
             assert record_fingerprint(a) == record_fingerprint(b), key
             assert plan_digest(a.path) == plan_digest(b.path)
