@@ -10,14 +10,15 @@ time: K in {400, 1500, 5000, 20 000, 100 000}, M in {4, 8, 16, 32, 64}, T in
 * ``takm``: the TAKM deployment at the fixed M (the scenario's restarts);
 * methods through ``ub.run_method`` at reduced budgets (``BUDGETS``), wall time minus
   the deployment (``wall_total_s``): hover, loiter, gpso, opso, nlp, sca, matd3.
-  A method whose memory estimate refuses the problem (``check_memory``) or whose run
-  would exceed ``MAX_LINK_EVALS`` link evaluations is skipped and listed.
+  A method whose memory estimate refuses the problem (``check_memory``), whose run
+  would exceed ``MAX_LINK_EVALS`` link evaluations, or (NLP, SCA) whose problem has
+  more than ``MAX_SOLVER_LINKS`` links is skipped and listed.
 
 The exponent of each curve is the slope of log(time) on log(size) (least squares,
 points above 5 ms), beside the exponent the method's analytic complexity predicts
 (``ANALYTIC``). Every method runs once on ``tiny`` first, so that imports and first-call
-costs stay out of the timings. Writes a Markdown table and ``--figure`` (default
-``docs/scaling.png``).
+costs stay out of the timings, and the city's cached safe-grid tree is built. Writes a
+Markdown table and ``--figure`` (default ``docs/scaling.png``).
 
     python benchmarks/bench_scaling.py [--quick] [--figure PATH]
 """
@@ -61,6 +62,10 @@ BUDGETS = {
 """Reduced budgets: enough work per slot to show the growth, small enough to sweep."""
 MAX_LINK_EVALS = 3e9
 """Runs beyond this many link evaluations (budget x T x M x K) are skipped here."""
+MAX_SOLVER_LINKS = 2.5e6
+"""The whole-horizon NLP and SCA are skipped above this many T x M x K links (their
+build and solve grow faster than the links: 319 s for the NLP at K = 20 000, M = 8,
+T = 50 in a run of 2026-12-17)."""
 LINK_EVALS_PER_SLOT = {"gpso": 8, "opso": 8, "nlp": 20, "sca": 10, "matd3": 2}
 """Approximate link evaluations per (slot, UAV, user) of one run at ``BUDGETS``."""
 ANALYTIC = {
@@ -122,6 +127,9 @@ def time_point(k: int, m: int, t: int, methods: list[str], skipped: list[str]) -
         except SettingsError:
             skipped.append(f"{name} at K={k}, M={m}, T={t}: memory estimate refuses it")
             continue
+        if name in ("nlp", "sca") and t * m * k > MAX_SOLVER_LINKS:
+            skipped.append(f"{name} at K={k}, M={m}, T={t}: T x M x K above {MAX_SOLVER_LINKS:.1e}")
+            continue
         if links > MAX_LINK_EVALS:
             skipped.append(f"{name} at K={k}, M={m}, T={t}: ~{links:.1e} link evaluations")
             continue
@@ -151,6 +159,7 @@ def main() -> None:
     tiny = ub.load_scenario("tiny")
     for name in methods:  # imports, JIT set-up and first-call costs stay out of the timings
         ub.run_method(name, tiny, seed=0, budget=BUDGETS[name])
+    takm(problem_scenario(400, 4, 50), 4, seed=0)  # builds the cached safe-grid tree
     results: dict[str, dict[str, list]] = {}
     skipped: list[str] = []
     for dim, values in sweeps.items():

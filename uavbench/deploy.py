@@ -197,7 +197,7 @@ def takm(scenario, m: int, seed: int = 0) -> Clustering:
     """Threat-aware k-means (Algorithm 1, SPEC 8) with the scenario's deploy settings."""
     cfg = scenario.deploy
     safe = scenario.safe_grid()
-    tree = cKDTree(safe)
+    tree = scenario.safe_grid_tree()
 
     def project(c: np.ndarray) -> np.ndarray:
         unsafe = ~scenario.outside_threats(c)

@@ -70,7 +70,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .deploy import DEPLOY_SEED, Deployment, deploy
 from .evaluator import score_slots
@@ -129,7 +128,7 @@ def preplace_positions(scenario: Scenario, n_uavs: int) -> np.ndarray:
         for i in range(cols)
     ][:n_uavs]
     safe = scenario.safe_grid()
-    tree = cKDTree(safe)
+    tree = scenario.safe_grid_tree()
     placed: list[np.ndarray] = []
     for cell in np.array(cells):  # M points, once per environment
         candidates = [cell] if scenario.outside_threats(cell) else []

@@ -15,7 +15,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 
 def inside_area(points_m, area_m, tol_m: float = 0.0) -> np.ndarray:
@@ -139,6 +139,18 @@ def safe_grid(area_m, centers_m, keep_out_m, grid_m: float) -> np.ndarray:
     ``area_m`` that are at least the keep-out radius from every threat. Cached, read-only."""
     key = tuple(map(float, np.ravel(centers_m))) + tuple(map(float, np.ravel(keep_out_m)))
     return _safe_grid(tuple(map(float, area_m)), key, len(np.ravel(keep_out_m)), float(grid_m))
+
+
+def safe_grid_tree(area_m, centers_m, keep_out_m, grid_m: float) -> cKDTree:
+    """A k-d tree over :func:`safe_grid` (cached: TAKM projects onto it in every Lloyd
+    iteration of every restart and every fleet size Algorithm 2 tries)."""
+    key = tuple(map(float, np.ravel(centers_m))) + tuple(map(float, np.ravel(keep_out_m)))
+    return _safe_tree(tuple(map(float, area_m)), key, len(np.ravel(keep_out_m)), float(grid_m))
+
+
+@lru_cache(maxsize=8)
+def _safe_tree(area_m, threat_key, n_threats, grid_m) -> cKDTree:
+    return cKDTree(_safe_grid(area_m, threat_key, n_threats, grid_m))
 
 
 @lru_cache(maxsize=32)

@@ -43,7 +43,7 @@ import yaml
 
 from . import scenarios as _shipped_scenarios
 from .disturbances import NO_DISTURBANCES, Disturbances, parse_disturbances
-from .geometry import inside_area, outside_threats, safe_grid
+from .geometry import inside_area, outside_threats, safe_grid, safe_grid_tree
 from .params import OPTIONAL_FIELDS, SystemParams, check_params, check_plausible, field_names
 
 SCENARIO_DIR = Path(next(iter(_shipped_scenarios.__path__)))
@@ -136,6 +136,12 @@ class Scenario:
     def safe_grid(self) -> np.ndarray:
         """TAKM's safe set S (SPEC 8): (P, 2) grid points outside every keep-out disc."""
         return safe_grid(
+            self.params.area_m, self.threat_centers_m, self.keep_out_radii_m, self.deploy.grid_m
+        )
+
+    def safe_grid_tree(self):
+        """A cached ``scipy.spatial.cKDTree`` over :meth:`safe_grid`."""
+        return safe_grid_tree(
             self.params.area_m, self.threat_centers_m, self.keep_out_radii_m, self.deploy.grid_m
         )
 
