@@ -33,7 +33,7 @@ TINY_PROFILE = DATA / "tiny-profile.yaml"
 
 
 def test_shipped_profiles_are_valid():
-    for name in ("quick", "paper"):
+    for name in ("quick", "paper", "city"):
         profile = load_profile(name)
         jobs, _ = expand_jobs(profile)
         assert jobs, name
