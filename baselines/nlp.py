@@ -35,7 +35,14 @@ from uavbench.mathops import casadi_ops
 from uavbench.methods import MethodSpec, Problem, Solution
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
-from uavbench.settings import CLUSTERINGS, check_bools, check_choice, check_ints, check_numbers
+from uavbench.settings import (
+    CLUSTERINGS,
+    SettingsError,
+    check_bools,
+    check_choice,
+    check_ints,
+    check_numbers,
+)
 
 POS_SCALE_M = 1000.0
 """Unit of the position variables (km), m."""
@@ -497,6 +504,11 @@ class NLPSettings:
 
     def __post_init__(self) -> None:
         check_ints(self, "max_iter", "outer_rounds", "mpc_horizon", "mpc_every")
+        if self.mpc_every > self.mpc_horizon:
+            raise SettingsError(
+                f"{self.method_name}: mpc_every ({self.mpc_every}) must be <= mpc_horizon "
+                f"({self.mpc_horizon}): a re-solve must come before the last plan runs out"
+            )
         check_numbers(self, "tol", "eps_speed", "max_wall_s", low=0.0, low_open=True)
         check_bools(self, "rate_constraints")
         check_choice(self, "clustering", CLUSTERINGS)

@@ -42,7 +42,7 @@ from uavbench.geometry import hull_vertices
 from uavbench.methods import MethodSpec, Problem, Solution
 from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
-from uavbench.settings import CLUSTERINGS, check_choice, check_ints, check_numbers
+from uavbench.settings import CLUSTERINGS, SettingsError, check_choice, check_ints, check_numbers
 
 RATE_SCALE = 1e-6
 """Rates enter the subproblem in Mbit/s (so the objective is in Mbit/J), for conditioning."""
@@ -686,6 +686,11 @@ class SCASettings:
 
     def __post_init__(self) -> None:
         check_ints(self, "max_iters", "dinkelbach_iters", "mpc_horizon", "mpc_every")
+        if self.mpc_every > self.mpc_horizon:
+            raise SettingsError(
+                f"{self.method_name}: mpc_every ({self.mpc_every}) must be <= mpc_horizon "
+                f"({self.mpc_horizon}): a re-solve must come before the last plan runs out"
+            )
         check_numbers(self, "tol", low=0.0)
         check_numbers(self, "trust_region_m", low=0.0, low_open=True)
         check_choice(self, "rate_constraints", ("hard", "keep", "off"))

@@ -687,3 +687,9 @@ def test_train_disturbances_change_the_policy_cache(tmp_path):
     assert cache_key("matd3", train_sc, 2, cfg, 0) != cache_key(
         "matd3", problem.scenario, 2, plain, 0
     )
+
+
+@pytest.mark.parametrize("method", ["nlp", "sca"])
+def test_mpc_re_solves_before_the_plan_runs_out(method):
+    with pytest.raises(ValueError, match="mpc_every"):
+        get_method(method).resolve_budget("quick", {"mpc_every": 30, "mpc_horizon": 20})
