@@ -377,12 +377,7 @@ class MATD3Agent:
         # TD target with target policy smoothing (detail 3).
         with torch.no_grad():
             next_a = self.policy(self.actor_target, batch.next_obs).transpose(0, 1)  # (M, S, A)
-            if cfg.target_noise > 0:
-                eps = (
-                    torch.randn(next_a.shape, generator=self.generator, device=self.device)
-                    * cfg.target_noise
-                )
-                next_a = (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
+            next_a = self._smoothed(next_a)
             next_x = torch.cat([batch.next_obs.flatten(1), next_a.transpose(0, 1).flatten(1)], 1)
             q_next = self.critic_target(next_x.expand(n_critics, s, -1))
             q_next = q_next.view(self.n_groups, self.n_heads, s).min(dim=1).values  # twin min
@@ -392,10 +387,7 @@ class MATD3Agent:
         x = torch.cat([obs_all, batch.actions.flatten(1)], 1)  # (S, X)
         q = self.critic(x.expand(n_critics, s, -1)).view(self.n_groups, self.n_heads, s)
         critic_loss = ((q - y[:, None, :]) ** 2).mean(dim=2).sum()
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
-        self.n_updates += 1
+        self._critic_step(critic_loss)
 
         actor_loss = None
         if self.n_updates % cfg.policy_delay == 0:
@@ -408,13 +400,33 @@ class MATD3Agent:
                 xi = xi.reshape(1, self.n_agents * s, -1)
             q_pi = self.critic(xi, rows=self.actor_critic_rows).view(self.n_agents, s)
             loss = -q_pi.mean(dim=1).sum()
-            self.actor_opt.zero_grad(set_to_none=True)
-            loss.backward(inputs=list(self.actor.parameters()))
-            self.actor_opt.step()
+            self._actor_step(loss)
             actor_loss = loss.item() / self.n_agents
 
             self._soft_update()
         return {"critic_loss": critic_loss.item() / n_critics, "actor_loss": actor_loss}
+
+    def _smoothed(self, next_a: torch.Tensor) -> torch.Tensor:
+        """Target policy smoothing (detail 3): clip(a + clip(eps, -c, c), 0, 1)."""
+        cfg = self.cfg
+        if cfg.target_noise <= 0:
+            return next_a
+        eps = (
+            torch.randn(next_a.shape, generator=self.generator, device=self.device)
+            * cfg.target_noise
+        )
+        return (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
+
+    def _critic_step(self, critic_loss: torch.Tensor) -> None:
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self.n_updates += 1
+
+    def _actor_step(self, loss: torch.Tensor) -> None:
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward(inputs=list(self.actor.parameters()))
+        self.actor_opt.step()
 
     def _soft_update(self) -> None:
         """Soft target updates (detail 5)."""
@@ -439,12 +451,7 @@ class MATD3Agent:
         h = self.n_heads
         with torch.no_grad():
             next_a = self.policy(self.actor_target, batch.next_obs)  # (S, M, A)
-            if cfg.target_noise > 0:
-                eps = (
-                    torch.randn(next_a.shape, generator=self.generator, device=self.device)
-                    * cfg.target_noise
-                )
-                next_a = (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
+            next_a = self._smoothed(next_a)
             mean_next = next_a.mean(dim=1, keepdim=True).expand_as(next_a)
             x_next = self._mean_field_input(batch.next_obs, next_a, mean_next)
             q_next = self.critic_target(x_next.expand(h, -1, -1)).view(h, s, m).min(dim=0).values
@@ -453,19 +460,14 @@ class MATD3Agent:
         x = self._mean_field_input(batch.obs, batch.actions, mean_a)
         q = self.critic(x.expand(h, -1, -1)).view(h, s, m)
         critic_loss = ((q - y[None]) ** 2).mean(dim=(1, 2)).sum()
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
-        self.n_updates += 1
+        self._critic_step(critic_loss)
         actor_loss = None
         if self.n_updates % cfg.policy_delay == 0:
             mu = self.policy(self.actor, batch.obs)  # (S, M, A)
             own_mean = batch.actions.mean(dim=1, keepdim=True) + (mu - batch.actions) / m
             q_pi = self.critic(self._mean_field_input(batch.obs, mu, own_mean), rows=slice(0, 1))
             loss = -q_pi.view(s, m).mean(dim=0).sum()
-            self.actor_opt.zero_grad(set_to_none=True)
-            loss.backward(inputs=list(self.actor.parameters()))
-            self.actor_opt.step()
+            self._actor_step(loss)
             actor_loss = loss.item() / m
             self._soft_update()
         return {"critic_loss": critic_loss.item() / h, "actor_loss": actor_loss}

@@ -46,6 +46,7 @@ import numpy as np
 from .evaluator import Metrics, evaluate
 from .plan import Plan
 from .progress import progress_bar, quiet
+from .settings import as_dict
 from .sim import World, fly, make_world
 
 FLOP_PER_LINK = 60
@@ -409,7 +410,7 @@ def run_closed_loop(
         "op_counts": {"decision_flops": run.decision_flops},
         "formula_ops": {},
         "paper_ops_key": None,
-        "settings": _settings_dict(settings),
+        "settings": as_dict(settings),
         "n_uavs": problem.n_uavs,
     }
     if isinstance(ctrl, MpcController):
@@ -419,9 +420,3 @@ def run_closed_loop(
     return ClosedLoopResult(
         run.plan, metrics, stats, curves, problem.deployment, problem.dims, run.world
     )
-
-
-def _settings_dict(settings) -> dict:
-    from .settings import as_dict
-
-    return as_dict(settings)

@@ -53,6 +53,13 @@ def _by_cell(records) -> dict[tuple, list]:
     return {k: sorted(v, key=lambda r: r.job["seed"]) for k, v in cells.items()}
 
 
+def _cells(records) -> tuple[dict[tuple, list], dict[tuple, list]]:
+    """The sweep's cells and, per (experiment, label), its undisturbed reference runs."""
+    cells = _by_cell(loop_records(records))
+    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    return cells, calm
+
+
 def _retained(recs, calm) -> tuple[float, int]:
     """Mean over shared seeds of EE(level) / EE(calm), and the number of pairs."""
     base = {r.job["seed"]: float(r.metrics["ee"]) for r in calm}
@@ -64,8 +71,7 @@ def disturbance_tables(records) -> dict[str, pd.DataFrame]:
     """One table per disturbance: method x level with EE, coverage, unsafe slots, rate
     violations, the pre-flight decision's FLOPs, the decision delay and EE retained
     against the same method undisturbed."""
-    cells = _by_cell(loop_records(records))
-    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    cells, calm = _cells(records)
     out: dict[str, list] = defaultdict(list)
     for (exp, label, dist, level), recs in sorted(cells.items(), key=_order):
         if dist == "none":
@@ -111,8 +117,7 @@ def _row(label: str, level, recs, reference) -> dict:
 def curves(records) -> dict[str, dict[str, list[tuple]]]:
     """disturbance -> label -> [(level, EE mean, low, high, unsafe mean, low, high)], the
     undisturbed reference as level 0."""
-    cells = _by_cell(loop_records(records))
-    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    cells, calm = _cells(records)
     out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for (exp, label, dist, level), recs in sorted(cells.items(), key=_order):
         if dist == "none" or level is None:
@@ -134,8 +139,7 @@ def sentences(records) -> list[str]:
     """Per disturbance, at its strongest level: the method (and family) with the highest EE
     among methods with every run feasible, the one that keeps the most of its undisturbed
     EE, the best MARL method, and the infeasible ones -- only what the table shows."""
-    cells = _by_cell(loop_records(records))
-    calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
+    cells, calm = _cells(records)
     strongest: dict[str, float] = {}
     for _, _, dist, level in cells:
         if dist != "none" and level is not None:
