@@ -5,8 +5,8 @@
 # train on the main scenarios and are rolled out on the unseen layout without
 # retraining. A small closed-loop robustness experiment (3 seeds) flies loiter (replayed
 # and tracked), GPSO (re-planning every slot), the SCA (receding horizon) and MATD3
-# through one level of each disturbance. Meant to end in under 10 minutes on 2 cores
-# (README, "The quick report", has the measured time and its caveat).
+# through one level of each disturbance. Meant to end in under 10 minutes on 2 cores;
+# README, "The quick report", has the one measured time (on a slow day) and its caveat.
 name: quick
 description: "Every method, paper + paper-accel + one unseen-user layout, 5 seeds, quick budgets"
 budget: quick
