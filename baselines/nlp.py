@@ -6,7 +6,11 @@ of SPEC 4 (paper eq. 16) directly, with SPEC 2-4 from the evaluator's own
 channel and propulsion functions in casadi arithmetic. Constraints: SPEC 6 in
 smooth normalised form with a 1 mm margin, and R_min on each UAV's hull users.
 Round 1 uses the deployment's clusters; each further round re-associates by the
-evaluator's rule on the last accepted plan. Warm start: ``loiter``.
+evaluator's rule on the last accepted plan. Warm start: ``loiter``. With
+``n_starts`` > 1 (multi-start) the rounds are repeated from further starts: the loiter
+circles with each UAV's offset from its start scaled by a factor drawn from U(0.25, 1.5)
+and each power by U(0.6, 1), from the method seed; the best accepted plan over every start
+is kept.
 
 Returns the best plan the evaluator finds feasible (zero dynamics and safety
 violations, no more rate violations than the warm start): the best accepted
@@ -369,6 +373,8 @@ class Round:
     """Model EE (bit/J) of the repaired plan under the round's association."""
     evaluator_ee: float | None = None
     repairs: dict = field(default_factory=dict)
+    start: int = 0
+    """Which start of the multi-start the round belongs to (0: the warm start)."""
 
 
 def _judge(met, warm_met) -> list[str]:
@@ -417,28 +423,46 @@ def run_round(
 
 
 def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
-    """Outer rounds of :func:`run_round`, re-associating on each accepted plan, then the
-    best feasible plan visited (module docstring)."""
+    """Outer rounds of :func:`run_round` from each start, re-associating on each accepted
+    plan, then the best feasible plan visited (module docstring)."""
     warm = problem.warm_start if problem.warm_start is not None else loiter_plan(problem)[0]
     warm_met = evaluate(problem.scenario, warm)
-    association, init = fixed_association(problem), plan_to_scaled(problem, warm)
-    rounds, best, changed = [], None, 0
-    bar = progress_bar(settings.outer_rounds, "nlp (IPOPT solves)", "rounds")
-    for r in range(settings.outer_rounds):
-        rnd, plan, met = run_round(problem, association, init, settings, warm_met, changed)
-        rounds.append(rnd)
-        bar.update()
-        if plan is None:
-            break  # an infeasible plan is no basis for the next association
-        if best is None or met.ee > best[1].ee:
-            best = (r, met, plan)
-        new_association = np.asarray(met.association)
-        changed = int((new_association != association).sum())
-        if changed == 0:
-            break
-        association, init = new_association, plan_to_scaled(problem, plan)
+    rounds, best = [], None
+    bar = progress_bar(settings.outer_rounds * settings.n_starts, "nlp (IPOPT solves)", "rounds")
+    for k, start_plan in enumerate(multi_starts(problem, warm, settings.n_starts, seed)):
+        association, init = fixed_association(problem), plan_to_scaled(problem, start_plan)
+        changed = 0
+        for _ in range(settings.outer_rounds):
+            rnd, plan, met = run_round(problem, association, init, settings, warm_met, changed)
+            rnd.start = k
+            rounds.append(rnd)
+            bar.update()
+            if plan is None:
+                break  # an infeasible plan is no basis for the next association
+            if best is None or met.ee > best[1].ee:
+                best = (len(rounds) - 1, met, plan)
+            new_association = np.asarray(met.association)
+            changed = int((new_association != association).sum())
+            if changed == 0:
+                break
+            association, init = new_association, plan_to_scaled(problem, plan)
     bar.close()
     return _solution(problem, settings, warm, warm_met, rounds, best)
+
+
+def multi_starts(problem: Problem, warm: Plan, n_starts: int, seed: int) -> list[Plan]:
+    """The warm start and ``n_starts - 1`` perturbed copies (module docstring), seeded."""
+    rng = np.random.default_rng([seed, 7])
+    p = problem.scenario.params
+    starts = [warm]
+    for _ in range(n_starts - 1):
+        scale = rng.uniform(0.25, 1.5, size=problem.n_uavs)
+        offset = (warm.positions - warm.positions[0]) * scale[None, :, None]
+        power = warm.tx_power_w * rng.uniform(0.6, 1.0, size=warm.tx_power_w.shape)
+        starts.append(
+            Plan(positions=warm.positions[0] + offset, tx_power_w=np.minimum(power, p.p_max_w))
+        )
+    return starts
 
 
 def _solution(problem, settings, warm, warm_met, rounds: list[Round], best) -> Solution:
@@ -486,6 +510,8 @@ class NLPSettings:
     """IPOPT iterations per outer round."""
     outer_rounds: int = 3
     """Association rounds (re-associate on the last accepted plan, rebuild, re-solve)."""
+    n_starts: int = 1
+    """Multi-start: starts of the rounds, the loiter warm start first (module docstring)."""
     tol: float = 1e-6
     """IPOPT's ``tol``."""
     eps_speed: float = 1e-3
@@ -503,7 +529,7 @@ class NLPSettings:
     """Deployment (start and round-1 association): takm | ckm."""
 
     def __post_init__(self) -> None:
-        check_ints(self, "max_iter", "outer_rounds", "mpc_horizon", "mpc_every")
+        check_ints(self, "max_iter", "outer_rounds", "n_starts", "mpc_horizon", "mpc_every")
         if self.mpc_every > self.mpc_horizon:
             raise SettingsError(
                 f"{self.method_name}: mpc_every ({self.mpc_every}) must be <= mpc_horizon "
@@ -527,6 +553,13 @@ def _mpc(problem: Problem, settings: NLPSettings, seed: int) -> MpcController:
     )
 
 
+def nlp_space(base: NLPSettings) -> dict:
+    """Tunable NLP settings: IPOPT's tolerance and the multi-start count."""
+    from uavbench.tuning import Choice, LogUniform
+
+    return {"tol": LogUniform(1e-8, 1e-4), "n_starts": Choice((1, 2, 3))}
+
+
 NLP = MethodSpec(
     name="nlp",
     solve=_solve,
@@ -536,4 +569,5 @@ NLP = MethodSpec(
     "loiter warm start",
     bytes_per_link=2000.0,  # measured ~1.2 kB (benchmarks/bench_scale_costs.py)
     controller=_mpc,
+    search_space=nlp_space,
 )

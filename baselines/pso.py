@@ -497,11 +497,33 @@ BUDGETS = {"quick": {"n_particles": 20, "iterations": 15, "threads": 1}, "paper"
 """quick: 20 particles x 15 iterations on one thread; paper: the paper's settings
 (:class:`PSOSettings` defaults)."""
 
+
+def pso_space(base: PSOSettings) -> dict:
+    """Tunable PSO settings: w, c1, c2 around the paper's values, and the swarm's shape
+    (particles vs. iterations) at the base budget's evaluation count N_p x I."""
+    from uavbench.tuning import Choice, Uniform
+
+    evals = base.n_particles * base.iterations
+    shapes = []
+    for factor in (0.5, 1.0, 2.0, 4.0):
+        n_p = max(2, round(base.n_particles * factor))
+        shape = {"n_particles": n_p, "iterations": max(1, round(evals / n_p))}
+        if shape not in shapes:
+            shapes.append(shape)
+    return {
+        "w": Uniform(0.3, 0.9),
+        "c1": Uniform(0.5, 2.5),
+        "c2": Uniform(0.5, 2.5),
+        "swarm": Choice(tuple(shapes)),
+    }
+
+
 GPSO = MethodSpec(
     name="gpso",
     solve=_solve_gpso,
     settings_type=PSOSettings,
     budgets=BUDGETS,
+    search_space=pso_space,
     description="per-slot PSO over UAV moves at P_max (paper's GPSO benchmark)",
     op_formula=pso_formula,
     paper_ops_key="pso",
@@ -512,6 +534,7 @@ OPSO = MethodSpec(
     solve=_solve_opso,
     settings_type=PSOSettings,
     budgets=BUDGETS,
+    search_space=pso_space,
     description="per-slot PSO over UAV moves and transmit powers (paper's OPSO benchmark)",
     op_formula=pso_formula,
     paper_ops_key="pso",

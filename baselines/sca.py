@@ -711,11 +711,21 @@ def _mpc(problem: Problem, settings: SCASettings, seed: int) -> MpcController:
     )
 
 
+def sca_space(base: SCASettings) -> dict:
+    """Tunable SCA settings: the trust region and the SCA iterations (half, the same, twice
+    the base budget's)."""
+    from uavbench.tuning import Choice, LogUniform
+
+    iters = tuple(sorted({max(1, base.max_iters // 2), base.max_iters, 2 * base.max_iters}))
+    return {"trust_region_m": LogUniform(5.0, 80.0), "max_iters": Choice(iters)}
+
+
 SCA = MethodSpec(
     name="sca",
     solve=_solve_sca,
     settings_type=SCASettings,
     budgets={"quick": {"max_iters": 3, "tol": 1e-4}, "paper": {}},
+    search_space=sca_space,
     description="SCA (Wu 2018 rate bound, Zeng 2019 propulsion slack) + Dinkelbach power, "
     "cvxpy/Clarabel, fixed TAKM association, loiter warm start",
     bytes_per_link=4000.0,  # measured ~2.4 kB (benchmarks/bench_scale_costs.py)

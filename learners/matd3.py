@@ -35,6 +35,12 @@ Implementation details (the paper's where it gives them, ours where it does not)
 7. Initialisation as ``torch.nn.Linear`` (uniform +- 1/sqrt(fan_in)), drawn
    from the agent's own ``torch.Generator``; no global RNG is touched.
 
+8. Residual actions (``action="residual"``, ``matd3-strong``): the actor's output
+   layer starts at zero (weights and biases), so the first policy outputs 0.5 in every
+   component, which is the loiter circle at P_max (:mod:`uavbench.env`); the generator
+   draws the layer as usual first, so the other layers are those of the direct variant.
+   ``residual_penalty`` adds ``lambda * M * mean((mu - 0.5)^2)`` to the actor loss.
+
 Choices the paper leaves open (``paper`` budget):
 
 * batch size 128: between TD3's original 100 and its later 256; the update is
@@ -62,7 +68,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from uavbench.env import ACTION_DIM, INITS, OBSERVATIONS
+from uavbench.env import ACTION_DIM, ACTIONS, INITS, OBSERVATIONS
 from uavbench.settings import (
     SettingsError,
     as_dict,
@@ -116,7 +122,29 @@ class MATD3Config:
     init: str = "takm"
     """Start positions: takm | ckm | preplace | random (see :mod:`uavbench.env`)."""
     observation: str = "own"
-    """Actor input: own (the paper's own position) | rich (observation ablation)."""
+    """Actor input: own (the paper's own position) | rich (observation ablation) | local
+    (``matd3-strong``: what one UAV knows on board; :mod:`uavbench.env`)."""
+    action: str = "direct"
+    """Action parametrisation: direct (the paper's speed, heading and power fractions) |
+    residual (a correction around the loiter circle at v*; needs init takm or ckm)."""
+    residual_scale: float = 0.25
+    """Residual actions: the largest correction per axis, a fraction of V_max dt."""
+    power_residual: float = 0.25
+    """Residual actions: the power spans [(1 - power_residual) P_max, P_max] (P_max from
+    the action 0.5 up)."""
+    residual_penalty: float = 0.0
+    """Added to each actor's loss: this times the mean of (mu - 0.5)^2, the squared
+    residual (an action prior that keeps the policy near the loiter base unless the
+    critic's gradient says otherwise; 0 = none)."""
+    reward_scaling: bool = False
+    """Learn from ``clip((r - mu) / sigma, -10, 10)``, mu and sigma the mean and std of the
+    rewards stored before the first update (then fixed): an affine map that keeps the
+    optimal policy, but lets the critic resolve EE differences of a fraction of a per
+    cent (the reward's EE term varies by ~1e-3 between good plans)."""
+    train_layouts: tuple[int, ...] = ()
+    """User seeds of extra training layouts: every episode plays the training scenario's
+    own layout and one per seed at once (a batch of B = 1 + len episodes, one update per
+    batched step). Empty = the paper's single layout."""
     torch_threads: int = 1
     """torch intra-op threads; weights differ between 1 and 2 threads, so it is part of the run."""
     train_scenario: str | None = None
@@ -168,6 +196,30 @@ class MATD3Config:
             object.__setattr__(self, name, tuple(widths))
         check_choice(self, "init", INITS)
         check_choice(self, "observation", OBSERVATIONS)
+        check_choice(self, "action", ACTIONS)
+        check_numbers(self, "residual_scale", "power_residual", low=0.0, high=1.0)
+        check_numbers(self, "residual_penalty", low=0.0)
+        if self.action == "residual" and self.init not in ("takm", "ckm"):
+            raise SettingsError(
+                f"matd3: action residual loiters around the deployment; init must be takm "
+                f"or ckm, got {self.init!r}"
+            )
+        layouts = self.train_layouts
+        if not isinstance(layouts, (list, tuple)) or not all(
+            isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in layouts
+        ):
+            raise SettingsError(
+                f"matd3: train_layouts must be a list of user seeds (integers >= 0), "
+                f"got {layouts!r}"
+            )
+        object.__setattr__(self, "train_layouts", tuple(layouts))
+        if layouts and self.train_disturbances is not None:
+            raise SettingsError("matd3: train_layouts cannot be combined with train_disturbances")
+        if layouts and self.init == "random":
+            raise SettingsError(
+                "matd3: train_layouts start from each layout's deployment; "
+                "init random is not supported"
+            )
         check_choice(self, "critic", CRITICS)
         check_bools(self, "share_actor")
         if self.critic == "mean_field" and self.critic_per_agent:
@@ -203,7 +255,9 @@ class MATD3Config:
             "noise_clip",
             low=0.0,
         )
-        check_bools(self, "random_warmup", "twin_critics", "critic_per_agent", "progress")
+        check_bools(
+            self, "random_warmup", "twin_critics", "critic_per_agent", "progress", "reward_scaling"
+        )
         check_choice(self, "device", DEVICES)
         if self.device == "cuda" and not torch.cuda.is_available():
             raise SettingsError(
@@ -231,9 +285,17 @@ class MATD3Config:
 
 DEVICES = ("auto", "cpu", "cuda")
 CRITICS = ("joint", "mean_field")
-SCALE_DEFAULTS = {"share_actor": False, "critic": "joint"}
-"""The large-fleet options at their defaults (the paper's architecture); left out of the
-policy cache key there, so caches written before the options existed stay valid."""
+SCALE_DEFAULTS = {
+    "share_actor": False,
+    "critic": "joint",
+    "action": "direct",
+    "residual_penalty": 0.0,
+    "reward_scaling": False,
+    "train_layouts": [],
+}
+"""The options added after the paper's architecture (large fleets, ``matd3-strong``) at
+their defaults; left out of the policy cache key there, so caches written before the
+options existed stay valid."""
 
 MADDPG_PRESET = {
     "twin_critics": False,
@@ -325,6 +387,10 @@ class MATD3Agent:
             True,
             self.generator,
         )
+        if cfg.action == "residual":  # residual policy learning: start at the zero residual
+            with torch.no_grad():
+                self.actor.weights[-1].zero_()
+                self.actor.biases[-1].zero_()
         self.n_heads = 2 if cfg.twin_critics else 1  # Q per critic group
         self.n_groups = n_agents if cfg.critic_per_agent else 1
         self.mean_field = cfg.critic == "mean_field"
@@ -400,7 +466,7 @@ class MATD3Agent:
                 xi = xi.reshape(1, self.n_agents * s, -1)
             q_pi = self.critic(xi, rows=self.actor_critic_rows).view(self.n_agents, s)
             loss = -q_pi.mean(dim=1).sum()
-            self._actor_step(loss)
+            self._actor_step(loss, mu)
             actor_loss = loss.item() / self.n_agents
 
             self._soft_update()
@@ -423,7 +489,9 @@ class MATD3Agent:
         self.critic_opt.step()
         self.n_updates += 1
 
-    def _actor_step(self, loss: torch.Tensor) -> None:
+    def _actor_step(self, loss: torch.Tensor, mu: torch.Tensor) -> None:
+        if self.cfg.residual_penalty > 0:  # the action prior, summed over agents like -Q
+            loss = loss + self.cfg.residual_penalty * self.n_agents * ((mu - 0.5) ** 2).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward(inputs=list(self.actor.parameters()))
         self.actor_opt.step()
@@ -467,7 +535,7 @@ class MATD3Agent:
             own_mean = batch.actions.mean(dim=1, keepdim=True) + (mu - batch.actions) / m
             q_pi = self.critic(self._mean_field_input(batch.obs, mu, own_mean), rows=slice(0, 1))
             loss = -q_pi.view(s, m).mean(dim=0).sum()
-            self._actor_step(loss)
+            self._actor_step(loss, mu)
             actor_loss = loss.item() / m
             self._soft_update()
         return {"critic_loss": critic_loss.item() / h, "actor_loss": actor_loss}

@@ -3,8 +3,9 @@
 Budgets are field values of :class:`~uavbench.learners.matd3.MATD3Config` (whose
 defaults are the paper's); MADDPG's are MATD3's with :data:`MADDPG_PRESET` on top.
 
-The ``tuned`` budget changes: actor / critic lr 1e-4 / 1e-3 (TD3-like; 1e-5
-barely moves 3 x 256 networks in ~40 000 updates), 2000 uniformly random
+The ``handtuned`` budget (set by hand before ``python -m uavbench tune`` existed; a
+``tuned`` budget is what ``tune`` writes to a store) changes: actor / critic lr
+1e-4 / 1e-3 (TD3-like; 1e-5 barely moves 3 x 256 networks in ~40 000 updates), 2000 uniformly random
 warm-up steps (a wider first fill of the buffer), and exploration decay 0.99
 per episode (the paper's 0.995 still has std 0.054 in the last episode; in a
 100-episode trial on ``paper`` a faster decay gave a better noise-free policy,
@@ -28,9 +29,9 @@ QUICK = {
     "actor_lr": 1e-4,
     "critic_lr": 1e-3,
 }
-"""Smoke runs: 30 episodes, small nets, the ``tuned`` learning rates so that 30 episodes
+"""Smoke runs: 30 episodes, small nets, the ``handtuned`` learning rates so that 30 episodes
 learn something (about 8 s on the paper scenario on one core)."""
-TUNED = {
+HANDTUNED = {
     # 1e-5 moves 3 x 256 networks too little in ~40 000 updates: TD3-like rates.
     "actor_lr": 1e-4,
     "critic_lr": 1e-3,
@@ -56,6 +57,32 @@ def _controller(algo: str):
         return policy_controller(problem, settings, seed, algo)
 
     return controller
+
+
+def learner_space(base: MATD3Config) -> dict:
+    """Tunable learner settings: learning rates, batch, exploration noise and its decay,
+    network widths (actor and critic alike), warm-up."""
+    from uavbench.tuning import Choice, LogUniform, Uniform
+
+    widths = [list(base.actor_hidden), [64, 64], [128, 128], [256, 256], [256, 256, 256]]
+    shapes = []
+    for w in widths:
+        if w not in shapes:
+            shapes.append(w)
+    nets = [{"actor_hidden": w, "critic_hidden": w} for w in shapes]
+    if list(base.critic_hidden) != list(base.actor_hidden):
+        nets.insert(
+            0, {"actor_hidden": list(base.actor_hidden), "critic_hidden": list(base.critic_hidden)}
+        )
+    return {
+        "actor_lr": LogUniform(1e-5, 1e-3),
+        "critic_lr": LogUniform(1e-5, 3e-3),
+        "batch_size": Choice(tuple(sorted({64, 128, 256, base.batch_size}))),
+        "exploration_noise": Uniform(0.05, 0.5),
+        "noise_decay": Uniform(0.98, 0.999),
+        "nets": Choice(tuple(nets)),
+        "learning_starts": Choice(tuple(sorted({64, 500, 1000, 2000, base.learning_starts}))),
+    }
 
 
 def _layer_products(sizes: list[int]) -> int:
@@ -87,11 +114,81 @@ MATD3 = MethodSpec(
     name="matd3",
     solve=_solve("matd3"),
     settings_type=MATD3Config,
-    budgets={"quick": QUICK, "paper": PAPER, "tuned": TUNED},
+    budgets={"quick": QUICK, "paper": PAPER, "handtuned": HANDTUNED},
     description="MATD3 (paper Alg. 3): decentralised actors, shared twin centralised critics",
     op_formula=learner_formula(4),
     paper_ops_key="matd3",
     controller=_controller("matd3"),
+    search_space=learner_space,
+)
+STRONG_PAPER = {
+    # What one UAV knows on board: position, its centroid, the nearest keep-out edge, its
+    # last action and the clock (D = 12 whatever M; the paper's is the position alone).
+    "observation": "local",
+    # A residual around the loiter circle at v*, zero-initialised: the first policy is
+    # the loiter heuristic, a strong floor (a random 3 x 256 actor starts far below it).
+    "action": "residual",
+    # At most +- 0.15 V_max dt (0.45 m) of correction per axis and slot, explored with
+    # std 0.1 decaying by 0.99 per episode: the circle is near-optimal, large residuals
+    # only lose energy.
+    "residual_scale": 0.15,
+    "exploration_noise": 0.1,
+    "noise_decay": 0.99,
+    # No power residual: the transmit power stays at P_max, the loiter's. The power sweep
+    # of every shipped problem (report, power_sweep.png) has dEE/dP > 0 up to P_max, and
+    # a learned power cut lost EE in every trial.
+    "power_residual": 0.0,
+    # An action prior (lambda = 1 on the squared residual): the policy leaves the base
+    # only where the critic's gradient outweighs it.
+    "residual_penalty": 1.0,
+    # Rewards standardised by the warm-up's mean and std: between good plans the eq. 22
+    # reward differs by ~1e-3, below what an unscaled critic resolves.
+    "reward_scaling": True,
+    # A short horizon: EE is a per-slot mean, and an action acts mostly on its own slot
+    # (speed -> propulsion) and the next few (position); 1 / (1 - gamma) = 2 slots.
+    "gamma": 0.5,
+    # One actor for every UAV: the local observation is relative to each UAV's own
+    # cluster, so the UAVs can share what they learn (M times the data per actor).
+    "share_actor": True,
+    # Three more user layouts per episode (user seeds 2, 3, 5; none of them is an
+    # unseen-users layout of the profiles), so the policy cannot memorise one layout.
+    "train_layouts": [2, 3, 5],
+    # Smaller networks: a correction of a 12-input observation needs no 3 x 256, and
+    # 2 x 128 updates about 2.3 times faster on one core (40 000 updates either way).
+    "actor_hidden": [128, 128],
+    "critic_hidden": [128, 128],
+    # TD3-like learning rates (1e-5 barely moves the networks in 40 000 updates).
+    "actor_lr": 1e-4,
+    "critic_lr": 1e-3,
+    # Four layouts fill a 20 000 buffer in 50 episodes: keep 250 episodes' worth.
+    "buffer_size": 100_000,
+}
+"""``matd3-strong`` at the paper's 400 episodes of T = 100: each change to ``paper``
+with its reason."""
+STRONG_QUICK = {
+    **STRONG_PAPER,
+    "episodes": 30,
+    "actor_hidden": [64, 64],
+    "critic_hidden": [64, 64],
+    "batch_size": 64,
+    "learning_starts": 64,
+}
+"""Smoke runs of ``matd3-strong``: 30 episodes, small networks."""
+
+
+MATD3_STRONG = MethodSpec(
+    name="matd3-strong",
+    solve=_solve("matd3"),
+    settings_type=MATD3Config,
+    budgets={"quick": STRONG_QUICK, "paper": STRONG_PAPER},
+    description=(
+        "MATD3 as a practitioner builds it: local observation, residual around loiter, "
+        "one shared actor, several training layouts"
+    ),
+    op_formula=learner_formula(4),
+    paper_ops_key=None,
+    controller=_controller("matd3"),
+    search_space=learner_space,
 )
 MADDPG = MethodSpec(
     name="maddpg",
@@ -102,4 +199,5 @@ MADDPG = MethodSpec(
     op_formula=learner_formula(2),
     paper_ops_key="maddpg",
     controller=_controller("maddpg"),
+    search_space=learner_space,
 )

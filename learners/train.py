@@ -45,7 +45,13 @@ from uavbench.learners.matd3 import SCALE_DEFAULTS, MATD3Agent, MATD3Config
 from uavbench.methods import Problem, Solution, check_work
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
-from uavbench.scenario import Scenario, load_scenario, with_disturbances, without_disturbances
+from uavbench.scenario import (
+    Scenario,
+    load_scenario,
+    with_disturbances,
+    with_user_seed,
+    without_disturbances,
+)
 
 CHECKPOINT_VERSION = 1
 CURVE_KEYS = (
@@ -102,11 +108,16 @@ class _Loop:
     episode: int = 0
     env_steps: int = 0
     train_wall_s: float = 0.0
+    reward_scale: tuple[float, float] | None = None
+    """(mean, std) of ``reward_scaling``, fixed at the first update; None before."""
 
 
 def cache_key(algo: str, scenario: Scenario, n_uavs: int, cfg: MATD3Config, seed: int) -> str:
     """16 hex digits identifying a training run's result."""
     fields = {k: v for k, v in cfg.to_dict().items() if k not in RESULT_IRRELEVANT}
+    if fields["action"] == "direct":  # the residual sizes play no part
+        fields.pop("residual_scale")
+        fields.pop("power_residual")
     for name, default in SCALE_DEFAULTS.items():  # keys of caches older than the options
         if fields.get(name) == default:
             fields.pop(name)
@@ -161,6 +172,7 @@ def save_checkpoint(path: Path, loop: _Loop, cfg: MATD3Config, finished: bool) -
         "noise_rng": loop.noise_rng.bit_generator.state,
         "env_rng": loop.env.get_rng_state(),
         "curves": loop.curves,
+        "reward_scale": list(loop.reward_scale) if loop.reward_scale else None,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_open(path, "wb") as fh:
@@ -181,6 +193,8 @@ def _restore(loop: _Loop, state: dict) -> None:
     loop.episode = int(state["episode"])
     loop.env_steps = int(state["env_steps"])
     loop.train_wall_s = float(state["train_wall_s"])
+    scale = state.get("reward_scale")
+    loop.reward_scale = tuple(scale) if scale else None
 
 
 def _noise_std(cfg: MATD3Config, episode: int) -> float:
@@ -220,20 +234,49 @@ def train(
     to (None = no checkpoints); callback(episode, row) after each episode (an
     exception there stops training as an interruption would). ``seed`` fixes
     the agent's torch generator, the exploration noise and the environment's
-    generator (``random`` starts).
+    generator (``random`` starts). With ``cfg.train_layouts`` every episode plays the
+    scenario's layout and one per extra user seed at once (:func:`training_env`).
     """
-    env = BatchedUAVEnv(
-        scenario,
-        n_envs=1,
-        deployment=deployment,
-        n_uavs=n_uavs,
-        init=cfg.init,
-        observation=cfg.observation,
-        seed=[seed, 1],
-        start=start,
-    )
+    env = training_env(scenario, cfg, seed, n_uavs, start, deployment)
     with _Threads(cfg.torch_threads):
         return _train(env, cfg, seed, Path(checkpoint) if checkpoint else None, algo, callback)
+
+
+def env_options(cfg: MATD3Config) -> dict:
+    """The environment arguments a config fixes (observation and action parametrisation)."""
+    return {
+        "init": cfg.init,
+        "observation": cfg.observation,
+        "action": cfg.action,
+        "residual_scale": cfg.residual_scale,
+        "power_residual": cfg.power_residual,
+    }
+
+
+def training_env(
+    scenario: Scenario,
+    cfg: MATD3Config,
+    seed: int,
+    n_uavs: int | None = None,
+    start: np.ndarray | None = None,
+    deployment: Deployment | None = None,
+) -> BatchedUAVEnv:
+    """The training environment: B = 1 (the paper), or with ``cfg.train_layouts`` the
+    scenario's own layout plus one per user seed (:func:`uavbench.scenario.with_user_seed`),
+    each from its own deployment with the same M."""
+    layouts = None
+    if cfg.train_layouts:
+        layouts = [scenario] + [with_user_seed(scenario, s) for s in cfg.train_layouts]
+    return BatchedUAVEnv(
+        scenario,
+        n_envs=len(layouts) if layouts else 1,
+        deployment=deployment,
+        n_uavs=n_uavs,
+        seed=[seed, 1],
+        start=start,
+        layouts=layouts,
+        **env_options(cfg),
+    )
 
 
 def _train(
@@ -288,11 +331,11 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
     agent, buffer, rng, env = loop.agent, loop.buffer, loop.noise_rng, loop.env
     sigma = _noise_std(cfg, loop.episode)
     obs = env.reset()
-    term = np.zeros(1)
+    term = np.zeros(env.n_envs)
     steps, closs, aloss = [], [], []
     for _ in range(env.n_slots):
         if cfg.random_warmup and loop.env_steps < cfg.learning_starts:
-            action = rng.uniform(size=(1, env.n_uavs, ACTION_DIM))
+            action = rng.uniform(size=(env.n_envs, env.n_uavs, ACTION_DIM))
         else:
             mu = agent.act_numpy(obs)
             action = np.clip(mu + rng.normal(0.0, sigma, size=mu.shape), 0.0, 1.0)
@@ -302,28 +345,48 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
         steps.append(info["slot_metrics"])
         loop.env_steps += 1
         if loop.env_steps >= cfg.learning_starts:
-            losses = agent.update(buffer.sample(cfg.batch_size, agent.generator))
+            batch = buffer.sample(cfg.batch_size, agent.generator)
+            if cfg.reward_scaling:
+                batch = _scaled(loop, batch)
+            losses = agent.update(batch)
             closs.append(losses["critic_loss"])
             if losses["actor_loss"] is not None:
                 aloss.append(losses["actor_loss"])
     wall = time.perf_counter() - t0
     loop.train_wall_s += wall
-    met = metrics_from_steps(env.scenario, steps, env.positions_history.swapaxes(0, 1))[0]
+    batch = metrics_from_steps(env.scenario, steps, env.positions_history.swapaxes(0, 1))
     t = env.n_slots
+    rows = [_metric_row(batch[i], t) for i in range(env.n_envs)]  # one per layout
     return {
         "episode": loop.episode,
-        "return": float(met.reward_per_slot.sum()),
-        "ee": met.ee,
-        "coverage": met.coverage,
-        "safety_violation_pct": met.safety_violation_pct,
-        "collision_pct": 100.0 * met.collision_slots / t,
-        "threat_pct": 100.0 * met.threat_slots / t,
-        "bounds_pct": 100.0 * met.bounds_slots / t,
-        "rate_violation_pct": met.rate_violation_pct,
+        **{k: float(np.mean([r[k] for r in rows])) for k in rows[0]},
         "actor_loss": float(np.mean(aloss)) if aloss else None,
         "critic_loss": float(np.mean(closs)) if closs else None,
         "noise_std": sigma,
         "sps": t / wall,
+    }
+
+
+def _scaled(loop: _Loop, batch: Batch) -> Batch:
+    """``batch`` with ``reward_scaling``'s rewards (the config field's docstring)."""
+    if loop.reward_scale is None:
+        stored = loop.buffer.rewards[: loop.buffer.size]
+        loop.reward_scale = (float(stored.mean()), max(float(stored.std()), 1e-8))
+    mean, std = loop.reward_scale
+    return batch._replace(rewards=((batch.rewards - mean) / std).clamp(-10.0, 10.0))
+
+
+def _metric_row(met, t: int) -> dict:
+    """The evaluator's metrics of one training episode as :data:`CURVE_KEYS` entries."""
+    return {
+        "return": float(met.reward_per_slot.sum()),
+        "ee": float(met.ee),
+        "coverage": float(met.coverage),
+        "safety_violation_pct": float(met.safety_violation_pct),
+        "collision_pct": 100.0 * met.collision_slots / t,
+        "threat_pct": 100.0 * met.threat_slots / t,
+        "bounds_pct": 100.0 * met.bounds_slots / t,
+        "rate_violation_pct": float(met.rate_violation_pct),
     }
 
 
@@ -349,10 +412,9 @@ def rollout(
         n_envs=n_envs,
         deployment=deployment,
         n_uavs=None if deployment else agent.n_agents,
-        init=cfg.init,
-        observation=cfg.observation,
         seed=[seed, 2],
         start=start,
+        **env_options(cfg),
     )
     if env.n_uavs != agent.n_agents or env.obs_dim != agent.obs_dim:
         raise ValueError(
@@ -495,23 +557,30 @@ class PolicyController:
     curves: dict | None = None
     stats: dict | None = None
     last_flops: float = 0.0
+    last_action: np.ndarray | None = None
+    """(M, 3) the actor's last output (the ``local`` observation's own last action)."""
 
     def reset(self, obs) -> None:
-        pass
+        self.last_action = None
 
     def act(self, obs):
         from uavbench.closedloop import Command
 
         env, p = self.env, self.env.params
-        seen = np.clip(
-            env.observation_of(obs.positions_m[None]), env.observation_low, env.observation_high
-        )
+        t = obs.slot - 1  # slots played
+        last = self.last_action if t > 0 else None
+        if last is None:
+            last = np.full((self.start_m.shape[0], ACTION_DIM), 0.5)
+        seen = env.observation_of(obs.positions_m[None], last[None], t)
+        seen = np.clip(seen, env.observation_low, env.observation_high)
         with _Threads(self.cfg.torch_threads):
-            a = self.agent.act_numpy(seen)[0].astype(np.float64)
-        speed, heading = a[:, 0] * p.v_max_mps, a[:, 1] * (2.0 * np.pi)
+            a = self.agent.act_numpy(seen).astype(np.float64)  # (1, M, 3)
+        speed_frac, heading_frac, power_frac = env.fractions(a, t)
+        speed, heading = speed_frac[0] * p.v_max_mps, heading_frac[0] * (2.0 * np.pi)
         velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=-1)
         self.last_flops = self.flops
-        return Command(velocity, a[:, 2] * p.p_max_w)
+        self.last_action = a[0]
+        return Command(velocity, power_frac[0] * p.p_max_w)
 
 
 def policy_controller(problem: Problem, cfg: MATD3Config, seed: int, algo: str) -> PolicyController:
@@ -520,9 +589,8 @@ def policy_controller(problem: Problem, cfg: MATD3Config, seed: int, algo: str) 
     env = BatchedUAVEnv(
         problem.scenario,
         deployment=problem.deployment,
-        init=cfg.init,
-        observation=cfg.observation,
         seed=[seed, 2],
+        **env_options(cfg),
     )
     if env.n_uavs != result.agent.n_agents or env.obs_dim != result.agent.obs_dim:
         raise ValueError(

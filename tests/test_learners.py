@@ -51,7 +51,7 @@ def _without_sps(curves: dict) -> dict:
 @pytest.mark.parametrize("spec", [specs.MATD3, specs.MADDPG])
 def test_budgets_are_config_fields(spec):
     fields = {f.name for f in dataclasses.fields(MATD3Config)}
-    assert set(spec.budgets) >= {"quick", "paper", "tuned"}
+    assert set(spec.budgets) >= {"quick", "paper", "handtuned"}
     for name, budget in spec.budgets.items():
         assert set(budget) <= fields, f"{spec.name}/{name}: {set(budget) - fields}"
         MATD3Config(**budget)  # every budget is a valid config

@@ -92,6 +92,27 @@ def test_bad_profiles(tmp_path, text, message):
         load_profile(path)
 
 
+def test_a_method_entry_may_run_fewer_seeds(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text(
+        "name: x\nseeds: [0, 1, 2]\nexperiments: [{name: a, scenarios: [tiny], methods: "
+        "[hover, {method: loiter, seeds: [0]}]}]\n"
+    )
+    jobs, _ = expand_jobs(load_profile(path))
+    assert sorted((j.method, j.seed) for j in jobs) == [
+        ("hover", 0),
+        ("hover", 1),
+        ("hover", 2),
+        ("loiter", 0),
+    ]
+    path.write_text(
+        "name: x\nexperiments: [{name: a, scenarios: [tiny], methods: "
+        "[{method: loiter, seeds: [-1]}]}]\n"
+    )
+    with pytest.raises(ProfileError, match=r"methods\[0\].seeds"):
+        load_profile(path)
+
+
 def test_unknown_method_in_profile(tmp_path):
     path = tmp_path / "p.yaml"
     path.write_text("name: x\nexperiments: [{name: a, methods: [nope], scenarios: [tiny]}]\n")

@@ -233,7 +233,9 @@ def cmd_run(args) -> int:
     )
     from . import store
     from .runner import validate_jobs
+    from .tuning import resolve_tuned_jobs
 
+    (job,) = resolve_tuned_jobs([job], args.out)  # --budget tuned: the store's tuned file
     validate_jobs([job])  # seed, method, budget, settings, scenario, M: before any work
 
     with store.locked(Path(args.out)):
@@ -256,11 +258,44 @@ def _csv(value: str | None, cast=str, option: str = ""):
         raise ValueError(f"{option} expects comma-separated integers, got {value!r}") from None
 
 
+def cmd_tune(args) -> int:
+    from .tuning import Protocol, tune
+
+    protocol = Protocol(
+        method=args.method,
+        scenario=args.scenario,
+        layouts=tuple(_csv(args.layouts, int, "--layouts")),
+        seeds=tuple(_csv(args.seeds, int, "--seeds")),
+        n_uavs=args.n_uavs,
+        base_budget=args.budget,
+        config=tuple(sorted(_parse_config(args.config).items())),
+        trials=args.trials,
+        time_budget_s=args.time_budget_s,
+        search_seed=args.search_seed,
+    )
+    from .registry import get_method
+    from .tuning import base_settings, space_of
+
+    space_of(get_method(protocol.method), base_settings(protocol))  # errors before Ray starts
+    content = tune(protocol, args.out, jobs=args.jobs, address=args.address)
+    best, default = content["best"], content["default"]
+    print(f"{args.method}: {len(content['trials'])} trial(s) in {content['wall_s']:.0f} s")
+    if default is not None:
+        print(f"default score {default['score']:.4f}")
+    print(f"best score    {best['score']:.4f}  {json.dumps(best['params'], sort_keys=True)}")
+    print(
+        f"tuned budget: {Path(args.out) / 'tuned' / (args.method + '.json')} "
+        f"(run --budget tuned --out {args.out})"
+    )
+    return 0
+
+
 def cmd_run_all(args) -> int:
     import time
 
     from .report.build import build_report
     from .runner import bound_experiments, expand_jobs, load_profile, run_jobs, validate_jobs
+    from .tuning import resolve_tuned_jobs, run_profile_tuning
 
     profile = load_profile(args.profile)
     jobs, notes = expand_jobs(
@@ -276,10 +311,15 @@ def cmd_run_all(args) -> int:
         raise ValueError("the profile and filters select no job")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    validate_jobs(jobs)
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
-    print(f"profile {profile['name']}: {len(jobs)} job(s) -> {out}")
     t0 = time.perf_counter()
+    tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
+    jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
+    validate_jobs(jobs)
+    print(
+        f"profile {profile['name']}: {len(jobs)} job(s) -> {out}"
+        + (f" ({tuned} method(s) tuned first)" if tuned else "")
+    )
     with_bounds = set() if args.no_bounds else bound_experiments(profile)
     counts = run_jobs(
         jobs,
@@ -385,7 +425,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("method", help="registered method name (see `list`)")
     p.add_argument("--scenario", default="paper", help="scenario name or YAML path")
     p.add_argument("--seed", type=int, default=0, help="method seed (default 0)")
-    p.add_argument("--budget", default="quick", help="quick | paper | tuned (default quick)")
+    p.add_argument(
+        "--budget",
+        default="quick",
+        help="quick | paper | tuned (the settings `tune` wrote to --out) | handtuned "
+        "(learners) (default quick)",
+    )
     p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="method settings")
     _user_seed_arg(p)
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
@@ -398,6 +443,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="reports/single", help="results store (default %(default)s)")
     _json_arg(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "tune",
+        help="tune one method's settings on training layouts and seeds (Ray Tune + Optuna)",
+        description="Tune METHOD on the training user layouts and seeds with Ray Tune's "
+        "Optuna searcher; trial 0 is the base budget. The best settings go to "
+        "<out>/tuned/METHOD.json, which `run --budget tuned --out <out>` and a profile's "
+        "`budget: tuned` read. Score the tuned budget on other layouts and seeds.",
+    )
+    p.add_argument("method", help="registered method name (see `list`)")
+    p.add_argument("--scenario", default="paper", help="scenario name or YAML path")
+    p.add_argument("--trials", type=int, default=8, help="trials (default %(default)s)")
+    p.add_argument(
+        "--time-budget-s", type=float, help="stop starting trials after this many seconds"
+    )
+    p.add_argument("--layouts", default="2,3", help="training user seeds (default %(default)s)")
+    p.add_argument("--seeds", default="100", help="training method seeds (default %(default)s)")
+    p.add_argument("--budget", default="quick", help="base budget (default %(default)s)")
+    p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="fixed method settings")
+    p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
+    p.add_argument(
+        "--jobs", type=int, default=1, help="concurrent trials (default 1: reproducible)"
+    )
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    p.add_argument("--search-seed", type=int, default=0, help="Optuna sampler seed (default 0)")
+    p.add_argument("--out", default="reports/tune", help="results store (default %(default)s)")
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("run-all", help="run a profile (methods x scenarios x seeds) and report")
     p.add_argument("--profile", default="quick", help="quick | paper | a YAML path (default quick)")

@@ -31,6 +31,35 @@ Observations (float32):
   area, row-major from (x_min, y_min), x fastest (G^2, the same for every
   UAV; it changes with the user layout); the fraction of users horizontally
   nearest to this UAV (1). D = 2M + 3N + G^2 + 1.
+* ``"local"`` (``matd3-strong``): what one UAV can know on board, whatever M: own
+  position (2, as ``own``); the unit direction to its cluster's centroid (2; zero at
+  the centroid) and the distance to it divided by the larger area extent (1); the
+  signed distance to the nearest keep-out edge (``|q - c_n| - r_n - d_safe``, negative
+  inside) divided by the larger extent (1) and the unit direction away from that
+  threat's centre (2; the threat map is known before take-off); its own last action
+  (3; 0.5 each before the first slot, the zero residual); the time ``t / T`` (1). D = 12.
+
+Actions (``action``):
+
+* ``"direct"`` (paper): the fractions above, applied as they are.
+* ``"residual"`` (``matd3-strong``): a correction around the ``loiter`` heuristic
+  (:func:`uavbench.baselines.heuristics.loiter_plan` on the episode's deployment).
+  The move is ``b_t + residual_scale * max_step * (2 a_xy - 1)``, where ``b_t`` is the
+  loiter circle's chord for slot t and ``a_xy`` are the first two components. A move
+  longer than ``max_step`` is shortened to ``max_step``. The power is ``P_max (1 -
+  power_residual max(0, 1 - 2 a_p))``: P_max (the loiter's) from a_p = 0.5 up, down to
+  ``(1 - power_residual) P_max`` at a_p = 0. The action 0.5 in every component
+  therefore flies the loiter circle exactly, so exploration starts from a good policy
+  (and ``matd3-strong``'s actor starts there: its output layer is zero-initialised).
+  The residual is resolved into the fractions of ``"direct"``, which go through the
+  same decoding (and acceleration limit).
+
+User layouts (``layouts``): B scenarios that differ only in their users (same area,
+threats, parameters and K; e.g. several user seeds of one scenario, see
+:func:`uavbench.scenario.with_user_seed`), one per episode of the batch. Each has its
+own deployment with the same M, and so its own starts, centroids and loiter base.
+A policy then trains on several layouts at once. Layouts cannot be combined with
+disturbances (their users come from the scenario's world).
 
 Observation bounds are exact: no UAV can travel farther than
 ``T * V_max * slot_s`` from a start inside the area.
@@ -79,7 +108,8 @@ from .scenario import Scenario, load_scenario
 from .sim import SlotWorld, make_world
 
 INITS = ("takm", "ckm", "preplace", "random")
-OBSERVATIONS = ("own", "rich")
+OBSERVATIONS = ("own", "rich", "local")
+ACTIONS = ("direct", "residual")
 ACTION_DIM = 3
 INFO_KEYS = (
     "positions",
@@ -213,7 +243,9 @@ class BatchedUAVEnv:
     :data:`INITS`; observation: ``"own"`` or ``"rich"``; density_grid: G of
     the rich observation; seed: seed of the generator used by ``random``
     starts; start: optional fixed (M, 2) or (B, M, 2) start that overrides
-    ``init``.
+    ``init``; action: ``"direct"`` or ``"residual"`` with its ``residual_scale``
+    and ``power_residual``; layouts: B scenarios, one user layout per episode
+    (``scenario`` is then ``layouts[0]`` and ``deployment`` that of the first).
     """
 
     def __init__(
@@ -227,9 +259,17 @@ class BatchedUAVEnv:
         density_grid: int = 4,
         seed: int | None = None,
         start: np.ndarray | None = None,
+        action: str = "direct",
+        residual_scale: float = 0.25,
+        power_residual: float = 0.25,
+        layouts: Sequence[Scenario] | None = None,
     ) -> None:
         if isinstance(scenario, str):
             scenario = load_scenario(scenario)
+        if action not in ACTIONS:
+            raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
+        if action == "residual" and init not in ("takm", "ckm"):
+            raise ValueError(f"action 'residual' loiters around the deployment: init {init!r}")
         if init not in INITS:
             raise ValueError(f"init must be one of {INITS}, got {init!r}")
         if observation not in OBSERVATIONS:
@@ -245,7 +285,12 @@ class BatchedUAVEnv:
         self.params = p = scenario.params
         self.n_envs = int(n_envs)
         self.n_uavs = deployment.n_uavs
+        self.deployments = self._layout_deployments(layouts, init)
+        self.layouts = list(layouts) if layouts else None
         self.init = init
+        self.action = action
+        self.residual_scale = float(residual_scale)
+        self.power_residual = float(power_residual)
         self.observation = observation
         self.density_grid = int(density_grid)
         self.n_slots = p.n_slots
@@ -266,8 +311,14 @@ class BatchedUAVEnv:
         ).reshape(self.n_uavs, self.n_uavs - 1)
         self._threat_c = (scenario.threat_centers_m - self._lo) / self._extent  # (N, 2)
         self._threat_r = (scenario.threat_radii_m + p.d_safe_m) / self._extent.max()
+        self._users = self._layout_users()  # (B, K, 2) with layouts, else None
         self._density = self._user_density()
         self.disturbed = scenario.disturbances.any
+        if self.layouts and self.disturbed:
+            raise ValueError("user layouts cannot be combined with disturbances")
+        self._centroids = np.stack([d.centroids for d in self.deployments])  # (B or 1, M, 2)
+        self._base = self._base_moves() if action == "residual" else None  # (T, B|1, M, 2)
+        self._last_action = np.full((self.n_envs, self.n_uavs, ACTION_DIM), 0.5)
         self._worlds = None
         self.obs_dim = len(self.observation_low)
         self.t = 0
@@ -293,6 +344,10 @@ class BatchedUAVEnv:
         reach = p.n_slots * (p.v_max_mps + self._wind_reach_mps()) * p.slot_s / self._extent
         reach = reach + self._gps_reach_m() / self._extent + 1e-4  # (2,) normalised
         lo, hi = [-reach], [1.0 + reach]
+        if self.observation == "local":
+            span = float(np.hypot(*(1.0 + 2.0 * reach)))  # any two points the UAV can see
+            lo += [-np.ones(2), [0.0], [-span], -np.ones(2), np.zeros(ACTION_DIM), [0.0]]
+            hi += [np.ones(2), [span], [span], np.ones(2), np.ones(ACTION_DIM), [1.0]]
         if self.observation == "rich":
             m = self.n_uavs
             lo += [np.tile(-1.0 - 2 * reach, m - 1)]
@@ -318,12 +373,56 @@ class BatchedUAVEnv:
         return 0.0 if gps is None else 6.0 * np.sqrt(2.0) * gps.sigma_m
 
     def _user_density(self) -> np.ndarray:
-        """(G^2,) fraction of users per cell, row-major from (x_min, y_min), x fastest."""
+        """(G^2,) or, with layouts, (B, G^2) fraction of users per cell, row-major from
+        (x_min, y_min), x fastest."""
         g = self.density_grid
-        cell = np.floor((self.scenario.users - self._lo) / self._extent * g).astype(np.int64)
+        users = self.scenario.users if self._users is None else self._users
+        cell = np.floor((users - self._lo) / self._extent * g).astype(np.int64)
         cell = np.clip(cell, 0, g - 1)
-        counts = np.bincount(cell[:, 1] * g + cell[:, 0], minlength=g * g)
-        return counts / len(self.scenario.users)
+        flat = cell[..., 1] * g + cell[..., 0]
+        if flat.ndim == 1:
+            return np.bincount(flat, minlength=g * g) / len(flat)
+        return np.stack([np.bincount(f, minlength=g * g) / len(f) for f in flat])
+
+    def _layout_deployments(self, layouts, init: str) -> list[Deployment]:
+        """The deployment of each layout (M fixed), or ``[self.deployment]`` without."""
+        if not layouts:
+            return [self.deployment]
+        first = layouts[0]
+        if len(layouts) != self.n_envs:
+            raise ValueError(f"{len(layouts)} layouts for n_envs = {self.n_envs}")
+        for sc in layouts[1:]:
+            same = (
+                sc.params == first.params
+                and sc.threats == first.threats
+                and sc.n_users == first.n_users
+            )
+            if not same:
+                raise ValueError(
+                    f"layout {sc.name!r} (user seed {sc.user_seed}) differs from "
+                    f"{first.name!r} in more than its users (area, threats, parameters or K)"
+                )
+        if first is not self.scenario:
+            raise ValueError("with layouts, scenario must be layouts[0]")
+        rest = [default_deployment(sc, init, self.n_uavs) for sc in layouts[1:]]
+        return [self.deployment, *rest]
+
+    def _layout_users(self) -> np.ndarray | None:
+        if not self.layouts:
+            return None
+        return np.stack([sc.users for sc in self.layouts])
+
+    def _base_moves(self) -> np.ndarray:
+        """(T, B or 1, M, 2) the loiter circle's chord of each slot, m (residual actions)."""
+        from uavbench.baselines.heuristics import loiter_plan  # the loiter heuristic's path
+        from uavbench.methods import Problem
+
+        scenarios = self.layouts or [self.scenario]
+        moves = [
+            np.diff(loiter_plan(Problem(sc, dep))[0].positions, axis=0)
+            for sc, dep in zip(scenarios, self.deployments, strict=True)
+        ]
+        return np.stack(moves, axis=1)
 
     # ------------------------------------------------------------------ episode
 
@@ -336,6 +435,8 @@ class BatchedUAVEnv:
             self.rng = np.random.default_rng(seed)
         if self._fixed_start is not None:
             self.pos = self._fixed_start.copy()
+        elif self.layouts:
+            self.pos = np.stack([d.start for d in self.deployments]).astype(np.float64)
         else:
             self.pos = start_positions(
                 self.scenario, self.init, self.n_uavs, self.rng, self.n_envs, self.deployment
@@ -343,6 +444,7 @@ class BatchedUAVEnv:
         self.t = 0
         self._traj[0] = self.pos
         self._air_move = None
+        self._last_action = np.full((self.n_envs, self.n_uavs, ACTION_DIM), 0.5)
         if self.disturbed:
             self._draw_worlds()
         self._started = True
@@ -368,7 +470,10 @@ class BatchedUAVEnv:
         }
 
     def _slot_world(self, t: int) -> SlotWorld | None:
-        """The batch's world in slot t + 1 (index t), or None without disturbances."""
+        """The batch's world in slot t + 1 (index t), or None without disturbances (with
+        layouts: each episode's users)."""
+        if self._users is not None:
+            return SlotWorld(users_m=self._users)
         if self._worlds is None or not self.disturbed:
             return None
         w = self._worlds
@@ -404,19 +509,21 @@ class BatchedUAVEnv:
         prev = self.pos
         last_move = self._traj[self.t] - self._traj[self.t - 1] if self.t > 0 else None
         world = self._slot_world(self.t)
-        if world is not None:
+        if self.disturbed:
             last_move = self._air_move
+        speed, heading, power_frac = self.fractions(a, self.t)
         pos, power = decode_actions(
-            a[..., 0],
-            a[..., 1],
-            a[..., 2],
+            speed,
+            heading,
+            power_frac,
             prev,
             p.max_step_m,
             p.p_max_w,
             last_move,
             p.max_step_change_m,
         )
-        if world is not None:
+        self._last_action = a.copy()
+        if self.disturbed:
             self._air_move = pos - prev
             if world.wind_mps is not None:
                 pos = pos + world.wind_mps[:, None, :] * p.slot_s
@@ -461,6 +568,21 @@ class BatchedUAVEnv:
             )
         return a
 
+    def fractions(self, actions: np.ndarray, slot_index: int):
+        """The (speed, heading, power) fractions, each (B, M), that ``actions`` (B, M, 3)
+        command in slot ``slot_index + 1``: the actions themselves (``direct``) or the
+        loiter chord plus the residual (``residual``, see the module docstring)."""
+        a = actions
+        if self.action == "direct":
+            return a[..., 0], a[..., 1], a[..., 2]
+        max_step = self.params.max_step_m
+        move = self._base[slot_index] + self.residual_scale * max_step * (2.0 * a[..., :2] - 1.0)
+        length = np.linalg.norm(move, axis=-1)
+        speed = np.minimum(length / max_step, 1.0)
+        heading = np.mod(np.arctan2(move[..., 1], move[..., 0]) / (2.0 * np.pi), 1.0)
+        power = 1.0 - self.power_residual * np.maximum(1.0 - 2.0 * a[..., 2], 0.0)
+        return speed, heading, power
+
     def observe(self) -> np.ndarray:
         """Observations (B, M, D) float32 of the current positions (GPS-measured when the
         scenario has a ``gps`` disturbance, clipped to the bounds when disturbed)."""
@@ -472,25 +594,62 @@ class BatchedUAVEnv:
             obs = np.clip(obs, self.observation_low, self.observation_high)
         return obs
 
-    def observation_of(self, positions_m: np.ndarray) -> np.ndarray:
+    def observation_of(
+        self,
+        positions_m: np.ndarray,
+        last_action: np.ndarray | None = None,
+        slot_index: int | None = None,
+    ) -> np.ndarray:
         """Observations (B, M, D) float32 of fleet positions (B, M, 2) m, as the UAVs would
-        see them there (the closed-loop track feeds measured positions)."""
+        see them there (the closed-loop track feeds measured positions). ``local`` also
+        takes the last action (B, M, 3) and the slots played ``t`` (default: the
+        environment's own)."""
         pos = np.asarray(positions_m, dtype=np.float64)
         own = (pos - self._lo) / self._extent  # (B, M, 2)
         if self.observation == "own":
             return own.astype(np.float32)
+        if self.observation == "local":
+            last = self._last_action if last_action is None else last_action
+            t = self.t if slot_index is None else slot_index
+            return self._local(pos, own, last, t)
         b, m = pos.shape[0], self.n_uavs
         rel = (pos[:, None, :, :] - pos[:, :, None, :]) / self._extent  # (B, M, M, 2)
         others = rel[:, np.arange(m)[:, None], self._others].reshape(b, m, -1)
         threat_rel = self._threat_c[None, None] - own[:, :, None, :]  # (B, M, N, 2)
         radii = np.broadcast_to(self._threat_r[:, None], threat_rel.shape[:-1] + (1,))
         threats = np.concatenate([threat_rel, radii], axis=-1).reshape(b, m, -1)
-        density = np.broadcast_to(self._density, (b, m, len(self._density)))
-        d2 = ((pos[:, :, None, :] - self.scenario.users[None, None]) ** 2).sum(-1)
+        density = np.broadcast_to(
+            self._density.reshape(-1, 1, self._density.shape[-1]), (b, m, self._density.shape[-1])
+        )
+        users = self.scenario.users[None] if self._users is None else self._users
+        d2 = ((pos[:, :, None, :] - users[:, None]) ** 2).sum(-1)
         nearest = d2.argmin(axis=1)  # (B, K)
         flat = nearest + m * np.arange(b)[:, None]
         share = np.bincount(flat.ravel(), minlength=b * m).reshape(b, m, 1) / d2.shape[-1]
         parts = [own, others, threats, density, share]
+        return np.concatenate(parts, axis=-1).astype(np.float32)
+
+    def _local(self, pos, own, last_action, t: int) -> np.ndarray:
+        """The ``local`` observation (module docstring), (B, M, 12) float32."""
+        scale = self._extent.max()
+        to_centroid = self._centroids - pos  # (B, M, 2)
+        dist = np.linalg.norm(to_centroid, axis=-1, keepdims=True)
+        direction = np.divide(to_centroid, dist, out=np.zeros_like(to_centroid), where=dist > 0)
+        parts = [own, direction, dist / scale]
+        centres = self.scenario.threat_centers_m
+        if len(centres):
+            away = pos[:, :, None, :] - centres  # (B, M, N, 2)
+            gap = np.linalg.norm(away, axis=-1)  # (B, M, N)
+            margin = gap - self.scenario.keep_out_radii_m
+            n = margin.argmin(axis=-1)[..., None]
+            near_gap = np.take_along_axis(gap, n, axis=-1)
+            near_away = np.take_along_axis(away, n[..., None], axis=-2)[..., 0, :]
+            unit = np.divide(near_away, near_gap, out=np.zeros_like(near_away), where=near_gap > 0)
+            parts += [np.take_along_axis(margin, n, axis=-1) / scale, unit]
+        else:  # no threat: as far as the area allows, no direction
+            parts += [np.ones_like(dist), np.zeros_like(direction)]
+        clock = np.full(dist.shape, t / self.n_slots)
+        parts += [np.broadcast_to(last_action, pos.shape[:-1] + (ACTION_DIM,)), clock]
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
     # ------------------------------------------------------------------ recording

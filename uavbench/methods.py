@@ -147,11 +147,20 @@ class MethodSpec:
     """The method's feedback form for the closed-loop track, (problem, settings, seed) ->
     :class:`~uavbench.closedloop.Controller` (``controller: replan``); None: the method
     only flies its offline plan (``replay`` or ``track``)."""
+    search_space: Callable[[Any], dict] | None = None
+    """Its tunable settings: base settings -> {name: distribution} (:mod:`uavbench.tuning`,
+    ``python -m uavbench tune``); None: nothing to tune."""
 
     def resolve_budget(self, budget: str | dict = "quick", config: dict | None = None):
-        """The settings of one run: a named budget, or a dict merged over ``quick``, with
-        ``config`` on top; a ``settings_type`` instance."""
-        if isinstance(budget, str):
+        """The settings of one run: a named budget, a dict merged over ``quick``, or
+        ``{"tuned": settings}`` (complete settings that ``python -m uavbench tune`` found,
+        :func:`uavbench.tuning.resolve_tuned_jobs`), with ``config`` on top; a
+        ``settings_type`` instance."""
+        if isinstance(budget, dict) and set(budget) == {"tuned"}:
+            if not isinstance(budget["tuned"], dict):
+                raise SettingsError(f"{self.name}: a tuned budget must be a mapping of settings")
+            values = dict(budget["tuned"])
+        elif isinstance(budget, str):
             if budget not in self.budgets:
                 raise SettingsError(
                     f"{self.name}: unknown budget {budget!r}; choose from {sorted(self.budgets)}"

@@ -178,7 +178,8 @@ def parallel_env(scenario: Scenario | str, seed: int | None = None, **options) -
 
     options: ``render_mode`` (None | rgb_array), ``agent_names`` (default ``uav_{i}``;
     ``uav{i}`` gives AgileRL one network per UAV), ``deployment``, ``n_uavs``, ``init``
-    (takm | ckm | preplace | random), ``observation`` (own | rich), ``density_grid``,
-    ``start`` -- see :class:`~uavbench.env.BatchedUAVEnv`.
+    (takm | ckm | preplace | random), ``observation`` (own | rich | local),
+    ``density_grid``, ``action`` (direct | residual), ``residual_scale``,
+    ``power_residual``, ``start`` -- see :class:`~uavbench.env.BatchedUAVEnv`.
     """
     return UAVParallelEnv(scenario, seed=seed, **options)

@@ -20,6 +20,7 @@ METHODS: dict[str, str] = {
     "sca": "uavbench.baselines.sca:SCA",
     "matd3": "uavbench.learners.specs:MATD3",
     "maddpg": "uavbench.learners.specs:MADDPG",
+    "matd3-strong": "uavbench.learners.specs:MATD3_STRONG",
 }
 
 

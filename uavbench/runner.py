@@ -129,8 +129,9 @@ _EXPERIMENT_KEYS = {
     "method_config",
     "bounds",
     "closed_loop",
+    "tune",
 }
-_METHOD_KEYS = {"method", "label", "config", "budget", "controller"}
+_METHOD_KEYS = {"method", "label", "config", "budget", "controller", "seeds"}
 _SCENARIO_KEYS = {"scenario", "label", "user_seed", "overrides", "n_uavs", "disturbance", "level"}
 CONTROLLER_CHOICES = ("replay", "track", "replan", "auto")
 
@@ -166,6 +167,9 @@ def load_profile(name_or_path: str | Path) -> dict:
         _check_entries(exp["scenarios"], f"{where}.scenarios", _SCENARIO_KEYS, "scenario")
         if "seeds" in exp:
             _seeds(exp["seeds"], f"{where}.seeds")
+        for j, entry in enumerate(exp["methods"] if exp["methods"] != "all" else []):
+            if isinstance(entry, dict) and "seeds" in entry:  # a deterministic method: fewer
+                _seeds(entry["seeds"], f"{where}.methods[{j}].seeds")
         if not isinstance(exp.get("method_config", {}), dict):
             raise ProfileError(f"{where}.method_config must map method names to configs")
         if not isinstance(exp.get("bounds", False), bool):
@@ -293,7 +297,7 @@ def expand_jobs(
                 sc_label = sc.get("label", sc["scenario"])
                 if scenarios and sc_label not in scenarios and sc["scenario"] not in scenarios:
                     continue
-                for seed in exp_seeds:
+                for seed in m.get("seeds", exp_seeds):
                     if seeds is not None and seed not in seeds:
                         continue
                     jobs.append(

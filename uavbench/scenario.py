@@ -193,6 +193,12 @@ def with_disturbances(scenario: Scenario, disturbances: dict) -> Scenario:
     return build_scenario({**scenario.config, "disturbances": disturbances})
 
 
+def with_user_seed(scenario: Scenario, user_seed: int) -> Scenario:
+    """``scenario`` with another user layout: its users drawn with ``user_seed`` (the
+    same as ``load_scenario(..., user_seed=...)`` of its file)."""
+    return build_scenario({**scenario.config, "seed": int(user_seed)})
+
+
 def _resolve(name_or_path: str | Path) -> Path:
     candidate = Path(name_or_path)
     if candidate.suffix in (".yaml", ".yml") or candidate.exists():

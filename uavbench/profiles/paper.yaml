@@ -22,6 +22,17 @@ experiments:
       - {method: maddpg, label: maddpg-preplace, config: {init: preplace}}
       - {method: maddpg, label: maddpg-random, config: {init: random}}
       - {method: maddpg, label: maddpg-ckm, config: {init: ckm}}
+  - name: strong                     # matd3-strong beside the paper's MATD3, loiter and the NLP
+    bounds: true                     # (trained on paper; unseen layouts without retraining)
+    methods:
+      - loiter
+      - {method: nlp, seeds: [0]}    # its plan does not depend on the seed (n_starts 1)
+      - {method: matd3, label: matd3-takm, config: {init: takm, train_scenario: paper}}
+      - {method: matd3-strong, config: {train_scenario: paper}}
+    scenarios:
+      - paper
+      - {scenario: paper, label: paper-u4, user_seed: 4, n_uavs: 4}
+      - {scenario: paper, label: paper-u10, user_seed: 10, n_uavs: 4}
   - name: unseen-users               # trained on paper (user seed 1), no retraining
     bounds: true
     methods:
@@ -129,3 +140,23 @@ experiments:
          config: {share_actor: true, critic: mean_field}}
     scenarios:                       # M fixed at Algorithm 2's 129 (the same clustering,
       - {scenario: city-20k, label: city-20k, n_uavs: 129}  # without 14 searches per job)
+  - name: tune                       # equal tuning budgets: default vs. tuned, held out
+    tune: {trials: 16, time_budget_s: 14400, layouts: [2, 3], seeds: [100], budget: paper}
+    methods:
+      - {method: gpso, label: gpso-default}
+      - {method: gpso, label: gpso-tuned, budget: tuned}
+      - {method: opso, label: opso-default}
+      - {method: opso, label: opso-tuned, budget: tuned}
+      - {method: nlp, label: nlp-default}
+      - {method: nlp, label: nlp-tuned, budget: tuned}
+      - {method: sca, label: sca-default}
+      - {method: sca, label: sca-tuned, budget: tuned}
+      - {method: matd3, label: matd3-default}
+      - {method: matd3, label: matd3-tuned, budget: tuned}
+      - {method: maddpg, label: maddpg-default}
+      - {method: maddpg, label: maddpg-tuned, budget: tuned}
+      - {method: matd3-strong, label: matd3-strong-default}
+      - {method: matd3-strong, label: matd3-strong-tuned, budget: tuned}
+    scenarios:                       # scored on layouts the tuning never saw (2, 3 held out)
+      - paper
+      - {scenario: paper, label: paper-u4, user_seed: 4, n_uavs: 4}

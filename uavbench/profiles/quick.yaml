@@ -24,6 +24,7 @@ experiments:
     method_config:
       matd3: {train_scenario: paper}
       maddpg: {train_scenario: paper}
+      matd3-strong: {train_scenario: paper}
   - name: robustness
     closed_loop: true
     seeds: [0, 1, 2]

@@ -19,10 +19,13 @@ import numpy as np
 from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
+from ..tuning import read_all_tuned
 from . import figures, robustness, tables
 from . import html as html_page
+from . import tuning as tuning_report
 
 ROBUSTNESS_MARK = "<!-- robustness -->"
+TUNING_MARK = "<!-- tuning -->"
 
 COLUMNS = """\
 Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate / fleet
@@ -79,6 +82,12 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     }
     for dist, df in robustness.disturbance_tables(loop).items():
         named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
+    tuned = read_all_tuned(root)
+    if tuned:
+        named["tuning"] = (
+            tuning_report.tuning_table(records, tuned),
+            "Equal tuning budgets: default and tuned budgets on held-out layouts and seeds",
+        )
     texts = [
         (tex_dir / f"{name}.tex", tables.to_latex(df, caption, f"tab:{name}"))
         for name, (df, caption) in named.items()
@@ -103,6 +112,7 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         )
     md = _markdown(root, every, named, figs, _paper_sweep(references), normalised_by)
     md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
+    md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
     page = html_page.render(
         f"uavbench report: {root.name}", _provenance_line(root, every), named, figs
     )
@@ -355,6 +365,7 @@ def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict
         "",
         *[f"- {item}" for item in tables.inconsistencies(paper_sweep)],
         "",
+        TUNING_MARK,
         ROBUSTNESS_MARK,
         "## Figures",
         "",

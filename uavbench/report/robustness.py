@@ -25,6 +25,7 @@ FAMILIES = {
     "sca": "whole-horizon solver",
     "matd3": "MARL",
     "maddpg": "MARL",
+    "matd3-strong": "MARL",
 }
 """Method families of the per-disturbance sentence (any other method is its own family)."""
 

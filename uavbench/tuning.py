@@ -1,0 +1,560 @@
+"""Equal-budget hyper-parameter tuning on Ray Tune with its Optuna searcher (issue: equal
+tuning budgets); ``python -m uavbench tune METHOD``.
+
+Every method declares its tunable space next to its settings
+(``MethodSpec.search_space``: base settings -> {name: :class:`LogUniform` |
+:class:`Uniform` | :class:`Choice`}); a name is a settings field, or a :class:`Choice`
+whose options are dicts of fields set together (PSO's particles vs. iterations at a
+fixed evaluation count, a network's widths). The declarations need no Ray; :func:`tune`
+turns them into a Ray Tune space.
+
+The protocol (docs/architecture.md, "Tuning"):
+
+* a trial runs the method with the trial's settings on every *training* layout (user
+  seeds of the scenario, :func:`uavbench.scenario.with_user_seed`) and every *training*
+  method seed, and scores the runs by :func:`run_score`; the report scores on held-out
+  layouts and seeds (a profile's ``tune:`` block may not share any with its experiment);
+* trial 0 is the base budget itself (Optuna's ``points_to_evaluate``), so the best trial
+  is never worse than the default on the tuning objective;
+* every method gets the same budget: ``trials`` and ``time_budget_s`` (Ray Tune's
+  ``TuneConfig.time_budget_s``) come from one place (the CLI or the profile's block);
+* the best settings, complete (every field), go to ``<store>/tuned/<method>.json`` with
+  the trial table and the protocol; ``run --budget tuned`` and a profile's ``budget:
+  tuned`` read them (:func:`resolve_tuned_jobs`). A job's hash then covers the tuned
+  values, so a re-tune re-runs its jobs.
+
+With ``jobs = 1`` the trials run one after another and the search is reproducible
+(Optuna's sampler is seeded); more concurrent trials finish in an order that can change
+what the sampler proposes next.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from .atomic import atomic_open
+from .settings import as_dict
+
+TUNED_DIR = "tuned"
+TUNED_VERSION = 1
+
+
+class TuneError(ValueError):
+    """Bad tuning input (unknown method, empty space, missing tuned budget, overlap of
+    tuning and scoring layouts)."""
+
+
+# --------------------------------------------------------------------------- spaces
+
+
+@dataclass(frozen=True)
+class LogUniform:
+    """A positive number drawn log-uniformly from [low, high]."""
+
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """A number drawn uniformly from [low, high]."""
+
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One of ``options``: values of the field, or dicts of fields set together."""
+
+    options: tuple
+
+
+def space_of(spec, base_settings) -> dict:
+    """The method's declared space at ``base_settings``; :class:`TuneError` when it has
+    none (hover and loiter have nothing to tune)."""
+    if spec.search_space is None:
+        raise TuneError(f"{spec.name} has no tunable settings (it declares no search space)")
+    space = spec.search_space(base_settings)
+    if not space:
+        raise TuneError(f"{spec.name}: the search space is empty")
+    return space
+
+
+def _encode(option) -> str:
+    return json.dumps(option, sort_keys=True)
+
+
+def to_ray(space: dict) -> dict:
+    """The Ray Tune space of a declared one (choices as JSON strings: Optuna's categorical
+    values must be plain scalars)."""
+    from ray import tune
+
+    out = {}
+    for name, dist in space.items():
+        if isinstance(dist, LogUniform):
+            out[name] = tune.loguniform(dist.low, dist.high)
+        elif isinstance(dist, Uniform):
+            out[name] = tune.uniform(dist.low, dist.high)
+        elif isinstance(dist, Choice):
+            out[name] = tune.choice([_encode(o) for o in dist.options])
+        else:
+            raise TuneError(f"search space entry {name!r}: unknown distribution {dist!r}")
+    return out
+
+
+def decode(space: dict, sample: dict) -> dict:
+    """Settings fields of one sampled point (dict-valued choices merged)."""
+    params: dict = {}
+    for name, dist in space.items():
+        value = sample[name]
+        if isinstance(dist, Choice):
+            value = json.loads(value)
+        if isinstance(value, dict):
+            params.update(value)
+        else:
+            params[name] = value
+    return params
+
+
+def default_point(space: dict, base_settings) -> dict | None:
+    """The sampled point that reproduces ``base_settings`` (trial 0), or None when a
+    choice has no option equal to the base value (or a number lies outside its range)."""
+    base = as_dict(base_settings)
+    point = {}
+    for name, dist in space.items():
+        if isinstance(dist, Choice):
+            for option in dist.options:
+                fields = option if isinstance(option, dict) else {name: option}
+                if all(
+                    base.get(k) == (list(v) if isinstance(v, tuple) else v)
+                    for k, v in fields.items()
+                ):
+                    point[name] = _encode(option)
+                    break
+            else:
+                return None
+        else:
+            value = base.get(name)
+            if value is None or not dist.low <= value <= dist.high:
+                return None
+            point[name] = value
+    return point
+
+
+# --------------------------------------------------------------------------- objective
+
+
+def run_score(metrics) -> float:
+    """One run's tuning score: the EE in Mbit/J when the plan is feasible, else minus
+    its violation percentages (unsafe slots + rate-violating user-slots + dynamics
+    violations per slot), so every feasible run outranks every infeasible one and an
+    infeasible run closer to feasibility outranks one farther away."""
+    if bool(metrics.feasible):
+        return float(metrics.ee) / 1e6
+    t = len(metrics.ee_per_slot)
+    return -(
+        float(metrics.safety_violation_pct)
+        + float(metrics.rate_violation_pct)
+        + 100.0 * float(metrics.dynamics_violations) / t
+    )
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """What one tuning run is: the method, the problem, the training layouts and seeds,
+    and the budget every method gets alike."""
+
+    method: str
+    scenario: str = "paper"
+    layouts: tuple[int, ...] = (2, 3)
+    """Training user seeds of the scenario (held out from scoring)."""
+    seeds: tuple[int, ...] = (100,)
+    """Training method seeds (held out from scoring)."""
+    n_uavs: int | None = None
+    base_budget: str = "quick"
+    config: tuple = ()
+    """Fixed settings (``key, value`` pairs) on top of the base budget, not tuned."""
+    trials: int = 8
+    time_budget_s: float | None = None
+    search_seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.trials, int) or isinstance(self.trials, bool) or self.trials < 1:
+            raise TuneError(f"trials must be an integer >= 1, got {self.trials!r}")
+        if self.time_budget_s is not None and not (
+            isinstance(self.time_budget_s, (int, float)) and self.time_budget_s > 0
+        ):
+            raise TuneError(f"time_budget_s must be > 0, got {self.time_budget_s!r}")
+        for name in ("layouts", "seeds"):
+            values = getattr(self, name)
+            if not values or not all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in values
+            ):
+                raise TuneError(f"{name} must be a non-empty list of integers >= 0, got {values!r}")
+            object.__setattr__(self, name, tuple(values))
+
+    def as_dict(self) -> dict:
+        """JSON-ready fields."""
+        out = asdict(self)
+        out["config"] = dict(self.config)
+        out["layouts"], out["seeds"] = list(self.layouts), list(self.seeds)
+        return out
+
+
+def objective(protocol: Protocol, params: dict) -> dict:
+    """Run the method with ``params`` on every training layout and seed: the mean
+    :func:`run_score` and each run's EE, feasibility and score."""
+    from .methods import run_method
+    from .scenario import load_scenario, with_user_seed
+
+    base = load_scenario(protocol.scenario)
+    config = {**dict(protocol.config), **params, **_quiet(protocol.method)}
+    runs = []
+    for layout in protocol.layouts:
+        scenario = with_user_seed(base, layout)
+        for seed in protocol.seeds:
+            met = run_method(
+                protocol.method,
+                scenario,
+                seed=seed,
+                budget=protocol.base_budget,
+                config=config,
+                n_uavs=protocol.n_uavs,
+            ).metrics
+            runs.append(
+                {
+                    "layout": layout,
+                    "seed": seed,
+                    "ee": float(met.ee),
+                    "feasible": bool(met.feasible),
+                    "score": run_score(met),
+                }
+            )
+    return {"score": sum(r["score"] for r in runs) / len(runs), "runs": runs}
+
+
+def _quiet(method: str) -> dict:
+    """Settings that silence a method's own progress bars inside trials (no effect on its
+    result), where it has them."""
+    from .registry import get_method
+    from .settings import field_names
+
+    names = field_names(get_method(method).settings_type)
+    return {"progress": False} if "progress" in names else {}
+
+
+def base_settings(protocol: Protocol):
+    """The settings trial 0 runs: the base budget with the protocol's fixed config."""
+    from .registry import get_method
+
+    return get_method(protocol.method).resolve_budget(protocol.base_budget, dict(protocol.config))
+
+
+# --------------------------------------------------------------------------- Ray Tune
+
+
+def tune(
+    protocol: Protocol,
+    root: str | Path,
+    jobs: int = 1,
+    address: str | None = None,
+    log=print,
+) -> dict:
+    """Tune one method on Ray Tune (Optuna searcher) and write its tuned budget file;
+    returns the file's content."""
+    try:
+        import ray
+        from ray import tune as ray_tune
+        from ray.tune.search.optuna import OptunaSearch
+    except ImportError as exc:
+        raise TuneError(
+            f"tuning needs Ray Tune and Optuna ({exc.name} is missing): "
+            "pip install 'uavbench[tune]'"
+        ) from None
+    from .registry import get_method
+
+    spec = get_method(protocol.method)
+    base = base_settings(protocol)
+    space = space_of(spec, base)
+    start = default_point(space, base)
+    root = Path(root).resolve()
+    started = False
+    if not ray.is_initialized():
+        kwargs = {"address": address} if address else {"num_cpus": jobs}
+        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+        started = True
+    t0 = time.perf_counter()
+    try:
+        searcher = OptunaSearch(
+            points_to_evaluate=[start] if start else None, seed=protocol.search_seed
+        )
+        tuner = ray_tune.Tuner(
+            ray_tune.with_resources(
+                ray_tune.with_parameters(_trial, protocol=protocol, space=space), {"cpu": 1}
+            ),
+            param_space=to_ray(space),
+            tune_config=ray_tune.TuneConfig(
+                metric="score",
+                mode="max",
+                search_alg=searcher,
+                num_samples=protocol.trials,
+                max_concurrent_trials=jobs,
+                time_budget_s=protocol.time_budget_s,
+            ),
+            run_config=ray_tune.RunConfig(
+                name=f"{protocol.method}-{int(time.time())}",
+                storage_path=str(root / "tune"),
+                verbose=0,
+                callbacks=[_log_trials(log, protocol)],
+            ),
+        )
+        grid = tuner.fit()
+    finally:
+        if started:
+            ray.shutdown()
+    wall = time.perf_counter() - t0
+    trials = _trial_table(grid, space)
+    if not trials:
+        raise TuneError(f"{protocol.method}: no trial finished (time budget too short?)")
+    content = _tuned_content(spec, protocol, space, base, start, trials, wall)
+    write_tuned(root, protocol.method, content)
+    return content
+
+
+def _trial(config: dict, protocol: Protocol, space: dict) -> None:
+    """A Ray Tune trial: decode the point, run :func:`objective`, report."""
+    from ray import tune as ray_tune
+
+    params = decode(space, config)
+    t0 = time.perf_counter()
+    try:
+        out = objective(protocol, params)
+        ray_tune.report(
+            {
+                "score": out["score"],
+                "runs": json.dumps(out["runs"]),
+                "error": "",
+                "trial_wall_s": time.perf_counter() - t0,
+            }
+        )
+    except ValueError as exc:  # settings a method refuses: the worst score, not a crash
+        ray_tune.report(
+            {
+                "score": -math.inf,
+                "runs": "[]",
+                "error": f"{type(exc).__name__}: {exc}",
+                "trial_wall_s": time.perf_counter() - t0,
+            }
+        )
+
+
+def _log_trials(log, protocol: Protocol):
+    """A Ray Tune callback that logs one line per finished trial."""
+    from ray.tune import Callback
+
+    class LogTrials(Callback):
+        done = 0
+
+        def on_trial_result(self, iteration, trials, trial, result, **info) -> None:
+            self.done += 1
+            log(
+                f"tune {protocol.method}: trial {self.done}/{protocol.trials} "
+                f"score {result['score']:.4f} ({result['trial_wall_s']:.0f} s)"
+            )
+
+    return LogTrials()
+
+
+def _trial_table(grid, space: dict) -> list[dict]:
+    rows = []
+    for result in grid:
+        if result.metrics is None or "score" not in result.metrics:
+            continue
+        m = result.metrics
+        rows.append(
+            {
+                "params": decode(space, result.config),
+                "score": m["score"],
+                "runs": json.loads(m["runs"]),
+                "error": m["error"] or None,
+                "wall_s": m["trial_wall_s"],
+            }
+        )
+    return rows
+
+
+def _tuned_content(spec, protocol, space, base, start, trials, wall) -> dict:
+    best = max(trials, key=lambda r: r["score"])
+    settings = spec.resolve_budget(
+        protocol.base_budget, {**dict(protocol.config), **best["params"]}
+    )
+    default = None
+    if start is not None:
+        wanted = decode(space, start)
+        default = next((r for r in trials if r["params"] == wanted), None)
+    return {
+        "version": TUNED_VERSION,
+        "method": spec.name,
+        "protocol": protocol.as_dict(),
+        "space": {k: _describe(v) for k, v in space.items()},
+        "settings": as_dict(settings),
+        "best": best,
+        "default": default,
+        "trials": trials,
+        "wall_s": wall,
+    }
+
+
+def _describe(dist) -> dict:
+    return {"kind": type(dist).__name__, **{k: v for k, v in asdict(dist).items()}}
+
+
+# --------------------------------------------------------------------------- the store
+
+
+def tuned_path(root: str | Path, method: str) -> Path:
+    """``<store>/tuned/<method>.json``."""
+    return Path(root) / TUNED_DIR / f"{method}.json"
+
+
+def write_tuned(root: str | Path, method: str, content: dict) -> None:
+    """Write a tuned budget file atomically."""
+    path = tuned_path(root, method)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_open(path, "w") as fh:
+        json.dump(content, fh, indent=1, sort_keys=True, default=str)
+
+
+def read_tuned(root: str | Path, method: str) -> dict:
+    """The tuned budget file of ``method``; :class:`TuneError` when there is none."""
+    path = tuned_path(root, method)
+    if not path.is_file():
+        raise TuneError(
+            f"no tuned budget for {method} in {Path(root)} (expected {path}); run "
+            f"`python -m uavbench tune {method} --out {Path(root)}` first"
+        )
+    try:
+        content = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise TuneError(f"{path}: not valid JSON ({exc})") from None
+    if content.get("version") != TUNED_VERSION or "settings" not in content:
+        raise TuneError(f"{path}: not a tuned budget file of version {TUNED_VERSION}")
+    return content
+
+
+def read_all_tuned(root: str | Path) -> list[dict]:
+    """Every tuned budget file of a store, by method name."""
+    folder = Path(root) / TUNED_DIR
+    if not folder.is_dir():
+        return []
+    return [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))]
+
+
+def resolve_tuned_jobs(jobs: list, root: str | Path) -> list:
+    """Jobs with ``budget: tuned`` get the complete tuned settings of their method from
+    the store, as the budget ``{"tuned": settings}`` (so the job hash covers them and the
+    record says the budget was tuned)."""
+    cache: dict[str, dict] = {}
+    out = []
+    for job in jobs:
+        if job.budget == "tuned":
+            if job.method not in cache:
+                cache[job.method] = read_tuned(root, job.method)["settings"]
+            job = replace(job, budget={"tuned": dict(cache[job.method])})
+        out.append(job)
+    return out
+
+
+def check_held_out(protocol: Protocol, user_seeds: set, seeds: set, where: str) -> None:
+    """:class:`TuneError` when a tuning layout or seed is also scored."""
+    shared_layouts = sorted(set(protocol.layouts) & user_seeds)
+    shared_seeds = sorted(set(protocol.seeds) & seeds)
+    if shared_layouts or shared_seeds:
+        raise TuneError(
+            f"{where}: tuning must not see what is scored; shared user seeds "
+            f"{shared_layouts}, method seeds {shared_seeds}"
+        )
+
+
+# --------------------------------------------------------------------------- profiles
+
+TUNE_KEYS = {"trials", "time_budget_s", "layouts", "seeds", "budget", "scenario", "search_seed"}
+
+
+def profile_protocols(profile: dict, jobs: list) -> list[Protocol]:
+    """The tuning runs a profile's selected jobs need: one per method with ``budget:
+    tuned`` in an experiment with a ``tune:`` block, checked to share no layout or seed
+    with what the experiment scores."""
+    from .scenario import load_scenario
+
+    protocols: dict[str, Protocol] = {}
+    for exp in profile["experiments"]:
+        block = exp.get("tune")
+        if block is None:
+            continue
+        where = f"experiment {exp['name']}: tune"
+        if not isinstance(block, dict) or set(block) - TUNE_KEYS:
+            raise TuneError(f"{where}: a mapping with keys from {sorted(TUNE_KEYS)}, got {block!r}")
+        mine = [j for j in jobs if j.experiment == exp["name"]]
+        tuned = [j for j in mine if j.budget == "tuned"]
+        if not tuned:
+            continue
+        first = tuned[0]
+        scored_layouts = {
+            j.user_seed if j.user_seed is not None else load_scenario(j.scenario).user_seed
+            for j in mine
+        }
+        for job in tuned:
+            protocol = Protocol(
+                method=job.method,
+                scenario=block.get("scenario", first.scenario),
+                layouts=tuple(block.get("layouts", (2, 3))),
+                seeds=tuple(block.get("seeds", (100,))),
+                n_uavs=first.n_uavs,
+                base_budget=block.get("budget", "quick"),
+                config=tuple(sorted(job.config.items())),
+                trials=block.get("trials", 8),
+                time_budget_s=block.get("time_budget_s"),
+                search_seed=block.get("search_seed", 0),
+            )
+            check_held_out(protocol, scored_layouts, {j.seed for j in mine}, where)
+            known = protocols.get(job.method)
+            if known is not None and known != protocol:
+                raise TuneError(
+                    f"{where}: {job.method} is tuned twice with different settings "
+                    f"({dict(known.config)} and {dict(protocol.config)}); one tuned budget "
+                    "per method and store"
+                )
+            protocols[job.method] = protocol
+    return list(protocols.values())
+
+
+def up_to_date(root: str | Path, protocol: Protocol) -> bool:
+    """True when the store holds a tuned file made by exactly ``protocol``."""
+    try:
+        content = read_tuned(root, protocol.method)
+    except TuneError:
+        return False
+    return content.get("protocol") == protocol.as_dict()
+
+
+def run_profile_tuning(
+    profile: dict, jobs: list, root: str | Path, n_jobs: int = 1, address: str | None = None
+) -> int:
+    """Tune every method :func:`profile_protocols` names that the store lacks (or holds
+    from another protocol); returns how many were tuned. Resumable: a finished tuning is
+    kept."""
+    todo = [p for p in profile_protocols(profile, jobs) if not up_to_date(root, p)]
+    for protocol in todo:
+        tune(protocol, root, jobs=n_jobs, address=address)
+    return len(todo)
+
+
+def is_tuned(budget) -> bool:
+    """True for a job budget that :func:`resolve_tuned_jobs` resolved."""
+    return isinstance(budget, dict) and set(budget) == {"tuned"}
