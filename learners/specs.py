@@ -134,9 +134,9 @@ STRONG_PAPER = {
     "residual_scale": 0.15,
     "exploration_noise": 0.1,
     "noise_decay": 0.99,
-    # No power residual: the transmit power stays at P_max, the loiter's. The power sweep
-    # of every shipped problem (report, power_sweep.png) has dEE/dP > 0 up to P_max, and
-    # a learned power cut lost EE in every trial.
+    # No power residual: the transmit power stays at P_max, the loiter's. The report's
+    # power sweep (power_sweep.png) has the loiter plan's EE rising with the power up to
+    # P_max, so a power residual only gives the actor a direction that loses.
     "power_residual": 0.0,
     # An action prior (lambda = 1 on the squared residual): the policy leaves the base
     # only where the critic's gradient outweighs it.

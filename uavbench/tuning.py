@@ -31,7 +31,6 @@ what the sampler proposes next.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -40,6 +39,8 @@ from .atomic import atomic_open
 from .settings import as_dict
 
 TUNED_DIR = "tuned"
+REFUSED_SCORE = -1e9
+"""The score of a trial whose settings the method refuses (a ValueError): below any run."""
 TUNED_VERSION = 1
 
 
@@ -345,7 +346,7 @@ def _trial(config: dict, protocol: Protocol, space: dict) -> None:
     except ValueError as exc:  # settings a method refuses: the worst score, not a crash
         ray_tune.report(
             {
-                "score": -math.inf,
+                "score": REFUSED_SCORE,
                 "runs": "[]",
                 "error": f"{type(exc).__name__}: {exc}",
                 "trial_wall_s": time.perf_counter() - t0,
