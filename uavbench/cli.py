@@ -313,6 +313,7 @@ def cmd_run_all(args) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
     t0 = time.perf_counter()
+    validate_jobs([j for j in jobs if j.budget != "tuned"])  # before any (long) tuning
     tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
     jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
     validate_jobs(jobs)
