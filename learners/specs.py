@@ -20,15 +20,15 @@ from uavbench.methods import Dims, MethodSpec, deployment_ops
 
 PAPER: dict = {}
 """The paper's settings: :class:`MATD3Config` defaults."""
-QUICK = {
+SMOKE = {
     "episodes": 30,
     "actor_hidden": [64, 64],
     "critic_hidden": [64, 64],
     "batch_size": 64,
     "learning_starts": 64,
-    "actor_lr": 1e-4,
-    "critic_lr": 1e-3,
 }
+"""The size of a smoke run, shared by every learner's ``quick`` budget."""
+QUICK = {**SMOKE, "actor_lr": 1e-4, "critic_lr": 1e-3}
 """Smoke runs: 30 episodes, small nets, the ``handtuned`` learning rates so that 30 episodes
 learn something (about 8 s on the paper scenario on one core)."""
 HANDTUNED = {
@@ -165,14 +165,7 @@ STRONG_PAPER = {
 }
 """``matd3-strong`` at the paper's 400 episodes of T = 100: each change to ``paper``
 with its reason."""
-STRONG_QUICK = {
-    **STRONG_PAPER,
-    "episodes": 30,
-    "actor_hidden": [64, 64],
-    "critic_hidden": [64, 64],
-    "batch_size": 64,
-    "learning_starts": 64,
-}
+STRONG_QUICK = {**STRONG_PAPER, **SMOKE}
 """Smoke runs of ``matd3-strong``: 30 episodes, small networks."""
 
 
