@@ -132,6 +132,10 @@ class MATD3Config:
     power_residual: float = 0.25
     """Residual actions: the power spans [(1 - power_residual) P_max, P_max] (P_max from
     the action 0.5 up)."""
+    shield: bool = False
+    """The environment's safety shield (:mod:`uavbench.env`): each commanded move is
+    shortened to the part that stays outside every keep-out disc and inside the area, in
+    training and in rollouts alike. False = the paper's environment."""
     residual_penalty: float = 0.0
     """Added to each actor's loss: this times the mean of (mu - 0.5)^2, the squared
     residual (an action prior that keeps the policy near the loiter base unless the
@@ -256,7 +260,13 @@ class MATD3Config:
             low=0.0,
         )
         check_bools(
-            self, "random_warmup", "twin_critics", "critic_per_agent", "progress", "reward_scaling"
+            self,
+            "random_warmup",
+            "twin_critics",
+            "critic_per_agent",
+            "progress",
+            "reward_scaling",
+            "shield",
         )
         check_choice(self, "device", DEVICES)
         if self.device == "cuda" and not torch.cuda.is_available():
@@ -292,6 +302,7 @@ SCALE_DEFAULTS = {
     "residual_penalty": 0.0,
     "reward_scaling": False,
     "train_layouts": [],
+    "shield": False,
 }
 """The options added after the paper's architecture (large fleets, ``matd3-strong``) at
 their defaults; left out of the policy cache key there, so caches written before the

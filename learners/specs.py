@@ -141,6 +141,10 @@ STRONG_PAPER = {
     # An action prior (lambda = 1 on the squared residual): the policy leaves the base
     # only where the critic's gradient outweighs it.
     "residual_penalty": 1.0,
+    # The safety shield: a move that would enter a keep-out disc (or leave the area) stops
+    # at its edge. The TAKM starts lie 0-2.4 m outside a keep-out edge, so without it a
+    # residual of 0.45 m per slot crossed it in 6 of 15 five-seed rollouts (README).
+    "shield": True,
     # Rewards standardised by the warm-up's mean and std: between good plans the eq. 22
     # reward differs by ~1e-3, below what an unscaled critic resolves.
     "reward_scaling": True,

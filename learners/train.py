@@ -250,6 +250,7 @@ def env_options(cfg: MATD3Config) -> dict:
         "action": cfg.action,
         "residual_scale": cfg.residual_scale,
         "power_residual": cfg.power_residual,
+        "shield": cfg.shield,
     }
 
 
@@ -575,7 +576,7 @@ class PolicyController:
         seen = np.clip(seen, env.observation_low, env.observation_high)
         with _Threads(self.cfg.torch_threads):
             a = self.agent.act_numpy(seen).astype(np.float64)  # (1, M, 3)
-        speed_frac, heading_frac, power_frac = env.fractions(a, t)
+        speed_frac, heading_frac, power_frac = env.fractions(a, t, obs.positions_m[None])
         speed, heading = speed_frac[0] * p.v_max_mps, heading_frac[0] * (2.0 * np.pi)
         velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=-1)
         self.last_flops = self.flops

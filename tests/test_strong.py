@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 import uavbench as ub
 from uavbench.baselines.heuristics import loiter_plan
@@ -253,3 +255,76 @@ def test_pettingzoo_api_with_local_observation_and_residual_actions(tiny):
 
     env = ub.parallel_env(tiny, seed=0, observation="local", action="residual")
     parallel_api_test(env, num_cycles=200)
+
+
+def test_safe_step_fraction_by_hand():
+    from uavbench.geometry import safe_step_fraction
+
+    area = (-100.0, 100.0, -100.0, 100.0)
+    start, east = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+    disc = (np.array([[8.0, 0.0]]), np.array([3.0]))
+    assert safe_step_fraction(start, east, *disc, area) == pytest.approx(0.5)  # enters at x = 5
+    assert safe_step_fraction(start, east, [[8.0, 5.0]], [3.0], area) == 1.0  # passes by
+    assert safe_step_fraction(start, -east, *disc, area) == 1.0  # flies away
+    assert safe_step_fraction([95.0, 0.0], east, np.zeros((0, 2)), [], area) == pytest.approx(0.5)
+    inside = np.array([7.0, 0.0])  # 1 m inside the disc: deeper is refused, out is kept
+    assert safe_step_fraction(inside, east * 0.1, *disc, area) == 0.0
+    assert safe_step_fraction(inside, -east * 0.1, *disc, area) == 1.0
+
+
+@given(
+    start=st.tuples(st.floats(-90, 90), st.floats(-90, 90)),
+    move=st.tuples(st.floats(-30, 30), st.floats(-30, 30)),
+)
+@settings(max_examples=200, deadline=None)
+def test_shielded_segment_stays_safe(start, move):
+    """From a safe start every point of the shortened move is outside both discs and in
+    the area."""
+    from uavbench.geometry import inside_area, outside_threats, safe_step_fraction
+
+    area = (-100.0, 100.0, -100.0, 100.0)
+    centres, radii = np.array([[0.0, 0.0], [40.0, 30.0]]), np.array([20.0, 10.0])
+    p, m = np.array(start), np.array(move)
+    assume(outside_threats(p, centres, radii).all())
+    s = safe_step_fraction(p, m, centres, radii, area)
+    assert 0.0 <= s <= 1.0
+    points = p + np.linspace(0.0, float(s), 50)[:, None] * m
+    assert outside_threats(points, centres, radii, 1e-6).all()
+    assert inside_area(points, area, 1e-6).all()
+
+
+def test_shield_keeps_a_uav_flying_at_a_threat_out_of_it(paper):
+    """Direct actions that fly the UAV nearest a keep-out edge (2.45 m away) straight at
+    that threat's centre: unsafe slots without the shield, none with it (the move stops
+    at the edge)."""
+    problem = make_problem(paper, n_uavs=4)
+    start = problem.deployment.start
+    centres = paper.threat_centers_m
+    gap = np.linalg.norm(start[:, None] - centres, axis=-1) - paper.keep_out_radii_m
+    uav, threat = np.unravel_index(gap.argmin(), gap.shape)
+    to_threat = centres[threat] - start[uav]
+    a = np.full((1, 4, 3), 0.5)
+    a[0, :, 0] = 0.0  # the others hover
+    a[0, uav] = [1.0, np.mod(np.arctan2(to_threat[1], to_threat[0]) / (2 * np.pi), 1.0), 1.0]
+    for shield, unsafe in ((False, True), (True, False)):
+        env = BatchedUAVEnv(paper, deployment=problem.deployment, shield=shield)
+        infos = _play(env, [a] * 10)
+        assert any(i["threat"][0] for i in infos) is unsafe
+    edge = np.linalg.norm(env.plan(0).positions[-1, uav] - centres[threat])
+    assert edge == pytest.approx(paper.keep_out_radii_m[threat], abs=1e-6)
+
+
+def test_shielded_zero_residual_is_still_loiter(paper):
+    """Loiter is safe, so the shield leaves the zero residual's plan bit for bit alone."""
+    problem = make_problem(paper, n_uavs=4)
+    plain = BatchedUAVEnv(paper, deployment=problem.deployment, action="residual")
+    shielded = BatchedUAVEnv(paper, deployment=problem.deployment, action="residual", shield=True)
+    zero = [np.full((1, 4, 3), 0.5)] * paper.params.n_slots
+    _play(plain, zero)
+    _play(shielded, zero)
+    np.testing.assert_array_equal(shielded.plan(0).positions, plain.plan(0).positions)
+
+
+def test_strong_uses_the_shield_and_the_paper_does_not():
+    assert get_method("matd3-strong").resolve_budget("paper").shield is True
+    assert get_method("matd3").resolve_budget("paper").shield is False

@@ -54,6 +54,16 @@ Actions (``action``):
   The residual is resolved into the fractions of ``"direct"``, which go through the
   same decoding (and acceleration limit).
 
+Safety shield (``shield``, ``matd3-strong``): each UAV's commanded move is shortened to
+the largest fraction s in [0, 1] of itself that keeps the segment from the current
+position outside every keep-out disc (r_n + d_safe) and inside the area
+(:func:`uavbench.geometry.safe_step_fraction`); the heading is kept. From a safe start
+every slot's position is then safe, whatever the actor outputs, so exploration cannot
+enter a threat. It knows the static threat map (not a pop-up threat), acts on the
+commanded (air) move from the position the UAV sees (measured, in closed loop), and
+comes before the acceleration limit, which may still bend the move. It does not
+separate UAVs from each other. Off (the paper's environment) by default.
+
 User layouts (``layouts``): B scenarios that differ only in their users (same area,
 threats, parameters and K; e.g. several user seeds of one scenario, see
 :func:`uavbench.scenario.with_user_seed`), one per episode of the batch. Each has its
@@ -102,7 +112,7 @@ import numpy as np
 
 from .deploy import DEPLOY_SEED, Deployment, deploy
 from .evaluator import score_slots
-from .geometry import decode_actions, separated
+from .geometry import decode_actions, safe_step_fraction, separated
 from .plan import Plan
 from .scenario import Scenario, load_scenario
 from .sim import SlotWorld, make_world
@@ -244,8 +254,9 @@ class BatchedUAVEnv:
     the rich observation; seed: seed of the generator used by ``random``
     starts; start: optional fixed (M, 2) or (B, M, 2) start that overrides
     ``init``; action: ``"direct"`` or ``"residual"`` with its ``residual_scale``
-    and ``power_residual``; layouts: B scenarios, one user layout per episode
-    (``scenario`` is then ``layouts[0]`` and ``deployment`` that of the first).
+    and ``power_residual``; shield: the safety shield (module docstring); layouts: B
+    scenarios, one user layout per episode (``scenario`` is then ``layouts[0]`` and
+    ``deployment`` that of the first).
     """
 
     def __init__(
@@ -263,6 +274,7 @@ class BatchedUAVEnv:
         residual_scale: float = 0.25,
         power_residual: float = 0.25,
         layouts: Sequence[Scenario] | None = None,
+        shield: bool = False,
     ) -> None:
         if isinstance(scenario, str):
             scenario = load_scenario(scenario)
@@ -291,6 +303,7 @@ class BatchedUAVEnv:
         self.action = action
         self.residual_scale = float(residual_scale)
         self.power_residual = float(power_residual)
+        self.shield = bool(shield)
         self.observation = observation
         self.density_grid = int(density_grid)
         self.n_slots = p.n_slots
@@ -511,7 +524,7 @@ class BatchedUAVEnv:
         world = self._slot_world(self.t)
         if self.disturbed:
             last_move = self._air_move
-        speed, heading, power_frac = self.fractions(a, self.t)
+        speed, heading, power_frac = self.fractions(a, self.t, prev)
         pos, power = decode_actions(
             speed,
             heading,
@@ -568,20 +581,39 @@ class BatchedUAVEnv:
             )
         return a
 
-    def fractions(self, actions: np.ndarray, slot_index: int):
+    def fractions(self, actions: np.ndarray, slot_index: int, positions_m=None):
         """The (speed, heading, power) fractions, each (B, M), that ``actions`` (B, M, 3)
         command in slot ``slot_index + 1``: the actions themselves (``direct``) or the
-        loiter chord plus the residual (``residual``, see the module docstring)."""
+        loiter chord plus the residual (``residual``, see the module docstring); with the
+        shield, the speed shortened so that the move from ``positions_m`` (B, M, 2) m
+        (default: the current positions) stays safe."""
         a = actions
-        if self.action == "direct":
-            return a[..., 0], a[..., 1], a[..., 2]
         max_step = self.params.max_step_m
-        move = self._base[slot_index] + self.residual_scale * max_step * (2.0 * a[..., :2] - 1.0)
-        length = np.linalg.norm(move, axis=-1)
-        speed = np.minimum(length / max_step, 1.0)
-        heading = np.mod(np.arctan2(move[..., 1], move[..., 0]) / (2.0 * np.pi), 1.0)
-        power = 1.0 - self.power_residual * np.maximum(1.0 - 2.0 * a[..., 2], 0.0)
+        if self.action == "direct":
+            speed, heading, power = a[..., 0], a[..., 1], a[..., 2]
+            move = None
+        else:
+            move = self._base[slot_index] + self.residual_scale * max_step * (
+                2.0 * a[..., :2] - 1.0
+            )
+            length = np.linalg.norm(move, axis=-1)
+            speed = np.minimum(length / max_step, 1.0)
+            heading = np.mod(np.arctan2(move[..., 1], move[..., 0]) / (2.0 * np.pi), 1.0)
+            power = 1.0 - self.power_residual * np.maximum(1.0 - 2.0 * a[..., 2], 0.0)
+        if self.shield:
+            speed = speed * self._shield(speed, heading, positions_m)
         return speed, heading, power
+
+    def _shield(self, speed, heading, positions_m) -> np.ndarray:
+        """(B, M) the safe fraction of each commanded move (module docstring)."""
+        pos = self.pos if positions_m is None else np.asarray(positions_m, dtype=np.float64)
+        angle = heading * (2.0 * np.pi)
+        step = speed * self.params.max_step_m
+        move = np.stack([step * np.cos(angle), step * np.sin(angle)], axis=-1)
+        sc = self.scenario
+        return safe_step_fraction(
+            pos, move, sc.threat_centers_m, sc.keep_out_radii_m, self.params.area_m
+        )
 
     def observe(self) -> np.ndarray:
         """Observations (B, M, D) float32 of the current positions (GPS-measured when the

@@ -42,6 +42,41 @@ def outside_threats(points_m, centers_m, keep_out_m, tol_m: float = 0.0, active=
     return ok
 
 
+def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m) -> np.ndarray:
+    """(...,) the largest s in [0, 1] such that ``start_m + s * move_m`` (..., 2) m stays
+    outside every keep-out disc (centre ``centers_m[n]``, radius ``keep_out_m[n]``) and
+    inside ``area_m`` = (x_min, x_max, y_min, y_max): the safety shield of the
+    ``matd3-strong`` environment (:mod:`uavbench.env`). Every set is convex or the
+    complement of a disc, so from a safe start the whole segment up to s is safe. A start
+    already inside a disc (or outside the area) keeps a move that leaves it (or does not
+    go deeper) and gets s = 0 for one that goes deeper."""
+    p = np.asarray(start_m, dtype=np.float64)
+    m = np.asarray(move_m, dtype=np.float64)
+    s = np.ones(np.broadcast_shapes(p.shape, m.shape)[:-1])
+    centres = np.reshape(centers_m, (-1, 2))
+    if len(centres):
+        d = p[..., None, :] - centres  # (..., N, 2)
+        mm = m[..., None, :]
+        a = (mm * mm).sum(-1)
+        b = 2.0 * (d * mm).sum(-1)
+        c = (d * d).sum(-1) - np.ravel(keep_out_m) ** 2
+        disc = b * b - 4.0 * a * c
+        root = np.sqrt(np.maximum(disc, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            entry = np.where(a > 0, (-b - root) / (2.0 * a), np.inf)
+        enters = (c >= 0) & (disc > 0) & (entry >= 0) & (entry < 1)
+        deeper = (c < 0) & (b < 0)  # inside already, heading further in
+        limit = np.where(enters, entry, np.where(deeper, 0.0, 1.0))
+        s = np.minimum(s, limit.min(axis=-1))
+    x0, x1, y0, y1 = area_m
+    for axis, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
+        q, v = p[..., axis], m[..., axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(v > 0, (hi - q) / v, np.where(v < 0, (lo - q) / v, np.inf))
+        s = np.minimum(s, np.clip(room, 0.0, 1.0))
+    return s
+
+
 def pair_distances_m(positions_m) -> np.ndarray:
     """(..., M (M-1) / 2) distances of every UAV pair i < j of positions (..., M, 2), m."""
     pos = np.asarray(positions_m, dtype=np.float64)
