@@ -51,6 +51,55 @@ def test_kdtree_takm_is_the_same_clustering(monkeypatch, paper):
     assert got.sse == want.sse and got.iterations == want.iterations
 
 
+def test_bounded_nearest_is_the_same_takm_clustering(monkeypatch, paper):
+    """Hamerly's bounds skip points but give the plain k-d tree's clustering bit for bit
+    (a 12 000-user scenario, above the k-d tree threshold at M = 200)."""
+    big = ub.load_scenario(
+        "paper", overrides={"users": {"uniform": {"count": 12_000}}, "deploy": {"restarts": 1}}
+    )
+    assert big.n_users * 200 > deploy_mod.KDTREE_PAIRS
+    want_calls = []
+
+    def plain(points, m):
+        want_calls.append(m)
+        return lambda c: deploy_mod._nearest(points, c)
+
+    got = deploy_mod.takm(big, 200, seed=3)
+    monkeypatch.setattr(deploy_mod, "_assigner", plain)
+    want = deploy_mod.takm(big, 200, seed=3)
+    assert want_calls  # the reference really ran the plain k-d tree
+    np.testing.assert_array_equal(got.centroids, want.centroids)
+    np.testing.assert_array_equal(got.labels, want.labels)
+    assert got.sse == want.sse and got.iterations == want.iterations > 5
+
+
+def test_bounded_nearest_skips_points_once_the_centroids_settle():
+    rng = np.random.default_rng(1)
+    pts, cents = rng.uniform(0, 1e4, (20_000, 2)), rng.uniform(0, 1e4, (150, 2))
+    nearest = deploy_mod._BoundedNearest(pts)
+    nearest(cents)
+    moved = cents + rng.normal(0, 0.01, cents.shape)  # centimetre moves
+    labels, d2 = nearest(moved)
+    want = deploy_mod._nearest(pts, moved)
+    np.testing.assert_array_equal(labels, want[0])
+    np.testing.assert_array_equal(d2, want[1])
+
+
+def test_kmeans_pp_draws_are_rng_choice():
+    """The written-out draw equals Generator.choice with p, seed for seed."""
+    rng_points = np.random.default_rng(7)
+    pts = rng_points.uniform(0, 1e3, (3000, 2))
+    for seed in range(5):
+        got = deploy_mod._kmeans_pp(pts, 12, np.random.default_rng(seed))
+        rng = np.random.default_rng(seed)
+        want = [pts[rng.integers(len(pts))]]
+        d2 = ((pts - want[0]) ** 2).sum(1)
+        for _ in range(11):
+            want.append(pts[rng.choice(len(pts), p=d2 / d2.sum())])
+            d2 = np.minimum(d2, ((pts - want[-1]) ** 2).sum(1))
+        np.testing.assert_array_equal(got, np.array(want))
+
+
 @pytest.mark.parametrize(
     "pattern, want",
     [

@@ -128,16 +128,104 @@ def _nearest(points: np.ndarray, centroids: np.ndarray) -> tuple[np.ndarray, np.
     return labels, diff[:, 0] + diff[:, 1]
 
 
+MOVED_CHECK = 32
+"""At most this many moved centroids are checked directly against the points that
+Hamerly's bound cannot settle (:class:`_BoundedNearest`); more go to the k-d tree."""
+
+
+class _BoundedNearest:
+    """Each point's nearest centroid across Lloyd's iterations, with Hamerly's bounds
+    (G. Hamerly, "Making k-means even faster", SDM 2010): the exact distance to the
+    point's own centroid and a lower bound on the distance to every other one, which drops
+    by the largest centroid move of the iteration. A point whose own distance stays below
+    its lower bound (by 1e-6 m) keeps its label. Late in a TAKM run most centroids stand
+    still while a few near the threats still move; so when at most :data:`MOVED_CHECK`
+    centroids moved, a point the bound cannot settle whose own centroid stood still is
+    checked against the moved ones only (the others are no nearer than before), and its
+    bound becomes the smaller of its old one and its nearest moved centroid. Only the
+    rest are queried again (k-d tree). A label is kept only when it is strictly nearest,
+    and a queried one is the plain k-d tree's (also at exact ties, e.g. two centroids
+    projected onto one grid point), and the squared distances are the same products and
+    sum, so the clustering is bit-for-bit that of :func:`_nearest`
+    (``tests/test_scale.py``). Used above :data:`KDTREE_PAIRS` (city-sized problems)."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        self.points = points
+        self.centroids = None
+
+    def __call__(self, centroids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pts = self.points
+        if self.centroids is None:
+            self.labels = np.zeros(len(pts), dtype=np.int64)
+            self.lower = np.zeros(len(pts))
+            d2_own = np.zeros(len(pts))
+            stale = np.arange(len(pts))
+        else:
+            d2_own = _own_sq_dists(pts, centroids, self.labels)
+            stale = self._unsettled(centroids, np.sqrt(d2_own))
+        if len(stale):  # the plain k-d tree's label; the nearest other centroid's distance
+            tree = cKDTree(centroids)
+            dist, idx = tree.query(pts[stale], k=2)
+            label = idx[:, 0]
+            tie = np.flatnonzero(dist[:, 0] == dist[:, 1])
+            if len(tie):  # at an exact tie the plain (k = 1) query decides
+                label[tie] = tree.query(pts[stale[tie]])[1]
+            self.labels[stale] = label
+            self.lower[stale] = dist[:, 1]
+            d2_own[stale] = _own_sq_dists(pts[stale], centroids, label)
+        self.centroids = centroids.copy()
+        return self.labels.copy(), d2_own
+
+    def _unsettled(self, centroids: np.ndarray, own: np.ndarray) -> np.ndarray:
+        """Indices of the points whose label may change; updates the others' bounds."""
+        shift = np.sqrt(_own_sq_dists(self.centroids, centroids, np.arange(len(centroids))))
+        before = self.lower
+        self.lower = before - shift.max()
+        stale = np.flatnonzero(~(own + 1e-6 < self.lower))
+        moved = np.flatnonzero(shift > 0)
+        if not len(moved):  # the same centroids: the same labels
+            return stale[:0]
+        if not len(stale) or len(moved) > MOVED_CHECK:
+            return stale
+        own_moved = shift[self.labels[stale]] > 0
+        check = stale[~own_moved]
+        nearest_moved = np.sqrt(_sq_dists(self.points[check], centroids[moved]).min(axis=1))
+        u = own[check] + 1e-6
+        settled = (u < nearest_moved) & (u < before[check])
+        keep = check[settled]
+        self.lower[keep] = np.minimum(before[keep], nearest_moved[settled])
+        return np.concatenate([stale[own_moved], check[~settled]])
+
+
+def _own_sq_dists(points: np.ndarray, centroids: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(K,) squared distance of each point to its labelled centroid (as in _nearest)."""
+    diff = points - centroids[labels]
+    np.multiply(diff, diff, out=diff)
+    return diff[:, 0] + diff[:, 1]
+
+
+def _assigner(points: np.ndarray, m: int):
+    """The nearest-centroid function of one Lloyd run: :func:`_nearest` up to
+    :data:`KDTREE_PAIRS` pairs, else :class:`_BoundedNearest`."""
+    if len(points) * m <= KDTREE_PAIRS or m < 2:
+        return lambda centroids: _nearest(points, centroids)
+    return _BoundedNearest(points)
+
+
 def _kmeans_pp(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
     """k-means++ seeds drawn from the points (each user's squared distance to its nearest
     seed so far is kept and lowered by every new seed: the same numbers as recomputing
-    it against all seeds, in O(K M))."""
+    it against all seeds, in O(K M)). Each draw is the one ``rng.choice(K, p=probs)``
+    makes (its normalised cumulative sum and one uniform), written out to skip its checks
+    of ``p``: the same seeds (``tests/test_deploy.py``), faster at city scale."""
     seeds = [points[rng.integers(len(points))]]
     d2 = _sq_dists(points, seeds[0][None])[:, 0]
     for _ in range(1, m):
         total = d2.sum()
         probs = d2 / total if total > 0 else np.full(len(points), 1.0 / len(points))
-        seeds.append(points[rng.choice(len(points), p=probs)])
+        cdf = np.cumsum(probs)
+        cdf /= cdf[-1]
+        seeds.append(points[int(cdf.searchsorted(rng.random(), side="right"))])
         np.minimum(d2, _sq_dists(points, seeds[-1][None])[:, 0], out=d2)
     return np.array(seeds, dtype=np.float64)
 
@@ -145,9 +233,10 @@ def _kmeans_pp(points: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarr
 def _lloyd(points, centroids, max_iter, tol_m, project=None) -> Clustering:
     """Lloyd iterations; ``project`` maps unsafe means onto S (TAKM)."""
     m = len(centroids)
+    nearest = _assigner(points, m)
     it = 0
     for it in range(1, max_iter + 1):  # noqa: B007 - iteration count is reported
-        labels, d2_own = _nearest(points, centroids)
+        labels, d2_own = nearest(centroids)
         counts = np.bincount(labels, minlength=m)
         sums = np.stack(
             [np.bincount(labels, weights=points[:, i], minlength=m) for i in range(2)], axis=1
@@ -164,7 +253,7 @@ def _lloyd(points, centroids, max_iter, tol_m, project=None) -> Clustering:
         centroids = new
         if moved < tol_m:
             break
-    labels, d2_own = _nearest(points, centroids)
+    labels, d2_own = nearest(centroids)
     sse = float(d2_own.sum())
     return Clustering(centroids=centroids, labels=labels, sse=sse, iterations=it)
 
