@@ -10,16 +10,23 @@ Prints
 * TAKM (10 restarts) on 10^5 uniform users at M = 10, with R_min lowered so a fleet
   exists (the k-means cost per Algorithm 2 step);
 * the time for Algorithm 2 to refuse 10^5 users at the paper's R_min with at most 20 UAVs
-  (its lower bound ``ceil(K / max_users_per_uav)``).
+  (its lower bound ``ceil(K / max_users_per_uav)``);
+* ``city-100k`` at Algorithm 2's M = 361: one TAKM clustering (its 2 restarts) with the
+  bounded nearest-centroid step and with the plain k-d tree (the same clustering), and
+  ``ub.deploy`` at that M; with ``--algorithm2`` also the whole Algorithm 2 search
+  (minutes).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import subprocess
 import sys
 import time
+
+import numpy as np
 
 import uavbench as ub
 from uavbench.deploy import DeploymentError, min_fleet, takm
@@ -80,13 +87,52 @@ def deployment() -> None:
         print(f"  {exc}")
 
 
+CITY_100K_M = 361
+"""Algorithm 2's M on city-100k (docs/performance.md)."""
+
+
+def city_deployment(algorithm2: bool) -> None:
+    deploy_mod = importlib.import_module("uavbench.deploy")  # ub.deploy is the function
+    sc = ub.load_scenario("city-100k")
+    t0 = time.perf_counter()
+    sc.safe_grid_tree()  # built once per scenario and cached
+    print(f"city-100k: safe-grid tree {time.perf_counter() - t0:.1f} s")
+    bounded = deploy_mod._assigner
+
+    def plain(points, m):
+        return lambda centroids: deploy_mod._nearest(points, centroids)
+
+    results = {}
+    for label, assigner in (("bounded", bounded), ("plain k-d tree", plain)):
+        deploy_mod._assigner = assigner
+        t0 = time.perf_counter()
+        results[label] = takm(sc, CITY_100K_M, seed=0)
+        wall = time.perf_counter() - t0
+        print(f"city-100k TAKM at M = {CITY_100K_M} (2 restarts), {label}: {wall:.1f} s")
+    deploy_mod._assigner = bounded
+    same = np.array_equal(results["bounded"].labels, results["plain k-d tree"].labels)
+    print(f"  the same clustering: {same}")
+    t0 = time.perf_counter()
+    ub.deploy(sc, n_uavs=CITY_100K_M)
+    print(f"city-100k ub.deploy(n_uavs={CITY_100K_M}): {time.perf_counter() - t0:.1f} s")
+    if algorithm2:
+        t0 = time.perf_counter()
+        dep = ub.deploy(sc)
+        wall = time.perf_counter() - t0
+        print(f"city-100k ub.deploy (Algorithm 2): M = {dep.n_uavs} in {wall:.1f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-memory", action="store_true", help="deployment timings only")
+    ap.add_argument(
+        "--algorithm2", action="store_true", help="also time city-100k's whole Algorithm 2"
+    )
     args = ap.parse_args()
     if not args.skip_memory:
         memory_per_link()
     deployment()
+    city_deployment(args.algorithm2)
 
 
 if __name__ == "__main__":

@@ -302,3 +302,44 @@ def test_run_all_exit_code_reports_failures(tmp_path):
     assert "1 done, 1 failed" in proc.stdout
     assert "Failed jobs" in (tmp_path / "s" / "REPORT.md").read_text()
     assert np.isfinite(store.load_records(tmp_path / "s")[0].wall_s)
+
+
+def test_a_changed_named_budget_reruns_its_jobs(tmp_path, monkeypatch):
+    """The job hash names the budget, not its values: a finished job whose budget now
+    resolves to other settings (a spec edited in code) is stale and runs again."""
+    from uavbench.registry import get_method
+    from uavbench.runner import finished_or_why
+
+    job = Job(
+        experiment="main", method="gpso", label="gpso", scenario="tiny", scenario_label="tiny"
+    )
+    quiet = {"n_workers": 1, "progress": False}
+    assert run_jobs([job], tmp_path, log=lambda *_: None, **quiet)["done"] == 1
+    job_dir = tmp_path / "runs" / job.dirname
+    assert finished_or_why(job_dir, job) is None
+    spec = get_method("gpso")
+    monkeypatch.setitem(spec.budgets, "quick", {**spec.budgets["quick"], "iterations": 3})
+    why = finished_or_why(job_dir, job)
+    assert why.startswith("its settings changed") and "iterations: 15 -> 3" in why
+    lines = []
+    assert run_jobs([job], tmp_path, log=lines.append, **quiet)["done"] == 1
+    assert any(line.startswith("redo") and "iterations" in line for line in lines)
+    # (the worker process does not see the monkeypatch, so the re-run used 15 again)
+
+
+def test_a_setting_added_later_at_its_default_is_not_a_change(tmp_path):
+    """Records written before a setting existed stay valid while it is at its default."""
+    from uavbench.runner import finished_or_why
+
+    job = Job(
+        experiment="main", method="gpso", label="gpso", scenario="tiny", scenario_label="tiny"
+    )
+    run_jobs([job], tmp_path, n_workers=1, progress=False, log=lambda *_: None)
+    job_dir = tmp_path / "runs" / job.dirname
+    rec = json.loads((job_dir / "record.json").read_text())
+    del rec["stats"]["settings"]["c1"]  # as if c1 had not existed when it ran
+    (job_dir / "record.json").write_text(json.dumps(rec))
+    assert finished_or_why(job_dir, job) is None
+    rec["stats"]["settings"]["c1"] = 0.123  # ran with another value
+    (job_dir / "record.json").write_text(json.dumps(rec))
+    assert "c1" in finished_or_why(job_dir, job)

@@ -180,6 +180,6 @@ def parallel_env(scenario: Scenario | str, seed: int | None = None, **options) -
     ``uav{i}`` gives AgileRL one network per UAV), ``deployment``, ``n_uavs``, ``init``
     (takm | ckm | preplace | random), ``observation`` (own | rich | local),
     ``density_grid``, ``action`` (direct | residual), ``residual_scale``,
-    ``power_residual``, ``start`` -- see :class:`~uavbench.env.BatchedUAVEnv`.
+    ``power_residual``, ``shield``, ``start`` -- see :class:`~uavbench.env.BatchedUAVEnv`.
     """
     return UAVParallelEnv(scenario, seed=seed, **options)

@@ -53,6 +53,7 @@ import numpy as np
 import yaml
 
 from . import store
+from .settings import as_dict
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
 
@@ -718,9 +719,10 @@ def run_task(task, root: str | Path) -> dict:
     return run_job(task, root)
 
 
-def finished_or_why(job_dir: Path) -> str | None:
+def finished_or_why(job_dir: Path, job: Job | None = None) -> str | None:
     """None for a job whose record is ok and verifies (:func:`store.verify_record`), else
-    why it must run: "not run", "failed before", or what is wrong with its files."""
+    why it must run: "not run", "failed before", what is wrong with its files, or (given
+    the ``job``) that its method's resolved settings are no longer those it ran with."""
     try:
         rec = store.read_record(job_dir)
     except store.StoreError as exc:
@@ -729,7 +731,46 @@ def finished_or_why(job_dir: Path) -> str | None:
         return "not run"
     if not rec.ok:
         return "failed before"
-    return store.verify_record(rec)
+    return store.verify_record(rec) or (None if job is None else stale_settings(rec, job))
+
+
+def stale_settings(rec: store.Record, job: Job) -> str | None:
+    """Why a finished record is stale: the settings its job resolves to today (its
+    method's budget in this code, or a re-tuned budget) differ from those the record ran
+    with, e.g. a budget value changed in a method's spec. The job hash covers the job's
+    definition (method, budget name, config), not what a named budget holds, so this is
+    what re-runs such a job. A setting added after the record was written counts as
+    unchanged at its default (the record ran before it existed, i.e. without it). None
+    when they agree, or for a record without settings."""
+    from .registry import get_method
+
+    ran = (rec.stats or {}).get("settings")
+    if ran is None:
+        return None
+    try:
+        spec = get_method(job.method)
+        now = as_dict(spec.resolve_budget(job.budget, job.config))
+        defaults = as_dict(spec.settings_type())
+    except ValueError:  # validate_jobs reports a job that no longer resolves
+        return None
+
+    def canon(settings: dict) -> dict:
+        return json.loads(json.dumps(settings, sort_keys=True, default=str))
+
+    ran, now, defaults = canon(ran), canon(now), canon(defaults)
+    missing = object()
+    changed = sorted(
+        k
+        for k in set(ran) | set(now)
+        if ran.get(k, defaults.get(k, missing)) != now.get(k, missing)
+    )
+    if not changed:
+        return None
+    first = changed[0]
+    return (
+        f"its settings changed since it ran ({len(changed)} field(s), e.g. {first}: "
+        f"{ran.get(first)!r} -> {now.get(first)!r})"
+    )
 
 
 def run_jobs(
@@ -768,7 +809,7 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     store.clean_partial(root)
     todo, skipped = [], 0
     for job in jobs:
-        why = finished_or_why(root / "runs" / job.dirname)
+        why = finished_or_why(root / "runs" / job.dirname, job)
         if why is None:
             skipped += 1
         else:
