@@ -60,8 +60,9 @@ position outside every keep-out disc (r_n + d_safe) and inside the area
 (:func:`uavbench.geometry.safe_step_fraction`); the heading is kept. From a safe start
 every slot's position is then safe, whatever the actor outputs, so exploration cannot
 enter a threat. It knows the static threat map (not a pop-up threat), acts on the
-commanded (air) move from the position the UAV sees (measured, in closed loop), and
-comes before the acceleration limit, which may still bend the move. It does not
+commanded (air) move from the UAV's position (the true one here, the GPS-measured one
+in the closed loop, :class:`uavbench.learners.train.PolicyController`; wind is not
+foreseen), and comes before the acceleration limit, which may still bend the move. It does not
 separate UAVs from each other. Off (the paper's environment) by default.
 
 User layouts (``layouts``): B scenarios that differ only in their users (same area,
