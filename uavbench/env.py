@@ -592,7 +592,6 @@ class BatchedUAVEnv:
         max_step = self.params.max_step_m
         if self.action == "direct":
             speed, heading, power = a[..., 0], a[..., 1], a[..., 2]
-            move = None
         else:
             move = self._base[slot_index] + self.residual_scale * max_step * (
                 2.0 * a[..., :2] - 1.0
