@@ -576,7 +576,8 @@ class PolicyController:
         seen = np.clip(seen, env.observation_low, env.observation_high)
         with _Threads(self.cfg.torch_threads):
             a = self.agent.act_numpy(seen).astype(np.float64)  # (1, M, 3)
-        speed_frac, heading_frac, power_frac = env.fractions(a, t, obs.positions_m[None])
+        threats = (obs.threat_centers_m, obs.keep_out_m, None)  # those in force in the slot
+        speed_frac, heading_frac, power_frac = env.fractions(a, t, obs.positions_m[None], threats)
         speed, heading = speed_frac[0] * p.v_max_mps, heading_frac[0] * (2.0 * np.pi)
         velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=-1)
         self.last_flops = self.flops

@@ -328,3 +328,28 @@ def test_shielded_zero_residual_is_still_loiter(paper):
 def test_strong_uses_the_shield_and_the_paper_does_not():
     assert get_method("matd3-strong").resolve_budget("paper").shield is True
     assert get_method("matd3").resolve_budget("paper").shield is False
+
+
+def test_shield_knows_a_pop_up_threat_from_its_slot(paper):
+    """A pop-up threat 40 m east of a UAV flying east: without the shield the UAV flies
+    into its margin, with it the UAV stops at the edge; a threat that pops up only later
+    does not stop it (the shield knows the threats in force)."""
+    problem = make_problem(paper, n_uavs=4)
+    start = problem.deployment.start
+    popup = {"center": [float(start[0, 0]) + 40.0, float(start[0, 1])], "radius_m": 5, "slot": 3}
+    world = ub.load_scenario("paper", overrides={"disturbances": {"popup_threat": popup}})
+    a = np.full((1, 4, 3), 0.5)
+    a[0, :, 0] = 0.0  # the others hover
+    a[0, 0] = [1.0, 0.0, 1.0]  # UAV 0 east at V_max
+    for shield, unsafe in ((False, True), (True, False)):
+        env = BatchedUAVEnv(world, deployment=problem.deployment, shield=shield, seed=0)
+        infos = _play(env, [a] * 12)
+        assert any(i["threat"][0] for i in infos) is unsafe
+    x = env.plan(0).positions[:, 0, 0] - start[0, 0]
+    keep_out = 5 + paper.params.d_safe_m
+    assert x[-1] == pytest.approx(40.0 - keep_out, abs=1e-6)  # stopped at the edge
+    later = {**popup, "center": [float(start[0, 0]) + 10.0, float(start[0, 1])], "slot": 50}
+    world = ub.load_scenario("paper", overrides={"disturbances": {"popup_threat": later}})
+    env = BatchedUAVEnv(world, deployment=problem.deployment, shield=True, seed=0)
+    _play(env, [a] * 12)  # the threat is not in force before slot 50: the UAV flies on
+    assert env.plan(0).positions[-1, 0, 0] - start[0, 0] == pytest.approx(36.0)

@@ -59,10 +59,12 @@ the largest fraction s in [0, 1] of itself that keeps the segment from the curre
 position outside every keep-out disc (r_n + d_safe) and inside the area
 (:func:`uavbench.geometry.safe_step_fraction`); the heading is kept. From a safe start
 every slot's position is then safe, whatever the actor outputs, so exploration cannot
-enter a threat. It knows the static threat map (not a pop-up threat), acts on the
-commanded (air) move from the UAV's position (the true one here, the GPS-measured one
-in the closed loop, :class:`uavbench.learners.train.PolicyController`; wind is not
-foreseen), and comes before the acceleration limit, which may still bend the move. It does not
+enter a threat. It knows the threats in force in the slot it commands (a pop-up threat
+from its slot on: here the episode's world, in the closed loop the observation), acts
+on the commanded (air) move from the UAV's position (the true one here, the
+GPS-measured one in the closed loop, :class:`uavbench.learners.train.PolicyController`;
+wind is not foreseen), and comes before the acceleration limit, which may still bend
+the move. It does not
 separate UAVs from each other. Off (the paper's environment) by default.
 
 User layouts (``layouts``): B scenarios that differ only in their users (same area,
@@ -525,7 +527,10 @@ class BatchedUAVEnv:
         world = self._slot_world(self.t)
         if self.disturbed:
             last_move = self._air_move
-        speed, heading, power_frac = self.fractions(a, self.t, prev)
+        threats = None
+        if world is not None and world.threat_centers_m is not None:  # a pop-up threat
+            threats = (world.threat_centers_m, world.keep_out_m, world.threat_active[:, None])
+        speed, heading, power_frac = self.fractions(a, self.t, prev, threats)
         pos, power = decode_actions(
             speed,
             heading,
@@ -582,12 +587,14 @@ class BatchedUAVEnv:
             )
         return a
 
-    def fractions(self, actions: np.ndarray, slot_index: int, positions_m=None):
+    def fractions(self, actions: np.ndarray, slot_index: int, positions_m=None, threats=None):
         """The (speed, heading, power) fractions, each (B, M), that ``actions`` (B, M, 3)
         command in slot ``slot_index + 1``: the actions themselves (``direct``) or the
         loiter chord plus the residual (``residual``, see the module docstring); with the
         shield, the speed shortened so that the move from ``positions_m`` (B, M, 2) m
-        (default: the current positions) stays safe."""
+        (default: the current positions) stays safe from ``threats`` = (centres (N, 2),
+        keep-out radii (N,), in force (B, M, N) bool or None) (default: the scenario's
+        threats, all in force)."""
         a = actions
         max_step = self.params.max_step_m
         if self.action == "direct":
@@ -601,19 +608,18 @@ class BatchedUAVEnv:
             heading = np.mod(np.arctan2(move[..., 1], move[..., 0]) / (2.0 * np.pi), 1.0)
             power = 1.0 - self.power_residual * np.maximum(1.0 - 2.0 * a[..., 2], 0.0)
         if self.shield:
-            speed = speed * self._shield(speed, heading, positions_m)
+            speed = speed * self._shield(speed, heading, positions_m, threats)
         return speed, heading, power
 
-    def _shield(self, speed, heading, positions_m) -> np.ndarray:
+    def _shield(self, speed, heading, positions_m, threats) -> np.ndarray:
         """(B, M) the safe fraction of each commanded move (module docstring)."""
         pos = self.pos if positions_m is None else np.asarray(positions_m, dtype=np.float64)
         angle = heading * (2.0 * np.pi)
         step = speed * self.params.max_step_m
         move = np.stack([step * np.cos(angle), step * np.sin(angle)], axis=-1)
         sc = self.scenario
-        return safe_step_fraction(
-            pos, move, sc.threat_centers_m, sc.keep_out_radii_m, self.params.area_m
-        )
+        centres, keep_out, active = threats or (sc.threat_centers_m, sc.keep_out_radii_m, None)
+        return safe_step_fraction(pos, move, centres, keep_out, self.params.area_m, active)
 
     def observe(self) -> np.ndarray:
         """Observations (B, M, D) float32 of the current positions (GPS-measured when the

@@ -42,14 +42,16 @@ def outside_threats(points_m, centers_m, keep_out_m, tol_m: float = 0.0, active=
     return ok
 
 
-def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m) -> np.ndarray:
+def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m, active=None) -> np.ndarray:
     """(...,) the largest s in [0, 1] such that ``start_m + s * move_m`` (..., 2) m stays
     outside every keep-out disc (centre ``centers_m[n]``, radius ``keep_out_m[n]``) and
     inside ``area_m`` = (x_min, x_max, y_min, y_max): the safety shield of the
     ``matd3-strong`` environment (:mod:`uavbench.env`). Every set is convex or the
     complement of a disc, so from a safe start the whole segment up to s is safe. A start
     already inside a disc (or outside the area) keeps a move that leaves it (or does not
-    go deeper) and gets s = 0 for one that goes deeper."""
+    go deeper) and gets s = 0 for one that goes deeper. ``active`` (..., N) bool,
+    broadcastable like the points' leading shape plus a threat axis, limits the discs to
+    the threats in force (SPEC 10 pop-up threats)."""
     p = np.asarray(start_m, dtype=np.float64)
     m = np.asarray(move_m, dtype=np.float64)
     s = np.ones(np.broadcast_shapes(p.shape, m.shape)[:-1])
@@ -67,6 +69,8 @@ def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m) -> np.nda
         enters = (c >= 0) & (disc > 0) & (entry >= 0) & (entry < 1)
         deeper = (c < 0) & (b < 0)  # inside already, heading further in
         limit = np.where(enters, entry, np.where(deeper, 0.0, 1.0))
+        if active is not None:
+            limit = np.where(active, limit, 1.0)
         s = np.minimum(s, limit.min(axis=-1))
     x0, x1, y0, y1 = area_m
     for axis, (lo, hi) in enumerate(((x0, x1), (y0, y1))):

@@ -99,6 +99,7 @@ experiments:
       - {method: sca, label: sca-mpc, controller: replan}
       - {method: matd3, label: matd3-takm, config: {init: takm}}
       - {method: maddpg, label: maddpg-takm, config: {init: takm}}
+      - matd3-strong
       - {method: matd3, label: matd3-dr, config: {init: takm, train_disturbances: {wind: {gust_sigma_mps: 3}, gps: {sigma_m: 10}, mobility: {speed_mps: 1.5}}}}
     scenarios:
       - {scenario: paper, label: calm, disturbance: none, level: 0}

@@ -4,8 +4,8 @@
 # certified EE bounds of the three problems (paper and paper-accel share one). Learners
 # train on the main scenarios and are rolled out on the unseen layout without
 # retraining. A small closed-loop robustness experiment (3 seeds) flies loiter (replayed
-# and tracked), GPSO (re-planning every slot), the SCA (receding horizon) and MATD3
-# through one level of each disturbance. Meant to end in under 10 minutes on 2 cores;
+# and tracked), GPSO (re-planning every slot), the SCA (receding horizon), MATD3 and
+# matd3-strong through one level of each disturbance. Meant to end in under 10 minutes on 2 cores;
 # README, "The quick report", has the one measured time (on a slow day) and its caveat.
 name: quick
 description: "Every method, paper + paper-accel + one unseen-user layout, 5 seeds, quick budgets"
@@ -34,6 +34,7 @@ experiments:
       - gpso
       - {method: sca, label: sca-mpc}
       - matd3
+      - matd3-strong
     scenarios:
       - {scenario: paper, label: calm, disturbance: none, level: 0}
       - {scenario: paper, label: wind-6, disturbance: wind, level: 6,
