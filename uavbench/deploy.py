@@ -116,6 +116,13 @@ and the same squared distances (the same products and sum), so every shipped sce
 below the threshold is bit-for-bit unchanged."""
 
 
+def _own_sq_dists(points: np.ndarray, centroids: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(K,) squared distance of each point to its labelled centroid."""
+    diff = points - centroids[labels]
+    np.multiply(diff, diff, out=diff)
+    return diff[:, 0] + diff[:, 1]
+
+
 def _nearest(points: np.ndarray, centroids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each point's nearest centroid (K,) and its squared distance (K,)."""
     if len(points) * len(centroids) <= KDTREE_PAIRS:
@@ -123,9 +130,7 @@ def _nearest(points: np.ndarray, centroids: np.ndarray) -> tuple[np.ndarray, np.
         labels = d2.argmin(axis=1)
         return labels, d2[np.arange(len(points)), labels]
     labels = cKDTree(centroids).query(points)[1]
-    diff = points - centroids[labels]
-    np.multiply(diff, diff, out=diff)
-    return labels, diff[:, 0] + diff[:, 1]
+    return labels, _own_sq_dists(points, centroids, labels)
 
 
 MOVED_CHECK = 32
@@ -145,8 +150,8 @@ class _BoundedNearest:
     bound becomes the smaller of its old one and its nearest moved centroid. Only the
     rest are queried again (k-d tree). A label is kept only when it is strictly nearest,
     and a queried one is the plain k-d tree's (also at exact ties, e.g. two centroids
-    projected onto one grid point), and the squared distances are the same products and
-    sum, so the clustering is bit-for-bit that of :func:`_nearest`
+    projected onto one grid point), and the squared distances are the same
+    :func:`_own_sq_dists`, so the clustering is bit-for-bit that of :func:`_nearest`
     (``tests/test_scale.py``). Used above :data:`KDTREE_PAIRS` (city-sized problems)."""
 
     def __init__(self, points: np.ndarray) -> None:
@@ -178,7 +183,7 @@ class _BoundedNearest:
 
     def _unsettled(self, centroids: np.ndarray, own: np.ndarray) -> np.ndarray:
         """Indices of the points whose label may change; updates the others' bounds."""
-        shift = np.sqrt(_own_sq_dists(self.centroids, centroids, np.arange(len(centroids))))
+        shift = np.linalg.norm(centroids - self.centroids, axis=1)  # each centroid's move
         before = self.lower
         self.lower = before - shift.max()
         stale = np.flatnonzero(~(own + 1e-6 < self.lower))
@@ -195,13 +200,6 @@ class _BoundedNearest:
         keep = check[settled]
         self.lower[keep] = np.minimum(before[keep], nearest_moved[settled])
         return np.concatenate([stale[own_moved], check[~settled]])
-
-
-def _own_sq_dists(points: np.ndarray, centroids: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """(K,) squared distance of each point to its labelled centroid (as in _nearest)."""
-    diff = points - centroids[labels]
-    np.multiply(diff, diff, out=diff)
-    return diff[:, 0] + diff[:, 1]
 
 
 def _assigner(points: np.ndarray, m: int):
