@@ -27,6 +27,18 @@ from uavbench.plan import Plan
 N_DIRECTIONS = 16
 
 
+WARM_STARTS = ("loiter", "hover")
+"""The heuristic plans a solver's ``warm_start`` setting may name."""
+
+
+def warm_plan(problem: Problem, warm_start: str = "loiter") -> Plan:
+    """The plan a solver starts from: the problem's own warm start (the closed-loop
+    re-solves pass one), else the heuristic ``warm_start`` names (WARM_STARTS)."""
+    if problem.warm_start is not None:
+        return problem.warm_start
+    return loiter_plan(problem)[0] if warm_start == "loiter" else hover_plan(problem)
+
+
 def hover_plan(problem: Problem) -> Plan:
     """UAVs hold their start positions at P_max for the whole episode."""
     p = problem.scenario.params

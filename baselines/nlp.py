@@ -29,7 +29,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from uavbench.baselines.heuristics import loiter_plan
+from uavbench.baselines.heuristics import WARM_STARTS, warm_plan
 from uavbench.channel import gain_from_sq_distance, rate_bps
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import propulsion_power_w
@@ -47,6 +47,7 @@ from uavbench.settings import (
     check_ints,
     check_numbers,
 )
+from uavbench.subproblems import EXECUTORS
 
 POS_SCALE_M = 1000.0
 """Unit of the position variables (km), m."""
@@ -424,8 +425,13 @@ def run_round(
 
 def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
     """Outer rounds of :func:`run_round` from each start, re-associating on each accepted
-    plan, then the best feasible plan visited (module docstring)."""
-    warm = problem.warm_start if problem.warm_start is not None else loiter_plan(problem)[0]
+    plan, then the best feasible plan visited (module docstring). With ``block_uavs > 0``,
+    the decomposed NLP of ``baselines/nlp_blocks.py``."""
+    if settings.block_uavs:
+        from uavbench.baselines.nlp_blocks import solve_nlp_blocks
+
+        return solve_nlp_blocks(problem, settings, seed)
+    warm = warm_plan(problem, settings.warm_start)
     warm_met = evaluate(problem.scenario, warm)
     rounds, best = [], None
     bar = progress_bar(settings.outer_rounds * settings.n_starts, "nlp (IPOPT solves)", "rounds")
@@ -527,9 +533,31 @@ class NLPSettings:
     """Closed-loop track: re-solve every this many slots."""
     clustering: str = "takm"
     """Deployment (start and round-1 association): takm | ckm."""
+    warm_start: str = "loiter"
+    """loiter | hover: the plan the NLP starts from (hover: the deployment's starts, at
+    P_max)."""
+    block_uavs: int = 0
+    """0: the whole-horizon NLP above; n > 0: the decomposition into independent IPOPT
+    subproblems of n UAVs each under per-slot Dinkelbach weights and a trust region
+    (``baselines/nlp_blocks.py``), which scales to city fleets."""
+    block_iters: int = 10
+    """Decomposition: iterations (every block solved once, then the acceptance test)."""
+    trust_region_m: float = 20.0
+    """Decomposition: the largest move of one UAV-slot per iteration, m (halved after a
+    rejected step)."""
+    workers: int = 1
+    """Decomposition: processes (or Ray actors) solving the blocks; the result does not
+    depend on it."""
+    executor: str = "local"
+    """Decomposition: local (processes; in process when workers = 1) | ray (actors)."""
 
     def __post_init__(self) -> None:
         check_ints(self, "max_iter", "outer_rounds", "n_starts", "mpc_horizon", "mpc_every")
+        check_ints(self, "block_iters", "workers")
+        check_ints(self, "block_uavs", minimum=0)
+        check_numbers(self, "trust_region_m", low=0.0, low_open=True)
+        check_choice(self, "warm_start", WARM_STARTS)
+        check_choice(self, "executor", EXECUTORS)
         if self.mpc_every > self.mpc_horizon:
             raise SettingsError(
                 f"{self.method_name}: mpc_every ({self.mpc_every}) must be <= mpc_horizon "
@@ -538,6 +566,21 @@ class NLPSettings:
         check_numbers(self, "tol", "eps_speed", "max_wall_s", low=0.0, low_open=True)
         check_bools(self, "rate_constraints")
         check_choice(self, "clustering", CLUSTERINGS)
+
+
+BLOCK_BYTES_PER_USER_SLOT = 400.0
+"""What the decomposed NLP holds per (slot, user): the fleet's rates and offsets, and
+its blocks' CasADi graphs over their own users, bytes."""
+
+
+def nlp_memory_bytes(settings: NLPSettings, dims) -> float:
+    """``bytes_per_link`` per (slot, UAV, user) for the whole-horizon NLP; per (slot, user)
+    only, for the decomposition."""
+    from uavbench.methods import BYTES_PER_USER_SLOT, memory_estimate_bytes
+
+    if not settings.block_uavs:
+        return memory_estimate_bytes(NLP, dims)
+    return dims.n_slots * dims.n_users * (BLOCK_BYTES_PER_USER_SLOT + BYTES_PER_USER_SLOT)
 
 
 def solve_flops(op_counts: dict, links: int) -> float:
@@ -566,8 +609,10 @@ NLP = MethodSpec(
     settings_type=NLPSettings,
     budgets={"quick": {"max_iter": 40, "outer_rounds": 1, "max_wall_s": 120.0}, "paper": {}},
     description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
-    "loiter warm start",
+    "loiter warm start; block_uavs > 0: decomposed into parallel blocks for city fleets",
     bytes_per_link=2000.0,  # measured ~1.2 kB (benchmarks/bench_scale_costs.py)
+    memory_bytes=nlp_memory_bytes,
+    memory_hint=", nlp's block_uavs (the decomposition),",
     controller=_mpc,
     search_space=nlp_space,
 )

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import uavbench as ub
-from uavbench.baselines.heuristics import loiter_plan
+from uavbench.baselines.heuristics import WARM_STARTS, warm_plan
 from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_bps
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import blade_power_w, induced_root, parasite_coefficient, propulsion_power_w
@@ -43,6 +43,7 @@ from uavbench.methods import MethodSpec, Problem, Solution
 from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, SettingsError, check_choice, check_ints, check_numbers
+from uavbench.subproblems import EXECUTORS
 
 RATE_SCALE = 1e-6
 """Rates enter the subproblem in Mbit/s (so the objective is in Mbit/J), for conditioning."""
@@ -181,6 +182,28 @@ def min_rate_radius(fleet: Fleet, tx_power_w: np.ndarray) -> np.ndarray:
     return np.where(path_loss_derivatives(np.zeros(1), p)[0] <= target, lo, -1.0)
 
 
+def per_uav_max(values: np.ndarray, assignment: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(T, M) the largest of ``values`` (T, K) over each UAV's users; 0 for a UAV with none."""
+    out = np.zeros((values.shape[0], len(counts)))
+    order = np.argsort(assignment, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    has = counts > 0
+    if has.any():
+        out[:, has] = np.maximum.reduceat(values[:, order], starts[has], axis=1)
+    return out
+
+
+def keep_out_offset(d2: np.ndarray, limit2: float, rho: float) -> np.ndarray:
+    """Right side of the linearised keep-out ``(u_i - g)^T delta >= c`` (threat or
+    separation): half of ``r^2 - |u_i - g|^2`` with ``d2 = |u_i - g|^2``, ``limit2 = r^2``.
+
+    The limit r^2 is raised to (r + margin)^2 unless the iterate is inside the margin. A
+    right side below -|u_i - g| rho cannot bind in the trust region; it is raised to
+    -2 |u_i - g| rho so that inactive rows stay well scaled for the solver."""
+    raised = np.clip(d2, limit2, (np.sqrt(limit2) + DIST_MARGIN_M) ** 2)
+    return np.maximum(0.5 * (raised - d2), -2.0 * np.sqrt(d2) * rho)
+
+
 # --- power block: exact Dinkelbach per slot -----------------------------------------------------
 
 
@@ -206,13 +229,7 @@ def power_block(
     hi = np.where(active, p.p_max_w, 0.0) * np.ones_like(tx_power_w)
     with np.errstate(over="ignore"):
         need = np.expm1(math.log(2.0) * p.r_min_bps * fleet.counts / p.bandwidth_hz)
-    worst = np.stack(
-        [
-            psi[:, fleet.assignment == m].max(axis=1) if fleet.counts[m] else np.zeros(fleet.T)
-            for m in range(fleet.M)
-        ],
-        axis=1,
-    )
+    worst = per_uav_max(psi, fleet.assignment, fleet.counts)
     p_req = (1.0 + 2.0 * RATE_MARGIN) * worst * fleet.counts * p.noise_w * need
     ok = True
     if mode == "off":
@@ -248,6 +265,44 @@ def power_block(
 
 
 # --- position block: the convex subproblem, built once ------------------------------------------
+
+
+def hull_cones(cap, px, py, hull_points: list[np.ndarray]) -> tuple[list, list]:
+    """Minimum-rate discs ``|u_m - q_k| <= cap[:, m]`` for every hull vertex q_k of UAV m,
+    as SOC (t, x) parts. cap, px, py: (T, M) expressions (px, py the new positions, m);
+    hull_points[m] (n, 2) m."""
+    T = px.shape[0]
+    soc_t, soc_x = [], []
+    for m, pts in enumerate(hull_points):
+        if len(pts) == 0:
+            continue
+        ones, col = np.ones((1, len(pts))), np.ones((T, 1))
+
+        def spread(e, m=m, ones=ones):
+            return cp.reshape(e[:, m], (T, 1), order="F") @ ones
+
+        soc_t.append(cp.vec(spread(cap), order="F"))
+        soc_x.append(
+            cp.vstack(
+                [
+                    cp.vec(spread(px) - col @ pts[:, 0][None], order="F"),
+                    cp.vec(spread(py) - col @ pts[:, 1][None], order="F"),
+                ]
+            )
+        )
+    return soc_t, soc_x
+
+
+def accel_cones(step_x, step_y, limit_m: float | None) -> tuple[list, list]:
+    """Acceleration (SPEC 10) ``|step_t - step_(t-1)| <= limit - margin`` as SOC (t, x)
+    parts; step_x, step_y (T, M) expressions of the new steps, m. None: no limit."""
+    T, M = step_x.shape
+    if limit_m is None or T < 2:
+        return [], []
+    dx, dy = step_x[1:] - step_x[:-1], step_y[1:] - step_y[:-1]
+    return [np.full((T - 1) * M, limit_m - SPEED_MARGIN_M)], [
+        cp.vstack([cp.vec(dx, order="F"), cp.vec(dy, order="F")])
+    ]
 
 
 class PositionSubproblem:
@@ -363,29 +418,13 @@ class PositionSubproblem:
         ]
         if self.rate_mode != "off":  # min rate: |u_m - q_k| <= h_max for the hull vertices k of m
             cap = self._param("hull_r", (T, M))
-            for m, hull in enumerate(f.hulls):
-                if len(hull) == 0:
-                    continue
-                ones, col = np.ones((1, len(hull))), np.ones((T, 1))
-
-                def spread(e, m=m, ones=ones):
-                    return cp.reshape(e[:, m], (T, 1), order="F") @ ones
-
-                soc_t.append(vec(spread(cap)))
-                soc_x.append(
-                    cp.vstack(
-                        [
-                            vec(spread(v.ux + v.dx) - col @ f.users[hull, 0][None]),
-                            vec(spread(v.uy + v.dy) - col @ f.users[hull, 1][None]),
-                        ]
-                    )
-                )
-        limit = f.params.max_step_change_m
-        if limit is not None and T > 1:  # acceleration (SPEC 10): |step_t - step_(t-1)|
-            step_x, step_y = v.sx0 + v.ddx, v.sy0 + v.ddy
-            soc_t.append(np.full((T - 1) * M, limit - SPEED_MARGIN_M))
-            soc_x.append(cp.vstack([vec(step_x[1:] - step_x[:-1]), vec(step_y[1:] - step_y[:-1])]))
-        return soc_t, soc_x
+            hull_t, hull_x = hull_cones(
+                cap, v.ux + v.dx, v.uy + v.dy, [f.users[h] for h in f.hulls]
+            )
+            soc_t += hull_t
+            soc_x += hull_x
+        accel_t, accel_x = accel_cones(v.sx0 + v.ddx, v.sy0 + v.ddy, f.params.max_step_change_m)
+        return soc_t + accel_t, soc_x + accel_x
 
     def _linear_constraints(self, v) -> list:
         """Speed cap, area, and the linearised threat and separation constraints
@@ -450,21 +489,11 @@ class PositionSubproblem:
         par["num_b"].value = RATE_SCALE * b @ f.onehot
         par["num_gx"].value = RATE_SCALE * (a * d[..., 0]) @ f.onehot
         par["num_gy"].value = RATE_SCALE * (a * d[..., 1]) @ f.onehot
-
-        # The limit r^2 is raised to (r + margin)^2 unless the iterate is inside the margin. A
-        # right side below -|u_i - g| rho cannot bind in the trust region; it is raised to
-        # -2 |u_i - g| rho so that inactive rows stay well scaled for the solver.
-        def offset(d2, lim):
-            return np.maximum(
-                0.5 * (np.clip(d2, lim, (np.sqrt(lim) + DIST_MARGIN_M) ** 2) - d2),
-                -2.0 * np.sqrt(d2) * rho,
-            )
-
         for i, (g, r) in enumerate(zip(f.threats, f.threat_radii_m, strict=True)):
-            par[f"thr_c{i}"].value = offset(((u - g) ** 2).sum(axis=-1), r * r)
+            par[f"thr_c{i}"].value = keep_out_offset(((u - g) ** 2).sum(axis=-1), r * r, rho)
         for i, j in self.pairs:
             d2 = ((u[:, i] - u[:, j]) ** 2).sum(axis=-1)
-            par[f"sep_c{i}_{j}"].value = offset(d2, p.d_min_m**2)
+            par[f"sep_c{i}_{j}"].value = keep_out_offset(d2, p.d_min_m**2, rho)
         if self.rate_mode != "off":
             cap = min_rate_radius(f, tx_power_w)  # (T, M)
             if self.rate_mode == "keep":
@@ -577,9 +606,14 @@ def sca_iteration(
 
 def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     """Warm start from loiter, then :func:`sca_iteration` until converged or out of budget;
-    a rejected step (solver inaccuracy) halves the trust region and retries."""
+    a rejected step (solver inaccuracy) halves the trust region and retries. With
+    ``block_uavs > 0``, the decomposed SCA of ``baselines/sca_blocks.py``."""
+    if settings.block_uavs:
+        from uavbench.baselines.sca_blocks import solve_blocks
+
+        return solve_blocks(problem, settings, seed)
     fleet = Fleet.from_problem(problem)
-    warm = problem.warm_start if problem.warm_start is not None else loiter_plan(problem)[0]
+    warm = warm_plan(problem, settings.warm_start)
     cur = Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 0.0)
     cur.ee = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)[0]
     warm_metrics = ub.evaluate(problem.scenario, warm)
@@ -683,9 +717,24 @@ class SCASettings:
     """Closed-loop track: re-solve every this many slots."""
     clustering: str = "takm"
     """Deployment (start and fixed association): takm | ckm."""
+    warm_start: str = "loiter"
+    """loiter | hover: the plan the SCA starts from. Hover holds the deployment's starts,
+    where the evaluator's association is the clustering's, so it is feasible wherever the
+    deployment is; loiter is more efficient but its circles can hand a boundary user to a
+    neighbour (city-20k); the decomposition accepts no step that adds one."""
+    block_uavs: int = 0
+    """0: one position subproblem over the whole fleet (above); n > 0: the decomposition
+    into independent subproblems of n UAVs each under per-slot Dinkelbach weights
+    (``baselines/sca_blocks.py``), which scales to city fleets."""
+    workers: int = 1
+    """Decomposition: processes (or Ray actors) solving the blocks; the result does not
+    depend on it."""
+    executor: str = "local"
+    """Decomposition: local (processes; in process when workers = 1) | ray (actors)."""
 
     def __post_init__(self) -> None:
-        check_ints(self, "max_iters", "dinkelbach_iters", "mpc_horizon", "mpc_every")
+        check_ints(self, "max_iters", "dinkelbach_iters", "mpc_horizon", "mpc_every", "workers")
+        check_ints(self, "block_uavs", minimum=0)
         if self.mpc_every > self.mpc_horizon:
             raise SettingsError(
                 f"{self.method_name}: mpc_every ({self.mpc_every}) must be <= mpc_horizon "
@@ -695,6 +744,20 @@ class SCASettings:
         check_numbers(self, "trust_region_m", low=0.0, low_open=True)
         check_choice(self, "rate_constraints", ("hard", "keep", "off"))
         check_choice(self, "clustering", CLUSTERINGS)
+        check_choice(self, "executor", EXECUTORS)
+        check_choice(self, "warm_start", WARM_STARTS)
+
+
+def sca_memory_bytes(settings: SCASettings, dims) -> float:
+    """What one run holds at once: ``bytes_per_link`` per (slot, UAV, user) for the
+    whole-fleet subproblem; per (slot, user) only, for the decomposition."""
+    from uavbench.baselines.sca_blocks import BYTES_PER_USER_SLOT
+    from uavbench.methods import BYTES_PER_USER_SLOT as EVALUATOR_BYTES
+    from uavbench.methods import memory_estimate_bytes
+
+    if not settings.block_uavs:
+        return memory_estimate_bytes(SCA, dims)
+    return dims.n_slots * dims.n_users * (BYTES_PER_USER_SLOT + EVALUATOR_BYTES)
 
 
 def solve_flops(op_counts: dict, links: int) -> float:
@@ -727,7 +790,10 @@ SCA = MethodSpec(
     budgets={"quick": {"max_iters": 3, "tol": 1e-4}, "paper": {}},
     search_space=sca_space,
     description="SCA (Wu 2018 rate bound, Zeng 2019 propulsion slack) + Dinkelbach power, "
-    "cvxpy/Clarabel, fixed TAKM association, loiter warm start",
+    "cvxpy/Clarabel, fixed TAKM association, loiter warm start; block_uavs > 0: "
+    "decomposed into parallel blocks for city fleets",
     bytes_per_link=4000.0,  # measured ~2.4 kB (benchmarks/bench_scale_costs.py)
+    memory_bytes=sca_memory_bytes,
+    memory_hint=", sca's block_uavs (the decomposition),",
     controller=_mpc,
 )

@@ -9,7 +9,9 @@ time: K in {400, 1500, 5000, 20 000, 100 000}, M in {4, 8, 16, 32, 64}, T in
 * ``evaluate``: scoring the hover plan (T M K links);
 * ``takm``: the TAKM deployment at the fixed M (the scenario's restarts);
 * methods through ``ub.run_method`` at reduced budgets (``BUDGETS``), wall time minus
-  the deployment (``wall_total_s``): hover, loiter, gpso, opso, nlp, sca, matd3.
+  the deployment (``wall_total_s``): hover, loiter, gpso, opso, nlp, sca, matd3, and the
+  decompositions sca-blocks (``sca`` with ``block_uavs: 4``) and nlp-blocks (``nlp``
+  with ``block_uavs: 2``, 20 IPOPT iterations per block).
   A method whose memory estimate refuses the problem (``check_memory``), whose run
   would exceed ``MAX_LINK_EVALS`` link evaluations, or (NLP, SCA) whose problem has
   more than ``MAX_SOLVER_LINKS`` links is skipped and listed.
@@ -50,6 +52,8 @@ BUDGETS = {
     "opso": {"n_particles": 4, "iterations": 2, "threads": 1},
     "nlp": {"max_iter": 5, "outer_rounds": 1},
     "sca": {"max_iters": 1},
+    "sca-blocks": {"max_iters": 1, "block_uavs": 4},
+    "nlp-blocks": {"max_iter": 20, "block_iters": 1, "block_uavs": 2},
     "matd3": {
         "episodes": 1,
         "actor_hidden": [64, 64],
@@ -60,13 +64,23 @@ BUDGETS = {
     },
 }
 """Reduced budgets: enough work per slot to show the growth, small enough to sweep."""
+METHOD = {"sca-blocks": "sca", "nlp-blocks": "nlp"}
+"""The registered method of a label that is not a method name."""
 MAX_LINK_EVALS = 3e9
 """Runs beyond this many link evaluations (budget x T x M x K) are skipped here."""
 MAX_SOLVER_LINKS = 2.5e6
 """The whole-horizon NLP and SCA are skipped above this many T x M x K links (their
 build and solve grow faster than the links: 319 s for the NLP at K = 20 000, M = 8,
 T = 50 in a run of 2026-12-17)."""
-LINK_EVALS_PER_SLOT = {"gpso": 8, "opso": 8, "nlp": 20, "sca": 10, "matd3": 2}
+LINK_EVALS_PER_SLOT = {
+    "gpso": 8,
+    "opso": 8,
+    "nlp": 20,
+    "sca": 10,
+    "sca-blocks": 10,
+    "nlp-blocks": 20,
+    "matd3": 2,
+}
 """Approximate link evaluations per (slot, UAV, user) of one run at ``BUDGETS``."""
 ANALYTIC = {
     "evaluate": {"K": 1, "M": 1, "T": 1},
@@ -77,6 +91,8 @@ ANALYTIC = {
     "opso": {"K": 1, "M": 1, "T": 1},
     "nlp": {"K": 1, "M": 1, "T": 1},
     "sca": {"K": 1, "M": 1, "T": 1},
+    "sca-blocks": {"K": 1, "M": 1, "T": 1},
+    "nlp-blocks": {"K": 1, "M": 1, "T": 1},
     "matd3": {"K": 1, "M": 1, "T": 1},
 }
 """Exponents of the paper's formulas in each size at a fixed budget (k-means iterations
@@ -122,8 +138,11 @@ def time_point(k: int, m: int, t: int, methods: list[str], skipped: list[str]) -
     out["evaluate"] = time.perf_counter() - t0
     for name in methods:
         links = LINK_EVALS_PER_SLOT.get(name, 1) * t * m * k
+        method, budget = METHOD.get(name, name), BUDGETS[name]
         try:
-            check_memory(get_method(name), problem.dims)
+            check_memory(
+                get_method(method), problem.dims, settings=get_method(method).resolve_budget(budget)
+            )
         except SettingsError:
             skipped.append(f"{name} at K={k}, M={m}, T={t}: memory estimate refuses it")
             continue
@@ -133,7 +152,7 @@ def time_point(k: int, m: int, t: int, methods: list[str], skipped: list[str]) -
         if links > MAX_LINK_EVALS:
             skipped.append(f"{name} at K={k}, M={m}, T={t}: ~{links:.1e} link evaluations")
             continue
-        res = ub.run_method(name, sc, seed=0, budget=BUDGETS[name])
+        res = ub.run_method(method, sc, seed=0, budget=budget)
         out[name] = res.stats["wall_total_s"]
     return out
 
@@ -158,7 +177,7 @@ def main() -> None:
     items = ["evaluate", "takm", *methods]
     tiny = ub.load_scenario("tiny")
     for name in methods:  # imports, JIT set-up and first-call costs stay out of the timings
-        ub.run_method(name, tiny, seed=0, budget=BUDGETS[name])
+        ub.run_method(METHOD.get(name, name), tiny, seed=0, budget=BUDGETS[name])
     takm(problem_scenario(400, 4, 50), 4, seed=0)  # builds the cached safe-grid tree
     results: dict[str, dict[str, list]] = {}
     skipped: list[str] = []

@@ -31,6 +31,20 @@ def two_users():
     )
 
 
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray instance (2 CPUs) per test module, shared by its tests that compare
+    Ray actors with the local pool; skips where Ray is not installed. Code that finds Ray
+    running reuses it; it is shut down after the module, so no other module sees it."""
+    ray = pytest.importorskip("ray")
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    if started:
+        ray.shutdown()
+
+
 def hover(scenario, start, power_w=None):
     """A plan that holds ``start`` (M, 2) for the scenario's T slots."""
     t = scenario.params.n_slots

@@ -380,7 +380,7 @@ def run_closed_loop(
     problem = make_problem(
         scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
     )
-    check_memory(spec, problem.dims)
+    check_memory(spec, problem.dims, settings=settings)
     t0 = time.perf_counter()
     offline, curves, method_stats = None, None, {}
     if controller in ("replay", "track"):

@@ -143,6 +143,11 @@ class MethodSpec:
     bytes_per_link: float = 0.0
     """Memory the method holds per (slot, UAV, user) link at once, bytes (0: it works in
     chunks); :func:`check_memory` refuses a problem that would not fit."""
+    memory_bytes: Callable[[Any, Dims], float] | None = None
+    """(settings, dims) -> bytes a run holds at once, replacing the ``bytes_per_link``
+    estimate for a method whose footprint depends on its settings (the SCA's blocks)."""
+    memory_hint: str = ""
+    """What :func:`check_memory`'s refusal suggests besides a smaller scenario."""
     controller: Callable[[Problem, Any, int], Any] | None = None
     """The method's feedback form for the closed-loop track, (problem, settings, seed) ->
     :class:`~uavbench.closedloop.Controller` (``controller: replan``); None: the method
@@ -211,23 +216,26 @@ def available_memory_bytes() -> int | None:
         return None
 
 
-def memory_estimate_bytes(spec: MethodSpec, dims: Dims) -> float:
+def memory_estimate_bytes(spec: MethodSpec, dims: Dims, settings=None) -> float:
     """What a run holds at once: T x M x K links at the method's ``bytes_per_link`` plus
-    the evaluator's T x K outputs (documented in docs/performance.md)."""
+    the evaluator's T x K outputs (documented in docs/performance.md), or the method's
+    own ``memory_bytes(settings, dims)`` where it has one and ``settings`` are given."""
+    if spec.memory_bytes is not None and settings is not None:
+        return spec.memory_bytes(settings, dims)
     links = dims.n_slots * dims.n_uavs * dims.n_users
     return links * spec.bytes_per_link + dims.n_slots * dims.n_users * BYTES_PER_USER_SLOT
 
 
-def check_memory(spec: MethodSpec, dims: Dims, available: int | None = None) -> None:
-    """:class:`SettingsError` when the run's :func:`memory_estimate_bytes` exceeds 80 % of
-    the available memory (or ``available``)."""
+def check_memory(spec: MethodSpec, dims: Dims, available: int | None = None, settings=None) -> None:
+    """:class:`SettingsError` when the run's :func:`memory_estimate_bytes` (of ``settings``
+    where given) exceeds 80 % of the available memory (or ``available``)."""
     available = available_memory_bytes() if available is None else available
-    need = memory_estimate_bytes(spec, dims)
+    need = memory_estimate_bytes(spec, dims, settings)
     if available is not None and need > 0.8 * available:
         raise SettingsError(
             f"{spec.name}: T x M x K = {dims.n_slots} x {dims.n_uavs} x {dims.n_users} links "
             f"need about {need / 2**30:.1f} GiB, {available / 2**30:.1f} GiB are available; "
-            "use a smaller scenario or a method that works in chunks"
+            f"use a smaller scenario{spec.memory_hint} or a method that works in chunks"
         )
 
 
@@ -275,7 +283,7 @@ def run_method(
     problem = make_problem(
         scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
     )
-    check_memory(spec, problem.dims)
+    check_memory(spec, problem.dims, settings=settings)
     t0 = time.perf_counter()
     solution = spec.solve(problem, settings, seed)
     wall = time.perf_counter() - t0

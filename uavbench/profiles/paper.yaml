@@ -136,6 +136,10 @@ experiments:
       - {method: opso, budget: {n_particles: 10, iterations: 10, threads: 2}}
       - nlp                          # refuses: T x M x K links exceed its memory estimate
       - sca                          # likewise
+      - {method: sca, label: sca-blocks, budget: paper,   # the decomposition runs
+         config: {block_uavs: 8, warm_start: hover}}
+      - {method: nlp, label: nlp-blocks,
+         config: {block_uavs: 2, warm_start: hover, block_iters: 10}}
       - {method: matd3, label: matd3-takm, config: {init: takm}}  # refuses: max_link_evals
       - {method: matd3, label: matd3-shared-mf, budget: quick,
          config: {share_actor: true, critic: mean_field}}
