@@ -80,3 +80,15 @@ def test_bad_decomposition_settings_are_one_line_errors(config, match):
     with pytest.raises(SettingsError, match=match) as info:
         get_method("nlp").resolve_budget("quick", config)
     assert "\n" not in str(info.value)
+
+
+def test_a_block_stopped_short_keeps_its_start_and_the_run_says_stalled(tiny):
+    """One IPOPT iteration per block: once no block has a usable point, every block keeps
+    its UAVs in place and the run ends as stalled (not converged), with the last accepted
+    plan."""
+    res = ub.run_method("nlp", tiny, seed=0, budget={**BUDGET, "max_iter": 1, "block_iters": 5})
+    assert res.stats["status"].startswith("stalled")
+    assert all(res.stats["blocks"][-1]["block_kept_start"])
+    assert not res.stats["loop"]["accepted"][-1]
+    assert res.metrics.ee >= res.stats["ee_warm_eval"]
+    assert res.metrics.dynamics_violations == 0 and res.metrics.safety_violation_slots == 0
