@@ -48,7 +48,7 @@ BLOCK_TOL = 1e-6
 less than this, relative."""
 CONSTR_VIOL_TOL = 1e-9
 """IPOPT's ``constr_viol_tol`` for the blocks (its default 1e-4, of constraints normalised
-to 1, would let a UAV 5 cm into a 500 m keep-out: past the 1 mm margin)."""
+to 1, would let a UAV 2.5 cm into a 500 m keep-out: past the 1 mm margin)."""
 FEASIBILITY_TOL = 1e-6
 """A block's IPOPT iterate is used only when its largest constraint violation (of
 constraints normalised to 1) is at most this and its model value rose; otherwise the
