@@ -36,7 +36,7 @@ from uavbench.energy import propulsion_power_w
 from uavbench.evaluator import evaluate
 from uavbench.geometry import hull_vertices
 from uavbench.mathops import casadi_ops
-from uavbench.methods import MethodSpec, Problem, Solution
+from uavbench.methods import MethodSpec, Problem, Solution, decomposable_memory_bytes
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
 from uavbench.settings import (
@@ -573,16 +573,6 @@ BLOCK_BYTES_PER_USER_SLOT = 400.0
 its blocks' CasADi graphs over their own users, bytes."""
 
 
-def nlp_memory_bytes(settings: NLPSettings, dims) -> float:
-    """``bytes_per_link`` per (slot, UAV, user) for the whole-horizon NLP; per (slot, user)
-    only, for the decomposition."""
-    from uavbench.methods import BYTES_PER_USER_SLOT, memory_estimate_bytes
-
-    if not settings.block_uavs:
-        return memory_estimate_bytes(NLP, dims)
-    return dims.n_slots * dims.n_users * (BLOCK_BYTES_PER_USER_SLOT + BYTES_PER_USER_SLOT)
-
-
 def solve_flops(op_counts: dict, links: int) -> float:
     """FLOPs of one solve, a lower bound: every IPOPT function, gradient, Jacobian and
     Hessian evaluation counted as one evaluation of every link (closed-loop delay)."""
@@ -611,7 +601,7 @@ NLP = MethodSpec(
     description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
     "loiter warm start; block_uavs > 0: decomposed into parallel blocks for city fleets",
     bytes_per_link=2000.0,  # measured ~1.2 kB (benchmarks/bench_scale_costs.py)
-    memory_bytes=nlp_memory_bytes,
+    memory_bytes=decomposable_memory_bytes(BLOCK_BYTES_PER_USER_SLOT),
     memory_hint=", nlp's block_uavs (the decomposition),",
     controller=_mpc,
     search_space=nlp_space,

@@ -39,7 +39,7 @@ from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import blade_power_w, induced_root, parasite_coefficient, propulsion_power_w
 from uavbench.geometry import hull_vertices
-from uavbench.methods import MethodSpec, Problem, Solution
+from uavbench.methods import MethodSpec, Problem, Solution, decomposable_memory_bytes
 from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, SettingsError, check_choice, check_ints, check_numbers
@@ -293,6 +293,13 @@ def hull_cones(cap, px, py, hull_points: list[np.ndarray]) -> tuple[list, list]:
     return soc_t, soc_x
 
 
+def speed_and_area(step, px, py, p: SystemParams) -> list:
+    """Linear constraints: step length (slack) <= V_max dt - margin, new positions px, py
+    inside the area; (T, M) expressions."""
+    x0, x1, y0, y1 = p.area_m
+    return [step <= p.max_step_m - SPEED_MARGIN_M, px >= x0, px <= x1, py >= y0, py <= y1]
+
+
 def accel_cones(step_x, step_y, limit_m: float | None) -> tuple[list, list]:
     """Acceleration (SPEC 10) ``|step_t - step_(t-1)| <= limit - margin`` as SOC (t, x)
     parts; step_x, step_y (T, M) expressions of the new steps, m. None: no limit."""
@@ -430,14 +437,7 @@ class PositionSubproblem:
         """Speed cap, area, and the linearised threat and separation constraints
         ``(u_i - g)^T delta >= (r^2 - |u_i - g|^2) / 2`` (inner approximations)."""
         f, p = self.fleet, self.fleet.params
-        x0, x1, y0, y1 = p.area_m
-        cons = [
-            v.step <= p.max_step_m - SPEED_MARGIN_M,
-            v.ux + v.dx >= x0,
-            v.ux + v.dx <= x1,
-            v.uy + v.dy >= y0,
-            v.uy + v.dy <= y1,
-        ]
+        cons = speed_and_area(v.step, v.ux + v.dx, v.uy + v.dy, p)
         for i, (gx, gy) in enumerate(f.threats):
             cons.append(
                 cp.multiply(v.ux - gx, v.dx) + cp.multiply(v.uy - gy, v.dy)
@@ -748,16 +748,9 @@ class SCASettings:
         check_choice(self, "warm_start", WARM_STARTS)
 
 
-def sca_memory_bytes(settings: SCASettings, dims) -> float:
-    """What one run holds at once: ``bytes_per_link`` per (slot, UAV, user) for the
-    whole-fleet subproblem; per (slot, user) only, for the decomposition."""
-    from uavbench.baselines.sca_blocks import BYTES_PER_USER_SLOT
-    from uavbench.methods import BYTES_PER_USER_SLOT as EVALUATOR_BYTES
-    from uavbench.methods import memory_estimate_bytes
-
-    if not settings.block_uavs:
-        return memory_estimate_bytes(SCA, dims)
-    return dims.n_slots * dims.n_users * (BYTES_PER_USER_SLOT + EVALUATOR_BYTES)
+BLOCK_BYTES_PER_USER_SLOT = 400.0
+"""What the decomposed SCA holds per (slot, user) under the fixed association (rate-bound
+terms, offsets, the power block's arrays), bytes (``baselines/sca_blocks.py``)."""
 
 
 def solve_flops(op_counts: dict, links: int) -> float:
@@ -793,7 +786,7 @@ SCA = MethodSpec(
     "cvxpy/Clarabel, fixed TAKM association, loiter warm start; block_uavs > 0: "
     "decomposed into parallel blocks for city fleets",
     bytes_per_link=4000.0,  # measured ~2.4 kB (benchmarks/bench_scale_costs.py)
-    memory_bytes=sca_memory_bytes,
+    memory_bytes=decomposable_memory_bytes(BLOCK_BYTES_PER_USER_SLOT),
     memory_hint=", sca's block_uavs (the decomposition),",
     controller=_mpc,
 )

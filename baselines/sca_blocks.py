@@ -58,7 +58,6 @@ from uavbench.baselines.sca import (
     DIST_MARGIN_M,
     OBJECTIVE_SCALE,
     RATE_SCALE,
-    SPEED_MARGIN_M,
     Fleet,
     Iterate,
     _feasible,
@@ -71,17 +70,13 @@ from uavbench.baselines.sca import (
     per_uav_max,
     power_block,
     rate_bound_terms,
+    speed_and_area,
 )
 from uavbench.energy import blade_power_w, parasite_coefficient, propulsion_power_w
 from uavbench.methods import Problem, Solution
 from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
 from uavbench.subproblems import SubproblemPool
-
-BYTES_PER_USER_SLOT = 400.0
-"""What the decomposed SCA holds per (slot, user) under the fixed association (rate-bound
-terms, offsets, the power block's arrays), bytes; it holds nothing per (slot, UAV, user)."""
-
 
 # --- one block: the convex subproblem of a few UAVs ---------------------------------------------
 
@@ -143,7 +138,7 @@ class BlockProblem:
     def _vec(e):
         return cp.vec(e, order="F")
 
-    def _param(self, name: str, shape, **kw) -> np.ndarray:
+    def _param(self, name: str, shape) -> np.ndarray:
         """The value ``name`` of shape ``shape`` (a constant of the built problem)."""
         return np.broadcast_to(np.asarray(self.values[name], dtype=float), shape)
 
@@ -159,7 +154,7 @@ class BlockProblem:
         )
         n = T * G
         soc_t = [
-            self._param("rho", (), nonneg=True) * np.ones(n),
+            self._param("rho", ()) * np.ones(n),
             vec(v.step),
             vec(v.step2) + 1.0,
             vec(v.step3 + v.step),
@@ -185,16 +180,7 @@ class BlockProblem:
     def _linear_constraints(self, v) -> list:
         """Speed cap, area, and the keep-out rows that can bind (threats, separation halves):
         ``n^T delta[t, g] >= c`` at flat (F-order) indices ``idx = g T + t``."""
-        spec = self.spec
-        p = spec.params
-        x0, x1, y0, y1 = p.area_m
-        cons = [
-            v.step <= p.max_step_m - SPEED_MARGIN_M,
-            v.ux + v.dx >= x0,
-            v.ux + v.dx <= x1,
-            v.uy + v.dy >= y0,
-            v.uy + v.dy <= y1,
-        ]
+        cons = speed_and_area(v.step, v.ux + v.dx, v.uy + v.dy, self.spec.params)
         idx, nx, ny, c = self.values["rows"]
         if len(idx):
             vec = self._vec
@@ -207,7 +193,7 @@ class BlockProblem:
         through y), plus ``obj_c`` so that it is 0 at ``delta = 0``."""
         p, T, G = self.spec.params, self.spec.n_slots, len(self.spec.start)
         rate = -cp.sum(
-            cp.multiply(self._param("rate_b", (T, G), nonneg=True), v.sq)
+            cp.multiply(self._param("rate_b", (T, G)), v.sq)
             + 2.0
             * (
                 cp.multiply(self._param("rate_gx", (T, G)), v.dx)
@@ -219,7 +205,7 @@ class BlockProblem:
             + p.induced_power_w * v.y
             + (parasite_coefficient(p) / p.slot_s**3) * v.step3
         )
-        lam_w = self._param("lam_w", T, nonneg=True)
+        lam_w = self._param("lam_w", T)
         return rate - lam_w @ cp.sum(prop, axis=1) + self._param("obj_c", ())
 
     def solve(self, values: dict) -> dict:

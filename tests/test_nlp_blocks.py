@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import uavbench as ub
-from uavbench.methods import Dims, SettingsError, check_memory
+from uavbench.methods import SettingsError
 from uavbench.registry import get_method
 
 pytest.importorskip("casadi")
@@ -57,14 +57,6 @@ def test_ray_actors_give_the_in_process_plan(tiny, result, local_ray):
     for run in [ub.run_method("nlp", tiny, seed=0, budget=budget)]:
         np.testing.assert_array_equal(run.plan.positions, result.plan.positions)
         np.testing.assert_array_equal(run.plan.tx_power_w, result.plan.tx_power_w)
-
-
-def test_memory_estimate_admits_the_decomposition_at_city_scale():
-    dims = Dims(n_uavs=129, n_users=20_000, n_slots=100, n_threats=5, kmeans_iterations=50)
-    spec = get_method("nlp")
-    with pytest.raises(SettingsError, match="block_uavs"):
-        check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget("paper"))
-    check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget({"block_uavs": 8}))
 
 
 @pytest.mark.parametrize(

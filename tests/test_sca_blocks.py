@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import uavbench as ub
-from uavbench.methods import Dims, SettingsError, check_memory
+from uavbench.methods import SettingsError
 from uavbench.registry import get_method
 from uavbench.subproblems import SubproblemPool
 
@@ -105,14 +105,6 @@ def test_keep_out_rows_no_step_can_violate_are_dropped():
     np.testing.assert_allclose([nx[0], ny[0]], [1.0, 0.0])
     # n^T delta >= c with c = (r_margin^2 - |u - g|^2) / (2 |u - g|): moving 5 m inwards breaks it
     assert -5.0 < c[0] < -4.0
-
-
-def test_memory_estimate_admits_the_decomposition_at_city_scale():
-    dims = Dims(n_uavs=129, n_users=20_000, n_slots=100, n_threats=5, kmeans_iterations=50)
-    spec = get_method("sca")
-    with pytest.raises(SettingsError, match="block_uavs"):
-        check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget("paper"))
-    check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget({"block_uavs": 8}))
 
 
 @pytest.mark.parametrize(

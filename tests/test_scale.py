@@ -178,6 +178,16 @@ def test_whole_horizon_solvers_refuse_city_scale_in_one_line(method):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.parametrize("method", ["nlp", "sca"])
+def test_memory_estimate_admits_the_decomposition_at_city_scale(method):
+    """The whole-horizon form refuses city-20k naming block_uavs; the decomposition fits."""
+    dims = Dims(n_uavs=129, n_users=20_000, n_slots=100, n_threats=5, kmeans_iterations=50)
+    spec = get_method(method)
+    with pytest.raises(SettingsError, match="block_uavs"):
+        check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget("paper"))
+    check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget({"block_uavs": 8}))
+
+
 def test_cli_refuses_nlp_on_city_20k(capsys):
     from uavbench.cli import main
 

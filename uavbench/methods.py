@@ -226,6 +226,20 @@ def memory_estimate_bytes(spec: MethodSpec, dims: Dims, settings=None) -> float:
     return links * spec.bytes_per_link + dims.n_slots * dims.n_users * BYTES_PER_USER_SLOT
 
 
+def decomposable_memory_bytes(bytes_per_user_slot: float) -> Callable[[Any, Dims], float]:
+    """``MethodSpec.memory_bytes`` of a solver with a ``block_uavs`` setting: the
+    ``bytes_per_link`` estimate for its whole-horizon form (``block_uavs == 0``); for its
+    decomposition, ``bytes_per_user_slot`` plus the evaluator's per (slot, user), and
+    nothing per (slot, UAV, user)."""
+
+    def estimate(settings, dims: Dims) -> float:
+        if not settings.block_uavs:
+            return memory_estimate_bytes(get_method(settings.method_name), dims)
+        return dims.n_slots * dims.n_users * (bytes_per_user_slot + BYTES_PER_USER_SLOT)
+
+    return estimate
+
+
 def check_memory(spec: MethodSpec, dims: Dims, available: int | None = None, settings=None) -> None:
     """:class:`SettingsError` when the run's :func:`memory_estimate_bytes` (of ``settings``
     where given) exceeds 80 % of the available memory (or ``available``)."""
