@@ -12,6 +12,17 @@ threat's buffered edge loiters outward. Of 16 candidate directions the first
 whose circle stays clear of every buffered threat, the area edge and the other
 UAVs' circles (by d_min) is used; a UAV with no such direction hovers, and the
 stats say how many did.
+
+Rate repair (a decision of this suite; SPEC 8 leaves the heuristic's details open). A
+circle takes a UAV up to 2R (about 55 m) from its deployment point, and on a dense map
+(``city-20k``) that can pull a neighbour cluster's users onto it (association is by the
+strongest received power), so that one of its users falls below R_min. So the plan is
+scored by the evaluator, and every UAV that serves a user-slot below R_min, or that is
+the deployment's UAV of that user, takes its next clear, separated direction, or hovers
+when none is left; this repeats until no user-slot misses R_min or every UAV to blame
+already hovers. At its deployment point a UAV gives its cluster R_min (Algorithm 2), so
+the repair ends, at worst, in hover. Where the first circles miss nothing (every
+non-city scenario of the suite) the plan is the plain one, unchanged.
 """
 
 from __future__ import annotations
@@ -19,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from uavbench.energy import min_power_speed_mps
-from uavbench.evaluator import DIST_TOL_M
+from uavbench.evaluator import DIST_TOL_M, evaluate
 from uavbench.geometry import inside_area, separated
 from uavbench.methods import MethodSpec, NoSettings, Problem, Solution
 from uavbench.plan import Plan
@@ -95,27 +106,68 @@ def _directions(start: np.ndarray, scenario) -> np.ndarray:
     return base + offsets[:N_DIRECTIONS] * (2 * np.pi / N_DIRECTIONS)
 
 
-def loiter_plan(problem: Problem) -> tuple[Plan, int]:
-    """Circles at the minimum-power speed; returns the plan and how many UAVs had to hover."""
+def loiter_plan(problem: Problem) -> tuple[Plan, dict]:
+    """Circles at the minimum-power speed, rate-repaired (module docstring); returns the
+    plan and its stats: ``uavs_hovering``, ``uavs_rerouted`` (flying another circle than
+    their first choice), ``repair_rounds`` and ``rate_misses`` (user-slots below R_min
+    left, 0 unless every UAV to blame hovers or has no separated option left)."""
     sc = problem.scenario
     p = sc.params
     speed = min(min_power_speed_mps(p), p.v_max_mps)
-    paths, hovering = [], 0
-    for start in problem.start:  # one path per UAV; M is small and this is not a hot path
-        chosen = None
-        for direction in _directions(start, sc):
-            path = circle_path(start, direction, speed, p)
-            far = separated(np.stack([*paths, path], axis=1), p.d_min_m).all()
-            if far and _clear(path, sc):
-                chosen = path
-                break
-        if chosen is None:
-            chosen = np.broadcast_to(start, (p.n_slots + 1, 2)).copy()
-            hovering += 1
-        paths.append(chosen)
-    positions = np.stack(paths, axis=1)
+    options = [  # per UAV: its clear circles in order of preference, then hover
+        [c for c in (circle_path(s, d, speed, p) for d in _directions(s, sc)) if _clear(c, sc)]
+        + [np.broadcast_to(s, (p.n_slots + 1, 2))]
+        for s in problem.start
+    ]
+    hover = [len(o) - 1 for o in options]
+    choice, paths = [], []
+    for m, opts in enumerate(options):  # M is small and this is not a hot path
+        found = _first_separated(opts, 0, paths, p.d_min_m)
+        choice.append(hover[m] if found is None else found)  # hover: the plain heuristic's
+        paths.append(opts[choice[m]])
+    first, stuck, rounds = list(choice), set(), 0
     power = np.full((p.n_slots, problem.n_uavs), p.p_max_w)
-    return Plan(positions=positions, tx_power_w=power), hovering
+    while True:
+        plan = Plan(positions=np.stack(paths, axis=1), tx_power_w=power)
+        blamed, misses = _rate_blame(sc, plan, problem.deployment.assignment)
+        movable = [m for m in blamed if choice[m] < hover[m] and m not in stuck]
+        if not movable:
+            break
+        rounds += 1
+        for m in movable:
+            others = paths[:m] + paths[m + 1 :]
+            found = _first_separated(options[m], choice[m] + 1, others, p.d_min_m)
+            if found is None:  # nothing later is separated from the others: keep this one
+                stuck.add(m)
+            else:
+                choice[m], paths[m] = found, options[m][found]
+    return plan, {
+        "uavs_hovering": sum(c == h for c, h in zip(choice, hover, strict=True)),
+        "uavs_rerouted": sum(
+            c != f and c != h for c, f, h in zip(choice, first, hover, strict=True)
+        ),
+        "repair_rounds": rounds,
+        "rate_misses": misses,
+    }
+
+
+def _first_separated(options: list, start: int, others: list, d_min_m: float) -> int | None:
+    """Index of the first path in ``options[start:]`` at least d_min from every path in
+    ``others`` in every slot, the last option (hover) included; None when there is none.
+    The plain heuristic never checked hover, so the initial choice falls back to it."""
+    for i in range(start, len(options)):
+        if not others or separated(np.stack([*others, options[i]], axis=1), d_min_m).all():
+            return i
+    return None
+
+
+def _rate_blame(scenario, plan: Plan, assignment: np.ndarray) -> tuple[list[int], int]:
+    """The UAVs to blame for the plan's user-slots below R_min (each one's serving UAV and
+    its deployment UAV), ascending, and the number of such user-slots."""
+    metrics = evaluate(scenario, plan)
+    t, k = np.nonzero(metrics.rates_bps < scenario.params.r_min_bps)
+    blamed = np.union1d(metrics.association[t, k], assignment[k])
+    return [int(m) for m in blamed], len(k)
 
 
 def _solve_hover(problem: Problem, settings: NoSettings, seed: int) -> Solution:
@@ -123,13 +175,13 @@ def _solve_hover(problem: Problem, settings: NoSettings, seed: int) -> Solution:
 
 
 def _solve_loiter(problem: Problem, settings: NoSettings, seed: int) -> Solution:
-    plan, hovering = loiter_plan(problem)
+    plan, stats = loiter_plan(problem)
     p = problem.scenario.params
     return Solution(
         plan,
         {
             "status": "ok",
-            "uavs_hovering": hovering,
+            **stats,
             "speed_mps": min(min_power_speed_mps(p), p.v_max_mps),
         },
     )

@@ -63,6 +63,49 @@ def test_loiter_beats_hover_on_paper(paper):
     assert loiter.speeds_mps == pytest.approx(5.761, abs=1e-3)
 
 
+def _tight(scenario, factor: float):
+    """``scenario`` with R_min at ``factor`` times hover's worst rate, at its M."""
+    from uavbench.baselines.heuristics import hover_plan
+
+    problem = ub.make_problem(scenario)
+    worst = float(ub.evaluate(scenario, hover_plan(problem)).rates_bps.min())
+    tight = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": factor * worst}})
+    return tight, ub.make_problem(tight, n_uavs=problem.n_uavs)
+
+
+def test_loiter_repair_serves_every_user_hover_serves(tiny):
+    """R_min just under hover's worst rate: the first circles miss it, the repaired
+    plan serves everyone and still beats hover."""
+    from uavbench.baselines.heuristics import hover_plan, loiter_plan
+
+    sc, problem = _tight(tiny, 0.999)
+    plan, stats = loiter_plan(problem)
+    metrics = ub.evaluate(sc, plan)
+    assert stats["repair_rounds"] > 0 and stats["uavs_rerouted"] >= 1, stats
+    assert stats["rate_misses"] == 0 and metrics.feasible, metrics.summary()
+    assert metrics.ee > ub.evaluate(sc, hover_plan(problem)).ee
+    assert ub.run_method("loiter", sc, n_uavs=problem.n_uavs).stats["rate_misses"] == 0
+
+
+def test_loiter_repair_ends_in_hover_when_nothing_serves(tiny):
+    """R_min above hover's worst rate: the repair stops with every UAV to blame hovering
+    and reports the user-slots it could not serve."""
+    from uavbench.baselines.heuristics import loiter_plan
+
+    sc, problem = _tight(tiny, 1.001)
+    plan, stats = loiter_plan(problem)
+    assert stats["uavs_hovering"] >= 1 and stats["rate_misses"] > 0, stats
+    misses = ub.evaluate(sc, plan).rate_violations
+    assert stats["rate_misses"] == misses
+
+
+def test_loiter_plain_where_nothing_misses(paper):
+    from uavbench.baselines.heuristics import loiter_plan
+
+    stats = loiter_plan(ub.make_problem(paper))[1]
+    assert stats == {"uavs_hovering": 0, "uavs_rerouted": 0, "repair_rounds": 0, "rate_misses": 0}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", INSTALLED)
 def test_method_paper_budget_on_paper(name, paper):

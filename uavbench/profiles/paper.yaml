@@ -143,6 +143,8 @@ experiments:
       - {method: matd3, label: matd3-takm, config: {init: takm}}  # refuses: max_link_evals
       - {method: matd3, label: matd3-shared-mf, budget: quick,
          config: {share_actor: true, critic: mean_field}}
+      - {method: matd3-strong, budget: quick,        # residual around the repaired loiter
+         config: {critic: mean_field, train_layouts: []}}
     scenarios:                       # M fixed at Algorithm 2's 129 (the same clustering,
       - {scenario: city-20k, label: city-20k, n_uavs: 129}  # without 14 searches per job)
   - name: tune                       # equal tuning budgets: default vs. tuned, held out
