@@ -20,9 +20,11 @@ strongest received power), so that one of its users falls below R_min. So the pl
 scored by the evaluator, and every UAV that serves a user-slot below R_min, or that is
 the deployment's UAV of that user, takes its next clear, separated direction, or hovers
 when none is left; this repeats until no user-slot misses R_min or every UAV to blame
-already hovers. At its deployment point a UAV gives its cluster R_min (Algorithm 2), so
-the repair ends, at worst, in hover. Where the first circles miss nothing (every
-non-city scenario of the suite) the plan is the plain one, unchanged.
+already hovers (or has no separated circle left). When M comes from Algorithm 2 (or is
+the M it found), hovering at the TAKM points gives every user R_min, so the repair ends,
+at worst, in hover; otherwise ``stats["rate_misses"]`` says what is left. Where the
+first circles miss nothing (every non-city scenario of the suite) the plan is the plain
+one, unchanged.
 """
 
 from __future__ import annotations

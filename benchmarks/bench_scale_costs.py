@@ -15,6 +15,10 @@ Prints
   bounded nearest-centroid step and with the plain k-d tree (the same clustering), and
   ``ub.deploy`` at that M; with ``--algorithm2`` also the whole Algorithm 2 search
   (minutes).
+
+``--coverage-curve`` prints instead the worst user's rate (Algorithm 2's test) of the
+TAKM clustering at every M from 112 to 132 on ``city-20k``: how far from monotone in M
+it is, which is why every step of the search is a whole TAKM run.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import time
 import numpy as np
 
 import uavbench as ub
-from uavbench.deploy import DeploymentError, min_fleet, takm
+from uavbench.deploy import DeploymentError, clustering_rates_bps, min_fleet, takm
 from uavbench.registry import get_method
 
 UNIFORM_1E5 = {"hotspots": [], "trapped": {"count": 0}, "uniform": {"count": 100_000}}
@@ -122,13 +126,33 @@ def city_deployment(algorithm2: bool) -> None:
         print(f"city-100k ub.deploy (Algorithm 2): M = {dep.n_uavs} in {wall:.1f} s")
 
 
+def coverage_curve(fleet_sizes=range(112, 133)) -> None:
+    sc = ub.load_scenario("city-20k")
+    r_min = sc.params.r_min_bps
+    print(f"city-20k: worst user rate of TAKM at M (R_min = {r_min / 1e3:g} kbit/s)")
+    for m in fleet_sizes:
+        t0 = time.perf_counter()
+        worst = float(clustering_rates_bps(sc, takm(sc, m, seed=0)).min())
+        wall = time.perf_counter() - t0
+        verdict = "serves" if worst >= r_min else "fails"
+        print(f"  M = {m:3d}: {worst / 1e3:7.1f} kbit/s  {verdict:6s} ({wall:.1f} s)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-memory", action="store_true", help="deployment timings only")
     ap.add_argument(
         "--algorithm2", action="store_true", help="also time city-100k's whole Algorithm 2"
     )
+    ap.add_argument(
+        "--coverage-curve",
+        action="store_true",
+        help="only the worst user rate of TAKM at M = 112..132 on city-20k",
+    )
     args = ap.parse_args()
+    if args.coverage_curve:
+        coverage_curve()
+        return
     if not args.skip_memory:
         memory_per_link()
     deployment()

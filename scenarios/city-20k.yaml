@@ -2,7 +2,9 @@
 # (std 250-500 m), 500 trapped inside the five threat zones and 500 uniform, the paper's
 # channel, power and R_min. Algorithm 2 (TAKM, 3 restarts, bisection search of M) gives
 # M = 129 UAVs (tests/test_scale.py, marked slow): about 155 users per UAV, where one UAV
-# directly above its users could serve at most 826 at R_min. The whole-horizon solvers
+# directly above its users could serve at most 826 at R_min. The paper's linear search
+# (`python -m uavbench deploy city-20k --fleet-search linear`) gives M = 117: coverage is
+# not monotone in M (docs/model.md, "City scale"). The whole-horizon solvers
 # (NLP, SCA) refuse it by their memory estimate; PSO and the learners refuse a budget
 # beyond max_link_evals; see docs/performance.md, "Scale".
 # Changelog: v1 - first version.

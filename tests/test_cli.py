@@ -38,6 +38,14 @@ def test_deploy_json_and_plot(tmp_path, capsys):
     assert png.stat().st_size > 10_000
 
 
+def test_deploy_fleet_search_override(capsys):
+    assert main(["deploy", "paper", "--fleet-search", "bisect", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["n_uavs"], out["fleet_rule"], out["fleet_search"]) == (4, "algorithm2", "bisect")
+    assert main(["deploy", "paper", "--n-uavs", "5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["fleet_search"] is None
+
+
 def test_evaluate_plan_file(tmp_path, capsys, tiny):
     plan = hover(tiny, ub.deploy(tiny).start)
     plan.save(tmp_path / "plan.npz")

@@ -103,13 +103,15 @@ def cmd_scenario_show(args) -> int:
 
 
 def cmd_deploy(args) -> int:
-    sc = load_scenario(args.name, user_seed=args.user_seed)
+    search = {"deploy": {"fleet_search": args.fleet_search}} if args.fleet_search else None
+    sc = load_scenario(args.name, user_seed=args.user_seed, overrides=search)
     takm = deploy(sc, seed=args.seed, clustering="takm", n_uavs=args.n_uavs)
     ckm = deploy(sc, seed=args.seed, clustering="ckm", n_uavs=takm.n_uavs)
     out = {
         "scenario": sc.name,
         "n_uavs": takm.n_uavs,
         "fleet_rule": takm.fleet_rule,
+        "fleet_search": sc.deploy.fleet_search if takm.fleet_rule == "algorithm2" else None,
         "takm": takm.to_dict(sc),
         "ckm": ckm.to_dict(sc),
     }
@@ -120,7 +122,8 @@ def cmd_deploy(args) -> int:
     if args.json:
         _print_json(out)
         return 0
-    print(f"{sc.name}: K = {sc.n_users}, M = {takm.n_uavs} ({takm.fleet_rule})")
+    rule = f"{takm.fleet_rule}, {out['fleet_search']}" if out["fleet_search"] else takm.fleet_rule
+    print(f"{sc.name}: K = {sc.n_users}, M = {takm.n_uavs} ({rule})")
     radii = sc.threat_radii_m + sc.params.d_safe_m
     for label, dep in (("TAKM", takm), ("CKM", ckm)):
         print(f"\n{label}  (SDNU {np.std(dep.cluster_sizes):.2f})")
@@ -389,6 +392,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", help="shipped scenario name or path to a YAML file")
     p.add_argument("--seed", type=int, default=0, help="clustering seed (default 0)")
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
+    p.add_argument(
+        "--fleet-search",
+        choices=("linear", "bisect"),
+        help="Algorithm 2's search of M instead of the scenario's deploy.fleet_search: "
+        "linear (the paper's, M = 1, 2, ...) or bisect (docs/model.md, City scale)",
+    )
     _user_seed_arg(p)
     p.add_argument("--plot", type=Path, help="draw the deployment map to this PNG")
     _json_arg(p)

@@ -1,5 +1,5 @@
-# City scale, one seed: every method on city-20k at Algorithm 2's M = 129 (fixed, so that
-# each job clusters once instead of searching M). The whole-horizon NLP and SCA refuse up
+# City scale, one seed: every method on city-20k at the bisection search's M = 129
+# (fixed, so that each job clusters once instead of searching M). The whole-horizon NLP and SCA refuse up
 # front by their memory estimate; their decompositions (blocks of 8 and 2 UAVs, from
 # hover) run;
 # GPSO runs at 4 particles x 2 iterations; MATD3 with a shared actor and the mean-field

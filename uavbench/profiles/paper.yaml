@@ -127,7 +127,7 @@ experiments:
          overrides: {disturbances: {compute: {preset: jetson-orin-nano}}}}
       - {scenario: paper, label: stm32h7, disturbance: compute, level: 9.6e8,
          overrides: {disturbances: {compute: {preset: stm32h7}}}}
-  - name: scaling                    # city-20k at Algorithm 2's M = 129: what runs, what refuses
+  - name: scaling                    # city-20k at the bisection's M = 129: what runs, what refuses
     seeds: [0, 1, 2]
     methods:
       - hover
