@@ -17,14 +17,15 @@ Rate repair (a decision of this suite; SPEC 8 leaves the heuristic's details ope
 circle takes a UAV up to 2R (about 55 m) from its deployment point, and on a dense map
 (``city-20k``) that can pull a neighbour cluster's users onto it (association is by the
 strongest received power), so that one of its users falls below R_min. So the plan is
-scored by the evaluator, and every UAV that serves a user-slot below R_min, or that is
-the deployment's UAV of that user, takes its next clear, separated direction, or hovers
-when none is left; this repeats until no user-slot misses R_min or every UAV to blame
-already hovers (or has no separated circle left). When M comes from Algorithm 2 (or is
-the M it found), hovering at the TAKM points gives every user R_min, so the repair ends,
-at worst, in hover; otherwise ``stats["rate_misses"]`` says what is left. Where the
-first circles miss nothing (every non-city scenario of the suite) the plan is the plain
-one, unchanged.
+scored by the evaluator, and when a user-slot misses R_min while hovering at the TAKM
+points would serve everyone (as at Algorithm 2's M), every UAV to blame (the serving
+UAV of a user-slot below R_min, and that user's deployment UAV) takes its next clear,
+separated direction, or hovers when none is left; this repeats until no user-slot
+misses R_min or every UAV to blame hovers (or has no separated circle left). The
+repaired plan is kept only when it serves everyone: otherwise (or when hover misses
+R_min too, e.g. a fleet far below Algorithm 2's M) the plain circles are returned, whose
+EE is higher, and ``stats["repair"]`` says why. Where the first circles miss nothing
+(every non-city scenario of the suite) the plan is the plain one, after one evaluation.
 """
 
 from __future__ import annotations
@@ -111,8 +112,8 @@ def _directions(start: np.ndarray, scenario) -> np.ndarray:
 def loiter_plan(problem: Problem) -> tuple[Plan, dict]:
     """Circles at the minimum-power speed, rate-repaired (module docstring); returns the
     plan and its stats: ``uavs_hovering``, ``uavs_rerouted`` (flying another circle than
-    their first choice), ``repair_rounds`` and ``rate_misses`` (user-slots below R_min
-    left, 0 unless every UAV to blame hovers or has no separated option left)."""
+    their first choice), ``repair_rounds``, ``rate_misses`` (the plan's user-slots below
+    R_min) and ``repair`` (not needed | repaired | hover misses R_min | failed)."""
     sc = problem.scenario
     p = sc.params
     speed = min(min_power_speed_mps(p), p.v_max_mps)
@@ -121,35 +122,51 @@ def loiter_plan(problem: Problem) -> tuple[Plan, dict]:
         + [np.broadcast_to(s, (p.n_slots + 1, 2))]
         for s in problem.start
     ]
-    hover = [len(o) - 1 for o in options]
     choice, paths = [], []
     for m, opts in enumerate(options):  # M is small and this is not a hot path
         found = _first_separated(opts, 0, paths, p.d_min_m)
-        choice.append(hover[m] if found is None else found)  # hover: the plain heuristic's
+        choice.append(len(opts) - 1 if found is None else found)  # hover, as it always did
         paths.append(opts[choice[m]])
-    first, stuck, rounds = list(choice), set(), 0
-    power = np.full((p.n_slots, problem.n_uavs), p.p_max_w)
-    while True:
-        plan = Plan(positions=np.stack(paths, axis=1), tx_power_w=power)
-        blamed, misses = _rate_blame(sc, plan, problem.deployment.assignment)
-        movable = [m for m in blamed if choice[m] < hover[m] and m not in stuck]
+    plain = _loiter(paths, p)
+    assignment = problem.deployment.assignment
+    blamed, misses = _rate_blame(sc, plain, assignment)
+    stats = _loiter_stats(choice, choice, options, 0, misses, "not needed")
+    if not misses:
+        return plain, stats
+    if _rate_blame(sc, hover_plan(problem), assignment)[1]:
+        return plain, {**stats, "repair": "hover misses R_min"}
+    repaired, rounds = list(choice), 0
+    stuck: set[int] = set()
+    while misses:
+        movable = [m for m in blamed if repaired[m] < len(options[m]) - 1 and m not in stuck]
         if not movable:
-            break
+            return plain, {**stats, "repair_rounds": rounds, "repair": "failed"}
         rounds += 1
         for m in movable:
             others = paths[:m] + paths[m + 1 :]
-            found = _first_separated(options[m], choice[m] + 1, others, p.d_min_m)
+            found = _first_separated(options[m], repaired[m] + 1, others, p.d_min_m)
             if found is None:  # nothing later is separated from the others: keep this one
                 stuck.add(m)
             else:
-                choice[m], paths[m] = found, options[m][found]
-    return plan, {
+                repaired[m], paths[m] = found, options[m][found]
+        blamed, misses = _rate_blame(sc, _loiter(paths, p), assignment)
+    return _loiter(paths, p), _loiter_stats(repaired, choice, options, rounds, 0, "repaired")
+
+
+def _loiter(paths: list, p) -> Plan:
+    """The plan of one (T+1, 2) path per UAV at P_max."""
+    power = np.full((p.n_slots, len(paths)), p.p_max_w)
+    return Plan(positions=np.stack(paths, axis=1), tx_power_w=power)
+
+
+def _loiter_stats(choice, first, options, rounds: int, misses: int, repair: str) -> dict:
+    hover = [len(o) - 1 for o in options]
+    return {
         "uavs_hovering": sum(c == h for c, h in zip(choice, hover, strict=True)),
-        "uavs_rerouted": sum(
-            c != f and c != h for c, f, h in zip(choice, first, hover, strict=True)
-        ),
+        "uavs_rerouted": sum(c not in (f, h) for c, f, h in zip(choice, first, hover, strict=True)),
         "repair_rounds": rounds,
         "rate_misses": misses,
+        "repair": repair,
     }
 
 

@@ -82,28 +82,54 @@ def test_loiter_repair_serves_every_user_hover_serves(tiny):
     plan, stats = loiter_plan(problem)
     metrics = ub.evaluate(sc, plan)
     assert stats["repair_rounds"] > 0 and stats["uavs_rerouted"] >= 1, stats
-    assert stats["rate_misses"] == 0 and metrics.feasible, metrics.summary()
+    assert stats["repair"] == "repaired" and stats["rate_misses"] == 0, stats
+    assert metrics.feasible, metrics.summary()
     assert metrics.ee > ub.evaluate(sc, hover_plan(problem)).ee
     assert ub.run_method("loiter", sc, n_uavs=problem.n_uavs).stats["rate_misses"] == 0
 
 
-def test_loiter_repair_ends_in_hover_when_nothing_serves(tiny):
-    """R_min above hover's worst rate: the repair stops with every UAV to blame hovering
-    and reports the user-slots it could not serve."""
+def test_loiter_repair_skipped_when_hover_misses_too(tiny):
+    """R_min above hover's worst rate: no repair can serve everyone, so the plain circles
+    (higher EE than any partly hovering plan) come back, with their misses counted."""
     from uavbench.baselines.heuristics import loiter_plan
 
     sc, problem = _tight(tiny, 1.001)
     plan, stats = loiter_plan(problem)
-    assert stats["uavs_hovering"] >= 1 and stats["rate_misses"] > 0, stats
-    misses = ub.evaluate(sc, plan).rate_violations
-    assert stats["rate_misses"] == misses
+    assert stats["repair"] == "hover misses R_min" and stats["repair_rounds"] == 0, stats
+    assert stats["rate_misses"] == ub.evaluate(sc, plan).rate_violations > 0
+    plain = loiter_plan(ub.make_problem(tiny))[0]  # the same circles at the file's R_min
+    np.testing.assert_array_equal(plan.positions, plain.positions)
+
+
+def test_loiter_repair_that_fails_returns_the_plain_circles(tiny, monkeypatch):
+    """When no UAV to blame can move (here: no later circle is ever separated), the
+    repair gives up and returns the plain plan, not a half-repaired one."""
+    from uavbench.baselines import heuristics
+
+    sc, problem = _tight(tiny, 0.999)
+    plain = heuristics.loiter_plan(ub.make_problem(tiny))[0]
+    real = heuristics._first_separated
+    monkeypatch.setattr(
+        heuristics,
+        "_first_separated",
+        lambda options, start, others, d: real(options, 0, others, d) if start == 0 else None,
+    )
+    plan, stats = heuristics.loiter_plan(problem)
+    assert stats["repair"] == "failed" and stats["rate_misses"] > 0, stats
+    np.testing.assert_array_equal(plan.positions, plain.positions)
 
 
 def test_loiter_plain_where_nothing_misses(paper):
     from uavbench.baselines.heuristics import loiter_plan
 
     stats = loiter_plan(ub.make_problem(paper))[1]
-    assert stats == {"uavs_hovering": 0, "uavs_rerouted": 0, "repair_rounds": 0, "rate_misses": 0}
+    assert stats == {
+        "uavs_hovering": 0,
+        "uavs_rerouted": 0,
+        "repair_rounds": 0,
+        "rate_misses": 0,
+        "repair": "not needed",
+    }
 
 
 @pytest.mark.slow
