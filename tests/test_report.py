@@ -274,3 +274,11 @@ def test_html_page_in_a_real_browser(results, tmp_path):
         timeout=120,
     )
     assert shot.stat().st_size > 10_000
+
+
+def test_learning_curve_groups_drop_only_the_seed():
+    from uavbench.report.figures import _without_seed
+
+    assert _without_seed("matd3-takm/paper-u4/s3") == "matd3-takm/paper-u4"
+    assert _without_seed("matd3/paper") == "matd3/paper"  # no seed part: the name itself
+    assert _without_seed("single") == "single"

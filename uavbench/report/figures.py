@@ -126,7 +126,9 @@ def trajectories(scenario, plans: dict, path: str | Path, pdf: bool = False) -> 
 
 
 def learning_curves(curves: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
-    """Reward, EE, safety and rate violations vs episode, one line per learner run."""
+    """Reward, EE, safety and rate violations vs episode, one line per learner run
+    (``label/scenario/sN``), one colour and one legend entry per learner and scenario
+    (the seeds share it), the legend below the panels."""
     plt = _plt()
     panels = [
         ("return", "episode return"),
@@ -134,17 +136,31 @@ def learning_curves(curves: dict[str, dict], path: str | Path, pdf: bool = False
         ("safety_violation_pct", "unsafe slots (%)"),
         ("rate_violation_pct", "rate violations (%)"),
     ]
+    groups = list(dict.fromkeys(_without_seed(name) for name in curves))
+    colour = {g: f"C{i % 10}" for i, g in enumerate(groups)}
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.4), layout="constrained")
     for ax, (key, title) in zip(axes, panels, strict=True):
+        labelled = set()
         for name, c in curves.items():
             if key not in c or "episode" not in c:
                 raise KeyError(f"learning curves of {name} lack {key!r} (have {sorted(c)})")
             scale = 1e-6 if key == "ee" else 1.0
-            ax.plot(c["episode"], np.asarray(c[key], dtype=float) * scale, lw=1, label=name)
+            group = _without_seed(name)
+            label = "_nolegend_" if group in labelled else group
+            labelled.add(group)
+            y = np.asarray(c[key], dtype=float) * scale
+            ax.plot(c["episode"], y, lw=1, alpha=0.8, color=colour[group], label=label)
         ax.set_xlabel("episode")
         ax.set_title(title)
-    axes[0].legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(groups), 6), fontsize=8)
     return save(fig, path, pdf)
+
+
+def _without_seed(run_name: str) -> str:
+    """``label/scenario`` of a run named ``label/scenario/sN`` (the name itself otherwise)."""
+    head, _, tail = run_name.rpartition("/")
+    return head if head and tail[:1] == "s" and tail[1:].isdigit() else run_name
 
 
 def convergence(curves: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
