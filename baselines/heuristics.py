@@ -149,8 +149,9 @@ def loiter_plan(problem: Problem) -> tuple[Plan, dict]:
                 stuck.add(m)
             else:
                 repaired[m], paths[m] = found, options[m][found]
-        blamed, misses = _rate_blame(sc, _loiter(paths, p), assignment)
-    return _loiter(paths, p), _loiter_stats(repaired, choice, options, rounds, 0, "repaired")
+        plan = _loiter(paths, p)
+        blamed, misses = _rate_blame(sc, plan, assignment)
+    return plan, _loiter_stats(repaired, choice, options, rounds, 0, "repaired")
 
 
 def _loiter(paths: list, p) -> Plan:
