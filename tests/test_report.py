@@ -282,3 +282,18 @@ def test_learning_curve_groups_drop_only_the_seed():
     assert _without_seed("matd3-takm/paper-u4/s3") == "matd3-takm/paper-u4"
     assert _without_seed("matd3/paper") == "matd3/paper"  # no seed part: the name itself
     assert _without_seed("single") == "single"
+
+
+def test_provenance_names_every_commit_of_a_store_filled_in_sessions():
+    from types import SimpleNamespace
+
+    from uavbench.report.build import _commits
+
+    def rec(commit):
+        return SimpleNamespace(provenance={"git_commit": commit})
+
+    one = "a07f602fa7d93762be965d8f6df3d741883edd63"
+    assert _commits([rec(one), rec(one)]) == f"commit `{one}`"
+    mixed = [rec(one), rec("dbe583d5c025d9955d5aceefa03f79d09b71d273-dirty"), rec(one)]
+    assert _commits(mixed) == ("2 commits (records per commit): `a07f602` (2), `dbe583d-dirty` (1)")
+    assert _commits([]) == "commit `?`"

@@ -366,8 +366,11 @@ def run_closed_loop(
 ) -> ClosedLoopResult:
     """Run method ``name`` in closed loop on ``scenario``'s world for ``seed`` and score
     the realised plan there. ``replay`` / ``track`` first solve the method open loop on
-    the undisturbed scenario (what an offline planner knows), then fly that plan."""
+    the undisturbed scenario (what an offline planner knows), then fly that plan; with a
+    ``work_dir`` that solve goes through the plan cache (:mod:`uavbench.plancache`), so a
+    sweep over disturbance levels solves it once."""
     from .methods import check_memory, make_problem
+    from .plancache import solve_once
     from .registry import get_method
     from .scenario import without_disturbances
 
@@ -381,14 +384,14 @@ def run_closed_loop(
         scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
     )
     check_memory(spec, problem.dims, settings=settings)
-    t0 = time.perf_counter()
-    offline, curves, method_stats = None, None, {}
-    if controller in ("replay", "track"):
+    offline, curves, method_stats, solve_s = None, None, {}, 0.0
+    if controller in ("replay", "track"):  # a loaded solve keeps its own wall time
         calm = replace(problem, scenario=without_disturbances(scenario))
-        solution = spec.solve(calm, settings, seed)
+        solution, solve_s = solve_once(spec, calm, settings, seed)  # once for every level
         offline, curves, method_stats = solution.plan, solution.curves, dict(solution.stats)
+    t0 = time.perf_counter()
     ctrl = make_controller(controller, spec, problem, settings, seed, offline)
-    offline_s = time.perf_counter() - t0
+    offline_s = solve_s + time.perf_counter() - t0
     t1 = time.perf_counter()
     run = rollout(scenario, ctrl, getattr(ctrl, "start_m", problem.start), seed)
     online_s = time.perf_counter() - t1

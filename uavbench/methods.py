@@ -21,7 +21,6 @@ complexity formula for the run (``op_formula``).
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,7 +56,8 @@ class Problem:
     scenario: Any
     deployment: Deployment
     work_dir: Path | None = None
-    """Where a method may cache artefacts between jobs (e.g. trained policies); None = none."""
+    """Where a method may cache artefacts between jobs (trained policies; solved plans in
+    ``plans/``, :mod:`uavbench.plancache`); None = none."""
     warm_start: Plan | None = None
     """A plan to start from instead of the method's own warm start (the closed-loop
     track's receding-horizon re-solves pass the rest of the previous solution)."""
@@ -286,7 +286,11 @@ def run_method(
     n_uavs: int | None = None,
     work_dir: str | Path | None = None,
 ) -> Result:
-    """Solve ``scenario`` with method ``name`` and score the plan with the shared evaluator."""
+    """Solve ``scenario`` with method ``name`` and score the plan with the shared evaluator.
+    With a ``work_dir`` the solve goes through the store's plan cache
+    (:func:`uavbench.plancache.solve_once`): the same solve is made once."""
+    from .plancache import solve_once
+
     spec = get_method(name)
     settings = spec.resolve_budget(budget, config)
     if scenario.disturbances.any:
@@ -298,9 +302,7 @@ def run_method(
         scenario, clustering=settings.clustering, n_uavs=n_uavs, work_dir=work_dir
     )
     check_memory(spec, problem.dims, settings=settings)
-    t0 = time.perf_counter()
-    solution = spec.solve(problem, settings, seed)
-    wall = time.perf_counter() - t0
+    solution, wall = solve_once(spec, problem, settings, seed)
     online = wall - solution.offline_s if solution.online_s is None else solution.online_s
     dims = problem.dims
     stats = {

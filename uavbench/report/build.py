@@ -11,7 +11,7 @@ checked against the one recorded at run time.
 from __future__ import annotations
 
 import datetime as dt
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -280,8 +280,24 @@ def _provenance_line(root: Path, records) -> str:
         f"Generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC by "
         f"`python -m uavbench report {root}` from {len(records)} job record(s): "
         f"{len(ok)} ok, {len(records) - len(ok)} failed; summed job wall time {wall:.0f} s. "
-        f"uavbench {prov.get('uavbench', '?')}, commit `{prov.get('git_commit', '?')}`."
+        f"uavbench {prov.get('uavbench', '?')}, {_commits(ok)}."
     )
+
+
+def _commits(records) -> str:
+    """The code the records ran with: one commit, or (a store filled over several
+    sessions) every commit with its record count, most records first."""
+    counts = Counter((r.provenance or {}).get("git_commit", "?") for r in records)
+    if len(counts) <= 1:
+        return f"commit `{next(iter(counts), '?')}`"
+    parts = [f"`{_short(c)}` ({n})" for c, n in sorted(counts.items(), key=lambda x: -x[1])]
+    return f"{len(counts)} commits (records per commit): " + ", ".join(parts)
+
+
+def _short(commit: str) -> str:
+    """``abcdef1234...-dirty`` -> ``abcdef1-dirty``."""
+    head, dirty, _ = commit.partition("-dirty")
+    return head[:7] + dirty
 
 
 ROBUSTNESS_TEXT = (
