@@ -17,7 +17,10 @@
   finished checkpoint loads the policy instead of training it, so a rollout on
   an unseen user layout (``train_scenario="paper"``) reuses the policy of the
   ``paper`` job when one exists and trains it otherwise. Two jobs training the
-  same key at once both train and write identical files (last one wins).
+  same key at once both train and write identical files (last one wins). The
+  checkpoint keeps the training's wall time (``train_wall_s``, summed over resumes);
+  the stats say how much of it came before this call (``train_wall_s_earlier``), so
+  the report charges a job that loaded a policy with the training it cost.
 * :func:`rollout` runs the trained actors without noise and returns the
   :class:`~uavbench.plan.Plan` that the evaluator scores.
 """
@@ -298,6 +301,7 @@ def _train(
         state = load_checkpoint(ckpt)
         _restore(loop, state)
         source = "cache" if state["finished"] else "resumed"
+    earlier_s = loop.train_wall_s  # training done before this call (0 for a fresh policy)
     bar = progress_bar(cfg.episodes, f"{algo} training", "episodes", loop.episode, cfg.progress)
     while loop.episode < cfg.episodes:
         row = _episode(loop, cfg)
@@ -317,6 +321,7 @@ def _train(
         "env_steps": loop.env_steps,
         "updates": loop.agent.n_updates,
         "train_wall_s": loop.train_wall_s,
+        "train_wall_s_earlier": earlier_s,
         "policy_source": source,
         "final_noise_std": _noise_std(cfg, loop.episode),
         "checkpoint": str(ckpt) if ckpt is not None else None,

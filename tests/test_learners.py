@@ -228,6 +228,8 @@ def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, preset):
     assert state["episode"] == 2 and not state["finished"]
     resumed = train.train(tiny, cfg, seed=5, checkpoint=ckpt)
     assert resumed.stats["policy_source"] == "resumed"
+    assert resumed.stats["train_wall_s_earlier"] == state["train_wall_s"] > 0
+    assert resumed.stats["train_wall_s"] > state["train_wall_s"]
     for a, b in zip(_weights(straight.agent), _weights(resumed.agent), strict=True):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     assert _without_sps(straight.curves) == _without_sps(resumed.curves)
@@ -282,6 +284,9 @@ def test_policy_cache_and_unseen_layouts(tiny, tmp_path):
     assert len(list(tmp_path.glob("matd3-tiny-*.pt"))) == 1
     again = ub.run_method("matd3", tiny, seed=0, budget="quick", config=cfg)
     assert again.stats["policy_source"] == "cache", "a finished checkpoint must be reused"
+    assert first.stats["train_wall_s_earlier"] == 0.0
+    assert again.stats["train_wall_s_earlier"] == again.stats["train_wall_s"]
+    assert again.stats["train_wall_s"] == first.stats["train_wall_s"]
     np.testing.assert_array_equal(first.plan.positions, again.plan.positions)
     # same policy on an unseen user layout: loaded, not retrained; starts at that layout's TAKM
     unseen = ub.load_scenario("tiny", user_seed=17)

@@ -297,3 +297,25 @@ def test_provenance_names_every_commit_of_a_store_filled_in_sessions():
     mixed = [rec(one), rec("dbe583d5c025d9955d5aceefa03f79d09b71d273-dirty"), rec(one)]
     assert _commits(mixed) == ("2 commits (records per commit): `a07f602` (2), `dbe583d-dirty` (1)")
     assert _commits([]) == "commit `?`"
+
+
+def test_offline_column_shows_a_loaded_policys_training_time():
+    """A learner job that loaded a cached policy reports the training it cost (the
+    checkpoint's train_wall_s), not the second it took to load; solvers keep their own."""
+    solver = {"wall_offline_s": 4.41}
+    assert tables.offline_s(solver) == 4.41
+    # records with the field: the job's own offline time plus the earlier training
+    loaded = {"train_wall_s": 2498.5, "train_wall_s_earlier": 2498.5, "wall_offline_s": 2.5}
+    trained = {"train_wall_s": 491.5, "train_wall_s_earlier": 0.0, "wall_offline_s": 605.75}
+    resumed = {"train_wall_s": 600.0, "train_wall_s_earlier": 400.0, "wall_offline_s": 250.0}
+    assert tables.offline_s(loaded) == 2501.0
+    assert tables.offline_s(trained) == 605.75  # the base plan's time stays in
+    assert tables.offline_s(resumed) == 650.0
+    # older records: from policy_source
+    for stats in (loaded, trained, resumed):
+        del stats["train_wall_s_earlier"]
+    loaded["policy_source"], trained["policy_source"] = "cache", "trained"
+    resumed["policy_source"] = "resumed"
+    assert tables.offline_s(loaded) == 2501.0
+    assert tables.offline_s(trained) == 605.75
+    assert tables.offline_s(resumed) == 600.0

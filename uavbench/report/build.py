@@ -43,8 +43,9 @@ this store reached on the same problem; **coverage** is the mean share of users 
 R_k >= R_min; **unsafe slots** the share of slots with any collision, threat or bounds
 violation; **rate viol.** the share of user-slots below R_min; **valid** counts seeds
 whose plan respects the speed, power and acceleration limits; **offline** is training
-or compilation time and **online** the time to decide the episode's plan, in seconds,
-on the machine that ran the job.
+or compilation time (a learner's policy: its training wall time from the checkpoint,
+also where the job loaded a policy another job or session trained) and **online** the
+time to decide the episode's plan, in seconds, on the machine that ran the job.
 """
 
 

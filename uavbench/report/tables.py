@@ -159,11 +159,28 @@ def ee_table(records: list[Record], references: dict[str, dict] | None = None) -
                 "unsafe slots (%)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
                 "rate viol. (%)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
                 "valid": f"{sum(bool(x['valid']) for x in m)}/{len(m)}",
-                "offline (s)": _fmt(np.mean([s["wall_offline_s"] for s in st])),
+                "offline (s)": _fmt(np.mean([offline_s(s) for s in st])),
                 "online (s)": _fmt(np.mean([s["wall_online_s"] for s in st])),
             }
         )
     return pd.DataFrame(rows)
+
+
+def offline_s(stats: dict) -> float:
+    """A run's offline time, s: the job's ``wall_offline_s`` plus, for a learner, the
+    training its policy had before the job (``train_wall_s_earlier``: another job or
+    session trained it, and the checkpoint kept its wall time), so a job that loaded a
+    cached policy shows what the training cost, not the load. Records older than that
+    field: a loaded policy (``policy_source`` cache) adds its whole ``train_wall_s``, a
+    resumed one what the job's offline time does not already cover."""
+    own = float(stats["wall_offline_s"])
+    if "train_wall_s" not in stats:
+        return own
+    earlier = stats.get("train_wall_s_earlier")
+    if earlier is None:
+        source, total = stats.get("policy_source"), float(stats["train_wall_s"])
+        earlier = {"cache": total, "resumed": max(0.0, total - own)}.get(source, 0.0)
+    return own + float(earlier)
 
 
 def violation_table(records: list[Record]) -> pd.DataFrame:
