@@ -23,6 +23,7 @@ from uavbench.runner import (
     expand_jobs,
     load_profile,
     plan_digest,
+    progress_rows,
     record_fingerprint,
     run_job,
     run_jobs,
@@ -343,3 +344,30 @@ def test_a_setting_added_later_at_its_default_is_not_a_change(tmp_path):
     rec["stats"]["settings"]["c1"] = 0.123  # ran with another value
     (job_dir / "record.json").write_text(json.dumps(rec))
     assert "c1" in finished_or_why(job_dir, job)
+
+
+def test_dry_run_counts_what_is_left_and_writes_nothing(tmp_path, capsys):
+    from uavbench.cli import main
+
+    profile = tmp_path / "two.yaml"
+    profile.write_text(
+        "name: two\nbudget: quick\nseeds: [0, 1, 2]\n"
+        "experiments: [{name: main, methods: [hover, loiter], scenarios: [tiny]}]\n"
+    )
+    out = tmp_path / "store"
+    base = ["run-all", "--profile", str(profile), "--out", str(out), "--no-progress"]
+    assert main([*base, "--seeds", "0,1", "--methods", "hover", "--no-report"]) == 0
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    capsys.readouterr()
+    assert main([*base, "--dry-run", "--jobs", "2"]) == 0
+    text = capsys.readouterr().out
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
+    assert "dry run: nothing runs" in text
+    assert re.search(r"main +hover +3 +2 +1 +[0-9.]+ s +0\.0 h", text)
+    assert re.search(r"main +loiter +3 +0 +3 +- +-", text)
+    assert "6 job(s): 2 finished, 4 left" in text
+    assert "3 left job(s) in groups with none finished are not estimated" in text
+    rows = {r["method"]: r for r in progress_rows(expand_jobs(load_profile(profile))[0], out)}
+    assert rows["hover"]["finished"] == 2 and rows["hover"]["left"] == 1
+    assert rows["hover"]["left_est_s"] == pytest.approx(rows["hover"]["mean_job_s"])
+    assert rows["loiter"]["mean_job_s"] is None

@@ -315,6 +315,8 @@ def cmd_run_all(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
+    if args.dry_run:
+        return _dry_run(profile["name"], jobs, out, args.jobs)
     t0 = time.perf_counter()
     validate_jobs([j for j in jobs if j.budget != "tuned"])  # before any (long) tuning
     tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
@@ -343,6 +345,23 @@ def cmd_run_all(args) -> int:
         written = build_report(out, pdf=args.pdf)
         print(f"report: {written['report']}")
     return 1 if counts["failed"] else 0
+
+
+def _dry_run(name: str, jobs, out: Path, n_workers: int | None) -> int:
+    """``run-all --dry-run``: what the store has left, and nothing else."""
+    import os
+
+    from .runner import progress_rows, progress_text, validate_jobs
+    from .tuning import TuneError, resolve_tuned_jobs
+
+    try:
+        jobs = resolve_tuned_jobs(jobs, out)
+    except TuneError as exc:  # not tuned yet: those jobs count as not run
+        print(f"note: {exc}", file=sys.stderr)
+    validate_jobs([j for j in jobs if j.budget != "tuned"])
+    print(f"profile {name}: {len(jobs)} job(s) -> {out} (dry run: nothing runs)")
+    print(progress_text(progress_rows(jobs, out), n_workers or os.cpu_count() or 1))
+    return 0
 
 
 def cmd_report(args) -> int:
@@ -510,6 +529,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print, per experiment and method, the jobs the store has finished and left "
+        "(with their measured mean job time and an estimate of what is left), and exit "
+        "without running or writing anything",
+    )
     p.set_defaults(func=cmd_run_all)
 
     p = sub.add_parser(

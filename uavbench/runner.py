@@ -843,6 +843,69 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     return counts
 
 
+def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
+    """What a run-all on ``root`` has left, per experiment and method label (``--dry-run``):
+    jobs, finished (ok, verified and not stale, as :func:`finished_or_why` decides), left,
+    and the measured job wall time of the finished ones (mean, s; None when none has
+    finished). Reads the store only: nothing runs and nothing is written."""
+    root = Path(root)
+    groups: dict[tuple[str, str], dict] = {}
+    for job in jobs:
+        row = groups.setdefault(
+            (job.experiment, job.label),
+            {"experiment": job.experiment, "method": job.label, "jobs": 0, "finished": 0},
+        )
+        row["jobs"] += 1
+        row.setdefault("_walls", [])
+        if finished_or_why(root / "runs" / job.dirname, job) is None:
+            row["finished"] += 1
+            row["_walls"].append(store.read_record(root / "runs" / job.dirname).wall_s)
+    rows = []
+    for row in groups.values():
+        walls = [w for w in row.pop("_walls") if w is not None]
+        mean = float(np.mean(walls)) if walls else None
+        left = row["jobs"] - row["finished"]
+        rows.append(
+            {
+                **row,
+                "left": left,
+                "mean_job_s": mean,
+                "left_est_s": None if mean is None else left * mean,
+            }
+        )
+    return rows
+
+
+def progress_text(rows: list[dict], n_workers: int) -> str:
+    """``--dry-run``'s table and totals. The estimate extrapolates each group's measured
+    mean to its jobs left; groups with nothing finished are counted, not guessed."""
+
+    def hours(seconds: float) -> str:
+        return f"{seconds / 3600:.1f} h"
+
+    head = f"{'experiment':16s} {'method':22s} {'jobs':>5s} {'done':>5s} {'left':>5s}"
+    lines = [head + f" {'mean job':>10s} {'left (est.)':>12s}"]
+    for r in rows:
+        mean = "-" if r["mean_job_s"] is None else f"{r['mean_job_s']:.1f} s"
+        est = "-" if r["left_est_s"] is None else hours(r["left_est_s"])
+        lines.append(
+            f"{r['experiment']:16s} {r['method']:22s} {r['jobs']:5d} {r['finished']:5d} "
+            f"{r['left']:5d} {mean:>10s} {est:>12s}"
+        )
+    total = sum(r["jobs"] for r in rows)
+    done = sum(r["finished"] for r in rows)
+    measured = [r for r in rows if r["left_est_s"] is not None]
+    est_s = sum(r["left_est_s"] for r in measured)
+    unmeasured = sum(r["left"] for r in rows if r["left_est_s"] is None)
+    lines.append(
+        f"{total} job(s): {done} finished, {total - done} left. The left jobs of groups with a "
+        f"finished run: about {hours(est_s)} of job time ({hours(est_s / n_workers)} on "
+        f"{n_workers} worker(s)); {unmeasured} left job(s) in groups with none finished "
+        "are not estimated. Bound tasks are not counted."
+    )
+    return "\n".join(lines)
+
+
 def record_fingerprint(record: store.Record) -> dict:
     """What must agree between executors: job, status, metrics, per-slot arrays."""
     keep = ("key", "config_hash", "status", "metrics", "per_slot", "final_rates_bps", "error")
