@@ -1,4 +1,4 @@
-# The paper's experiments at the paper's budgets (hours on 2 cores; see README).
+# The paper's experiments at the paper's budgets (days on 2 cores; see README).
 name: paper
 description: "The paper's experiments at the paper's budgets"
 budget: paper
