@@ -371,3 +371,32 @@ def test_dry_run_counts_what_is_left_and_writes_nothing(tmp_path, capsys):
     assert rows["hover"]["finished"] == 2 and rows["hover"]["left"] == 1
     assert rows["hover"]["left_est_s"] == pytest.approx(rows["hover"]["mean_job_s"])
     assert rows["loiter"]["mean_job_s"] is None
+
+
+def test_jobs_run_in_seed_rounds():
+    """Every method's first seed, then every method's second: a run stopped anywhere
+    leaves the methods with about as many seeds each."""
+    from uavbench.runner import seed_rounds
+
+    def job(label, seed, scenario="paper"):
+        return Job(
+            experiment="e",
+            method="hover",
+            label=label,
+            scenario=scenario,
+            scenario_label=scenario,
+            seed=seed,
+        )
+
+    jobs = [job("a", s) for s in (3, 1, 2)] + [job("b", s) for s in (3, 1)]
+    jobs += [job("a", 1, "tiny")]
+    order = [(j.label, j.scenario_label, j.seed) for j in seed_rounds(jobs)]
+    assert order == [
+        ("a", "paper", 3),
+        ("b", "paper", 3),
+        ("a", "tiny", 1),
+        ("a", "paper", 1),
+        ("b", "paper", 1),
+        ("a", "paper", 2),
+    ]
+    assert sorted(seed_rounds(jobs), key=jobs.index) == jobs  # a permutation

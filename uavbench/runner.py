@@ -786,8 +786,9 @@ def run_jobs(
 ) -> dict:
     """Run the jobs not yet finished, and the bound tasks (:class:`BoundTask`) of the
     problems that jobs of ``bound_experiments`` run on and the store lacks, first (they
-    are the longest); returns counts {done, failed, skipped, bounds}. The store is locked
-    meanwhile (:func:`store.locked`; ``wait`` queues behind another run)."""
+    are the longest), then the jobs in :func:`seed_rounds`; returns counts {done, failed,
+    skipped, bounds}. The store is locked meanwhile (:func:`store.locked`; ``wait`` queues
+    behind another run)."""
     if isinstance(n_workers, bool) or (
         n_workers is not None and not (isinstance(n_workers, int) and n_workers >= 1)
     ):
@@ -819,7 +820,7 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0}
     if skipped:
         log(f"{skipped} finished job(s) found in {root}, skipped")
-    todo = [*record_scenarios(jobs, root, bound_experiments), *todo]
+    todo = [*record_scenarios(jobs, root, bound_experiments), *seed_rounds(todo)]
     if not todo:
         return counts
     n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo)))
@@ -841,6 +842,23 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     finally:
         bar.close()
     return counts
+
+
+def seed_rounds(jobs: list[Job]) -> list[Job]:
+    """The jobs in rounds: the first seed of every method and scenario, then the second,
+    and so on, in profile order within a round. A long profile filled over several
+    sessions thus stops with every method at about as many seeds as the others (and a
+    one-seed report of everything after the first round), not with the first experiments
+    complete and the last ones empty."""
+    seen: dict[tuple, list[int]] = {}
+    rounds = []
+    for job in jobs:
+        seeds = seen.setdefault((job.experiment, job.label, job.scenario_label), [])
+        if job.seed not in seeds:
+            seeds.append(job.seed)
+        rounds.append(seeds.index(job.seed))
+    order = sorted(range(len(jobs)), key=lambda i: rounds[i])  # stable: profile order
+    return [jobs[i] for i in order]
 
 
 def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
