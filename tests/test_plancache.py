@@ -156,3 +156,12 @@ def test_runner_jobs_of_a_sweep_share_one_solve(tmp_path):
     assert records["calm"].stats["plan_cache"] == "solved"
     assert records["wind-3"].stats["plan_cache"] == "loaded"
     assert len(entries(tmp_path / "policies")) == 1
+
+
+def test_entry_names_stay_inside_the_cache_folder(tiny, tmp_path):
+    spec = get_method("hover")
+    key = cache_key(spec, make_problem(tiny), spec.resolve_budget("quick", None), 0)
+    key["scenario"] = "../../etc/my scenario"
+    plan_path, meta_path = entry_paths(tmp_path, key)
+    assert plan_path.parent == meta_path.parent == tmp_path / PLANS
+    assert "/" not in plan_path.name and " " not in plan_path.name

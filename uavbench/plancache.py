@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import time
 from pathlib import Path
 
@@ -80,10 +81,8 @@ def cache_key(spec, problem, settings, seed: int) -> dict:
 def entry_paths(work_dir: Path, key: dict) -> tuple[Path, Path]:
     """(plan .npz, sidecar .json) of the entry for ``key``."""
     digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
-    stem = (
-        f"{key['method']}-{key['scenario']}-m{key['deployment']['n_uavs']}-s{key['seed']}-"
-        f"{digest[:16]}"
-    )
+    readable = f"{key['method']}-{key['scenario']}-m{key['deployment']['n_uavs']}-s{key['seed']}"
+    stem = f"{re.sub(r'[^A-Za-z0-9._-]', '_', readable)}-{digest[:16]}"  # a name, not a path
     folder = Path(work_dir) / PLANS
     return folder / f"{stem}.npz", folder / f"{stem}.json"
 
