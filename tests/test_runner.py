@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -388,15 +389,20 @@ def test_jobs_run_in_seed_rounds():
             seed=seed,
         )
 
-    jobs = [job("a", s) for s in (3, 1, 2)] + [job("b", s) for s in (3, 1)]
-    jobs += [job("a", 1, "tiny")]
-    order = [(j.label, j.scenario_label, j.seed) for j in seed_rounds(jobs)]
+    # profile order: methods outer, scenarios, seeds inner (as expand_jobs makes them)
+    jobs = [job("a", s) for s in (3, 1, 2)] + [job("a", 1, "tiny")]
+    jobs += [job("b", s) for s in (3, 1)] + [job("b", s, "tiny") for s in (1, 2)]
+    later = dataclasses.replace(job("a", 3), experiment="f")
+    order = [(j.experiment, j.label, j.scenario_label, j.seed) for j in seed_rounds(jobs + [later])]
     assert order == [
-        ("a", "paper", 3),
-        ("b", "paper", 3),
-        ("a", "tiny", 1),
-        ("a", "paper", 1),
-        ("b", "paper", 1),
-        ("a", "paper", 2),
+        ("e", "a", "paper", 3),  # round 1, scenario by scenario
+        ("e", "b", "paper", 3),
+        ("e", "a", "tiny", 1),
+        ("e", "b", "tiny", 1),
+        ("f", "a", "paper", 3),  # the next experiment's round 1
+        ("e", "a", "paper", 1),  # round 2
+        ("e", "b", "paper", 1),
+        ("e", "b", "tiny", 2),
+        ("e", "a", "paper", 2),  # round 3
     ]
     assert sorted(seed_rounds(jobs), key=jobs.index) == jobs  # a permutation

@@ -846,18 +846,27 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
 
 def seed_rounds(jobs: list[Job]) -> list[Job]:
     """The jobs in rounds: the first seed of every method and scenario, then the second,
-    and so on, in profile order within a round. A long profile filled over several
-    sessions thus stops with every method at about as many seeds as the others (and a
-    one-seed report of everything after the first round), not with the first experiments
-    complete and the last ones empty."""
+    and so on. A long profile filled over several sessions thus stops with every method
+    at about as many seeds as the others (and a one-seed report of everything after the
+    first round), not with the first experiments complete and the last ones empty.
+
+    Within a round, experiments keep their profile order and each runs scenario by
+    scenario (every method on its first scenario, then on its second). Jobs that share
+    a cached artefact, a sweep's levels sharing one policy or offline solve, then sit a
+    whole scenario apart: the first has usually finished, and stored it, before a
+    parallel worker starts the next, instead of both computing it at once."""
     seen: dict[tuple, list[int]] = {}
-    rounds = []
+    first: dict[tuple, int] = {}
+    keys = []
     for job in jobs:
         seeds = seen.setdefault((job.experiment, job.label, job.scenario_label), [])
         if job.seed not in seeds:
             seeds.append(job.seed)
-        rounds.append(seeds.index(job.seed))
-    order = sorted(range(len(jobs)), key=lambda i: rounds[i])  # stable: profile order
+        exp = first.setdefault(("experiment", job.experiment), len(first))
+        scen = first.setdefault(("scenario", job.experiment, job.scenario_label), len(first))
+        method = first.setdefault(("method", job.experiment, job.label), len(first))
+        keys.append((seeds.index(job.seed), exp, scen, method))
+    order = sorted(range(len(jobs)), key=lambda i: keys[i])
     return [jobs[i] for i in order]
 
 
