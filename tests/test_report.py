@@ -319,3 +319,14 @@ def test_offline_column_shows_a_loaded_policys_training_time():
     assert tables.offline_s(loaded) == 2501.0
     assert tables.offline_s(trained) == 605.75
     assert tables.offline_s(resumed) == 600.0
+
+
+def test_opso_finding_quotes_the_papers_numbers_the_right_way_round():
+    """The paper has OPSO ahead (5.30e6 vs. GPSO 3.90e6 bit/J); the finding says OPSO
+    cannot *beat* GPSO by that margin and quotes the numbers from the reference file."""
+    ref = tables.paper_reference()["ee_bit_per_joule"]
+    assert ref["opso"] > ref["gpso"]
+    finding = tables.inconsistencies()[-1]
+    assert "cannot beat GPSO" in finding
+    assert f"OPSO {ref['opso']:.2e} vs. GPSO {ref['gpso']:.2e} bit/J" in finding
+    assert "5.30e+06" in finding and "3.90e+06" in finding

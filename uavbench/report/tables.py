@@ -387,11 +387,12 @@ INCONSISTENCIES = [
 
 
 OPSO_FINDING = (
-    "OPSO (power free) cannot lose to GPSO (every power at P_max) by the paper's margin "
+    "OPSO (power free) cannot beat GPSO (every power at P_max) by the paper's margin "
     "inside the paper's own model: on `paper`, lowering the transmit power below P_max "
-    "lowers EE{measured}, and OPSO's search space contains GPSO's answer (its swarm is "
-    "seeded with the all-P_max particle), so it can at best tie GPSO there; the paper's "
-    "OPSO 3.90e6 vs. GPSO 5.30e6 bit/J gap cannot be reproduced."
+    "lowers EE{measured}, so the best powers are P_max, GPSO's, and OPSO can at best tie "
+    "GPSO there (its search space contains GPSO's answer: its swarm is seeded with the "
+    "all-P_max particle); the paper's OPSO {opso:.2e} vs. GPSO {gpso:.2e} bit/J gap cannot "
+    "be reproduced."
 )
 
 
@@ -411,7 +412,9 @@ def inconsistencies(power_sweep: dict | None = None) -> list[str]:
                 if f in ee
             ]
             measured = f" (loiter plan on `paper`: {', '.join(parts)}; power-sweep figure)"
-    return [*INCONSISTENCIES, OPSO_FINDING.format(measured=measured)]
+    ee_paper = paper_reference()["ee_bit_per_joule"]
+    finding = OPSO_FINDING.format(measured=measured, opso=ee_paper["opso"], gpso=ee_paper["gpso"])
+    return [*INCONSISTENCIES, finding]
 
 
 GAP_TEXT = (
