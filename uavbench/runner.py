@@ -845,8 +845,8 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
 
 
 def seed_rounds(jobs: list[Job]) -> list[Job]:
-    """The jobs in rounds: the first seed of every method and scenario, then the second,
-    and so on. A long profile filled over several sessions thus stops with every method
+    """The jobs in rounds: the first seed still to run of every method and scenario, then
+    the second, and so on. A long profile filled over several sessions thus stops with every method
     at about as many seeds as the others (and a one-seed report of everything after the
     first round), not with the first experiments complete and the last ones empty.
 
@@ -883,10 +883,10 @@ def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
             {"experiment": job.experiment, "method": job.label, "jobs": 0, "finished": 0},
         )
         row["jobs"] += 1
-        row.setdefault("_walls", [])
+        walls = row.setdefault("_walls", [])
         if finished_or_why(root / "runs" / job.dirname, job) is None:
             row["finished"] += 1
-            row["_walls"].append(store.read_record(root / "runs" / job.dirname).wall_s)
+            walls.append(store.read_record(root / "runs" / job.dirname).wall_s)
     rows = []
     for row in groups.values():
         walls = [w for w in row.pop("_walls") if w is not None]
