@@ -2,7 +2,7 @@
 
 User mistakes (a bad scenario, plan, profile, method name or argument) print one
 line on stderr and exit with status 2; no traceback (set UAVBENCH_DEBUG=1 to see one).
-``run`` and ``run-all`` exit with 1 when a job failed.
+``run`` and ``run-all`` exit with 1 when a job failed, ``merge`` when it refused a job.
 """
 
 from __future__ import annotations
@@ -364,6 +364,21 @@ def _dry_run(name: str, jobs, out: Path, n_workers: int | None) -> int:
     return 0
 
 
+def cmd_merge(args) -> int:
+    from .merge import merge_stores
+
+    counts = merge_stores(args.dest, args.sources, wait=args.wait)
+    print(
+        f"merged into {args.dest}: {counts.jobs} job(s), {counts.bounds} bound file(s), "
+        f"{counts.scenarios} scenario fact(s), {counts.cached} cached policy or plan "
+        f"file(s); {counts.kept} job(s) already there, {counts.failed_skipped} failed "
+        f"job(s) not copied, {len(counts.refused)} refused"
+    )
+    for line in counts.refused:
+        print(f"refused {line}", file=sys.stderr)
+    return 1 if counts.refused else 0
+
+
 def cmd_report(args) -> int:
     from .report.build import build_report
 
@@ -544,6 +559,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("results", type=Path, help="results store directory (run-all --out)")
     p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser(
+        "merge",
+        help="copy into DEST the finished, verified jobs (and bounds, scenario facts, "
+        "cached policies and plans) of other stores that DEST lacks",
+    )
+    p.add_argument("dest", type=Path, help="the store to merge into (created if absent)")
+    p.add_argument("sources", type=Path, nargs="+", help="stores to copy from")
+    p.add_argument(
+        "--wait",
+        action="store_true",
+        help="when a run-all holds DEST, wait for it instead of refusing",
+    )
+    p.set_defaults(func=cmd_merge)
     return parser
 
 

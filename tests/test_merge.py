@@ -1,0 +1,96 @@
+"""Merging stores filled apart (uavbench/merge.py): the merged store is what one run-all
+of every job writes; unverifiable jobs are refused; the destination is locked."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from uavbench import store
+from uavbench.cli import main
+from uavbench.merge import STAGING, merge_stores
+from uavbench.runner import record_fingerprint
+
+PROFILE = (
+    "name: split\nbudget: quick\nseeds: [0, 1]\n"
+    "experiments: [{name: main, bounds: true, methods: [hover, loiter], scenarios: [tiny]}]\n"
+)
+
+
+def run_all(profile, out, *extra):
+    base = ["run-all", "--profile", str(profile), "--out", str(out), "--no-progress"]
+    assert main([*base, "--no-report", "--jobs", "1", *extra]) == 0
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    """The same profile run whole, and in two seed slices into two stores."""
+    root = tmp_path_factory.mktemp("merge")
+    profile = root / "split.yaml"
+    profile.write_text(PROFILE)
+    run_all(profile, root / "whole")
+    run_all(profile, root / "a", "--seeds", "0")
+    run_all(profile, root / "b", "--seeds", "1")
+    return root, profile
+
+
+def fingerprints(root):
+    return {r.path.name: record_fingerprint(r) for r in store.load_records(root)}
+
+
+def test_merged_slices_equal_one_whole_run(stores, tmp_path, capsys):
+    root, profile = stores
+    merged = tmp_path / "merged"
+    assert main(["merge", str(merged), str(root / "a"), str(root / "b")]) == 0
+    assert "merged into" in capsys.readouterr().out
+    assert fingerprints(merged) == fingerprints(root / "whole")
+    assert store.read_references(merged).keys() == store.read_references(root / "whole").keys()
+    assert len(store.read_scenario_facts(merged)) == 1
+    assert not (merged / STAGING).exists()
+    capsys.readouterr()
+    run_all(profile, merged)  # nothing left to run: every job is found finished
+    assert "4 finished job(s) found" in capsys.readouterr().out
+    again = merge_stores(merged, [root / "a"])  # merging twice copies nothing
+    assert (again.jobs, again.kept, again.bounds, again.scenarios) == (0, 2, 0, 0)
+
+
+def test_an_unverifiable_job_is_refused_and_not_copied(stores, tmp_path, capsys):
+    root, _ = stores
+    src = tmp_path / "src"
+    shutil.copytree(root / "a", src)
+    job_dir = next(d for d in (src / "runs").iterdir() if "hover" in d.name)
+    record = json.loads((job_dir / store.RECORD).read_text())
+    record["metrics"]["ee"] *= 1.01  # an edited result
+    (job_dir / store.RECORD).write_text(json.dumps(record))
+    dest = tmp_path / "dest"
+    assert main(["merge", str(dest), str(src)]) == 1
+    captured = capsys.readouterr()
+    assert "1 refused" in captured.out and "metrics were edited" in captured.err
+    assert not (dest / "runs" / job_dir.name).exists()
+    assert len(fingerprints(dest)) == 1  # the loiter job came over
+
+
+def test_a_failed_destination_job_is_replaced_and_a_finished_one_kept(stores, tmp_path):
+    root, _ = stores
+    dest = tmp_path / "dest"
+    shutil.copytree(root / "a", dest)
+    failed, kept = sorted((dest / "runs").iterdir())
+    record = json.loads((failed / store.RECORD).read_text())
+    record["status"] = "failed"
+    (failed / store.RECORD).write_text(json.dumps(record))
+    counts = merge_stores(dest, [root / "a"])
+    assert (counts.jobs, counts.kept) == (1, 1)
+    assert fingerprints(dest) == fingerprints(root / "a")
+
+
+def test_bad_merges_are_one_line_errors(stores, tmp_path, capsys):
+    root, _ = stores
+    assert main(["merge", str(tmp_path / "d"), str(tmp_path / "nowhere")]) == 2
+    assert "no results store here" in capsys.readouterr().err
+    assert main(["merge", str(root / "a"), str(root / "a")]) == 2
+    assert "cannot be merged into itself" in capsys.readouterr().err
+    with store.locked(tmp_path / "busy"):
+        assert main(["merge", str(tmp_path / "busy"), str(root / "a")]) == 2
+    assert "in use by another run-all" in capsys.readouterr().err

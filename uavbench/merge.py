@@ -1,0 +1,137 @@
+"""Merge results stores filled apart: on other machines, in other sessions, under other
+``--out`` folders (for example one ``run-all --seeds`` slice of a long profile each).
+
+:func:`merge_stores` copies into the destination store
+
+* every finished job of a source that verifies (:func:`uavbench.store.verify_record`)
+  and that the destination lacks: a job is its directory name (key and config hash),
+  so a job already finished and verified in the destination is kept as it is, and a
+  failed or unverifiable one there is replaced;
+* the bound files (``bounds/``) and scenario facts (``scenarios/``) it lacks;
+* the caches it lacks: trained policies (``policies/*.pt``) and solved plans
+  (``policies/plans/``), so later jobs in the destination load them.
+
+A source job that does not verify is refused, named with the reason, and not copied;
+failed source jobs are not copied (``run-all`` on the destination runs them). The
+destination is locked like a run-all (:func:`uavbench.store.locked`), and every copy
+lands whole or not at all: a job directory is assembled under ``.merge-tmp/`` and
+renamed into ``runs/``; a file is copied to its temporary sibling and renamed. A merged
+store is what one run-all of all the jobs would have written: ``report`` reads it and
+``run-all`` skips its jobs (it still redoes a job whose settings went stale).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import store
+from .atomic import TMP_SUFFIX, temporary_path
+
+STAGING = ".merge-tmp"
+"""Folder of the destination where a job directory is assembled before its rename."""
+CACHE = "policies"
+"""The runner's cache folder (trained policies; solved plans in ``plans/``)."""
+
+
+@dataclass
+class MergeCounts:
+    """What one :func:`merge_stores` did."""
+
+    jobs: int = 0
+    kept: int = 0
+    """Source jobs the destination already had, finished and verified."""
+    failed_skipped: int = 0
+    """Failed source jobs (not copied)."""
+    bounds: int = 0
+    scenarios: int = 0
+    cached: int = 0
+    refused: list[str] = field(default_factory=list)
+    """``key (dir): reason`` of each source job that did not verify."""
+
+
+def merge_stores(dest: str | Path, sources: list[str | Path], wait: bool = False) -> MergeCounts:
+    """Copy what ``dest`` lacks from each store in ``sources`` (see the module doc)."""
+    dest = Path(dest)
+    for src in map(Path, sources):
+        if not (src / "runs").is_dir():
+            raise store.StoreError(f"{src}: no results store here (expected {src / 'runs'})")
+        if src.resolve() == dest.resolve():
+            raise store.StoreError(f"{src}: a store cannot be merged into itself")
+    counts = MergeCounts()
+    with store.locked(dest, wait=wait):
+        (dest / "runs").mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(dest / STAGING, ignore_errors=True)  # a killed merge's leftovers
+        for src in map(Path, sources):
+            _merge_jobs(src, dest, counts)
+            counts.bounds += _copy_missing(src / store.BOUNDS, dest / store.BOUNDS, "*.json")
+            counts.scenarios += _copy_missing(
+                src / store.SCENARIOS, dest / store.SCENARIOS, "*.json"
+            )
+            counts.cached += _copy_missing(src / CACHE, dest / CACHE, "*.pt")
+            plans_src, plans_dest = src / CACHE / "plans", dest / CACHE / "plans"
+            counts.cached += _copy_missing(plans_src, plans_dest, "*.npz")  # plans first:
+            counts.cached += _copy_missing(plans_src, plans_dest, "*.json")  # json commits
+        shutil.rmtree(dest / STAGING, ignore_errors=True)
+    return counts
+
+
+def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
+    for job_dir in sorted((src / "runs").iterdir()):
+        if not job_dir.is_dir():
+            continue
+        try:
+            rec = store.read_record(job_dir)
+        except store.StoreError as exc:
+            counts.refused.append(f"{job_dir.name}: {exc}")
+            continue
+        if rec is None:
+            continue  # never finished there
+        if not rec.ok:
+            counts.failed_skipped += 1
+            continue
+        why = store.verify_record(rec)
+        if why is not None:
+            counts.refused.append(f"{rec.key} ({job_dir.name}): {why}")
+            continue
+        target = dest / "runs" / job_dir.name
+        if _finished(target):
+            counts.kept += 1
+            continue
+        staged = dest / STAGING / job_dir.name
+        staged.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copytree(job_dir, staged, ignore=shutil.ignore_patterns(f".*{TMP_SUFFIX}"))
+        if target.exists():  # a failed, partial or unverifiable job: replaced whole
+            shutil.rmtree(target)
+        os.replace(staged, target)
+        counts.jobs += 1
+
+
+def _finished(job_dir: Path) -> bool:
+    try:
+        rec = store.read_record(job_dir)
+    except store.StoreError:
+        return False
+    return rec is not None and rec.ok and store.verify_record(rec) is None
+
+
+def _copy_missing(src: Path, dest: Path, pattern: str) -> int:
+    """Copy the files of ``src`` matching ``pattern`` that ``dest`` lacks; returns how many."""
+    if not src.is_dir():
+        return 0
+    copied = 0
+    for path in sorted(src.glob(pattern)):
+        target = dest / path.name
+        if not path.is_file() or path.name.startswith(".") or target.exists():
+            continue
+        dest.mkdir(parents=True, exist_ok=True)
+        tmp = temporary_path(target)
+        try:
+            shutil.copyfile(path, tmp)
+            os.replace(tmp, target)
+        finally:
+            tmp.unlink(missing_ok=True)
+        copied += 1
+    return copied
