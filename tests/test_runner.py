@@ -372,6 +372,10 @@ def test_dry_run_counts_what_is_left_and_writes_nothing(tmp_path, capsys):
     assert rows["hover"]["finished"] == 2 and rows["hover"]["left"] == 1
     assert rows["hover"]["left_est_s"] == pytest.approx(rows["hover"]["mean_job_s"])
     assert rows["loiter"]["mean_job_s"] is None
+    assert main([*base, "--no-report"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--dry-run"]) == 0
+    assert "6 job(s): all finished, nothing left to run." in capsys.readouterr().out
 
 
 def test_jobs_run_in_seed_rounds():

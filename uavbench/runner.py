@@ -924,6 +924,9 @@ def progress_text(rows: list[dict], n_workers: int) -> str:
     measured = [r for r in rows if r["left_est_s"] is not None]
     est_s = sum(r["left_est_s"] for r in measured)
     unmeasured = sum(r["left"] for r in rows if r["left_est_s"] is None)
+    if done == total:
+        lines.append(f"{total} job(s): all finished, nothing left to run.")
+        return "\n".join(lines)
     lines.append(
         f"{total} job(s): {done} finished, {total - done} left. The left jobs of groups with a "
         f"finished run: about {hours(est_s)} of job time ({hours(est_s / n_workers)} on "
