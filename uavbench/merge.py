@@ -15,7 +15,7 @@ A source job that does not verify is refused, named with the reason, and not cop
 failed source jobs are not copied (``run-all`` on the destination runs them). The
 destination is locked like a run-all (:func:`uavbench.store.locked`), and every copy
 lands whole or not at all: a job directory is assembled under ``.merge-tmp/`` and
-renamed into ``runs/``; a file is copied to its temporary sibling and renamed. A merged
+renamed into ``runs/``; a file is copied through :func:`uavbench.atomic.atomic_open`. A merged
 store is what one run-all of all the jobs would have written: ``report`` reads it and
 ``run-all`` skips its jobs (it still redoes a job whose settings went stale).
 """
@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import store
-from .atomic import TMP_SUFFIX, temporary_path
+from .atomic import TMP_SUFFIX, atomic_open
+from .runner import finished_or_why
 
 STAGING = ".merge-tmp"
 """Folder of the destination where a job directory is assembled before its rename."""
@@ -97,7 +98,7 @@ def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
             counts.refused.append(f"{rec.key} ({job_dir.name}): {why}")
             continue
         target = dest / "runs" / job_dir.name
-        if _finished(target):
+        if finished_or_why(target) is None:
             counts.kept += 1
             continue
         staged = dest / STAGING / job_dir.name
@@ -107,14 +108,6 @@ def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
             shutil.rmtree(target)
         os.replace(staged, target)
         counts.jobs += 1
-
-
-def _finished(job_dir: Path) -> bool:
-    try:
-        rec = store.read_record(job_dir)
-    except store.StoreError:
-        return False
-    return rec is not None and rec.ok and store.verify_record(rec) is None
 
 
 def _copy_missing(src: Path, dest: Path, pattern: str) -> int:
@@ -127,11 +120,7 @@ def _copy_missing(src: Path, dest: Path, pattern: str) -> int:
         if not path.is_file() or path.name.startswith(".") or target.exists():
             continue
         dest.mkdir(parents=True, exist_ok=True)
-        tmp = temporary_path(target)
-        try:
-            shutil.copyfile(path, tmp)
-            os.replace(tmp, target)
-        finally:
-            tmp.unlink(missing_ok=True)
+        with open(path, "rb") as src_fh, atomic_open(target, "wb") as fh:
+            shutil.copyfileobj(src_fh, fh)
         copied += 1
     return copied
