@@ -94,3 +94,28 @@ def test_bad_merges_are_one_line_errors(stores, tmp_path, capsys):
     with store.locked(tmp_path / "busy"):
         assert main(["merge", str(tmp_path / "busy"), str(root / "a")]) == 2
     assert "in use by another run-all" in capsys.readouterr().err
+
+
+def test_facts_of_a_problem_the_destination_has_under_another_label_are_skipped(stores, tmp_path):
+    root, _ = stores
+    src, dest = tmp_path / "src", tmp_path / "dest"
+    shutil.copytree(root / "a", src)
+    shutil.copytree(root / "a", dest)
+    (facts_file,) = (src / store.SCENARIOS).glob("*.json")
+    facts_file.rename(facts_file.with_name("other-label-" + facts_file.name))
+    assert merge_stores(dest, [src]).scenarios == 0  # same problem, another file name
+    assert len(store.read_scenario_facts(dest)) == 1
+    facts = json.loads(next((src / store.SCENARIOS).glob("*.json")).read_text())
+    facts["spec"]["user_seed"] = 12345  # another problem: copied
+    (src / store.SCENARIOS / "new.json").write_text(json.dumps(facts))
+    assert merge_stores(dest, [src]).scenarios == 1
+    assert len(store.read_scenario_facts(dest)) == 2
+
+
+def test_unreadable_source_facts_are_a_one_line_error(stores, tmp_path, capsys):
+    root, _ = stores
+    src = tmp_path / "src"
+    shutil.copytree(root / "a", src)
+    (src / store.SCENARIOS / "broken.json").write_text("{not json")
+    assert main(["merge", str(tmp_path / "dest"), str(src)]) == 2
+    assert "unreadable scenario facts" in capsys.readouterr().err

@@ -7,7 +7,8 @@
   and that the destination lacks: a job is its directory name (key and config hash),
   so a job already finished and verified in the destination is kept as it is, and a
   failed or unverifiable one there is replaced;
-* the bound files (``bounds/``) and scenario facts (``scenarios/``) it lacks;
+* the bound files (``bounds/``) it lacks, and the scenario facts (``scenarios/``) of
+  the problems it has none for (under any label);
 * the caches it lacks: trained policies (``policies/*.pt``) and solved plans
   (``policies/plans/``), so later jobs in the destination load them.
 
@@ -68,9 +69,7 @@ def merge_stores(dest: str | Path, sources: list[str | Path], wait: bool = False
         for src in map(Path, sources):
             _merge_jobs(src, dest, counts)
             counts.bounds += _copy_missing(src / store.BOUNDS, dest / store.BOUNDS, "*.json")
-            counts.scenarios += _copy_missing(
-                src / store.SCENARIOS, dest / store.SCENARIOS, "*.json"
-            )
+            counts.scenarios += _copy_missing_facts(src, dest)
             counts.cached += _copy_missing(src / CACHE, dest / CACHE, "*.pt")
             plans_src, plans_dest = src / CACHE / "plans", dest / CACHE / "plans"
             counts.cached += _copy_missing(plans_src, plans_dest, "*.npz")  # plans first:
@@ -108,6 +107,24 @@ def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
             shutil.rmtree(target)
         os.replace(staged, target)
         counts.jobs += 1
+
+
+def _copy_missing_facts(src: Path, dest: Path) -> int:
+    """Copy the scenario facts of the problems ``dest`` has no facts for.
+
+    Facts are read by problem (:func:`uavbench.store.problem_key` of their spec), not by
+    file name: a problem the destination has under another label (``calm`` and
+    ``paper``, say) is skipped, so each problem keeps one facts file."""
+    known = {store.problem_key(f["spec"]) for f in store.read_scenario_facts(dest)}
+    copied = 0
+    for path in sorted((src / store.SCENARIOS).glob("*.json")):
+        facts = store.read_scenario_facts_file(path)
+        key = store.problem_key(facts["spec"])
+        if key in known:
+            continue
+        copied += _copy_missing(path.parent, dest / store.SCENARIOS, path.name)
+        known.add(key)
+    return copied
 
 
 def _copy_missing(src: Path, dest: Path, pattern: str) -> int:

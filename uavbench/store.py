@@ -319,16 +319,24 @@ def write_scenario_facts(root: Path, name: str, facts: dict) -> None:
 
 def read_scenario_facts(root: Path) -> list[dict]:
     """Every scenario's facts written by :func:`write_scenario_facts`."""
-    out = []
-    for path in sorted((Path(root) / SCENARIOS).glob("*.json")):
-        try:
-            out.append(json.loads(path.read_text()))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise StoreError(
-                f"{path}: unreadable scenario facts ({exc}); delete the file and "
-                "run the same run-all again to rewrite it"
-            ) from exc
-    return out
+    return [read_scenario_facts_file(p) for p in sorted((Path(root) / SCENARIOS).glob("*.json"))]
+
+
+def read_scenario_facts_file(path: Path) -> dict:
+    """One facts file of :func:`write_scenario_facts`; :class:`StoreError` if unreadable."""
+    try:
+        facts = json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise StoreError(
+            f"{path}: unreadable scenario facts ({exc}); delete the file and "
+            "run the same run-all again to rewrite it"
+        ) from exc
+    if not isinstance(facts, dict) or not isinstance(facts.get("spec"), dict):
+        raise StoreError(
+            f"{path}: scenario facts without a 'spec'; delete the file and "
+            "run the same run-all again to rewrite it"
+        )
+    return facts
 
 
 def write_references(root: Path, refs: dict) -> None:
