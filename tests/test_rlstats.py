@@ -38,12 +38,50 @@ def test_stratified_bootstrap_keeps_each_task_size_and_is_seeded():
     """Resamples draw within each task: a task of constant scores stays constant, so the
     pooled mean of two constant tasks has a zero-width interval."""
     tasks = {"a": np.full(5, 1.0), "b": np.full(3, 3.0)}
-    point, low, high = rlstats.stratified_ci(tasks, np.mean)
+    point, low, high = rlstats.stratified_ci(tasks, lambda x: np.mean(x, axis=-1))
     assert point == low == high == pytest.approx((5 * 1 + 3 * 3) / 8)
     noisy = {"a": np.random.default_rng(1).normal(size=10)}
     assert rlstats.iqm_ci(noisy, seed=3) == rlstats.iqm_ci(noisy, seed=3)
     _, lo, hi = rlstats.iqm_ci(noisy)
     assert lo < hi
+
+
+def _loop_ci(tasks, statistic, seed):
+    """The stratified bootstrap written plainly: resample after resample, task after task."""
+    rng = np.random.default_rng(seed)
+    boots = []
+    for _ in range(rlstats.N_BOOT):
+        draw = [x[rng.integers(0, len(x), len(x))] for x in tasks.values()]
+        boots.append(statistic(np.concatenate(draw)))
+    return np.percentile(boots, [2.5, 97.5], axis=0)
+
+
+def _loop_poi(xs, ys, seed):
+    common = sorted(set(xs) & set(ys))
+    rng = np.random.default_rng(seed)
+    boots = []
+    for _ in range(rlstats.N_BOOT):
+        bx = {t: xs[t][rng.integers(0, len(xs[t]), len(xs[t]))] for t in common}
+        by = {t: ys[t][rng.integers(0, len(ys[t]), len(ys[t]))] for t in common}
+        boots.append(np.mean([rlstats._poi_task(bx[t], by[t]) for t in common]))
+    return np.percentile(boots, [2.5, 97.5])
+
+
+@pytest.mark.parametrize("sizes", [(5, 5, 5), (3, 1, 4, 2)])
+def test_vectorised_bootstrap_is_the_plain_loop(sizes):
+    """All resamples are scored in one call; the intervals are bit for bit those of a loop
+    over resamples (equal task sizes take one draw call, mixed sizes a loop of draws)."""
+    rng = np.random.default_rng(7)
+    xs = {f"t{i}": np.round(rng.random(n), 1) for i, n in enumerate(sizes)}
+    ys = {f"t{i}": np.round(rng.random(n), 1) for i, n in enumerate(sizes)}
+    _, low, high = rlstats.iqm_ci(xs, seed=2)
+    np.testing.assert_array_equal([low, high], _loop_ci(xs, rlstats.iqm, 2))
+    tau = np.linspace(0.0, 1.0, 6)
+    _, low, high = rlstats.performance_profile(xs, tau, seed=2)
+    plain = _loop_ci(xs, lambda x: (x[:, None] > tau).mean(axis=0), 2)
+    np.testing.assert_array_equal(np.stack([low, high]), plain)
+    _, low, high = rlstats.probability_of_improvement(xs, ys, seed=2)
+    np.testing.assert_array_equal([low, high], _loop_poi(xs, ys, 2))
 
 
 def _rec(label, scen, ee, feasible=True, seed=0):
