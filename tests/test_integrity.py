@@ -102,7 +102,7 @@ def test_a_corrupt_job_is_refused_by_the_report_and_redone(copy, case):
     counts = run_jobs(jobs, root, n_workers=1, progress=False, log=lines.append)
     assert counts["done"] == 1 and counts["skipped"] == len(jobs) - 1, counts
     assert any(line.startswith("redo ") and message in line for line in lines), lines
-    build_report(root)  # verifies again, and publishes
+    assert len(store.load_records(root)) == len(jobs)  # every job verifies again
 
 
 def test_swapped_plans_are_detected(copy):

@@ -293,6 +293,25 @@ def test_shielded_segment_stays_safe(start, move):
     assert inside_area(points, area, 1e-6).all()
 
 
+def test_shield_of_a_subnormal_move_is_whole_and_silent():
+    """A move of 1e-310 m overflows (room / move) to inf: the step is kept whole, and no
+    RuntimeWarning reaches the user."""
+    import warnings
+
+    from uavbench.geometry import safe_step_fraction
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = safe_step_fraction(
+            np.zeros(2),
+            np.array([1e-310, -1e-310]),
+            np.array([[50.0, 0.0]]),
+            np.array([10.0]),
+            (-100.0, 100.0, -100.0, 100.0),
+        )
+    assert s == 1.0
+
+
 def test_shield_keeps_a_uav_flying_at_a_threat_out_of_it(paper):
     """Direct actions that fly the UAV nearest a keep-out edge (2.45 m away) straight at
     that threat's centre: unsafe slots without the shield, none with it (the move stops

@@ -64,7 +64,7 @@ def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m, active=No
         c = (d * d).sum(-1) - np.ravel(keep_out_m) ** 2
         disc = b * b - 4.0 * a * c
         root = np.sqrt(np.maximum(disc, 0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             entry = np.where(a > 0, (-b - root) / (2.0 * a), np.inf)
         enters = (c >= 0) & (disc > 0) & (entry >= 0) & (entry < 1)
         deeper = (c < 0) & (b < 0)  # inside already, heading further in
@@ -75,7 +75,7 @@ def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m, active=No
     x0, x1, y0, y1 = area_m
     for axis, (lo, hi) in enumerate(((x0, x1), (y0, y1))):
         q, v = p[..., axis], m[..., axis]
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny v: inf
             room = np.where(v > 0, (hi - q) / v, np.where(v < 0, (lo - q) / v, np.inf))
         s = np.minimum(s, np.clip(room, 0.0, 1.0))
     return s
