@@ -268,6 +268,8 @@ def test_every_init_through_run_method(tiny, init):
         assert key in stats, f"stats lack {key}"
     assert stats["op_counts"]["actor_flops_per_decision"] > 0
     assert stats["init"] == init and stats["episodes"] == SMALL["episodes"]
+    assert stats["env_steps"] == SMALL["episodes"] * t  # one step per slot and episode
+    assert stats["updates"] <= stats["env_steps"]
     assert len(res.curves["episode"]) == SMALL["episodes"]
 
 
@@ -310,15 +312,17 @@ def test_paper_policy_on_threats_2_without_retraining(paper, tmp_path):
     assert res.plan.n_slots == threats2.params.n_slots
 
 
-def test_quick_paper_budget_is_small(paper):
-    """The quick budget's work, counted (its speed is measured in
-    benchmarks/bench_learners.py, never timed here): 30 episodes of T = 100 steps, one
-    update per step after the warm-up, 2 x 64 networks, one torch thread."""
-    res = ub.run_method("matd3", paper, seed=0, budget="quick", config={"progress": False})
-    assert res.stats["env_steps"] == 30 * paper.params.n_slots
-    assert res.stats["updates"] <= res.stats["env_steps"]
-    assert res.stats["settings"]["actor_hidden"] == [64, 64]
-    assert res.stats["torch_threads"] == 1 and res.metrics.valid
+def test_quick_budget_is_small():
+    """The quick budget's work, by its settings (its speed is measured in
+    benchmarks/bench_learners.py, never timed here; the steps and updates a budget gives
+    are counted in test_every_init_through_run_method): 30 episodes, 2 x 64 networks, one
+    torch thread, for both learners."""
+    from uavbench.methods import get_method
+
+    for name in ("matd3", "maddpg"):
+        quick = get_method(name).resolve_budget("quick")
+        assert quick.episodes == 30 and quick.torch_threads == 1
+        assert quick.actor_hidden == (64, 64) and quick.critic_hidden == (64, 64)
 
 
 # --------------------------------------------------------------------------- device
