@@ -360,7 +360,8 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
                 aloss.append(losses["actor_loss"])
     wall = time.perf_counter() - t0
     loop.train_wall_s += wall
-    batch = metrics_from_steps(env.scenario, steps, env.positions_history.swapaxes(0, 1))
+    positions = env.positions_history.swapaxes(0, 1)
+    batch = metrics_from_steps(env.scenario, steps, positions, env.wind_history)
     t = env.n_slots
     rows = [_metric_row(batch[i], t) for i in range(env.n_envs)]  # one per layout
     return {

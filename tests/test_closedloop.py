@@ -635,6 +635,37 @@ def test_batched_env_drifts_with_the_wind_and_scores_in_its_world():
     np.testing.assert_allclose(info["speeds_mps"], 0.0, atol=1e-12)  # airspeed
 
 
+def test_training_metrics_check_acceleration_on_the_air_moves():
+    """UAVs that hold still in the air (speed 0) in a gusty wind accelerate over the ground
+    but not by their own thrust: the training episode's metrics (metrics_from_steps with
+    the episode's wind, as learners/train.py calls it) count no acceleration violation,
+    as the evaluator does for the plan in its world; the ground moves alone would."""
+    from uavbench.env import BatchedUAVEnv
+    from uavbench.evaluator import metrics_from_steps, motion_metrics
+
+    sc = ub.load_scenario(
+        "tiny",
+        overrides={
+            DIST: {"wind": {"mean_mps": [1, 0], "gust_sigma_mps": 3}},
+            "system": {"a_max_mps2": 1.0},
+        },
+    )
+    env = BatchedUAVEnv(sc, n_envs=2, seed=0)
+    env.reset()
+    hold = np.zeros((2, 2, 3))
+    hold[..., 2] = 1.0
+    steps = [env.step(hold)[3]["slot_metrics"] for _ in range(sc.params.n_slots)]
+    positions = env.positions_history.swapaxes(0, 1)
+    assert env.wind_history.shape == (2, sc.params.n_slots, 2)
+    met = metrics_from_steps(sc, steps, positions, env.wind_history)
+    np.testing.assert_array_equal(met.accel_violations, [0, 0])
+    np.testing.assert_allclose(met.max_accel_mps2, 0.0, atol=1e-9)
+    ground = motion_metrics(sc, positions)
+    assert (ground["accel_violations"] > 0).all()  # the gusts, read as the UAV's own
+    one = motion_metrics(sc, positions[:1], env.wind_history[0])  # (T, 2): one plan
+    np.testing.assert_array_equal(one["accel_violations"], [0])
+
+
 def test_env_without_disturbances_is_unchanged(tiny):
     from uavbench.env import BatchedUAVEnv
 

@@ -698,6 +698,13 @@ class BatchedUAVEnv:
         return self._traj[: self.t + 1]
 
     @property
+    def wind_history(self) -> np.ndarray | None:
+        """(B, t, 2) wind of the current episode's slots so far, m/s; None in still air."""
+        if self._worlds is None or not self.disturbed or self._worlds["wind_mps"] is None:
+            return None
+        return self._worlds["wind_mps"][: self.t].swapaxes(0, 1)
+
+    @property
     def power_history(self) -> np.ndarray:
         """(t, B, M) transmit powers of the current episode so far, W."""
         return self._power[: self.t]

@@ -15,9 +15,12 @@ Decisions where SPEC.md is silent (also in docs/model.md):
   a slot transmits 0 W all users tie and go to UAV 0, with rate 0.
 * Violation tolerance is 1e-6 m for every distance check and 1e-9 W for the
   power ceiling. The start ``positions[0]`` is not a slot and is not checked.
-* ``dynamics_violations`` counts UAV-slots that break the speed limit plus
-  UAV-slots whose power exceeds P_max. Negative or non-finite inputs are
-  errors (:class:`~uavbench.plan.PlanError`), not violations.
+* ``dynamics_violations`` counts UAV-slots that break the speed limit, UAV-slots
+  whose power exceeds P_max and, when the scenario sets ``a_max_mps2``, UAV-slots
+  over the acceleration limit (SPEC 10; under wind on the air velocity, see
+  :func:`motion_metrics`). Negative or non-finite inputs are errors
+  (:class:`~uavbench.plan.PlanError`), not violations: SPEC 6 lists P_m >= 0 as a
+  dynamics check, but a negative power has no rate (log2 of 1 + a negative SNR).
 * A plan may have any T >= 1 and M >= 1; the runner insists on the scenario's T.
 """
 
@@ -379,13 +382,15 @@ def evaluate_batch(scenario, positions_m, tx_power_w, world: World | None = None
 
 def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str, np.ndarray]:
     """Plan-level motion checks of B plans (B, T+1, M, 2) m: acceleration violations
-    (SPEC 10), the largest acceleration and the largest turn, each (B,). With wind (T, 2)
-    m/s they apply to the air moves (ground move - w_t dt), which the UAV controls."""
+    (SPEC 10), the largest acceleration and the largest turn, each (B,). With wind, (T, 2)
+    for every plan or (B, T, 2) per plan, m/s, they apply to the air moves (ground move -
+    w_t dt), which the UAV controls (docs/model.md, "The world")."""
     pos = np.asarray(positions_m, dtype=np.float64)
     b = pos.shape[0]
     moves = np.diff(pos, axis=1)  # (B, T, M, 2)
     if wind_mps is not None:
-        moves = moves - np.asarray(wind_mps)[None, :, None, :] * scenario.params.slot_s
+        wind = np.asarray(wind_mps, dtype=np.float64)
+        moves = moves - wind[..., None, :] * scenario.params.slot_s  # (T|B,T, 1, 2)
     if moves.shape[1] < 2:
         zero = np.zeros(b)
         return {
@@ -411,10 +416,13 @@ def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str
     }
 
 
-def metrics_from_steps(scenario, steps: list[SlotMetrics], positions_m: np.ndarray) -> Metrics:
+def metrics_from_steps(
+    scenario, steps: list[SlotMetrics], positions_m: np.ndarray, wind_mps=None
+) -> Metrics:
     """Metrics of B episodes from their T per-step :class:`SlotMetrics` of B slots each
-    (the environment's ``info["slot_metrics"]``) and their positions (B, T+1, M, 2), with
-    a leading batch axis B, as from :func:`evaluate_batch` of the recorded plans."""
+    (the environment's ``info["slot_metrics"]``), their positions (B, T+1, M, 2) and,
+    under wind, their wind (B, T, 2) m/s, with a leading batch axis B, as from
+    :func:`evaluate_batch` of the recorded plans in their worlds."""
     if not steps:
         raise ValueError("metrics_from_steps needs at least one step")
     b, k = steps[0].rates_bps.shape
@@ -422,7 +430,7 @@ def metrics_from_steps(scenario, steps: list[SlotMetrics], positions_m: np.ndarr
     for f in fields(SlotMetrics):
         stacked = np.stack([getattr(s, f.name) for s in steps], axis=1)  # (B, T, ...)
         slots[f.name] = stacked.reshape((b * len(steps),) + stacked.shape[2:])
-    return _aggregate(slots, b, len(steps), k, motion_metrics(scenario, positions_m))
+    return _aggregate(slots, b, len(steps), k, motion_metrics(scenario, positions_m, wind_mps))
 
 
 def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -> Metrics:
