@@ -23,7 +23,7 @@ from timing import best_time
 
 import uavbench as ub
 from uavbench import reference
-from uavbench.evaluator import _rates, _safety_flags
+from uavbench.evaluator import _rates, _safety_flags, first_argmax_middle
 
 
 def batch(scenario, dep, b: int, t: int, rng):
@@ -103,7 +103,8 @@ def breakdown(repeat: int) -> None:
             [np.divide(1.0, h2, out=buf) for _ in range(2)]
             + [np.multiply(h2, 2.0, out=buf) for _ in range(5)]
         ),
-        "argmax association": lambda: (gain * pw[:, :, None]).argmax(axis=1),
+        "association (max, lowest tie)": lambda: first_argmax_middle(gain * pw[:, :, None]),
+        "  (numpy argmax, for scale)": lambda: (gain * pw[:, :, None]).argmax(axis=1),
         "gather + bincount": lambda: (
             np.take_along_axis(gain, assoc[:, None, :], axis=1),
             np.bincount((assoc + 4 * np.arange(250)[:, None]).ravel(), minlength=1000),

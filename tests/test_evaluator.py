@@ -275,6 +275,26 @@ def test_all_zero_power_ties_to_uav_zero(two_users):
     assert (m.rates_bps == 0).all() and m.coverage == 0.0 and m.ee == 0.0
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(1, 4),
+    m=st.sampled_from([1, 2, 3, 4, 9, 129, 255, 256, 361]),
+    k=st.integers(1, 6),
+    levels=st.integers(1, 4),
+    seed=st.integers(0, 2**16),
+)
+def test_association_argmax_is_numpy_argmax_ties_included(n, m, k, levels, seed):
+    """The association's argmax over the UAV axis (evaluator.first_argmax_middle) gives
+    numpy's argmax(axis=1): the same index, the lowest among ties; few distinct values
+    make ties common, and M = 256 and 361 need wider weights than one byte."""
+    from uavbench.evaluator import first_argmax_middle
+
+    x = np.random.default_rng(seed).integers(0, levels, size=(n, m, k)).astype(float)
+    got = first_argmax_middle(x)
+    np.testing.assert_array_equal(got, x.argmax(axis=1))
+    assert got.dtype == np.intp
+
+
 def test_rate_violation_pct(two_users):
     # at r_min = 80 Mbit/s only the user below the UAV (96 Mbit/s) is covered
     sc = ub.load_scenario(

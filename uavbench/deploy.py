@@ -14,9 +14,10 @@
 Decisions where SPEC 8 is silent: both k-means variants seed with k-means++
 on the users; TAKM moves each seed within ``r_n + d_safe`` of a threat to its
 nearest point of S, as its update does an unsafe mean, and keeps a safe seed where
-it is (SPEC 8's "drawn from S" does not say how; docs/model.md); an empty cluster is re-seeded at the user farthest from its
-centroid; with ``clustering="ckm"`` and an ``auto`` fleet, M comes from
-Algorithm 2 (TAKM) so that CKM and TAKM are compared at the same M.
+it is (SPEC 8's "drawn from S" does not say how; docs/model.md); an empty cluster
+is re-seeded at the user farthest from its centroid; with ``clustering="ckm"`` and
+an ``auto`` fleet, M comes from Algorithm 2 (TAKM) so that CKM and TAKM are compared
+at the same M.
 """
 
 from __future__ import annotations

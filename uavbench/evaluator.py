@@ -222,8 +222,21 @@ def _strongest(pos: np.ndarray, pw: np.ndarray, ux, uy, p):
     h2 += dy
     gain = gain_from_sq_distance(h2, p)
     rx = np.multiply(gain, pw[:, :, None], out=h2)  # received power, reuses h2
-    assoc = rx.argmax(axis=1)  # ties -> lowest index
+    assoc = first_argmax_middle(rx)  # ties -> lowest index
     return assoc, np.take_along_axis(gain, assoc[:, None, :], axis=1)[:, 0, :]
+
+
+def first_argmax_middle(x: np.ndarray) -> np.ndarray:
+    """``x.argmax(axis=1)`` of a finite (N, M, K) array, the same indices (ties go to the
+    lowest), about four times faster: numpy's argmax over a middle axis walks each
+    length-M column alone, while ``max`` over it runs vectorised over K. So the column
+    maxima come first; UAV m's tie flag carries the weight M - m, and the largest weight
+    among the ties is the lowest index."""
+    m = x.shape[1]
+    weights = np.arange(m, 0, -1, dtype=np.min_scalar_type(m))[None, :, None]
+    ties = np.equal(x, x.max(axis=1, keepdims=True)).view(np.uint8)
+    weighted = np.multiply(ties, weights, dtype=weights.dtype)
+    return m - weighted.max(axis=1).astype(np.intp)
 
 
 def _safety_flags(scenario, pos: np.ndarray, world: SlotWorld | None = None):
