@@ -297,6 +297,11 @@ def test_provenance_names_every_commit_of_a_store_filled_in_sessions():
     mixed = [rec(one), rec("dbe583d5c025d9955d5aceefa03f79d09b71d273-dirty"), rec(one)]
     assert _commits(mixed) == ("2 commits (records per commit): `a07f602` (2), `dbe583d-dirty` (1)")
     assert _commits([]) == "commit `?`"
+    moved = SimpleNamespace(provenance={"git_commit": one, "git_commit_at_record": "b" * 40})
+    assert _commits([rec(one), moved]) == (
+        f"commit `{one}`; 1 record(s) finished after the checkout changed under their run "
+        "(`git_commit_at_record`)"
+    )
 
 
 def test_offline_column_shows_a_loaded_policys_training_time():

@@ -151,6 +151,28 @@ def test_records_carry_provenance_and_plan(tmp_path):
     assert rec.metrics["ee"] == again.ee
 
 
+def test_a_record_names_the_code_its_process_started_with(tmp_path, monkeypatch):
+    """The checkout moves on (a commit) under a running process: its records keep the
+    commit it started with and carry the new one as git_commit_at_record."""
+    commits = iter(["a" * 40, "b" * 40])
+    monkeypatch.setattr(store, "_git_commit", lambda: next(commits, "b" * 40))
+    store.code_commit.cache_clear()
+    try:
+        store.code_commit()  # the worker starts at commit a
+        job = Job(
+            experiment="e", method="hover", label="hover", scenario="tiny", scenario_label="tiny"
+        )
+        run_job(job, tmp_path)  # and finishes after the checkout moved to b
+        prov = store.read_record(tmp_path / "runs" / job.dirname).provenance
+        assert prov["git_commit"] == "a" * 40 and prov["git_commit_at_record"] == "b" * 40
+        monkeypatch.setattr(store, "_git_commit", lambda: "a" * 40)
+        run_job(job, tmp_path / "still")  # no change: no second field
+        prov = store.read_record(tmp_path / "still" / "runs" / job.dirname).provenance
+        assert prov["git_commit"] == "a" * 40 and "git_commit_at_record" not in prov
+    finally:
+        store.code_commit.cache_clear()
+
+
 def test_rerun_skips_finished_jobs(tmp_path):
     jobs, _ = expand_jobs(load_profile(TINY_PROFILE))
     first = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)

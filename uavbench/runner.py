@@ -525,6 +525,7 @@ def summary_line(s: dict) -> str:
 
 
 def _worker_init() -> None:
+    store.code_commit()  # the code this worker imports now, before any later edit
     os.environ["UAVBENCH_PROGRESS"] = "0"  # the runner's bar counts the jobs
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
@@ -714,6 +715,7 @@ def run_bound_task(task: BoundTask, root: str | Path) -> dict:
 
 def run_task(task, root: str | Path) -> dict:
     """A pool task: a :class:`Job` or a :class:`BoundTask`."""
+    store.code_commit()  # a Ray worker's first task: the code it imports from now on
     if isinstance(task, BoundTask):
         return run_bound_task(task, root)
     return run_job(task, root)

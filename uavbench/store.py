@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import json
 import os
@@ -458,8 +459,22 @@ def _git_commit() -> str:
         return "unknown"
 
 
+@functools.cache
+def code_commit() -> str:
+    """The git commit (``-dirty`` with uncommitted changes) of the checkout when this
+    process first asked: the code it imported. The runner asks when a worker starts, so a
+    record names the code it ran with even when the checkout moves on under a long run."""
+    return _git_commit()
+
+
 def provenance(scenario) -> dict:
-    """Package version, git commit, library versions, platform, scenario hash."""
+    """Package version, git commit, library versions, platform, scenario hash.
+
+    ``git_commit`` is :func:`code_commit`, the code the process started with. When the
+    checkout has changed since (a commit, or an edit, under a running run-all), the
+    record also carries ``git_commit_at_record``: modules imported late may then come
+    from the newer code, and the report counts such records. Restart a long run after
+    changing its code, or run it from its own installed copy."""
     from . import __version__
 
     libs = {}
@@ -468,9 +483,12 @@ def provenance(scenario) -> dict:
             libs[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             continue
+    started, now = code_commit(), _git_commit()
+    moved = {} if now == started else {"git_commit_at_record": now}
     return {
         "uavbench": __version__,
-        "git_commit": _git_commit(),
+        "git_commit": started,
+        **moved,
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "libraries": libs,

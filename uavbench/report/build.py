@@ -289,10 +289,17 @@ def _commits(records) -> str:
     """The code the records ran with: one commit, or (a store filled over several
     sessions) every commit with its record count, most records first."""
     counts = Counter((r.provenance or {}).get("git_commit", "?") for r in records)
+    moved = sum(1 for r in records if "git_commit_at_record" in (r.provenance or {}))
+    note = (
+        f"; {moved} record(s) finished after the checkout changed under their run "
+        "(`git_commit_at_record`)"
+        if moved
+        else ""
+    )
     if len(counts) <= 1:
-        return f"commit `{next(iter(counts), '?')}`"
+        return f"commit `{next(iter(counts), '?')}`{note}"
     parts = [f"`{_short(c)}` ({n})" for c, n in sorted(counts.items(), key=lambda x: -x[1])]
-    return f"{len(counts)} commits (records per commit): " + ", ".join(parts)
+    return f"{len(counts)} commits (records per commit): " + ", ".join(parts) + note
 
 
 def _short(commit: str) -> str:
