@@ -382,6 +382,9 @@ def test_dry_run_counts_what_is_left_and_writes_nothing(tmp_path, capsys):
     assert main([*base, "--seeds", "0,1", "--methods", "hover", "--no-report"]) == 0
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     capsys.readouterr()
+    assert main([*base, "--dry-run", "--out", str(tmp_path / "empty")]) == 0
+    assert "6 job(s): none finished yet, so no time to estimate from." in capsys.readouterr().out
+    assert not (tmp_path / "empty").exists()  # a dry run creates no store
     assert main([*base, "--dry-run", "--jobs", "2"]) == 0
     text = capsys.readouterr().out
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before

@@ -929,6 +929,12 @@ def progress_text(rows: list[dict], n_workers: int) -> str:
     if done == total:
         lines.append(f"{total} job(s): all finished, nothing left to run.")
         return "\n".join(lines)
+    if done == 0:
+        lines.append(
+            f"{total} job(s): none finished yet, so no time to estimate from. "
+            "Bound tasks are not counted."
+        )
+        return "\n".join(lines)
     lines.append(
         f"{total} job(s): {done} finished, {total - done} left. The left jobs of groups with a "
         f"finished run: about {hours(est_s)} of job time ({hours(est_s / n_workers)} on "
