@@ -299,7 +299,7 @@ def test_provenance_names_every_commit_of_a_store_filled_in_sessions():
     assert _commits([]) == "commit `?`"
     moved = SimpleNamespace(provenance={"git_commit": one, "git_commit_at_record": "b" * 40})
     assert _commits([rec(one), moved]) == (
-        f"commit `{one}`; 1 record(s) finished after the checkout changed under their run "
+        f"commit `{one}`; 1 record(s) ran while the checkout changed under their worker "
         "(`git_commit_at_record`)"
     )
 

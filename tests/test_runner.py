@@ -169,6 +169,11 @@ def test_a_record_names_the_code_its_process_started_with(tmp_path, monkeypatch)
         run_job(job, tmp_path / "still")  # no change: no second field
         prov = store.read_record(tmp_path / "still" / "runs" / job.dirname).provenance
         assert prov["git_commit"] == "a" * 40 and "git_commit_at_record" not in prov
+        during = iter(["a" * 40, "c" * 40])  # at the job's start, at its end
+        monkeypatch.setattr(store, "_git_commit", lambda: next(during, "c" * 40))
+        run_job(job, tmp_path / "during")  # a commit while the job ran counts too
+        prov = store.read_record(tmp_path / "during" / "runs" / job.dirname).provenance
+        assert prov["git_commit_at_record"] == "c" * 40
     finally:
         store.code_commit.cache_clear()
 

@@ -458,6 +458,8 @@ def run_job(job: Job, root: str | Path) -> dict:
         record.error = f"{type(exc).__name__}: {exc}"
         record.traceback = traceback.format_exc(limit=20)
     record.wall_s = time.perf_counter() - t0
+    if record.provenance:
+        store.note_moved_checkout(record.provenance)  # a change during the job counts too
     store.write_record(job_dir, record)
     return _summary(record)
 

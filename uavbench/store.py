@@ -472,9 +472,10 @@ def provenance(scenario) -> dict:
 
     ``git_commit`` is :func:`code_commit`, the code the process started with. When the
     checkout has changed since (a commit, or an edit, under a running run-all), the
-    record also carries ``git_commit_at_record``: modules imported late may then come
+    record also carries ``git_commit_at_record`` (:func:`note_moved_checkout`, checked
+    when the job starts and again when it ends): modules imported late may then come
     from the newer code, and the report counts such records. Restart a long run after
-    changing its code, or run it from its own installed copy."""
+    changing its code, or run it from a clone of its own (README)."""
     from . import __version__
 
     libs = {}
@@ -483,14 +484,21 @@ def provenance(scenario) -> dict:
             libs[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             continue
-    started, now = code_commit(), _git_commit()
-    moved = {} if now == started else {"git_commit_at_record": now}
-    return {
+    prov = {
         "uavbench": __version__,
-        "git_commit": started,
-        **moved,
+        "git_commit": code_commit(),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "libraries": libs,
         "scenario_hash": scenario.hash,
     }
+    note_moved_checkout(prov)
+    return prov
+
+
+def note_moved_checkout(prov: dict) -> None:
+    """Add ``git_commit_at_record`` to a record's provenance when the checkout is no longer
+    at the commit the process started with (see :func:`provenance`)."""
+    now = _git_commit()
+    if now != prov.get("git_commit") and "git_commit_at_record" not in prov:
+        prov["git_commit_at_record"] = now

@@ -291,7 +291,7 @@ def _commits(records) -> str:
     counts = Counter((r.provenance or {}).get("git_commit", "?") for r in records)
     moved = sum(1 for r in records if "git_commit_at_record" in (r.provenance or {}))
     note = (
-        f"; {moved} record(s) finished after the checkout changed under their run "
+        f"; {moved} record(s) ran while the checkout changed under their worker "
         "(`git_commit_at_record`)"
         if moved
         else ""
