@@ -516,7 +516,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("run-all", help="run a profile (methods x scenarios x seeds) and report")
-    p.add_argument("--profile", default="quick", help="quick | paper | a YAML path (default quick)")
+    p.add_argument(
+        "--profile",
+        default="quick",
+        help="quick | paper | city | tune | a YAML path (default quick)",
+    )
     p.add_argument(
         "--executor",
         choices=("local", "ray"),
