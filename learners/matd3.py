@@ -470,8 +470,7 @@ class MATD3Agent:
         if self.n_updates % cfg.policy_delay == 0:
             # Delayed actor update (detail 4): agent i replaces its own buffer action by mu_i(o_i).
             mu = self.policy(self.actor, batch.obs).transpose(0, 1)  # (M, S, A)
-            eye = self.own_action
-            joint = mu[:, :, None, :] * eye + batch.actions[None] * (1.0 - eye)  # (M, S, M, A)
+            joint = self.joint_actions(mu, batch.actions)  # (M, S, M, A)
             xi = torch.cat([obs_all.expand(self.n_agents, s, -1), joint.flatten(2)], 2)
             if not cfg.critic_per_agent:  # every actor's joint action through critic 0
                 xi = xi.reshape(1, self.n_agents * s, -1)
@@ -482,6 +481,13 @@ class MATD3Agent:
 
             self._soft_update()
         return {"critic_loss": critic_loss.item() / n_critics, "actor_loss": actor_loss}
+
+    def joint_actions(self, mu: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """The joint action each actor's loss sees (detail 4): for agent i, the replay
+        sample's actions (S, M, A) with agent i's own replaced by mu_i (mu: (M, S, A)),
+        so agent i's loss reaches no other actor. Returns (M, S, M, A)."""
+        eye = self.own_action
+        return mu[:, :, None, :] * eye + actions[None] * (1.0 - eye)
 
     def _smoothed(self, next_a: torch.Tensor) -> torch.Tensor:
         """Target policy smoothing (detail 3): clip(a + clip(eps, -c, c), 0, 1)."""

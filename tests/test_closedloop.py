@@ -48,8 +48,13 @@ def _same(a, b) -> None:
 
 
 def test_static_world_is_bit_for_bit(paper):
+    """A world without disturbances is recognised as static and scored on the static
+    path, so its numbers are the static ones bit for bit (the per-slot path agrees only
+    to rounding: test_explicit_calm_world_matches_the_static_path)."""
     plan = ub.run_method("loiter", paper).plan
-    _same(ub.evaluate(paper, plan), ub.evaluate(paper, plan, static_world(paper, plan.n_uavs)))
+    world = static_world(paper, plan.n_uavs)
+    assert world.is_static and world.slots(np.arange(plan.n_slots)) is None
+    _same(ub.evaluate(paper, plan), ub.evaluate(paper, plan, world))
 
 
 def test_empty_section_and_compute_only_leave_scoring_unchanged(paper):
@@ -196,8 +201,9 @@ def test_inactive_users_do_not_count(tiny):
     world = make_world(sc, plan.n_uavs, seed=0)
     met = ub.evaluate(sc, plan, world)
     assert (met.rates_bps[~world.active] == 0).all()
-    active_slots = world.active.sum()
-    assert met.rate_violations <= active_slots
+    below = (met.rates_bps < sc.params.r_min_bps) & world.active
+    assert met.rate_violations == below.sum()  # active user-slots only
+    assert met.rate_violation_pct == pytest.approx(100.0 * below.sum() / world.active.sum())
     served = met.users_per_uav.sum(axis=1)
     np.testing.assert_array_equal(served, world.active.sum(axis=1))
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import uavbench as ub
-from uavbench.deploy import clustering_rates_bps, match_launch, min_fleet, takm
+from uavbench.deploy import ckm, clustering_rates_bps, match_launch, min_fleet, takm
 
 
 def test_algorithm2_gives_four_uavs_on_paper(paper):
@@ -47,9 +47,16 @@ def test_ckm_and_takm_agree_away_from_threats(paper):
 
 
 def test_deploy_is_deterministic_and_seeded(paper):
+    """One seed, one deployment; the seed drives k-means++, so on a layout where restarts
+    end in different local optima another seed gives another clustering."""
     a, b = ub.deploy(paper, seed=3), ub.deploy(paper, seed=3)
     np.testing.assert_array_equal(a.centroids, b.centroids)
-    np.testing.assert_array_equal(a.start, a.centroids)
+    np.testing.assert_array_equal(a.start, a.centroids)  # the fleet starts at the centroids
+    rng = np.random.default_rng(0)
+    users = rng.uniform(0, 1000, (300, 2))  # no structure: many local optima
+    one = [ckm(users, 9, seed=s, restarts=1).centroids for s in (0, 0, 1)]
+    np.testing.assert_array_equal(one[0], one[1])
+    assert not np.array_equal(one[0], one[2])
 
 
 def test_fixed_fleet_and_errors(paper, tiny):
@@ -68,12 +75,23 @@ def test_impossible_rate_target_is_a_clear_error():
         ub.deploy(sc)
 
 
-def test_takm_centroids_are_safe_grid_points(paper):
+def test_takm_centroids_are_safe_means_or_projected_onto_the_grid(paper):
+    """Algorithm 1's fixed point: each centroid is its cluster's mean when that is safe,
+    else the nearest point of the safe grid S; on `paper` one centroid is projected."""
     result = takm(paper, 4)
     grid = paper.safe_grid()
     dist = np.linalg.norm(paper.threat_centers_m[None] - result.centroids[:, None], axis=-1)
     assert (dist >= paper.threat_radii_m + paper.params.d_safe_m).all()
-    assert len(grid) > 0
+    projected = 0
+    for m, c in enumerate(result.centroids):
+        mean = paper.users[result.labels == m].mean(axis=0)
+        if not np.array_equal(c, mean):
+            assert not paper.outside_threats(mean[None])[0], "a safe mean was moved"
+            assert np.linalg.norm(grid - c, axis=1).min() == 0.0  # a point of S
+            nearest = grid[np.linalg.norm(grid - mean, axis=1).argmin()]
+            np.testing.assert_array_equal(c, nearest)
+            projected += 1
+    assert projected == 1
 
 
 def test_hungarian_matching_minimises_distance():

@@ -347,6 +347,7 @@ def test_plan_roundtrip(tmp_path, tiny):
     plan.save(tmp_path / "p.npz")
     back = ub.Plan.load(tmp_path / "p.npz")
     np.testing.assert_array_equal(back.positions, plan.positions)
+    np.testing.assert_array_equal(back.tx_power_w, plan.tx_power_w)
     np.save(tmp_path / "bad.npy", np.zeros(3))
     with pytest.raises(ub.PlanError, match="cannot read plan"):
         ub.Plan.load(tmp_path / "bad.npy")

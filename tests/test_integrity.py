@@ -213,14 +213,25 @@ def test_a_failing_figure_leaves_no_partial_file(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_commit_texts_moves_nothing_on_error(tmp_path):
+def test_commit_texts_moves_nothing_on_error(tmp_path, monkeypatch):
     (tmp_path / "REPORT.md").write_text("old")
     with pytest.raises(TypeError):  # the second text is not a string: nothing moves
         commit_texts([(tmp_path / "a.tex", "new"), (tmp_path / "REPORT.md", 5)])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["REPORT.md"]
     assert (tmp_path / "REPORT.md").read_text() == "old"
+    import uavbench.atomic as atomic
+
+    moved = []
+    real_replace = atomic.os.replace
+
+    def replace(src, dst):
+        moved.append(Path(dst).name)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", replace)
     commit_texts([(tmp_path / "a.tex", "new"), (tmp_path / "REPORT.md", "new")])
-    assert (tmp_path / "REPORT.md").stat().st_mtime_ns >= (tmp_path / "a.tex").stat().st_mtime_ns
+    assert moved == ["a.tex", "REPORT.md"]  # renamed in the given order, REPORT.md last
+    assert (tmp_path / "a.tex").read_text() == (tmp_path / "REPORT.md").read_text() == "new"
 
 
 # --------------------------------------------------------------------------- one run per store

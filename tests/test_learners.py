@@ -138,12 +138,24 @@ def test_actor_gradient_uses_only_its_own_action():
     batch = Batch(
         torch.rand(4, 2, 2), torch.rand(4, 2, 3), torch.rand(4), torch.rand(4, 2, 2), torch.zeros(4)
     )
-    mu = agent.actor(batch.obs.transpose(0, 1))
-    eye = agent.own_action
-    joint = mu[:, :, None, :] * eye + batch.actions[None] * (1 - eye)
+    mu = agent.actor(batch.obs.transpose(0, 1))  # (M, S, A), with gradients
+    joint = agent.joint_actions(mu, batch.actions)  # what update() feeds the critic
     torch.testing.assert_close(joint[0, :, 1], batch.actions[:, 1])
     torch.testing.assert_close(joint[0, :, 0], mu[0])
     torch.testing.assert_close(joint[1, :, 0], batch.actions[:, 0])
+    for i in range(2):  # agent i's joint action depends on mu_i only
+        (grad,) = torch.autograd.grad(joint[i].sum(), mu, retain_graph=True)
+        assert grad[i].abs().sum() > 0
+        assert torch.count_nonzero(grad[1 - i]) == 0, f"agent {i}'s loss reaches agent {1 - i}"
+    calls = []
+
+    def recorded(m, a):
+        calls.append(m.shape)
+        return MATD3Agent.joint_actions(agent, m, a)
+
+    agent.joint_actions = recorded
+    assert agent.update(batch)["actor_loss"] is not None
+    assert calls == [(2, 4, 3)]  # the actor step builds its joint action here
 
 
 def test_replay_buffer_ring_and_state():

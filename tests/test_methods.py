@@ -37,7 +37,16 @@ def test_unknown_method_and_setting():
 
 
 def test_every_shipped_method_is_installed_here():
+    """The test install (".[dev]") can run every method: each one's spec loads, and the
+    libraries the methods import when they solve are present, so no method's tests
+    are skipped or fail for a missing dependency."""
+    import importlib
+
     assert set(INSTALLED) == set(METHODS)
+    for name in METHODS:
+        assert get_method(name).name == name
+    for library in ("casadi", "cvxpy", "clarabel", "pyswarms", "torch", "pettingzoo", "ray"):
+        importlib.import_module(library)
 
 
 @pytest.mark.parametrize("name", INSTALLED)

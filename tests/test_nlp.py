@@ -63,9 +63,9 @@ def test_plan_shape_valid_and_stats(tiny, small_run):
     assert isinstance(s["return_status"], str) and s["return_status"] != "unknown", s["status"]
     assert 0 < s["iterations"] <= SMALL["max_iter"], s["iterations"]
     assert s["build_s"] > 0 and s["solve_s"] > 0, (s["build_s"], s["solve_s"])
-    if not s["fallback"]:
-        assert s["objective"] == pytest.approx(-s["internal_ee"] / 1e6, rel=1e-9)
-        assert s["internal_ee"] == pytest.approx(m.ee, rel=1e-3), (s["internal_ee"], m.ee)
+    assert not s["fallback"]  # IPOPT's own plan (30 iterations, not converged), so:
+    assert s["objective"] == pytest.approx(-s["internal_ee"] / 1e6, rel=1e-9)
+    assert s["internal_ee"] == pytest.approx(m.ee, rel=1e-3), (s["internal_ee"], m.ee)
 
 
 def test_deterministic(tiny, small_run):

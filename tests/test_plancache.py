@@ -40,10 +40,10 @@ def test_a_sweep_solves_once_and_flies_the_same_plan(tiny, tmp_path):
     np.testing.assert_array_equal(second.plan.positions, fresh.plan.positions)
     np.testing.assert_array_equal(second.plan.tx_power_w, fresh.plan.tx_power_w)
     assert second.metrics.ee == fresh.metrics.ee
+    for name in ("objective_evals", "time_in_objective_s", "iterations"):
+        assert second.stats[name] == first.stats[name], name  # the solve's own stats
+    # offline = the solve's wall time (not the load's milliseconds) + the controller set-up
     assert second.stats["wall_offline_s"] >= first.stats["wall_offline_s"] * 0.5
-    for name in ("evals", "iterations", "objective_s"):
-        if name in first.stats:
-            assert second.stats[name] == first.stats[name]
 
 
 def test_open_loop_and_replay_share_the_solve(tiny, tmp_path):

@@ -32,10 +32,13 @@ def test_decomposed_plan_is_valid_safe_and_no_worse_than_its_warm_start(paper, r
     assert met.dynamics_violations == 0 and met.safety_violation_slots == 0
     assert met.rate_violations == 0
     assert met.ee >= result.stats["ee_warm_eval"]
-    accepted = [a for a in result.stats["loop"]["accepted"] if a]
-    assert accepted, "no step was accepted"
-    fixed = [result.stats["ee_warm_fixed"], *result.stats["loop"]["ee_fixed"]]
-    assert result.stats["ee_fixed"] >= fixed[0]
+    loop = result.stats["loop"]
+    kept = [ee for ee, ok in zip(loop["ee_fixed"], loop["accepted"], strict=True) if ok]
+    assert kept, "no step was accepted"
+    steps = [result.stats["ee_warm_fixed"], *kept]  # the warm start, then accepted steps
+    never_worse = [b >= a * (1 - 1e-9) for a, b in zip(steps[:-1], steps[1:], strict=True)]
+    assert all(never_worse), steps
+    assert result.stats["ee_fixed"] == kept[-1]  # the plan is the last accepted step
     assert result.stats["predicted_gain_nonneg"]
 
 

@@ -73,13 +73,25 @@ def test_bounded_nearest_is_the_same_takm_clustering(monkeypatch, paper):
     assert got.sse == want.sse and got.iterations == want.iterations > 5
 
 
-def test_bounded_nearest_skips_points_once_the_centroids_settle():
+def test_bounded_nearest_skips_points_once_the_centroids_settle(monkeypatch):
+    """After centimetre moves of 150 centroids, Hamerly's bounds settle almost every one of
+    20 000 points: few go back to the k-d tree, and the labels are the plain ones."""
     rng = np.random.default_rng(1)
     pts, cents = rng.uniform(0, 1e4, (20_000, 2)), rng.uniform(0, 1e4, (150, 2))
     nearest = deploy_mod._BoundedNearest(pts)
     nearest(cents)
+    queried = []
+
+    class CountingTree(deploy_mod.cKDTree):
+        def query(self, x, *args, **kwargs):
+            queried.append(len(x))
+            return super().query(x, *args, **kwargs)
+
+    monkeypatch.setattr(deploy_mod, "cKDTree", CountingTree)
     moved = cents + rng.normal(0, 0.01, cents.shape)  # centimetre moves
     labels, d2 = nearest(moved)
+    assert sum(queried) < 0.05 * len(pts), queried
+    monkeypatch.undo()
     want = deploy_mod._nearest(pts, moved)
     np.testing.assert_array_equal(labels, want[0])
     np.testing.assert_array_equal(d2, want[1])

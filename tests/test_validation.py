@@ -182,5 +182,12 @@ def test_a_noise_power_that_overflows_is_refused_even_when_unphysical(tmp_path):
 
 
 def test_every_shipped_scenario_is_plausible():
+    """Every shipped scenario loads with the plausibility checks on: none opts out."""
+    import yaml
+
+    from uavbench.scenario import SCENARIO_DIR
+
     for name in ub.available_scenarios():
         assert np.isfinite(ub.load_scenario(name).params.p_max_w), name
+        raw = yaml.safe_load((SCENARIO_DIR / f"{name}.yaml").read_text())
+        assert not raw.get("allow_unphysical"), f"{name} opts out of the plausibility checks"
