@@ -295,6 +295,33 @@ def test_association_argmax_is_numpy_argmax_ties_included(n, m, k, levels, seed)
     assert got.dtype == np.intp
 
 
+def test_damaged_plan_files_are_plan_errors(tmp_path, tiny):
+    """A truncated, empty or bit-flipped .npz, and an identity that is not a mapping,
+    are one PlanError each (the CLI prints one line), never a zipfile traceback."""
+    import zipfile
+
+    from uavbench.plan import read_plan_identity
+
+    plan = random_plan(tiny, np.random.default_rng(1), 2)
+    good = tmp_path / "good.npz"
+    plan.save(good)
+    data = good.read_bytes()
+    damaged = {"truncated": data[: len(data) // 2], "empty": b""}
+    with zipfile.ZipFile(good) as z:  # flip bytes inside the stored positions array
+        info = z.getinfo("positions.npy")
+    offset = info.header_offset + 30 + len(info.filename) + 200
+    damaged["bit-flipped"] = data[:offset] + bytes(16) + data[offset + 16 :]
+    for name, content in damaged.items():
+        path = tmp_path / f"{name}.npz"
+        path.write_bytes(content)
+        with pytest.raises(ub.PlanError, match="cannot read plan"):
+            ub.Plan.load(path)
+    odd = tmp_path / "odd.npz"
+    np.savez(odd, positions=plan.positions, tx_power_w=plan.tx_power_w, identity="5")
+    with pytest.raises(ub.PlanError, match="not a mapping"):
+        read_plan_identity(odd)
+
+
 def test_rate_violation_pct(two_users):
     # at r_min = 80 Mbit/s only the user below the UAV (96 Mbit/s) is covered
     sc = ub.load_scenario(

@@ -58,6 +58,7 @@ CASES = [
     (["run", "gpso", "--scenario", "tiny", "--budget", "nope"], "unknown budget 'nope'"),
     (["run", "nope", "--scenario", "tiny"], "unknown method 'nope'"),
     (["run", "loiter", "--scenario", "nope"], "unknown scenario 'nope'"),
+    (["run", "gpso", "--scenario", "tiny", "--config", "w={a"], "'{a' is not a YAML value"),
     (["bound", "tiny", "--jobs", "0"], "--jobs must be >= 1"),
     (["report", "/nonexistent/store"], "no results store here"),
 ]
@@ -88,6 +89,10 @@ PROFILE_CASES = [
     (
         {"methods": "[{method: matd3, config: {train_scenario: nope}}]"},
         "train_scenario 'nope'",
+    ),
+    (
+        {"methods": "[loiter], method_config: {loiter: 5}"},
+        "method_config must map method names to configs (mappings)",
     ),
 ]
 

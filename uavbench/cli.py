@@ -212,7 +212,13 @@ def _parse_config(pairs: list[str]) -> dict:
         if "=" not in pair:
             raise ValueError(f"--config expects key=value, got {pair!r}")
         key, value = pair.split("=", 1)
-        out[key.strip()] = yaml.safe_load(value)
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            reason = " ".join(str(exc).split())
+            raise ValueError(
+                f"--config {key.strip()}: {value!r} is not a YAML value ({reason})"
+            ) from None
     return out
 
 
@@ -247,7 +253,8 @@ def cmd_run(args) -> int:
     if args.json:
         _print_json({k: record.get(k) for k in ("key", "status", "error", "metrics", "stats")})
     else:
-        print(summary_line(summary))
+        failed = summary["status"] != "ok"  # the FAILED line is the error: on stderr
+        print(summary_line(summary), file=sys.stderr if failed else sys.stdout)
         print(f"record: {Path(args.out) / 'runs' / job.dirname}")
     return 0 if summary["status"] == "ok" else 1
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,7 +66,7 @@ class Plan:
                 if missing:
                     raise PlanError(f"{path}: plan file lacks {sorted(missing)}")
                 return cls(positions=data["positions"], tx_power_w=data["tx_power_w"])
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # damaged files
             if isinstance(exc, PlanError):
                 raise
             if "pickled" in str(exc) or "Object arrays" in str(exc):
@@ -104,9 +105,12 @@ def read_plan_identity(path: str | Path) -> dict | None:
         with np.load(path, allow_pickle=False) as data:
             if "identity" not in data.files:
                 return None
-            return json.loads(str(data["identity"]))
-    except (OSError, ValueError) as exc:
+            identity = json.loads(str(data["identity"]))
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise PlanError(f"{path}: cannot read the plan's identity ({exc})") from exc
+    if not isinstance(identity, dict):
+        raise PlanError(f"{path}: the plan's identity is not a mapping ({identity!r:.40})")
+    return identity
 
 
 def identity_mismatch(identity: dict | None, scenario, plan: Plan) -> str | None:

@@ -171,8 +171,14 @@ def load_profile(name_or_path: str | Path) -> dict:
         for j, entry in enumerate(exp["methods"] if exp["methods"] != "all" else []):
             if isinstance(entry, dict) and "seeds" in entry:  # a deterministic method: fewer
                 _seeds(entry["seeds"], f"{where}.methods[{j}].seeds")
-        if not isinstance(exp.get("method_config", {}), dict):
-            raise ProfileError(f"{where}.method_config must map method names to configs")
+        method_config = exp.get("method_config", {})
+        if not isinstance(method_config, dict) or not all(
+            isinstance(v, dict) for v in method_config.values()
+        ):
+            raise ProfileError(
+                f"{where}.method_config must map method names to configs (mappings), "
+                f"got {method_config!r:.60}"
+            )
         if not isinstance(exp.get("bounds", False), bool):
             raise ProfileError(f"{where}.bounds must be true or false")
         _check_closed_loop(exp, where)
