@@ -77,6 +77,17 @@ def _fake_curves(job_dir, change):
         (job_dir / store.CURVES).unlink()
 
 
+def _edit_field(job_dir, path, value):
+    """Hand-edit one field the integrity seal does not cover (``job.seed``, ``stats``)."""
+    data = json.loads((job_dir / store.RECORD).read_text())
+    *parents, last = path.split(".")
+    target = data
+    for key in parents:
+        target = target[key]
+    target[last] = value
+    (job_dir / store.RECORD).write_text(json.dumps(data))
+
+
 _IDENTITY = ("scenario", "scenario_hash", "user_seed", "n_uavs", "n_slots")
 
 CORRUPTIONS = {
@@ -86,6 +97,9 @@ CORRUPTIONS = {
     "status-only record": (_bare_ok_record, "the record lacks"),
     "edited curves": (lambda d: _fake_curves(d, True), "curves.csv changed"),
     "deleted curves": (lambda d: _fake_curves(d, False), "curves.csv is missing"),
+    "a seed as text": (lambda d: _edit_field(d, "job.seed", "zero"), "wrong type of job.seed"),
+    "stats as text": (lambda d: _edit_field(d, "stats", "x"), "wrong type of stats"),
+    "wall time as text": (lambda d: _edit_field(d, "wall_s", "slow"), "wrong type of wall_s"),
 }
 
 

@@ -152,7 +152,41 @@ class Record:
             raise StoreError(f"{where}: the record lacks {', '.join(missing)}")
         if not isinstance(data["job"], dict) or not isinstance(data.get("metrics", {}), dict):
             raise StoreError(f"{where}: job and metrics must be JSON objects")
+        wrong = _wrong_types(data)
+        if wrong:
+            raise StoreError(f"{where}: wrong type of {', '.join(wrong)}")
         return cls(**data)
+
+
+_OBJECT_FIELDS = (
+    "provenance",
+    "per_slot",
+    "deployment",
+    "dims",
+    "plan_facts",
+    "stats",
+    "integrity",
+)
+_JOB_TEXT = ("experiment", "method", "label", "scenario", "scenario_label")
+
+
+def _wrong_types(data: dict) -> list[str]:
+    """The fields of a parsed record whose JSON type is not what the suite writes (a hand
+    edit the integrity seal does not cover): named, so the record is refused, not read."""
+    job = data["job"]
+    wrong = [f"job.{k}" for k in _JOB_TEXT if k in job and not isinstance(job[k], str)]
+    seed = job.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        wrong.append("job.seed")
+    wrong += [k for k in ("key", "config_hash") if not isinstance(data[k], str)]
+    wrong += [
+        k for k in _OBJECT_FIELDS if data.get(k) is not None and not isinstance(data[k], dict)
+    ]
+    for k in ("wall_s", "r_min_bps"):
+        value = data.get(k)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            wrong.append(k)
+    return wrong
 
 
 def to_jsonable(value: Any) -> Any:
