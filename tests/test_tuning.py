@@ -79,6 +79,40 @@ def test_protocol_rejects_bad_input():
         Protocol("gpso", layouts=())
     with pytest.raises(TuneError, match="time_budget_s"):
         Protocol("gpso", time_budget_s=-1)
+    with pytest.raises(TuneError, match="search_seed"):
+        Protocol("gpso", search_seed=-1)
+    with pytest.raises(TuneError, match="n_uavs"):
+        Protocol("gpso", n_uavs=0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, jobs, message",
+    [
+        ({"scenario": "nope"}, 1, "unknown scenario 'nope'"),
+        ({"scenario": "tiny", "n_uavs": 999}, 1, "n_uavs = 999 exceeds the K = 40 users"),
+        ({"scenario": "tiny"}, 0, "--jobs must be an integer >= 1, got 0"),
+        ({"scenario": "tiny"}, "file", "is a file"),
+    ],
+)
+def test_tune_checks_what_ray_would_fail_on_before_starting_it(
+    kwargs, jobs, message, tmp_path, monkeypatch
+):
+    """Bad input stops `tune` before Ray starts (ray.init would raise here)."""
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray.tune")
+    pytest.importorskip("optuna")
+
+    def no_ray(*args, **kw):
+        raise AssertionError("ray.init was reached")
+
+    monkeypatch.setattr(ray, "init", no_ray)
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    root = tmp_path / "store"
+    if jobs == "file":
+        (tmp_path / "afile").write_text("x")
+        root, jobs = tmp_path / "afile" / "store", 1
+    with pytest.raises(ValueError, match=message):
+        tuning.tune(Protocol("gpso", **kwargs), root, jobs=jobs)
 
 
 def test_held_out_rule():

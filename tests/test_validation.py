@@ -114,6 +114,10 @@ def test_profile_mistakes_stop_run_all_before_any_job(kwargs, message, tmp_path,
         ("--jobs", "-3", "--jobs must be >= 1, got -3"),
         ("--seeds", "x", "--seeds expects comma-separated integers, got 'x'"),
         ("--experiments", "nope", "has no experiment 'nope'"),
+        ("--methods", "loiter,nosuch", "--methods: nosuch not in the selected experiments"),
+        ("--scenarios", "tiny,nope", "--scenarios: nope not in the selected experiments"),
+        ("--seeds", "0,9", "--seeds: 9 not in the selected experiments"),
+        ("--methods", "", "--methods expects a comma-separated list, got ''"),
     ],
 )
 def test_run_all_options_are_checked(option, value, message, tmp_path, capsys):

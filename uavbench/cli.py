@@ -263,9 +263,12 @@ def _csv(value: str | None, cast=str, option: str = ""):
     if value is None:
         return None
     try:
-        return [cast(v) for v in value.split(",") if v]
+        items = [cast(v) for v in value.split(",") if v]
     except ValueError:
         raise ValueError(f"{option} expects comma-separated integers, got {value!r}") from None
+    if not items:
+        raise ValueError(f"{option} expects a comma-separated list, got {value!r}")
+    return items
 
 
 def cmd_tune(args) -> int:
@@ -310,10 +313,10 @@ def cmd_run_all(args) -> int:
     profile = load_profile(args.profile)
     jobs, notes = expand_jobs(
         profile,
-        methods=_csv(args.methods),
-        scenarios=_csv(args.scenarios),
+        methods=_csv(args.methods, option="--methods"),
+        scenarios=_csv(args.scenarios, option="--scenarios"),
         seeds=_csv(args.seeds, int, "--seeds"),
-        experiments=_csv(args.experiments),
+        experiments=_csv(args.experiments, option="--experiments"),
     )
     for note in notes:
         print(f"note: {note}", file=sys.stderr)

@@ -275,6 +275,7 @@ def expand_jobs(
 
     installed = set(installed_methods())
     jobs, notes = [], []
+    seen = {"methods": set(), "scenarios": set(), "seeds": set()}  # in the experiments kept
     names = [e["name"] for e in profile["experiments"]]
     for wanted in experiments or []:
         if wanted not in names:
@@ -294,6 +295,9 @@ def expand_jobs(
             label = m.get("label", name)
             if name not in METHODS:
                 raise ProfileError(f"experiment {exp['name']}: unknown method {name!r}")
+            seen["methods"] |= {name, label}
+            seen["seeds"] |= set(m.get("seeds", exp_seeds))
+            seen["scenarios"] |= {n for s in exp["scenarios"] for n in _scenario_names(s)}
             if name not in installed:
                 notes.append(f"skipped {label}: method {name!r} is not installed")
                 continue
@@ -330,11 +334,26 @@ def expand_jobs(
                             level=None if sc.get("level") is None else _level(sc["level"]),
                         )
                     )
+    for option, wanted in (("methods", methods), ("scenarios", scenarios), ("seeds", seeds)):
+        missing = [w for w in wanted or [] if w not in seen[option]]
+        if missing:
+            raise ProfileError(
+                f"--{option}: {', '.join(map(str, missing))} not in the selected experiments "
+                f"of profile {profile['name']!r} (they have "
+                f"{', '.join(map(str, sorted(seen[option], key=str)))})"
+            )
     keys = [j.key for j in jobs]
     dupes = {k for k in keys if keys.count(k) > 1}
     if dupes:
         raise ProfileError(f"profile has duplicate jobs (give them labels): {sorted(dupes)[:3]}")
     return jobs, sorted(set(notes))
+
+
+def _scenario_names(entry) -> set[str]:
+    """The names a ``--scenarios`` filter may give for a profile's scenario entry."""
+    if isinstance(entry, str):
+        return {entry}
+    return {entry["scenario"], entry.get("label", entry["scenario"])}
 
 
 def bound_experiments(profile: dict) -> set[str]:

@@ -198,6 +198,12 @@ class Protocol:
             ):
                 raise TuneError(f"{name} must be a non-empty list of integers >= 0, got {values!r}")
             object.__setattr__(self, name, tuple(values))
+        seed = self.search_seed
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise TuneError(f"search_seed must be an integer >= 0, got {seed!r}")
+        m = self.n_uavs
+        if m is not None and (not isinstance(m, int) or isinstance(m, bool) or m < 1):
+            raise TuneError(f"n_uavs must be an integer >= 1, got {m!r}")
 
     def as_dict(self) -> dict:
         """JSON-ready fields."""
@@ -259,6 +265,24 @@ def base_settings(protocol: Protocol):
 # --------------------------------------------------------------------------- Ray Tune
 
 
+def _check_before_ray(protocol: Protocol, root: Path, jobs) -> None:
+    """What would otherwise fail inside Ray, or only after every trial: the worker count,
+    the scenario and fleet size, and an output folder that can be written."""
+    from .scenario import load_scenario
+
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise TuneError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    scenario = load_scenario(protocol.scenario)  # ScenarioError: one line
+    if protocol.n_uavs is not None and protocol.n_uavs > scenario.n_users:
+        raise TuneError(
+            f"n_uavs = {protocol.n_uavs} exceeds the K = {scenario.n_users} users of "
+            f"{protocol.scenario!r}"
+        )
+    blocker = next((p for p in (root, *root.parents) if p.exists() and not p.is_dir()), None)
+    if blocker is not None:
+        raise TuneError(f"cannot use {root} as the output folder: {blocker} is a file")
+
+
 def tune(
     protocol: Protocol,
     root: str | Path,
@@ -284,6 +308,7 @@ def tune(
     space = space_of(spec, base)
     start = default_point(space, base)
     root = Path(root).resolve()
+    _check_before_ray(protocol, root, jobs)
     started = False
     if not ray.is_initialized():
         kwargs = {"address": address} if address else {"num_cpus": jobs}
