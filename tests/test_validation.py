@@ -90,6 +90,8 @@ PROFILE_CASES = [
         {"methods": "[{method: matd3, config: {train_scenario: nope}}]"},
         "train_scenario 'nope'",
     ),
+    ({"methods": "[{method: loiter, label: 7}]"}, "methods[0].label must be a name, got 7"),
+    ({"scenarios": "[{scenario: tiny, label: 7}]"}, "scenarios[0].label must be a name, got 7"),
     (
         {"methods": "[loiter], method_config: {loiter: 5}"},
         "method_config must map method names to configs (mappings)",
@@ -188,6 +190,15 @@ def test_a_noise_power_that_overflows_is_refused_even_when_unphysical(tmp_path):
     path = _scenario(tmp_path, allow_unphysical=True, system__noise_dbm=10000.0)
     with pytest.raises(ScenarioError, match="not representable in watts"):
         ub.load_scenario(path)
+
+
+def test_binary_scenario_and_profile_files_are_named(tmp_path, capsys):
+    blob = tmp_path / "blob.yaml"
+    blob.write_bytes(b"\xff\xfe\x00binary")
+    assert main(["scenario", "show", str(blob)]) == 2
+    assert f"{blob}: not a UTF-8 text file" in capsys.readouterr().err
+    assert main(["run-all", "--profile", str(blob), "--out", str(tmp_path / "s")]) == 2
+    assert f"{blob}: not a UTF-8 text file" in capsys.readouterr().err
 
 
 def test_every_shipped_scenario_is_plausible():

@@ -152,13 +152,19 @@ def load_profile(name_or_path: str | Path) -> dict:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ProfileError(f"{path}: not valid YAML ({exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise ProfileError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     _check_keys(raw, "profile", _PROFILE_KEYS, {"name", "experiments"})
+    if not isinstance(raw["name"], str):
+        raise ProfileError(f"profile.name must be a name, got {raw['name']!r}")
     if not isinstance(raw["experiments"], list) or not raw["experiments"]:
         raise ProfileError("profile: experiments must be a non-empty list")
     _seeds(raw.get("seeds", [0]), "profile.seeds")
     for i, exp in enumerate(raw["experiments"]):
         where = f"experiments[{i}]"
         _check_keys(exp, where, _EXPERIMENT_KEYS, {"name", "methods", "scenarios"})
+        if not isinstance(exp["name"], str):
+            raise ProfileError(f"{where}.name must be a name, got {exp['name']!r}")
         if exp["methods"] != "all":
             if not isinstance(exp["methods"], list):
                 raise ProfileError(f"{where}.methods must be 'all' or a list")
@@ -228,6 +234,8 @@ def _check_entries(entries: list, where: str, allowed: set, name_key: str) -> No
             _check_keys(entry, at, allowed, {name_key})
             if not isinstance(entry[name_key], str):
                 raise ProfileError(f"{at}.{name_key} must be a name")
+            if "label" in entry and not isinstance(entry["label"], str):
+                raise ProfileError(f"{at}.label must be a name, got {entry['label']!r}")
             for key in ("config", "overrides"):
                 if key in entry and not isinstance(entry[key], dict):
                     raise ProfileError(f"{at}.{key} must be a mapping")

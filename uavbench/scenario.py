@@ -168,6 +168,8 @@ def load_scenario(
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: not valid YAML ({exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: a scenario must be a mapping, got {type(raw).__name__}")
     if overrides:
