@@ -70,7 +70,11 @@ def test_fixed_fleet_and_errors(paper, tiny):
 
 
 def test_impossible_rate_target_is_a_clear_error():
-    sc = ub.load_scenario("paper", overrides={"system": {"r_min_bps": 1e9}, "uavs": {"max": 3}})
+    """A target above what a user alone under a UAV can get is refused when the scenario
+    loads; one that only the fleet cap makes impossible, by Algorithm 2."""
+    with pytest.raises(ub.ScenarioError, match="impossible rate target: no user can get"):
+        ub.load_scenario("paper", overrides={"system": {"r_min_bps": 1e9}})
+    sc = ub.load_scenario("paper", overrides={"system": {"r_min_bps": 1.5e8}, "uavs": {"max": 3}})
     with pytest.raises(ub.DeploymentError, match="no fleet of up to 3 UAVs"):
         ub.deploy(sc)
 

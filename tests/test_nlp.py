@@ -141,7 +141,7 @@ def test_iteration_limit_is_reported_not_raised(tiny):
 
 
 def test_infeasible_rate_target_is_reported_not_raised():
-    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1e9}})
+    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1.5e8}})
     res = ub.run_method("nlp", sc, seed=0, budget={"max_iter": 50})
     s = res.stats
     assert s["success"] is False, s["return_status"]
@@ -167,7 +167,7 @@ def test_ee_not_below_warm_start(tiny):
 @pytest.mark.slow
 def test_infeasible_rate_target_detected_by_ipopt():
     """With room to finish, IPOPT itself reports the infeasibility (about 10 s)."""
-    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1e9}})
+    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1.5e8}})
     res = ub.run_method("nlp", sc, seed=0, budget={"max_iter": 3000})
     s = res.stats
     assert s["return_status"] == "Infeasible_Problem_Detected", s["return_status"]

@@ -144,7 +144,7 @@ def test_power_block_beats_random_powers(tiny, fleet):
 
 
 def test_forced_failure_is_reported_not_raised():
-    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1e9}})
+    sc = ub.load_scenario("tiny", overrides={"system": {"r_min_bps": 1.5e8}})
     res = ub.run_method("sca", sc, seed=0, budget={"rate_constraints": "hard"})
     st = res.stats
     assert st["status"].startswith("failed"), st["status"]

@@ -44,7 +44,14 @@ import yaml
 from . import scenarios as _shipped_scenarios
 from .disturbances import NO_DISTURBANCES, Disturbances, parse_disturbances
 from .geometry import inside_area, outside_threats, safe_grid, safe_grid_tree
-from .params import OPTIONAL_FIELDS, SystemParams, check_params, check_plausible, field_names
+from .params import (
+    OPTIONAL_FIELDS,
+    SystemParams,
+    check_params,
+    check_plausible,
+    check_rate_target,
+    field_names,
+)
 
 SCENARIO_DIR = Path(next(iter(_shipped_scenarios.__path__)))
 """The shipped scenario files: the repository's top-level ``scenarios/``, installed as the
@@ -359,6 +366,7 @@ def _params(raw: dict) -> SystemParams:
         check_params(params)
         if not unphysical:
             check_plausible(params)
+        check_rate_target(params)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
     return params
