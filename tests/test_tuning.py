@@ -89,7 +89,11 @@ def test_protocol_rejects_bad_input():
     "kwargs, jobs, message",
     [
         ({"scenario": "nope"}, 1, "unknown scenario 'nope'"),
-        ({"scenario": "tiny", "n_uavs": 999}, 1, "n_uavs = 999 exceeds the K = 40 users"),
+        (
+            {"scenario": "tiny", "n_uavs": 999},
+            1,
+            "n_uavs must be between 1 and the K = 40 users, got 999",
+        ),
         ({"scenario": "tiny"}, 0, "--jobs must be an integer >= 1, got 0"),
         ({"scenario": "tiny"}, "file", "is a file"),
     ],

@@ -267,17 +267,30 @@ def base_settings(protocol: Protocol):
 
 def _check_before_ray(protocol: Protocol, root: Path, jobs) -> None:
     """What would otherwise fail inside Ray, or only after every trial: the worker count,
-    the scenario and fleet size, and an output folder that can be written."""
-    from .scenario import load_scenario
+    every training run (scenario and layout, fleet size, settings: the runner's
+    :func:`~uavbench.runner.validate_jobs` on the runs :func:`objective` makes), and an
+    output folder that can be written."""
+    from .runner import Job, validate_jobs
 
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise TuneError(f"--jobs must be an integer >= 1, got {jobs!r}")
-    scenario = load_scenario(protocol.scenario)  # ScenarioError: one line
-    if protocol.n_uavs is not None and protocol.n_uavs > scenario.n_users:
-        raise TuneError(
-            f"n_uavs = {protocol.n_uavs} exceeds the K = {scenario.n_users} users of "
-            f"{protocol.scenario!r}"
+    runs = [
+        Job(
+            experiment="tune",
+            method=protocol.method,
+            label=protocol.method,
+            config=dict(protocol.config),
+            budget=protocol.base_budget,
+            scenario=protocol.scenario,
+            scenario_label=f"{protocol.scenario}-u{layout}",
+            user_seed=layout,
+            n_uavs=protocol.n_uavs,
+            seed=seed,
         )
+        for layout in protocol.layouts
+        for seed in protocol.seeds
+    ]
+    validate_jobs(runs)
     blocker = next((p for p in (root, *root.parents) if p.exists() and not p.is_dir()), None)
     if blocker is not None:
         raise TuneError(f"cannot use {root} as the output folder: {blocker} is a file")
