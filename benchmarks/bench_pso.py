@@ -21,6 +21,7 @@ script measures, on one scenario:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 from timing import best_time
@@ -28,6 +29,7 @@ from timing import best_time
 import uavbench as ub
 from uavbench.baselines.pso import (
     BUDGETS,
+    PSOSettings,
     SlotObjective,
     _global_best_pso,
     initial_swarm,
@@ -86,10 +88,10 @@ def objective_rows(sc, problem, optimise_power, n_particles, threads, calls) -> 
 def slot_rows(sc, problem, optimise_power, settings, seed) -> list:
     m, t_slots = problem.n_uavs, sc.params.n_slots
     rng = np.random.default_rng(seed)
-    n, iters = settings["n_particles"], settings["iterations"]
+    n, iters = settings.n_particles, settings.iterations
     _global_best_pso()  # import pyswarms before timing
     with (
-        SlotObjective(sc, m, optimise_power, settings["threads"]) as objective,
+        SlotObjective(sc, m, optimise_power, settings.threads) as objective,
         seeded_global_numpy(np.random.SeedSequence(seed)),
     ):
         init = initial_swarm(rng, n, m, optimise_power, None)
@@ -111,13 +113,13 @@ def slot_rows(sc, problem, optimise_power, settings, seed) -> list:
         (
             f"episode estimate ({t_slots} slots)",
             f"{t_slots * res.wall_s / 60:.1f}",
-            f"min (target < 10 min; {settings['threads']} thread(s))",
+            f"min (target < 10 min; {settings.threads} thread(s))",
         ),
     ]
 
 
 def episode_rows(sc, method, settings, seed) -> list:
-    res = ub.run_method(method, sc, seed=seed, budget=settings)
+    res = ub.run_method(method, sc, seed=seed, budget=dataclasses.asdict(settings))
     hover = ub.run_method("hover", sc, seed=seed)
     s, mt = res.stats, res.metrics
     return [
@@ -127,7 +129,11 @@ def episode_rows(sc, method, settings, seed) -> list:
             f"min ({s['online_per_slot_s']:.2f} s per slot)",
         ),
         ("episode: pyswarms share", f"{100 * s['pyswarms_share']:.1f}", "% of swarm time"),
-        ("episode: objective evals", f"{s['objective_evals']:,}", f"({s['link_ops']:.3g} links)"),
+        (
+            "episode: objective evals",
+            f"{s['objective_evals']:,}",
+            f"({s['op_counts']['link_evals']:.3g} links)",
+        ),
         ("episode: mean reward", f"{mt.mean_reward:.4f}", f"hover {hover.metrics.mean_reward:.4f}"),
         ("episode: EE", f"{mt.ee:.4g}", f"bit/J, hover {hover.metrics.ee:.4g}"),
         ("episode: coverage", f"{mt.coverage:.4f}", f"hover {hover.metrics.coverage:.4f}"),
@@ -160,19 +166,18 @@ def main() -> None:
 
     sc = ub.load_scenario(args.scenario)
     problem = ub.make_problem(sc)
-    settings = dict(BUDGETS[args.budget])
+    overrides = dict(BUDGETS[args.budget])
     if args.threads is not None:
-        settings["threads"] = args.threads
+        overrides["threads"] = args.threads
+    settings = PSOSettings(**overrides)
     power = args.method == "opso"
     print(
         f"{args.method} on {sc.name}: M = {problem.n_uavs}, K = {sc.n_users}, "
-        f"T = {sc.params.n_slots}; budget {args.budget}: {settings['n_particles']} particles "
-        f"x {settings['iterations']} iterations, {settings['threads']} thread(s); "
+        f"T = {sc.params.n_slots}; budget {args.budget}: {settings.n_particles} particles "
+        f"x {settings.iterations} iterations, {settings.threads} thread(s); "
         f"numpy {np.__version__}\n"
     )
-    rows = objective_rows(
-        sc, problem, power, settings["n_particles"], settings["threads"], args.calls
-    )
+    rows = objective_rows(sc, problem, power, settings.n_particles, settings.threads, args.calls)
     rows += slot_rows(sc, problem, power, settings, args.seed)
     if args.episode:
         rows += episode_rows(sc, args.method, settings, args.seed)

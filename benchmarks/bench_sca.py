@@ -12,6 +12,7 @@ under the fixed association and the evaluator's EE against the loiter warm start
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -34,17 +35,20 @@ def main() -> None:
     from uavbench.baselines import sca  # cvxpy is imported here, not at uavbench import time
 
     sc = ub.load_scenario(args.scenario)
-    budget = dict(sca.SCA.budgets[args.budget])
-    for key, val in (
-        ("max_iters", args.max_iters),
-        ("trust_region_m", args.trust_region_m),
-        ("rate_constraints", args.rate_constraints),
-    ):
-        if val is not None:
-            budget[key] = val
+    overrides = {
+        key: val
+        for key, val in (
+            ("max_iters", args.max_iters),
+            ("trust_region_m", args.trust_region_m),
+            ("rate_constraints", args.rate_constraints),
+        )
+        if val is not None
+    }
+    settings = sca.SCA.resolve_budget(args.budget, overrides)
+    budget = dataclasses.asdict(settings)
     problem = ub.make_problem(sc)
     size = sca.PositionSubproblem(
-        sca.Fleet.from_problem(problem), budget["rate_constraints"]
+        sca.Fleet.from_problem(problem), settings.rate_constraints
     ).problem.size_metrics
     t0 = time.perf_counter()
     res = ub.run_method("sca", sc, seed=args.seed, budget=budget)
