@@ -32,3 +32,10 @@ def test_every_method_and_experiment_has_a_script():
     text = " ".join(p.read_text() for p in SCRIPTS)
     for exp in load_profile("paper")["experiments"]:
         assert f"--experiments {exp['name']}" in text, exp["name"]
+
+
+def test_readme_names_every_script():
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    section = readme.split("## Reproducing the paper", 1)[1].split("\n## ", 1)[0]
+    listed = set(re.findall(r"`((?:table|fig)_[\w-]+\.sh)`", section))
+    assert listed == {p.name for p in SCRIPTS if p.name.startswith(("table_", "fig_"))}
