@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -91,6 +92,43 @@ def test_user_errors_are_one_line(tmp_path):
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("uavbench: error:"), proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+def test_usage_errors_are_one_line():
+    """argparse's own errors: one line naming the problem and where the help is."""
+    for argv in (["frob"], ["run-all", "--jobs", "x"], ["run"]):
+        proc = subprocess.run(
+            [sys.executable, "-m", "uavbench", *argv], capture_output=True, text=True
+        )
+        assert proc.returncode == 2, (argv, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and "error:" in lines[0] and "--help)" in lines[0], proc.stderr
+
+
+def test_run_all_refuses_flags_that_do_nothing(tmp_path, capsys):
+    out = ["--profile", "quick", "--out", str(tmp_path / "store")]
+    assert main(["run-all", *out, "--no-report", "--pdf"]) == 2
+    assert "--pdf" in capsys.readouterr().err
+    assert main(["run-all", *out, "--address", "10.0.0.1:6379"]) == 2
+    assert "--address" in capsys.readouterr().err
+    assert not (tmp_path / "store").exists()
+
+
+def test_closed_stdout_stops_quietly(tmp_path):
+    """``run-all --dry-run | head -1``: no broken-pipe error, exit 141 like a shell's. The
+    pipe's reading end is closed before the command starts, so every write fails."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    argv = ["run-all", "--profile", "paper", "--out", str(tmp_path), "--dry-run"]
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "uavbench", *argv], stdout=write_end, stderr=subprocess.PIPE
+        )
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141
+    err = proc.stderr.decode()
+    assert "error" not in err and "Broken pipe" not in err and "Traceback" not in err, err
 
 
 def test_run_one_method_writes_a_record(tmp_path, capsys):

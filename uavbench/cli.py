@@ -324,6 +324,7 @@ def cmd_run_all(args) -> int:
         raise ValueError("the profile and filters select no job")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    _check_run_all_flags(args, profile, jobs)
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
     if args.dry_run:
         return _dry_run(profile["name"], jobs, out, args.jobs)
@@ -355,6 +356,21 @@ def cmd_run_all(args) -> int:
         written = build_report(out, pdf=args.pdf)
         print(f"report: {written['report']}")
     return 1 if counts["failed"] else 0
+
+
+def _check_run_all_flags(args, profile: dict, jobs) -> None:
+    """Refuse a flag that the other flags make do nothing."""
+    from .tuning import profile_protocols
+
+    if args.pdf and args.no_report:
+        raise ValueError(
+            "--pdf draws the report's figures as PDF; it does nothing with --no-report"
+        )
+    if args.address and args.executor == "local" and not profile_protocols(profile, jobs):
+        raise ValueError(
+            "--address names a Ray cluster for --executor ray (or a profile's tuning); "
+            "this run has neither"
+        )
 
 
 def _dry_run(name: str, jobs, out: Path, n_workers: int | None) -> int:
@@ -411,8 +427,15 @@ def _json_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line, like every other error of the CLI."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="python -m uavbench",
         description="uavbench: threat-aware, energy-efficient UAV deployment benchmark.",
     )
@@ -537,7 +560,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="local",
         help="process pool on this machine, or Ray tasks (default local)",
     )
-    p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    p.add_argument(
+        "--address",
+        help="Ray cluster address for --executor ray and the profile's tuning "
+        "(default: start a local Ray)",
+    )
     p.add_argument("--jobs", type=int, help="parallel jobs (default: the number of cores)")
     p.add_argument("--out", help="results store (default reports/<profile>)")
     p.add_argument("--experiments", help="comma-separated experiment names to keep")
@@ -556,7 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="skip the certified EE bounds of experiments with `bounds: true` "
         "(the report then shows no gap)",
     )
-    p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
+    p.add_argument("--pdf", action="store_true", help="also write the report's figures as PDF")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--dry-run",
@@ -594,6 +621,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:  # stdout closed early (`... | head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except USER_ERRORS as exc:
         if os.environ.get("UAVBENCH_DEBUG"):
             raise
