@@ -1,0 +1,95 @@
+"""The README and docs/ point at things that exist: repository paths in code spans,
+Markdown links (their #anchors included) and dotted names of the code."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+HYPOTHETICAL = {"baselines/mymethod.py"}  # the README's "Adding a method" example
+NOT_CODE = {"deploy.fleet_search", "env.state", "env.state_space", "uavbench.baselines.mymethod"}
+"""A scenario key, methods of an environment instance, and the README's example."""
+
+
+def _text(path: Path) -> str:
+    return path.read_text(encoding="utf-8")
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    text = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return text.replace(" ", "-")
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_code_span_paths_exist(doc):
+    spans = re.findall(r"`([\w./-]+/[\w.-]+\.(?:py|md|yaml|sh|png|json|tex|html))`", _text(doc))
+    missing = [s for s in spans if s not in HYPOTHETICAL and not (ROOT / s).exists()]
+    assert not missing, f"{doc.name} names missing files: {missing}"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_links_and_anchors_resolve(doc):
+    for target in re.findall(r"\]\(([^)\s]+)\)", _text(doc)):
+        if re.match(r"[a-z]+:", target):
+            continue  # a URL
+        path, _, anchor = target.partition("#")
+        file = (doc.parent / path).resolve() if path else doc
+        assert file.exists(), f"{doc.name} links to missing {target}"
+        if anchor:
+            headings = re.findall(r"^#+ (.+)$", _text(file), flags=re.M)
+            assert anchor in {_slug(h) for h in headings}, f"{doc.name}: no anchor {target}"
+
+
+def _modules() -> dict[str, str]:
+    """Short module names (``store``, ``sca``, ``train``) -> their import path."""
+    names = {}
+    for folder, package in (("uavbench", "uavbench"), ("baselines", "uavbench.baselines")):
+        for file in (ROOT / folder).glob("*.py"):
+            names.setdefault(file.stem, f"{package}.{file.stem}")
+    for file in (ROOT / "learners").glob("*.py"):
+        names.setdefault(file.stem, f"uavbench.learners.{file.stem}")
+    names.pop("__init__", None)
+    return names
+
+
+def _is_submodule(package: str, name: str) -> bool:
+    if not hasattr(importlib.import_module(package), "__path__"):
+        return False  # a module, not a package
+    return importlib.util.find_spec(f"{package}.{name}") is not None
+
+
+def _resolves(module: str, attrs: list[str]) -> bool:
+    obj = importlib.import_module(module)
+    for attr in attrs:
+        if not hasattr(obj, attr):
+            return False
+        obj = getattr(obj, attr)
+    return True
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_dotted_names_exist(doc):
+    modules = _modules()
+    bad = []
+    for name in re.findall(r"`((?:ub|uavbench|[a-z_]+)\.[A-Za-z_][\w.]*)[`(]", _text(doc)):
+        head, *attrs = name.split(".")
+        if name in NOT_CODE or attrs[-1] in {"py", "npz", "yaml", "md", "json"}:
+            continue
+        if head in ("ub", "uavbench"):
+            module = "uavbench"
+            while attrs and _is_submodule(module, attrs[0]):
+                module, attrs = f"{module}.{attrs[0]}", attrs[1:]
+        elif head in modules:
+            module = modules[head]
+        else:
+            continue  # not a module of this repository (np.float64, torch.load ...)
+        if not _resolves(module, attrs):
+            bad.append(name)
+    assert not bad, f"{doc.name} names what the code lacks: {bad}"
