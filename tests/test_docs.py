@@ -1,8 +1,10 @@
 """The README and docs/ point at things that exist: repository paths in code spans,
-Markdown links (their #anchors included) and dotted names of the code."""
+Markdown links (their #anchors included) and dotted names of the code; and so do the
+Sphinx cross-references (:func:, :class:, ...) of the code's docstrings."""
 
 from __future__ import annotations
 
+import builtins
 import importlib
 import importlib.util
 import re
@@ -93,3 +95,67 @@ def test_dotted_names_exist(doc):
         if not _resolves(module, attrs):
             bad.append(name)
     assert not bad, f"{doc.name} names what the code lacks: {bad}"
+
+
+# --------------------------------------------------------------------------- docstrings
+
+THIRD_PARTY = {"np", "numpy", "torch", "scipy", "cvxpy", "casadi", "pettingzoo", "gymnasium"}
+THIRD_PARTY |= {"ray", "pandas", "matplotlib", "optuna", "pyswarms"}
+SOURCES = [
+    f
+    for folder in ("uavbench", "baselines", "learners")
+    for f in sorted((ROOT / folder).rglob("*.py"))
+    if f.stem != "__main__"
+]
+
+
+def _import_name(file: Path) -> str:
+    parts = list(file.relative_to(ROOT).with_suffix("").parts)
+    if parts[0] in ("baselines", "learners"):
+        parts.insert(0, "uavbench")
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _walk(obj, attrs: list[str], source: str) -> bool:
+    """Follow ``attrs`` from ``obj``: submodules first, then attributes; the last may be
+    a dataclass field or an attribute set on ``self`` in ``source``."""
+    for i, attr in enumerate(attrs):
+        package = getattr(obj, "__path__", None) is not None
+        if package and importlib.util.find_spec(f"{obj.__name__}.{attr}") is not None:
+            obj = importlib.import_module(f"{obj.__name__}.{attr}")
+        elif hasattr(obj, attr):
+            obj = getattr(obj, attr)
+        else:
+            fields = getattr(obj, "__dataclass_fields__", {})
+            last = i == len(attrs) - 1
+            return last and (attr in fields or f"self.{attr} =" in source)
+    return True
+
+
+def _resolves_in(module, ref: str, source: str) -> bool:
+    """A Sphinx cross-reference of ``module``'s docstrings: a name of the module (or a
+    member of one of its classes), of uavbench, or of a module by its short name."""
+    head, *rest = ref.split(".")
+    if head in THIRD_PARTY or (not rest and hasattr(builtins, head)):
+        return True
+    namespace = vars(module)
+    if head in namespace and _walk(namespace[head], rest, source):
+        return True
+    if head in ("uavbench", "baselines", "learners"):
+        start = importlib.import_module("uavbench")
+        return _walk(start, rest if head == "uavbench" else [head, *rest], source)
+    modules = _modules()
+    if head in modules and _walk(importlib.import_module(modules[head]), rest, source):
+        return True
+    classes = [v for v in namespace.values() if isinstance(v, type)]
+    own = [c for c in classes if c.__module__ == module.__name__]
+    return not rest and any(_walk(c, [head], source) for c in own)
+
+
+@pytest.mark.parametrize("file", SOURCES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_docstring_cross_references_resolve(file):
+    source = _text(file)
+    module = importlib.import_module(_import_name(file))
+    refs = re.findall(r":(?:func|class|meth|mod|attr|data|exc|obj):`~?([A-Za-z_][\w.]*)`", source)
+    bad = [ref for ref in refs if not _resolves_in(module, ref, source)]
+    assert not bad, f"{file.name} refers to what does not exist: {bad}"
