@@ -435,8 +435,10 @@ class ReplanController:
     """GPSO / OPSO in closed loop (the paper's description): every decision re-runs the
     slot's swarm from the measured positions, with the users, activity and threats the
     fleet knows then (no wind model: moves are planned in still air), on one thread.
-    ``last_flops``:
-    the decision's particle evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
+    Under a decision delay the command is held ``obs.hold_slots`` slots, so it flies the
+    chosen move over that many, at 1 / hold of its speed, instead of overshooting it
+    hold times. ``last_flops``: the decision's particle evaluations x
+    (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
 
     scenario: object
     n_uavs: int
@@ -473,8 +475,9 @@ class ReplanController:
         k = len(obs.users_m)
         links = (obj.evals - evals) * (m * k + m * m + m * n_threats)
         self.last_flops = float(links * FLOP_PER_LINK)
-        move = new_pos[0] - obs.positions_m
-        return Command(move / self.scenario.params.slot_s, power[0])
+        move = new_pos[0] - obs.positions_m  # to the slot's best position, reached over
+        hold_s = obs.hold_slots * self.scenario.params.slot_s  # the time it is held
+        return Command(move / hold_s, power[0])
 
 
 def _replan(optimise_power: bool):

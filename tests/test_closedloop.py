@@ -261,12 +261,13 @@ class _Counting:
     """Decision j commands 1 m/s east times (j + 1) and costs ``flops``."""
 
     def __init__(self, flops):
-        self.last_flops, self.flops, self.j = 0.0, flops, 0
+        self.last_flops, self.flops, self.j, self.seen = 0.0, flops, 0, []
 
     def reset(self, obs):
         self.j = 0
 
     def act(self, obs):
+        self.seen.append((obs.slot, obs.flown_from, obs.hold_slots))
         self.j += 1
         self.last_flops = self.flops
         return Command(np.tile([[float(self.j), 0.0]], (2, 1)), np.full(2, 0.1))
@@ -286,6 +287,20 @@ def test_rollout_holds_commands_for_the_delay(tiny):
     assert fast.delay_slots == 1
     fast_speeds = np.diff(fast.plan.positions[:, 0, 0]) / 0.3  # decision j flies slot j
     np.testing.assert_allclose(fast_speeds, np.minimum(np.arange(1, 21), 10.0), rtol=1e-8)
+
+
+def test_each_decision_knows_when_and_how_long_it_flies(tiny):
+    # 8e8 FLOP at 1e9 FLOP/s over 0.3 s slots: d = 3; decision j >= 1 from q_(3j) flies
+    # slots 3j + 3 .. 3j + 5; one from q_18 would fly from slot 21 > T and is not made
+    sc = disturbed("tiny", compute={"flops_per_s": 1e9})
+    ctrl = _Counting(8e8)
+    run = rollout(sc, ctrl, np.array([[100.0, 100.0], [900.0, 900.0]]), seed=0)
+    assert run.delay_slots == 3 and run.n_decisions == 6
+    want = [(1, 1, 1), (4, 6, 3), (7, 9, 3), (10, 12, 3), (13, 15, 3), (16, 18, 3)]
+    assert ctrl.seen == want
+    nominal = _Counting(1.0)
+    rollout(sc, nominal, np.array([[100.0, 100.0], [900.0, 900.0]]), seed=0)
+    assert nominal.seen == [(s, s, 1) for s in range(1, 21)]
 
 
 @pytest.mark.parametrize(
@@ -322,6 +337,8 @@ def test_a_bad_command_is_an_error(tiny, bad):
         ({"mobility": {"speed_mps": -1.5}}, "speed_mps must be >= 0"),
         ({"mobility": {"memory": 1.0}}, "memory must be < 1"),
         ({"activity": {"off_fraction": 1.0}}, "off_fraction must be < 1"),
+        ({"activity": {"off_fraction": 0.95, "mean_off_slots": 10}}, "at most 0.9091"),
+        ({"popup_threat": {"center": [10, 10], "radius_m": 5, "slot": 1}}, "slot must be >= 2"),
         ({"popup_threat": {"center": [9000, 0], "radius_m": 5, "slot": 3}}, "outside the area"),
         ({"popup_threat": {"center": [10, 10], "radius_m": 5, "slot": 21}}, "<= T = 20"),
         ({"compute": {"flops_per_s": 0}}, "flops_per_s must be > 0"),
@@ -399,6 +416,96 @@ def test_mpc_re_solves_on_a_receding_horizon(method):
     assert len(res.stats["mpc_solve_s"]) == 4  # slots 1, 6, 11, 16
     assert len(res.stats["mpc_statuses"]) == 4
     assert res.metrics.dynamics_violations == 0
+
+
+def _scripted_mpc(tiny, horizon=20, every=10):
+    """An MpcController whose solver plans move j = (j + 1, 0) m per UAV at power
+    (j + 1) / 100 W, from whatever start it is given; ``solves`` counts its calls."""
+    from uavbench.closedloop import MpcController
+    from uavbench.methods import Solution, make_problem
+
+    solves = []
+
+    def solve(sub, settings, seed):
+        solves.append(sub)
+        m = sub.n_uavs
+        moves = np.zeros((horizon, m, 2))
+        moves[:, :, 0] = np.arange(1, horizon + 1)[:, None]
+        start = sub.deployment.start
+        positions = np.concatenate([start[None], start + np.cumsum(moves, axis=0)])
+        power = np.repeat(np.arange(1, horizon + 1)[:, None] / 100, m, axis=1)
+        return Solution(ub.Plan(positions, power), {"status": "ok"}, op_counts={})
+
+    problem = make_problem(tiny)
+    ctrl = MpcController(solve, problem, None, 0, horizon, every, lambda ops, links: 1.0)
+    return ctrl, solves, problem
+
+
+def _obs(problem, slot, effect=0, hold=1, threats=None):
+    from uavbench.closedloop import Observation
+
+    sc = problem.scenario
+    centers = sc.threat_centers_m if threats is None else threats[0]
+    keep_out = sc.keep_out_radii_m if threats is None else threats[1]
+    return Observation(slot, problem.start, None, sc.users, None, centers, keep_out, effect, hold)
+
+
+def test_mpc_aims_its_command_at_the_slots_it_flies(tiny):
+    ctrl, solves, problem = _scripted_mpc(tiny)
+    dt = tiny.params.slot_s
+    ctrl.reset(_obs(problem, 1))
+    first = ctrl.act(_obs(problem, 1))  # solved now: plan move 0 is slot 1's
+    np.testing.assert_array_equal(first.air_velocity_mps[:, 0], 1.0 / dt)
+    np.testing.assert_array_equal(first.tx_power_w, 0.01)
+    # decided for slot 4, flown from slot 6 for 3 slots: plan moves 5, 6, 7 (6, 7, 8 m)
+    late = ctrl.act(_obs(problem, 4, effect=6, hold=3))
+    assert len(solves) == 1
+    np.testing.assert_allclose(late.air_velocity_mps[:, 0], 7.0 / dt)
+    np.testing.assert_allclose(late.tx_power_w, 0.07)
+    # without a delay the command is the plan's move of its own slot
+    assert ctrl.act(_obs(problem, 4)).air_velocity_mps[0, 0] == 4.0 / dt
+
+
+def test_mpc_re_solves_when_a_threat_pops_up(tiny):
+    ctrl, solves, problem = _scripted_mpc(tiny)
+    sc = problem.scenario
+    ctrl.reset(_obs(problem, 1))
+    ctrl.act(_obs(problem, 1))
+    ctrl.act(_obs(problem, 2))
+    assert len(solves) == 1
+    popup = (
+        np.vstack([sc.threat_centers_m, [[250.0, 300.0]]]),
+        np.append(sc.keep_out_radii_m, 5.0 + sc.params.d_safe_m),
+    )
+    ctrl.act(_obs(problem, 3, threats=popup))
+    assert len(solves) == 2 and len(solves[1].scenario.threats) == len(sc.threats) + 1
+
+
+def test_mpc_warm_start_once_its_plan_is_used_up(tiny):
+    """mpc_every == mpc_horizon: the re-solve at slot 1 + H finds no move left and warm
+    starts from hovering at the plan's last power (it used to fail on an empty power)."""
+    ctrl, solves, problem = _scripted_mpc(tiny, horizon=5, every=5)
+    ctrl.reset(_obs(problem, 1))
+    ctrl.act(_obs(problem, 1))
+    ctrl.act(_obs(problem, 6))
+    warm = solves[1].warm_start
+    assert len(solves) == 2 and warm.n_slots == 5
+    np.testing.assert_array_equal(warm.positions, np.broadcast_to(problem.start, (6, 2, 2)))
+    np.testing.assert_array_equal(warm.tx_power_w, 0.05)
+
+
+def test_pso_spreads_its_move_over_the_hold(tiny):
+    from uavbench.baselines.pso import ReplanController
+
+    settings = get_method("gpso").resolve_budget("quick")
+    problem = ub.make_problem(tiny)
+    commands = []
+    for hold in (1, 3):
+        ctrl = ReplanController(tiny, problem.n_uavs, settings, 0, optimise_power=False)
+        ctrl.reset(_obs(problem, 1))
+        commands.append(ctrl.act(_obs(problem, 4, effect=4 + hold - 1, hold=hold)))
+    np.testing.assert_allclose(commands[1].air_velocity_mps, commands[0].air_velocity_mps / 3)
+    assert np.abs(commands[0].air_velocity_mps).max() > 0
 
 
 # --------------------------------------------------------------------------- runner

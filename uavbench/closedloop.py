@@ -15,7 +15,13 @@ effect at slot jd + d; meanwhile every UAV holds its last command (air velocity 
 power). d = max(1, ceil(flops / (rate x slot_s))) with the flops of the pre-flight
 decision and the scenario's ``compute`` rate; without ``compute`` d = 1, which is the
 open-loop setting: each decision is ready for the next slot. The delay is a function
-of counted operations, never of wall time, so runs are reproducible.
+of counted operations, never of wall time, so runs are reproducible. A decision whose
+command would take effect after slot T is not made. Every :class:`Observation` says
+where its command takes effect (``effect_slot``) and for how many slots it is held
+(``hold_slots``): the controllers aim their command at that stretch of their plan
+(latency compensation, as a flight computer that knows its own delay would); with
+d = 1 both are the nominal ``slot`` and 1, and the commands are those of a controller
+without delay, bit for bit.
 
 Commands are saturated, as a flight controller and a transmitter would: the air
 speed at V_max (and the air-velocity change at a_max dt when the scenario sets one,
@@ -25,7 +31,7 @@ has the wrong shape is a :class:`ControllerError`.
 Controllers (one per method family; ``controller:`` in a closed-loop experiment):
 
 * ``replay`` (:class:`ReplayController`): the offline plan's moves as air velocities,
-  no feedback -- how hover, loiter, the NLP and the SCA are scored today;
+  no feedback (hover, loiter and the NLP's offline plan in the profiles' sweeps);
 * ``track`` (:class:`TrackController`): the offline plan's waypoints, followed from
   the measured position with a proportional correction;
 * ``replan``: the method's own feedback form, ``MethodSpec.controller``: GPSO / OPSO
@@ -80,6 +86,17 @@ class Observation:
     """(N, 2) threats in force in ``slot``, m."""
     keep_out_m: np.ndarray
     """(N,) their keep-out radii r + d_safe, m."""
+    effect_slot: int = 0
+    """The slot from which this decision's command is flown (``slot`` + d - 1 after
+    take-off with delay d; 0 = ``slot``)."""
+    hold_slots: int = 1
+    """How many slots the command is then held: d (1 for the pre-flight decision, whose
+    delay is not known until its FLOPs are counted)."""
+
+    @property
+    def flown_from(self) -> int:
+        """The slot from which the command is flown: ``effect_slot``, or ``slot``."""
+        return self.effect_slot or self.slot
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,7 +125,8 @@ class Controller(Protocol):
 class TrackController:
     """Waypoint tracking: the plan's move of slot s plus ``gain`` x the error between the
     plan's waypoint q_(s-1) and the measured position (gain 1 aims straight at q_s; the
-    default 0.5 halves how much GPS noise reaches the commands)."""
+    default 0.5 halves how much GPS noise reaches the commands). s is the slot the
+    command is flown from; a command held h slots is the plan's mean move over them."""
 
     plan: Plan
     slot_s: float
@@ -119,8 +137,9 @@ class TrackController:
         pass
 
     def act(self, obs: Observation) -> Command:
-        s = min(obs.slot, self.plan.n_slots)
-        move = self.plan.positions[s] - self.plan.positions[s - 1]
+        s = min(obs.flown_from, self.plan.n_slots)
+        end = min(s - 1 + obs.hold_slots, self.plan.n_slots)
+        move = (self.plan.positions[end] - self.plan.positions[s - 1]) / (end - s + 1)
         if self.gain:
             move = move + self.gain * (self.plan.positions[s - 1] - obs.positions_m)
             self.last_flops = 6.0 * len(move)
@@ -139,12 +158,14 @@ class ReplayController(TrackController):
 class MpcController:
     """Receding-horizon re-solves of a whole-horizon method (NLP, SCA).
 
-    Every ``every`` slots it solves a ``horizon``-slot problem from the measured
-    positions, with the users and threats of the moment (held fixed over the horizon:
-    no prediction) and the association of the strongest signal at P_max, warm-started
-    from the rest of the previous solution (padded with hovering); between re-solves it
-    flies that solution's moves. ``solve_times_s`` records every solve;
-    ``flops_of(op_counts, links)`` counts a solve's FLOPs.
+    Every ``every`` slots, and whenever the threats in force change (a pop-up threat),
+    it solves a ``horizon``-slot problem from the measured positions, with the users and
+    threats of the moment (held fixed over the horizon: no prediction) and the
+    association of the strongest signal at P_max, warm-started from the rest of the
+    previous solution (padded with hovering); between re-solves it flies that solution's
+    moves. Under a decision delay the command is the solution's mean move over the slots
+    it is held, from the slot it takes effect (:class:`Observation`). ``solve_times_s``
+    records every solve; ``flops_of(op_counts, links)`` counts a solve's FLOPs.
     """
 
     solve: object
@@ -159,19 +180,23 @@ class MpcController:
     statuses: list = field(default_factory=list)
     _plan: Plan | None = None
     _solved_at: int = 0
+    _threats: int = 0
 
     def reset(self, obs: Observation) -> None:
-        self._plan, self._solved_at = None, 0
+        self._plan, self._solved_at, self._threats = None, 0, 0
         self.solve_times_s, self.statuses = [], []
 
     def act(self, obs: Observation) -> Command:
         self.last_flops = 0.0
-        if self._plan is None or obs.slot - self._solved_at >= self.every:
+        new_threat = len(obs.keep_out_m) != self._threats
+        if self._plan is None or obs.slot - self._solved_at >= self.every or new_threat:
             self._resolve(obs)
-        i = min(obs.slot - self._solved_at, self.horizon - 1)
-        move = self._plan.positions[i + 1] - self._plan.positions[i]
+        i = min(obs.flown_from - self._solved_at, self.horizon - 1)
+        end = min(i + obs.hold_slots, self.horizon)
+        move = (self._plan.positions[end] - self._plan.positions[i]) / (end - i)
+        power = self._plan.tx_power_w[i:end].mean(axis=0)
         p = self.problem.scenario.params
-        return Command(move / p.slot_s, self._plan.tx_power_w[i].copy())
+        return Command(move / p.slot_s, power)
 
     def _resolve(self, obs: Observation) -> None:
         sub = receding_problem(self.problem, obs, self.horizon, self._warm_start(obs))
@@ -183,8 +208,11 @@ class MpcController:
         links = self.horizon * sub.n_uavs * sub.scenario.n_users
         self.last_flops = float(self.flops_of(solution.op_counts, links))
         self._plan, self._solved_at = solution.plan, obs.slot
+        self._threats = len(obs.keep_out_m)
 
     def _warm_start(self, obs: Observation) -> Plan | None:
+        """The rest of the last solution from the measured positions, padded by hovering
+        at its last power (all hovering once the solution is used up)."""
         if self._plan is None:
             return None
         used = obs.slot - self._solved_at
@@ -192,7 +220,8 @@ class MpcController:
         power = self._plan.tx_power_w[used:]
         pad = self.horizon - len(moves)
         moves = np.concatenate([moves, np.zeros((pad,) + moves.shape[1:])])
-        power = np.concatenate([power, np.repeat(power[-1:], pad, axis=0)])
+        last_power = self._plan.tx_power_w[-1:]
+        power = np.concatenate([power, np.repeat(last_power, pad, axis=0)])
         start = obs.positions_m[None]
         return Plan(np.concatenate([start, start + np.cumsum(moves, axis=0)]), power)
 
@@ -243,8 +272,11 @@ def decision_delay(flops: float, compute, slot_s: float) -> int:
     return max(1, math.ceil(flops / (compute.flops_per_s * slot_s)))
 
 
-def observe(scenario, world: World, positions: np.ndarray, t: int, last_move) -> Observation:
-    """The :class:`Observation` of state q_t (deciding for slot t + 1)."""
+def observe(
+    scenario, world: World, positions: np.ndarray, t: int, last_move, delay: int = 1
+) -> Observation:
+    """The :class:`Observation` of state q_t (deciding for slot t + 1), whose command is
+    flown from slot t + ``delay`` for ``delay`` slots."""
     measured = positions[t] if world.gps_noise_m is None else positions[t] + world.gps_noise_m[t]
     centers, keep_out = world.threats_at(t + 1)
     return Observation(
@@ -255,6 +287,8 @@ def observe(scenario, world: World, positions: np.ndarray, t: int, last_move) ->
         active=world.active_at(max(t, 1)),
         threat_centers_m=centers,
         keep_out_m=keep_out,
+        effect_slot=t + delay,
+        hold_slots=delay,
     )
 
 
@@ -300,8 +334,8 @@ def rollout(scenario, controller: Controller, start_m, seed: int, world=None) ->
     power = np.empty((t_slots, m))
     decide_s = []
 
-    def decide(t, last_move):
-        obs = observe(scenario, world, positions, t, last_move)
+    def decide(t, last_move, delay=1):
+        obs = observe(scenario, world, positions, t, last_move, delay)
         t0 = time.perf_counter()
         cmd = check_command(controller.act(obs), m, p.p_max_w)
         decide_s.append(time.perf_counter() - t0)
@@ -315,8 +349,8 @@ def rollout(scenario, controller: Controller, start_m, seed: int, world=None) ->
     last_move = None
     bar = progress_bar(t_slots, "closed loop", "slots", delay_s=2.0)
     for s in range(1, t_slots + 1):
-        if s > 1 and (s - 1) % delay == 0:
-            pending[s - 1 + delay] = decide(s - 1, last_move)
+        if s > 1 and (s - 1) % delay == 0 and s - 1 + delay <= t_slots:
+            pending[s - 1 + delay] = decide(s - 1, last_move, delay)
         command = pending.pop(s, command)
         wind = None if world.wind_mps is None else world.wind_mps[s - 1]
         positions[s], last_move = fly(positions[s - 1], command[0], wind, p, last_move)

@@ -24,9 +24,11 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
   outside threats stay outside, users trapped inside stay trapped.
 * **activity**: each user is a two-state Markov chain, on -> off with probability
   p and off -> on with probability q = 1 / ``mean_off_slots`` per slot, p chosen so
-  that the stationary off share is ``off_fraction``; the first slot is drawn from
+  that the stationary off share is ``off_fraction`` (so p <= 1 needs ``off_fraction``
+  <= ``mean_off_slots`` / (1 + ``mean_off_slots``)); the first slot is drawn from
   that stationary law. Only active users count for rates, coverage and R_min.
-* **popup_threat**: a zone known to every controller from slot ``slot`` (1..T) on;
+* **popup_threat**: a zone known to every controller from slot ``slot`` (2..T; one in
+  force from slot 1 is a scenario threat) on;
   the safety check counts it from that slot (with the scenario's d_safe margin).
 * **compute**: the onboard processor's rate, FLOP/s; a method's measured operations
   per decision become a decision delay ``d = ceil(ops / (rate x slot_s))`` slots
@@ -98,7 +100,7 @@ class PopupThreat:
     radius_m: float
     """Radius r (the keep-out radius adds d_safe), m."""
     slot: int
-    """First slot (1..T) in which the zone exists and every controller knows it."""
+    """First slot (2..T) in which the zone exists and every controller knows it."""
 
 
 @dataclass(frozen=True)
@@ -204,6 +206,13 @@ def _activity(block, where, params) -> Activity:
     if off >= 1.0:
         raise ScenarioError(f"{where}.off_fraction must be < 1, got {off:g}")
     mean_off = _num(block.get("mean_off_slots", d.mean_off_slots), f"{where}.mean_off_slots", 1.0)
+    most = mean_off / (1.0 + mean_off)  # p = q f / (1 - f) <= 1, q = 1 / mean_off
+    if off > most:
+        raise ScenarioError(
+            f"{where}.off_fraction {off:g} is out of reach with mean_off_slots {mean_off:g} "
+            f"(the on -> off probability would exceed 1): at most {most:.4g}, or longer "
+            "off periods"
+        )
     return Activity(off, mean_off)
 
 
@@ -215,7 +224,13 @@ def _popup(block, where, params) -> PopupThreat:
     if not inside_area(center, params.area_m):
         raise ScenarioError(f"{where}.center {center} is outside the area {params.area_m}")
     radius = _num(block["radius_m"], f"{where}.radius_m", 0.0, strict=True)
-    return PopupThreat(center, radius, _int(block["slot"], f"{where}.slot", minimum=1))
+    slot = _int(block["slot"], f"{where}.slot", minimum=1)
+    if slot == 1:
+        raise ScenarioError(
+            f"{where}.slot must be >= 2: a threat in force from slot 1 is no pop-up; "
+            "put it in the scenario's threats"
+        )
+    return PopupThreat(center, radius, slot)
 
 
 def _compute(block, where, params) -> Compute:

@@ -114,7 +114,8 @@ def score_slots(
     slots' user positions, active users, wind and threats; None is the static world
     of SPEC 1-9, scored by exactly the same operations as before the extensions.
 
-    With activity, an inactive user is not associated, takes no bandwidth, has rate 0
+    With activity, an inactive user is left out of its strongest UAV's user count (its
+    ``association`` entry still names that UAV), takes no bandwidth, has rate 0
     and is left out of coverage (active users covered / active users; 1 when none is
     active) and R_min. With wind, ``speeds_mps`` is the airspeed |(q_t - q_(t-1)) / dt -
     w_t|: propulsion and the speed limit use it (SPEC 10).
