@@ -280,8 +280,9 @@ def test_rollout_holds_commands_for_the_delay(tiny):
     run = rollout(sc, _Counting(6e8), start, seed=0)
     assert run.delay_slots == 2
     speeds = np.diff(run.plan.positions[:, 0, 0]) / 0.3
-    # pre-flight decision 1 flies slots 1-3; decision j (from q_(2j-2)) from slot 2j on
-    want = [1, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10]
+    # pre-flight decision 1 fixes d; decision 2, also from q_0 and held 2d - 1 = 3 slots,
+    # flies slots 1-3; then decision j (from q_(2j-4)) from slot 2j - 2 on
+    want = [2, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 10]
     np.testing.assert_allclose(speeds, want)
     fast = rollout(sc, _Counting(1.0), start, seed=0)
     assert fast.delay_slots == 1
@@ -291,12 +292,14 @@ def test_rollout_holds_commands_for_the_delay(tiny):
 
 def test_each_decision_knows_when_and_how_long_it_flies(tiny):
     # 8e8 FLOP at 1e9 FLOP/s over 0.3 s slots: d = 3; decision j >= 1 from q_(3j) flies
-    # slots 3j + 3 .. 3j + 5; one from q_18 would fly from slot 21 > T and is not made
+    # slots 3j + 3 .. 3j + 5; one from q_18 would fly from slot 21 > T and is not made.
+    # The pre-flight decision is made twice: once to count its FLOPs (d), once knowing
+    # that its command is held for slots 1 .. 2d - 1 = 5
     sc = disturbed("tiny", compute={"flops_per_s": 1e9})
     ctrl = _Counting(8e8)
     run = rollout(sc, ctrl, np.array([[100.0, 100.0], [900.0, 900.0]]), seed=0)
-    assert run.delay_slots == 3 and run.n_decisions == 6
-    want = [(1, 1, 1), (4, 6, 3), (7, 9, 3), (10, 12, 3), (13, 15, 3), (16, 18, 3)]
+    assert run.delay_slots == 3 and run.n_decisions == 7
+    want = [(1, 1, 1), (1, 1, 5), (4, 6, 3), (7, 9, 3), (10, 12, 3), (13, 15, 3), (16, 18, 3)]
     assert ctrl.seen == want
     nominal = _Counting(1.0)
     rollout(sc, nominal, np.array([[100.0, 100.0], [900.0, 900.0]]), seed=0)

@@ -15,13 +15,15 @@ effect at slot jd + d; meanwhile every UAV holds its last command (air velocity 
 power). d = max(1, ceil(flops / (rate x slot_s))) with the flops of the pre-flight
 decision and the scenario's ``compute`` rate; without ``compute`` d = 1, which is the
 open-loop setting: each decision is ready for the next slot. The delay is a function
-of counted operations, never of wall time, so runs are reproducible. A decision whose
-command would take effect after slot T is not made. Every :class:`Observation` says
-where its command takes effect (``effect_slot``) and for how many slots it is held
-(``hold_slots``): the controllers aim their command at that stretch of their plan
-(latency compensation, as a flight computer that knows its own delay would); with
-d = 1 both are the nominal ``slot`` and 1, and the commands are those of a controller
-without delay, bit for bit.
+of counted operations, never of wall time, so runs are reproducible. With d > 1 the
+fleet, still on the ground, then decides once more from q_0 knowing that this command
+is held for slots 1 .. 2d - 1 (until decision 1 takes effect); that decision's FLOPs do
+not change d. A decision whose command would take effect after slot T is not made.
+Every :class:`Observation` says where its command takes effect (``effect_slot``) and
+for how many slots it is held (``hold_slots``): the controllers aim their command at
+that stretch of their plan (latency compensation, as a flight computer that knows its
+own delay would); with d = 1 both are the nominal ``slot`` and 1, and the commands are
+those of a controller without delay, bit for bit.
 
 Commands are saturated, as a flight controller and a transmitter would: the air
 speed at V_max (and the air-velocity change at a_max dt when the scenario sets one,
@@ -90,8 +92,8 @@ class Observation:
     """The slot from which this decision's command is flown (``slot`` + d - 1 after
     take-off with delay d; 0 = ``slot``)."""
     hold_slots: int = 1
-    """How many slots the command is then held: d (1 for the pre-flight decision, whose
-    delay is not known until its FLOPs are counted)."""
+    """How many slots the command is then held: d, or 2d - 1 for the pre-flight
+    decision that is made again once d is known (the module docstring)."""
 
     @property
     def flown_from(self) -> int:
@@ -273,10 +275,16 @@ def decision_delay(flops: float, compute, slot_s: float) -> int:
 
 
 def observe(
-    scenario, world: World, positions: np.ndarray, t: int, last_move, delay: int = 1
+    scenario,
+    world: World,
+    positions: np.ndarray,
+    t: int,
+    last_move,
+    delay: int = 1,
+    hold: int | None = None,
 ) -> Observation:
     """The :class:`Observation` of state q_t (deciding for slot t + 1), whose command is
-    flown from slot t + ``delay`` for ``delay`` slots."""
+    flown from slot t + ``delay`` for ``hold`` slots (default ``delay``)."""
     measured = positions[t] if world.gps_noise_m is None else positions[t] + world.gps_noise_m[t]
     centers, keep_out = world.threats_at(t + 1)
     return Observation(
@@ -288,7 +296,7 @@ def observe(
         threat_centers_m=centers,
         keep_out_m=keep_out,
         effect_slot=t + delay,
-        hold_slots=delay,
+        hold_slots=delay if hold is None else hold,
     )
 
 
@@ -334,8 +342,8 @@ def rollout(scenario, controller: Controller, start_m, seed: int, world=None) ->
     power = np.empty((t_slots, m))
     decide_s = []
 
-    def decide(t, last_move, delay=1):
-        obs = observe(scenario, world, positions, t, last_move, delay)
+    def decide(t, last_move, delay=1, hold=None):
+        obs = observe(scenario, world, positions, t, last_move, delay, hold)
         t0 = time.perf_counter()
         cmd = check_command(controller.act(obs), m, p.p_max_w)
         decide_s.append(time.perf_counter() - t0)
@@ -345,6 +353,8 @@ def rollout(scenario, controller: Controller, start_m, seed: int, world=None) ->
     command = decide(0, None)
     flops0 = float(controller.last_flops)
     delay = decision_delay(flops0, scenario.disturbances.compute, p.slot_s)
+    if delay > 1:  # still on the ground: decide again, knowing the hold until decision 1
+        command = decide(0, None, 1, 2 * delay - 1)
     pending: dict[int, tuple] = {}
     last_move = None
     bar = progress_bar(t_slots, "closed loop", "slots", delay_s=2.0)
