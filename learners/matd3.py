@@ -22,7 +22,9 @@ Implementation details (the paper's where it gives them, ours where it does not)
    + clip(eps, -c, c), 0, 1))``, ``eps ~ N(0, target_noise^2)``; with twin
    critics ``Q'`` is the minimum of the two target critics (clipped double Q).
    The end of an episode is a time-limit truncation and bootstraps (there is
-   no terminal state in the task).
+   no terminal state in the task), unless ``time_limit`` is ``terminal``: an
+   observation with a clock (``local``, t / T) makes slot T's state one that no
+   stored transition starts from, so the last slot's target does not bootstrap.
 4. Delayed actor update every ``policy_delay`` critic updates: agent i
    ascends ``Q(x, a_1, .., mu_i(o_i), .., a_M)`` with the other agents' actions
    from the replay sample (MADDPG's gradient); with twin critics the first one
@@ -102,7 +104,8 @@ class MATD3Config:
     batch_size: int = 128
     """Transitions per update (not in the paper; see the module docstring)."""
     learning_starts: int = 1000
-    """Environment steps stored before the first update (not in the paper)."""
+    """Environment steps before the first update (not in the paper); each stores B
+    transitions (B = 1 + len(train_layouts))."""
     random_warmup: bool = False
     """Act uniformly at random (instead of with the noisy policy) before ``learning_starts``."""
     exploration_noise: float = 0.4
@@ -140,6 +143,12 @@ class MATD3Config:
     """Added to each actor's loss: this times the mean of (mu - 0.5)^2, the squared
     residual (an action prior that keeps the policy near the loiter base unless the
     critic's gradient says otherwise; 0 = none)."""
+    time_limit: str = "bootstrap"
+    """The last slot's TD target: bootstrap (the end of an episode is a time-limit
+    truncation: right for an observation without a clock, the paper's own and rich) |
+    terminal (no bootstrap: right for the local observation, whose clock t / T makes
+    slot T's state one that no stored transition starts from, so Q there is untrained;
+    ``matd3-strong``)."""
     reward_scaling: bool = False
     """Learn from ``clip((r - mu) / sigma, -10, 10)``, mu and sigma the mean and std of the
     rewards stored before the first update (then fixed): an affine map that keeps the
@@ -219,12 +228,13 @@ class MATD3Config:
         object.__setattr__(self, "train_layouts", tuple(layouts))
         if layouts and self.train_disturbances is not None:
             raise SettingsError("matd3: train_layouts cannot be combined with train_disturbances")
-        if layouts and self.init == "random":
+        if layouts and self.init not in ("takm", "ckm"):
             raise SettingsError(
-                "matd3: train_layouts start from each layout's deployment; "
-                "init random is not supported"
+                "matd3: train_layouts start from each layout's deployment; init must be "
+                f"takm or ckm, got {self.init!r}"
             )
         check_choice(self, "critic", CRITICS)
+        check_choice(self, "time_limit", TIME_LIMITS)
         check_bools(self, "share_actor")
         if self.critic == "mean_field" and self.critic_per_agent:
             raise SettingsError(
@@ -295,6 +305,7 @@ class MATD3Config:
 
 DEVICES = ("auto", "cpu", "cuda")
 CRITICS = ("joint", "mean_field")
+TIME_LIMITS = ("bootstrap", "terminal")
 SCALE_DEFAULTS = {
     "share_actor": False,
     "critic": "joint",
@@ -303,6 +314,7 @@ SCALE_DEFAULTS = {
     "reward_scaling": False,
     "train_layouts": [],
     "shield": False,
+    "time_limit": "bootstrap",
 }
 """The options added after the paper's architecture (large fleets, ``matd3-strong``) at
 their defaults; left out of the policy cache key there, so caches written before the
@@ -373,6 +385,13 @@ def _frozen_copy(net: StackedMLP) -> StackedMLP:
 # --------------------------------------------------------------------------- agent
 
 
+def _fused_adam(device: torch.device) -> bool:
+    """Fused Adam (one kernel per step) on CUDA, and on the CPU from torch 2.4, where it
+    arrived; older torch (>= 2.2 is supported) runs the default Adam on the CPU, the same
+    algorithm with other rounding."""
+    return device.type == "cuda" or torch.__version__ >= "2.4"
+
+
 class MATD3Agent:
     """M actors, their targets, the centralised critics and their targets, two Adams.
 
@@ -412,8 +431,9 @@ class MATD3Agent:
         self.actor_target = _frozen_copy(self.actor)
         self.critic_target = _frozen_copy(self.critic)
         # Adam is elementwise: one optimiser over the stacked tensors = one Adam per network.
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        fused = _fused_adam(self.device)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=fused)
         # The critic each actor ascends: its own group's first head, or the shared first head.
         self.actor_critic_rows = (
             slice(0, None, self.n_heads) if cfg.critic_per_agent else slice(0, 1)

@@ -161,6 +161,9 @@ STRONG_PAPER = {
     # 2 x 128 updates about 2.3 times faster on one core (40 000 updates either way).
     "actor_hidden": [128, 128],
     "critic_hidden": [128, 128],
+    # The clock t / T is in the local observation, so the end of an episode is a state
+    # of the task: the last slot's target does not bootstrap (Q at t = T is never trained).
+    "time_limit": "terminal",
     # TD3-like learning rates (1e-5 barely moves the networks in 40 000 updates).
     "actor_lr": 1e-4,
     "critic_lr": 1e-3,

@@ -338,15 +338,16 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
     sigma = _noise_std(cfg, loop.episode)
     obs = env.reset()
     term = np.zeros(env.n_envs)
+    last_term = np.ones(env.n_envs) if cfg.time_limit == "terminal" else term
     steps, closs, aloss = [], [], []
-    for _ in range(env.n_slots):
+    for slot in range(1, env.n_slots + 1):
         if cfg.random_warmup and loop.env_steps < cfg.learning_starts:
             action = rng.uniform(size=(env.n_envs, env.n_uavs, ACTION_DIM))
         else:
             mu = agent.act_numpy(obs)
             action = np.clip(mu + rng.normal(0.0, sigma, size=mu.shape), 0.0, 1.0)
         next_obs, reward, _, info = env.step(action)
-        buffer.add(obs, action, reward, next_obs, term)
+        buffer.add(obs, action, reward, next_obs, last_term if slot == env.n_slots else term)
         obs = next_obs
         steps.append(info["slot_metrics"])
         loop.env_steps += 1
@@ -378,7 +379,8 @@ def _scaled(loop: _Loop, batch: Batch) -> Batch:
     """``batch`` with ``reward_scaling``'s rewards (the config field's docstring)."""
     if loop.reward_scale is None:
         stored = loop.buffer.rewards[: loop.buffer.size]
-        loop.reward_scale = (float(stored.mean()), max(float(stored.std()), 1e-8))
+        std = float(stored.std()) if len(stored) > 1 else 0.0  # one reward has no spread
+        loop.reward_scale = (float(stored.mean()), max(std, 1e-8))
     mean, std = loop.reward_scale
     return batch._replace(rewards=((batch.rewards - mean) / std).clamp(-10.0, 10.0))
 

@@ -379,3 +379,70 @@ def test_device_cuda_without_a_gpu_is_one_line_and_exit_2(tmp_path, capsys):
         == 2
     )
     assert "device must be one of auto, cpu, cuda" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("time_limit, last", [("bootstrap", 0.0), ("terminal", 1.0)])
+def test_time_limit_marks_the_last_slot(tiny, time_limit, last):
+    """``terminal`` stores slot T's transition as terminal (no bootstrap); every other
+    slot, and every slot with ``bootstrap``, is a plain step."""
+    cfg = MATD3Config(**{**SMALL, "episodes": 2, "learning_starts": 10_000}, time_limit=time_limit)
+    captured = []
+    original = ReplayBuffer.add
+
+    def spy(self, obs, actions, rewards, next_obs, terminations):
+        captured.append(np.array(terminations, dtype=float))
+        return original(self, obs, actions, rewards, next_obs, terminations)
+
+    ReplayBuffer.add = spy
+    try:
+        train.train(tiny, cfg, seed=0)
+    finally:
+        ReplayBuffer.add = original
+    flags = np.array(captured)[:, 0].reshape(2, tiny.params.n_slots)
+    np.testing.assert_array_equal(flags[:, :-1], 0.0)
+    np.testing.assert_array_equal(flags[:, -1], last)
+
+
+def test_matd3_strong_does_not_bootstrap_past_its_clock():
+    paper = specs.MATD3_STRONG.resolve_budget("paper")
+    assert paper.observation == "local" and paper.time_limit == "terminal"
+    assert specs.MATD3.resolve_budget("paper").time_limit == "bootstrap"
+
+
+def test_time_limit_default_keeps_policy_cache_keys(tiny):
+    """A setting added at its default leaves the cache key (and so every cached policy)
+    as it was; ``terminal`` is a new key."""
+    plain = MATD3Config(**SMALL)
+    key = train.cache_key("matd3", tiny, 2, plain, 0)
+    explicit = dataclasses.replace(plain, time_limit="bootstrap")
+    assert train.cache_key("matd3", tiny, 2, explicit, 0) == key
+    terminal = dataclasses.replace(plain, time_limit="terminal")
+    assert train.cache_key("matd3", tiny, 2, terminal, 0) != key
+
+
+def test_reward_scaling_from_a_single_reward_is_finite():
+    loop = train._Loop(
+        agent=None,
+        buffer=ReplayBuffer(4, 1, 2, 3),
+        noise_rng=np.random.default_rng(0),
+        env=None,
+        curves={},
+    )
+    loop.buffer.add(
+        np.zeros((1, 1, 2)), np.zeros((1, 1, 3)), np.array([4.2]), np.zeros((1, 1, 2)), np.zeros(1)
+    )
+    batch = loop.buffer.sample(1, torch.Generator().manual_seed(0))
+    scaled = train._scaled(loop, batch)
+    assert torch.isfinite(scaled.rewards).all() and loop.reward_scale == (pytest.approx(4.2), 1e-8)
+
+
+@pytest.mark.parametrize("init", ["preplace", "random"])
+def test_layouts_need_a_deployment_start(tiny, init):
+    from uavbench.env import BatchedUAVEnv
+    from uavbench.settings import SettingsError
+
+    with pytest.raises(SettingsError, match="takm or ckm"):
+        MATD3Config(init=init, train_layouts=[2])
+    layouts = [tiny, ub.load_scenario("tiny", user_seed=2)]
+    with pytest.raises(ValueError, match="takm or ckm"):
+        BatchedUAVEnv(tiny, n_envs=2, init=init, layouts=layouts)

@@ -253,13 +253,14 @@ class BatchedUAVEnv:
     method passes its problem's; default :func:`default_deployment`, computed
     once here), which fixes M and the ``takm`` / ``ckm`` starts; n_uavs: M when
     no deployment is given (default: the scenario's rule); init: one of
-    :data:`INITS`; observation: ``"own"`` or ``"rich"``; density_grid: G of
-    the rich observation; seed: seed of the generator used by ``random``
-    starts; start: optional fixed (M, 2) or (B, M, 2) start that overrides
-    ``init``; action: ``"direct"`` or ``"residual"`` with its ``residual_scale``
-    and ``power_residual``; shield: the safety shield (module docstring); layouts: B
-    scenarios, one user layout per episode (``scenario`` is then ``layouts[0]`` and
-    ``deployment`` that of the first).
+    :data:`INITS`; observation: one of :data:`OBSERVATIONS` (``own``, ``rich``,
+    ``local``); density_grid: G of the rich observation; seed: seed of the generator
+    that draws ``random`` starts and, with disturbances, each episode's world; start:
+    optional fixed (M, 2) or (B, M, 2) start that overrides ``init``; action:
+    ``"direct"`` or ``"residual"`` with its ``residual_scale`` and ``power_residual``;
+    shield: the safety shield (module docstring); layouts: B scenarios, one user layout
+    per episode (``scenario`` is then ``layouts[0]`` and ``deployment`` that of the
+    first; ``init`` takm or ckm, each layout starting from its own deployment).
     """
 
     def __init__(
@@ -404,6 +405,11 @@ class BatchedUAVEnv:
         """The deployment of each layout (M fixed), or ``[self.deployment]`` without."""
         if not layouts:
             return [self.deployment]
+        if init not in ("takm", "ckm"):
+            raise ValueError(
+                f"layouts start from each layout's deployment; init must be takm or ckm, "
+                f"got {init!r}"
+            )
         first = layouts[0]
         if len(layouts) != self.n_envs:
             raise ValueError(f"{len(layouts)} layouts for n_envs = {self.n_envs}")
