@@ -33,7 +33,10 @@ Implementation details (the paper's where it gives them, ours where it does not)
    actor update (TD3: targets move on the delayed step only).
 6. Exploration: ``a = clip(mu(o) + N(0, sigma_e^2), 0, 1)`` with
    ``sigma_e = 0.4 * 0.995^episode``; uniform replay of 20 000 transitions; one
-   update per environment step once ``learning_starts`` steps are stored.
+   update per environment step once ``learning_starts`` steps are stored. The heading
+   fraction is clipped like the other components (the paper's sigmoid output), not
+   wrapped, although 0 and 1 are the same direction: exploration and target smoothing
+   do not cross that seam.
 7. Initialisation as ``torch.nn.Linear`` (uniform +- 1/sqrt(fan_in)), drawn
    from the agent's own ``torch.Generator``; no global RNG is touched.
 

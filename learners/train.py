@@ -454,8 +454,12 @@ def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
     probe = MATD3Agent(cfg, m, d, a, seed=0)  # a throwaway agent: counting must not train
     s = cfg.batch_size
     dev = agent.device
+    values = torch.Generator().manual_seed(0)  # counting draws nothing from the global RNG
     batch = Batch(
-        *(torch.rand(*shape).to(dev) for shape in ((s, m, d), (s, m, a), (s,), (s, m, d))),
+        *(
+            torch.rand(*shape, generator=values).to(dev)
+            for shape in ((s, m, d), (s, m, a), (s,), (s, m, d))
+        ),
         torch.zeros(s, device=dev),
     )
     per_update = []
