@@ -840,3 +840,36 @@ def test_train_disturbances_change_the_policy_cache(tmp_path):
 def test_mpc_re_solves_before_the_plan_runs_out(method):
     with pytest.raises(ValueError, match="mpc_every"):
         get_method(method).resolve_budget("quick", {"mpc_every": 30, "mpc_horizon": 20})
+
+
+def _loop_record(label, method, dist, level, ee, seed=0):
+    from uavbench import store
+
+    job = {
+        "experiment": "robustness",
+        "label": label,
+        "method": method,
+        "controller": "replay",
+        "disturbance": dist,
+        "level": level,
+        "seed": seed,
+    }
+    metrics = {"ee": ee, "feasible": True, "safety_violation_pct": 0.0}
+    return store.Record(
+        job=job, key=f"{label}/{dist}/{level}", config_hash="h", status="ok", metrics=metrics
+    )
+
+
+def test_robustness_sentences_take_the_slowest_processor_and_name_ties():
+    """The compute level is a rate (FLOP/s): its strongest level is the lowest. Methods
+    tied on EE retained are all named."""
+    from uavbench.report import robustness
+
+    records = []
+    for label, method in (("hover", "hover"), ("gpso", "gpso")):
+        records.append(_loop_record(label, method, "none", 0, 4.0e6))
+        records.append(_loop_record(label, method, "compute", 1.28e12, 4.0e6))
+        records.append(_loop_record(label, method, "compute", 9.6e8, 4.0e6))
+    (sentence,) = robustness.sentences(records)
+    assert sentence.startswith("**compute** at 9.6e+08 FLOP/s")
+    assert "most EE retained: gpso (PSO) = hover (heuristic), 100 %" in sentence

@@ -86,3 +86,14 @@ def test_partly_feasible_cells_rank_after_feasible_ones(abandon, loiter, paper):
     ranks = tables.feasibility_ranks(tables.group_records(records))
     assert ranks[("main", "hover", "paper")] == "1"
     assert ranks[("main", "mixed", "paper")] == "2*"
+
+
+def test_equal_means_share_a_rank(loiter, paper):
+    """Two methods with the same plan's EE (loiter and an NLP that keeps its warm start)
+    share rank 1, and the next method is 3rd, as in competition ranking."""
+    hover = ub.run_method("hover", paper).metrics
+    records = [_record(name, loiter, s) for name in ("loiter", "twin") for s in range(2)]
+    records += [_record("hover", hover, s) for s in range(2)]
+    ranks = tables.feasibility_ranks(tables.group_records(records))
+    assert ranks[("main", "loiter", "paper")] == ranks[("main", "twin", "paper")] == "1"
+    assert ranks[("main", "hover", "paper")] == "3"

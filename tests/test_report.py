@@ -69,8 +69,8 @@ def test_report_numbers_equal_rescored_plans(results):
 def test_latex_is_well_formed(results):
     tex_files = [results / "tables.tex", *sorted((results / "tables").glob("*.tex"))]
     assert (
-        len(tex_files) == 8
-    )  # tables.tex + ee, gap, iqm, improvement, violations, operations, paper
+        len(tex_files) == 9
+    )  # tables.tex + ee, gap, iqm, 2 x improvement, violations, operations, paper
     for path in tex_files:
         text = path.read_text()
         begins = re.findall(r"\\begin\{(\w+)\}", text)
@@ -228,9 +228,20 @@ def test_tables_compile_in_a_two_column_page_without_overfull_boxes(results, tmp
 def test_numeric_columns_are_right_aligned():
     import pandas as pd
 
-    df = pd.DataFrame({"method": ["a", "b"], "x (s)": ["1.5", "-"], "y": ["2 [1, 3]", "4"]})
+    df = pd.DataFrame(
+        {
+            "method": ["a", "b"],
+            "x (s)": ["1.5", "-"],
+            "EE [95% CI] (n)": ["5.461 [5.434, 5.483] (n=5)", "4.2 (n=1)"],
+            "rank": ["6*", "infeasible"],
+            "feasible": ["2/5", "0/1"],
+            "note": ["2 [1, 3] ok", "4"],
+            "P(X > Y)": ["1.2e+03", "-"],
+        }
+    )
     tex = tables.to_latex(df, "c", "tab:c")
-    assert "\\begin{tabular}{lrl}" in tex
+    assert "\\begin{tabular}{lrrrrlr}" in tex  # intervals, ranks and counts are numbers
+    assert "P(X $>$ Y)" in tex
     assert "\\begin{table*}" in tex and "max width=\\textwidth" in tex
 
 
@@ -242,7 +253,7 @@ def test_html_page_is_self_contained(results):
     assert len(srcs) == len(pngs) > 0
     assert all((results / s).is_file() for s in srcs)
     tex = list((results / "tables").glob("*.tex"))
-    assert page.count("<table") == page.count('sortable">') == len(tex) == 7  # every table
+    assert page.count("<table") == page.count('sortable">') == len(tex) == 8  # every table
     assert (results / "index.html").stat().st_mtime <= (results / "REPORT.md").stat().st_mtime
 
 

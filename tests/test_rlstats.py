@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from uavbench import store
-from uavbench.report import rlstats, tables
+from uavbench.report import comparisons, rlstats
 
 
 def test_iqm_by_hand():
@@ -84,20 +84,21 @@ def test_vectorised_bootstrap_is_the_plain_loop(sizes):
     np.testing.assert_array_equal([low, high], _loop_poi(xs, ys, 2))
 
 
-def _rec(label, scen, ee, feasible=True, seed=0):
+def _rec(label, scen, ee, feasible=True, seed=0, experiment="main", method=None):
     job = {
         "label": label,
+        "method": method or label,
         "scenario_label": scen,
         "scenario": "paper",
         "user_seed": None,
         "overrides": None,
         "n_uavs": None,
         "seed": seed,
-        "experiment": "main",
+        "experiment": experiment,
     }
     return store.Record(
         job=job,
-        key=f"{label}{seed}",
+        key=f"{experiment}/{label}{seed}",
         config_hash="h",
         status="ok",
         metrics={"ee": ee, "feasible": feasible},
@@ -110,10 +111,53 @@ def test_scores_are_normalised_and_infeasible_runs_score_zero():
         _rec("a", "paper", 4.0e6, seed=1),
         _rec("b", "paper", 9.0e6, feasible=False),
     ]
-    scores, how = tables.normalised_scores(records, {})
-    assert how == {"paper": "best known"}
-    np.testing.assert_allclose(scores["a"]["paper"], [1.0, 0.8])
-    np.testing.assert_array_equal(scores["b"]["paper"], [0.0])
-    poi = tables.improvement_table(scores).set_index("P(row > column)")
-    assert poi.loc["a", "b"].startswith("1.00")
-    assert tables.iqm_table(scores).set_index("method").loc["a", "runs"] == 2
+    scores = comparisons.normalised_scores(records, {})
+    assert scores.how == {"paper": "best known"}
+    np.testing.assert_allclose(scores.runs["main"]["a"]["paper"], [1.0, 0.8])
+    np.testing.assert_array_equal(scores.runs["main"]["b"]["paper"], [0.0])
+    iqm = comparisons.iqm_table(scores).set_index("method")
+    assert iqm.loc["a", "runs"] == 2 and iqm.loc["b", "tasks"] == 1
+
+
+def test_each_experiment_is_its_own_comparison():
+    """A method run by two experiments on one problem is two comparisons' runs, never
+    twice one task's; an experiment with one method compares nothing."""
+    records = [
+        _rec("loiter", "paper", 5.0e6),
+        _rec("nlp", "paper", 5.5e6),
+        _rec("loiter", "paper", 5.0e6, experiment="strong"),
+        _rec("matd3", "paper", 4.0e6, experiment="strong"),
+        _rec("hover", "paper", 4.0e6, experiment="alone"),
+    ]
+    scores = comparisons.normalised_scores(records, {})
+    assert set(scores.compared()) == {"main", "strong"}
+    iqm = comparisons.iqm_table(scores)
+    loiter = iqm[iqm.method == "loiter"]
+    assert list(loiter.experiment) == ["main", "strong"] and list(loiter.runs) == [1, 1]
+
+
+def test_learner_and_family_improvement():
+    records = [
+        _rec("matd3-a", "paper", 4.0e6, method="matd3"),
+        _rec("matd3-a", "paper", 4.2e6, seed=1, method="matd3"),
+        _rec("maddpg-a", "paper", 3.0e6, method="maddpg"),
+        _rec("maddpg-a", "paper", 4.1e6, seed=1, method="maddpg"),
+        _rec("nlp", "paper", 5.0e6, method="nlp"),
+        _rec("sca", "paper", 5.0e6, method="sca"),
+    ]
+    scores = comparisons.normalised_scores(records, {})
+    learners = comparisons.learner_improvement_table(scores)
+    assert len(learners) == 1  # one pair of learners
+    row = learners.iloc[0]
+    assert (row.X, row.Y) == ("maddpg-a", "matd3-a")
+    # maddpg runs 3.0, 4.1 against matd3's 4.0, 4.2: 4.1 > 4.0 only, so 1 of 4 pairs
+    assert row["P(X > Y) [95% CI]"].startswith("0.25")
+    families = comparisons.family_improvement_table(scores).set_index(["X", "Y"])
+    # every MARL run (at most 4.2) loses to every solver run (5.0)
+    assert families.loc[("MARL", "whole-horizon solver"), "P(X > Y) [95% CI]"].startswith("0.00")
+
+
+def test_a_task_without_reference_is_named():
+    records = [_rec("a", "paper", 5.0e6, feasible=False), _rec("b", "paper", 4.0e6, feasible=False)]
+    scores = comparisons.normalised_scores(records, {})
+    assert scores.dropped == ["main/paper"] and not scores.compared()

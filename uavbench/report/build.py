@@ -20,7 +20,7 @@ from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
 from ..tuning import read_all_tuned
-from . import figures, robustness, tables
+from . import comparisons, figures, robustness, tables
 from . import html as html_page
 from . import tuning as tuning_report
 
@@ -34,18 +34,21 @@ confidence interval (2000 resamples; none for one seed) and the number of seeds 
 **feasible** counts the runs with every user at R_min in every slot and no safety or
 dynamics violation (SPEC 10); **rank** orders the methods of one experiment and
 scenario: methods whose every run is feasible by mean EE, then methods with some
-feasible runs by the mean EE of those runs (marked *); methods without a feasible run
-are not ranked; **bound** is the problem's certified reachable EE upper bound (see
-"Optimality gap"), **EE/bound** the mean EE over it, and **certified** the runs the
-bound provably covers (feasible, from the TAKM start, every power at or above the
-bound's power floor); **EE/best** is the mean EE over the best feasible EE any run in
-this store reached on the same problem; **coverage** is the mean share of users with
-R_k >= R_min; **unsafe slots** the share of slots with any collision, threat or bounds
-violation; **rate viol.** the share of user-slots below R_min; **valid** counts seeds
-whose plan respects the speed, power and acceleration limits; **offline** is training
-or compilation time (a learner's policy: its training wall time from the checkpoint,
-also where the job loaded a policy another job or session trained) and **online** the
-time to decide the episode's plan, in seconds, on the machine that ran the job.
+feasible runs by the mean EE of those runs (marked *; the EE column is the mean of all
+runs, so a * cell can rank above one with a higher EE); methods without a feasible run
+are not ranked, and equal means share a rank; the EE interval is a percentile bootstrap
+of the mean, which undercovers at few seeds (at n = 2 it spans the two runs); **bound**
+is the problem's certified reachable EE upper bound (see "Optimality gap"), **EE/bound**
+the mean EE over it, and **certified** the runs the bound provably covers (feasible,
+from the TAKM start, every power at or above the bound's power floor); **EE/best** is
+the mean EE over the best feasible EE any run in this store reached on the same problem;
+**coverage** is the mean share of users with R_k >= R_min; **unsafe slots** the share of
+slots with any collision, threat or bounds violation; **rate viol.** the share of
+user-slots below R_min; **valid** counts seeds whose plan respects the speed, power and
+acceleration limits; **offline** is training or compilation time (a learner's policy:
+its training wall time from the checkpoint, also where the job loaded a policy another
+job or session trained) and **online** the time to decide the episode's plan, in
+seconds, on the machine that ran the job.
 """
 
 
@@ -62,7 +65,7 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     tex_dir.mkdir(parents=True, exist_ok=True)
     facts = _deployment_facts(root)
     references, labels = _references(root)
-    scores, normalised_by = tables.normalised_scores(records, references)
+    scores = comparisons.normalised_scores(records, references)
     named = {
         "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
         "gap": (
@@ -70,12 +73,17 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
             "Certified EE upper bounds and the optimality gap of the best known plan",
         ),
         "iqm": (
-            tables.iqm_table(scores),
-            "Interquartile mean of the normalised EE (stratified bootstrap 95 % CI)",
+            comparisons.iqm_table(scores),
+            "Interquartile mean of the normalised EE per experiment (stratified bootstrap 95 % CI)",
         ),
-        "improvement": (
-            tables.improvement_table(scores),
-            "Probability of improvement P(row > column) on shared tasks",
+        "improvement-learners": (
+            comparisons.learner_improvement_table(scores),
+            "The learner comparison: probability of improvement P(X > Y) per experiment",
+        ),
+        "improvement-families": (
+            comparisons.family_improvement_table(scores),
+            "Learners against solvers: probability of improvement P(X > Y) between method "
+            "families per experiment",
         ),
         "violations": (tables.violation_table(records), "Constraint violations by kind"),
         "operations": (tables.ops_table(records), "Operation counts: paper formulas and measured"),
@@ -93,29 +101,41 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         (tex_dir / f"{name}.tex", tables.to_latex(df, caption, f"tab:{name}"))
         for name, (df, caption) in named.items()
     ]
-    figs = _figures(records, facts, fig_dir, pdf)
+    figs, captions = _figures(records, facts, fig_dir, pdf)
     names = defaultdict(list)  # problems sharing a bound file share one sweep line
     for key, refs in references.items():
         names[refs["key"]].append(labels.get(key, key))
     sweeps = {" = ".join(names[r["key"]]): r["power_sweep"] for r in references.values()}
     if sweeps:
         figs += figures.power_sweep(sweeps, fig_dir / "power_sweep.png", pdf)
-    if scores:
-        from .rlstats import performance_profile
-
-        tau = np.linspace(0.7, 1.0, 61)
-        curves = {m: performance_profile(t, tau) for m, t in sorted(scores.items())}
-        figs += figures.performance_profiles(curves, tau, fig_dir / "performance_profiles.png", pdf)
+        captions["power_sweep"] = (
+            "EE of the loiter plan against its transmit power, per problem with stored "
+            "bounds (one deterministic plan each)."
+        )
+    for exp, by_method in scores.compared().items():
+        tau = comparisons.profile_grid(by_method)
+        curves = comparisons.profile_curves(by_method, tau)
+        path = fig_dir / f"performance_profiles__{exp}.png"
+        figs += figures.performance_profiles(curves, tau, path, pdf, title=exp)
+        captions[path.stem] = (
+            f"Performance profiles of `{exp}`: the share of runs whose normalised EE exceeds "
+            "each threshold, with 95 % stratified-bootstrap bands (runs and tasks in the legend)."
+        )
     loop_curves = robustness.curves(loop)
     if loop_curves:
         figs += figures.robustness(
             loop_curves, fig_dir / "robustness.png", pdf, units=robustness.UNITS
         )
-    md = _markdown(root, every, named, figs, _paper_sweep(references), normalised_by)
+        n = sorted({len(r) for r in robustness.cell_runs(loop).values()})
+        captions["robustness"] = (
+            "Closed loop: EE and unsafe slots against each disturbance's level, the mean "
+            f"over {_span(n)} run(s) per point with its 95 % bootstrap band."
+        )
+    md = _markdown(root, every, named, figs, _paper_sweep(references), scores, captions)
     md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
     md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
     page = html_page.render(
-        f"uavbench report: {root.name}", _provenance_line(root, every), named, figs
+        f"uavbench report: {root.name}", _provenance_line(root, every), named, figs, captions
     )
     # tables, the page and the report move into place together, REPORT.md last
     texts += [
@@ -200,9 +220,12 @@ def _scenario_of(record):
     return sc
 
 
-def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path]:
+def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[list, dict]:
+    """The figures and, per figure stem, a caption saying what it shows and how many runs
+    it rests on."""
     ok = tables.ok_records(records)
     written: list[Path] = []
+    captions: dict[str, str] = {}
     if facts:
         written += figures.deployment_map(
             facts["scenario"],
@@ -211,6 +234,7 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
             fig_dir / "deployment.png",
             pdf,
         )
+        captions["deployment"] = "Users, threat zones with their margins, CKM and TAKM centroids."
     by_scen = defaultdict(list)
     for r in ok:
         by_scen[(r.job["experiment"], r.job["scenario_label"])].append(r)
@@ -219,6 +243,10 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
         first = {}
         for r in sorted(recs, key=lambda r: r.job["seed"]):
             first.setdefault(r.job["label"], r)
+        seeds = _per_method({lab: r.job["seed"] for lab, r in first.items()})
+        where = f"`{exp}` on `{scen}`"
+        captions[f"trajectories__{stem}"] = f"Trajectories, {where}: one run, {seeds}."
+        captions[f"rates__{stem}"] = f"Final user rates against R_min, {where}: one run, {seeds}."
         plans = {lab: Plan.load(r.path / store.PLAN) for lab, r in first.items()}
         written += figures.trajectories(
             _scenario_of(next(iter(first.values()))),
@@ -234,12 +262,20 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
             series[r.job["label"]].append(r.per_slot["ee"])
         mean_series = {lab: np.mean(v, axis=0) for lab, v in series.items()}
         written += figures.ee_per_slot(mean_series, fig_dir / f"ee_per_slot__{stem}.png", pdf)
+        counts = _per_method({lab: len(v) for lab, v in series.items()}, "runs")
+        captions[f"ee_per_slot__{stem}"] = f"EE per slot, {where}: the mean over {counts}."
     learning, iterative = curve_sets(ok)
     if learning:
         written += figures.learning_curves(learning, fig_dir / "learning_curves.png", pdf)
+        captions["learning_curves"] = (
+            f"Training curves: {len(learning)} training run(s), each drawn once."
+        )
     if iterative:
         main = {k: v for k, v in iterative.items() if k.split("/")[1] in ("paper", "tiny")}
         written += figures.convergence(main or iterative, fig_dir / "convergence.png", pdf)
+        captions["convergence"] = (
+            f"Convergence of the iterative solvers: {len(main or iterative)} run(s)."
+        )
     for exp, xlabel in (
         ("user-sweep", "scenario (users, fleet)"),
         ("altitude-sweep", "altitude scenario"),
@@ -251,7 +287,39 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> list[Path
             pts[label].append((scen, float(np.mean([r.metrics["ee"] for r in recs]))))
         if pts:
             written += figures.sweep(pts, xlabel, fig_dir / f"sweep__{exp}.png", pdf)
-    return written
+            n = sorted({len(recs) for recs in groups.values()})
+            captions[f"sweep__{exp}"] = (
+                f"`{exp}`: mean EE of each method per scenario, over {_span(n)} run(s) each."
+            )
+    return written, captions
+
+
+def _dropped_text(dropped: list[str]) -> str:
+    if not dropped:
+        return ""
+    return (
+        " Left out for want of a reference (no bound stored and no feasible run): "
+        + ", ".join(f"`{t}`" for t in dropped)
+        + "."
+    )
+
+
+def _per_method(values: dict[str, int], noun: str = "seed") -> str:
+    """ "seed 0 of each method" when all agree, else "seed 0 (gpso), 1 (nlp)"; with
+    noun "runs": "5 runs of each method" or "5 (gpso), 1 (nlp) runs"."""
+    distinct = set(values.values())
+    if noun == "runs":
+        if len(distinct) == 1:
+            return f"{distinct.pop()} runs of each method"
+        return ", ".join(f"{v} ({lab})" for lab, v in values.items()) + " runs"
+    if len(distinct) == 1:
+        return f"{noun} {distinct.pop()} of each method"
+    return f"{noun} " + ", ".join(f"{v} ({lab})" for lab, v in values.items())
+
+
+def _span(counts: list[int]) -> str:
+    """``[5]`` -> "5", ``[3, 4, 5]`` -> "3 to 5"."""
+    return str(counts[0]) if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
 
 
 def curve_sets(records) -> tuple[dict, dict]:
@@ -332,7 +400,7 @@ def _robustness_markdown(named: dict, sentences: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict) -> str:
+def _markdown(root: Path, records, named, figs, paper_sweep, scores, captions: dict) -> str:
     failed = [r for r in records if not r.ok]
     lines = [
         f"# uavbench report: {root.name}",
@@ -353,17 +421,25 @@ def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict
         "The protocol of Agarwal et al. (NeurIPS 2021) on the normalised EE: each run's EE "
         "over its problem's certified reachable bound, or over the best known feasible EE "
         "where no bound is stored; an infeasible run scores 0 ("
-        + (", ".join(f"{t}: {h}" for t, h in sorted(normalised_by.items())) or "none")
-        + "). A task is a problem, its runs the seeds; intervals are 95 % percentile "
-        "intervals of a stratified bootstrap (2000 resamples, runs drawn per task). The "
-        "**runs** and **tasks** columns say how much each row rests on; the performance "
-        "profiles are in the figures (`performance_profiles.png`).",
+        + (", ".join(f"{t}: {h}" for t, h in sorted(scores.how.items())) or "none")
+        + "). Each experiment with two or more methods is one comparison: its tasks are its "
+        "scenarios, a task's runs the seeds, so every method rests on the same tasks and no "
+        "run counts twice. Intervals are 95 % percentile intervals of a stratified "
+        "bootstrap (2000 resamples, runs drawn per task). The **runs** and **tasks** "
+        "columns say how much each row rests on; the performance profiles are in the "
+        "figures (`performance_profiles__<experiment>.png`)." + _dropped_text(scores.dropped),
         "",
         tables.to_markdown(named["iqm"][0]),
-        "Probability of improvement: the chance that a run of the row method beats a run of "
-        "the column method on a shared task, averaged over the tasks both ran.",
+        "Probability of improvement P(X > Y): the chance that a run of X beats a run of Y on "
+        "a task (a tie counts one half), averaged over their shared tasks. The learner "
+        "comparison sets every pair of MARL methods of an experiment against each other:",
         "",
-        tables.to_markdown(named["improvement"][0]),
+        tables.to_markdown(named["improvement-learners"][0]),
+        "Learners against solvers: the same between method families (heuristic, PSO, "
+        "whole-horizon solver, MARL), a family's runs on a task being those of all its "
+        "methods:",
+        "",
+        tables.to_markdown(named["improvement-families"][0]),
         "## Violations by kind",
         "",
         "Safety kinds are % of slots; rate is % of user-slots; dynamics counts UAV-slots "
@@ -393,8 +469,12 @@ def _markdown(root: Path, records, named, figs, paper_sweep, normalised_by: dict
         ROBUSTNESS_MARK,
         "## Figures",
         "",
-        *[f"![{p.stem}](figures/{p.name})" for p in figs if p.suffix == ".png"],
-        "",
+        *[
+            line
+            for p in figs
+            if p.suffix == ".png"
+            for line in (f"![{p.stem}](figures/{p.name})", "", captions.get(p.stem, p.stem), "")
+        ],
     ]
     if failed:
         lines += ["## Failed jobs", ""]

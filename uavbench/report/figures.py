@@ -247,19 +247,27 @@ def power_sweep(sweeps: dict[str, dict], path: str | Path, pdf: bool = False) ->
 
 
 def performance_profiles(
-    profiles: dict[str, tuple], thresholds: np.ndarray, path: str | Path, pdf: bool = False
+    profiles: dict[str, tuple],
+    thresholds: np.ndarray,
+    path: str | Path,
+    pdf: bool = False,
+    title: str | None = None,
 ) -> list[Path]:
-    """Share of runs whose normalised EE exceeds each threshold, one line per method with
-    its 95 % stratified bootstrap band (Agarwal et al. 2021)."""
+    """Share of runs whose normalised EE exceeds each threshold, one step line per method
+    with its 95 % stratified bootstrap band (Agarwal et al. 2021)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.4, 4.0), layout="constrained")
     for name, (frac, low, high) in profiles.items():
-        (line,) = ax.plot(thresholds, frac, lw=1.2, label=name)
-        ax.fill_between(thresholds, low, high, color=line.get_color(), alpha=0.15, lw=0)
+        (line,) = ax.step(thresholds, frac, where="post", lw=1.2, label=name)
+        ax.fill_between(
+            thresholds, low, high, step="post", color=line.get_color(), alpha=0.15, lw=0
+        )
+    if title:
+        ax.set_title(title, fontsize=9)
     ax.set_xlabel("EE / reference (certified bound, else best known)")
     ax.set_ylabel("fraction of runs above")
     ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
     return save(fig, path, pdf)
 
 

@@ -57,9 +57,17 @@ window.addEventListener("load", () => {
 """
 
 
-def render(title: str, intro: str, tables: dict[str, tuple[pd.DataFrame, str]], figures) -> str:
+def render(
+    title: str,
+    intro: str,
+    tables: dict[str, tuple[pd.DataFrame, str]],
+    figures,
+    captions: dict[str, str] | None = None,
+) -> str:
     """The page: a heading, one sortable table per ``tables`` entry (name -> (frame,
-    caption)), then every PNG of ``figures`` (paths under the report's ``figures/``)."""
+    caption)), then every PNG of ``figures`` (paths under the report's ``figures/``), each
+    with its caption from ``captions`` (by file stem; the stem where none)."""
+    captions = captions or {}
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -81,7 +89,7 @@ def render(title: str, intro: str, tables: dict[str, tuple[pd.DataFrame, str]], 
         src = f"figures/{html.escape(path.name)}"
         parts.append(
             f'<figure><img src="{src}" alt="{html.escape(path.stem)}" loading="eager">'
-            f"<figcaption>{html.escape(path.stem)}</figcaption></figure>"
+            f"<figcaption>{html.escape(captions.get(path.stem, path.stem))}</figcaption></figure>"
         )
     parts.append(f"<script>{SCRIPT}</script></body></html>")
     return "\n".join(parts) + "\n"

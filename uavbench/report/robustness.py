@@ -14,20 +14,8 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
+from .comparisons import FAMILIES
 from .tables import _fmt, mean_ci, ok_records
-
-FAMILIES = {
-    "hover": "heuristic",
-    "loiter": "heuristic",
-    "gpso": "PSO",
-    "opso": "PSO",
-    "nlp": "whole-horizon solver",
-    "sca": "whole-horizon solver",
-    "matd3": "MARL",
-    "maddpg": "MARL",
-    "matd3-strong": "MARL",
-}
-"""Method families of the per-disturbance sentence (any other method is its own family)."""
 
 UNITS = {
     "wind": "m/s",
@@ -59,6 +47,16 @@ def _cells(records) -> tuple[dict[tuple, list], dict[tuple, list]]:
     cells = _by_cell(loop_records(records))
     calm = {(e, lab): recs for (e, lab, d, _), recs in cells.items() if d == "none"}
     return cells, calm
+
+
+def cell_runs(records) -> dict[tuple, list]:
+    """The closed-loop records per (experiment, label, disturbance, level) cell."""
+    return _cells(records)[0]
+
+
+WEAKER_AT_HIGHER_LEVEL = frozenset({"compute"})
+"""Disturbances whose level grows as they weaken (a processor's FLOP/s): their strongest
+level is the lowest."""
 
 
 def _retained(recs, calm) -> tuple[float, int]:
@@ -137,14 +135,16 @@ def _point(level: float, recs) -> tuple:
 
 
 def sentences(records) -> list[str]:
-    """Per disturbance, at its strongest level: the method (and family) with the highest EE
-    among methods with every run feasible, the one that keeps the most of its undisturbed
-    EE, the best MARL method, and the infeasible ones -- only what the table shows."""
+    """Per disturbance, at its strongest level (the lowest FLOP/s for compute): the method
+    (and family) with the highest EE among methods with every run feasible, the one that
+    keeps the most of its undisturbed EE (every one of them when tied), the best MARL
+    method, and the infeasible ones -- only what the table shows."""
     cells, calm = _cells(records)
     strongest: dict[str, float] = {}
     for _, _, dist, level in cells:
         if dist != "none" and level is not None:
-            strongest[dist] = max(level, strongest.get(dist, level))
+            pick = min if dist in WEAKER_AT_HIGHER_LEVEL else max
+            strongest[dist] = pick(level, strongest.get(dist, level))
     out = []
     for dist in sorted(strongest):
         level = strongest[dist]
@@ -168,23 +168,30 @@ def sentences(records) -> list[str]:
     return out
 
 
+def _best(rows: list[dict], key: str) -> list[dict]:
+    """The rows sharing the highest ``key`` (a tie names every one of them)."""
+    top = max(r[key] for r in rows)
+    return sorted((r for r in rows if r[key] == top), key=lambda r: r["label"])
+
+
+def _names(rows: list[dict]) -> str:
+    return " = ".join(f"{r['label']} ({r['family']})" for r in rows)
+
+
 def _sentence(dist: str, level: float, rows: list[dict]) -> str:
     unit = UNITS.get(dist, "")
     text = f"**{dist}** at {_fmt(level, 4)} {unit}".rstrip() + ": "
     ok = [r for r in rows if r["feasible"]]
     if ok:
-        top = max(ok, key=lambda r: r["ee"])
+        top = _best(ok, "ee")
         text += (
-            f"highest EE with every run feasible: {top['label']} ({top['family']}), "
-            f"{_fmt(top['ee'] / 1e6, 4)} Mbit/J"
+            f"highest EE with every run feasible: {_names(top)}, "
+            f"{_fmt(top[0]['ee'] / 1e6, 4)} Mbit/J"
         )
         kept = [r for r in ok if not np.isnan(r["retained"])]
         if kept:
-            most = max(kept, key=lambda r: r["retained"])
-            text += (
-                f"; most EE retained: {most['label']} ({most['family']}), "
-                f"{_fmt(100 * most['retained'], 4)} %"
-            )
+            most = _best(kept, "retained")
+            text += f"; most EE retained: {_names(most)}, {_fmt(100 * most[0]['retained'], 4)} %"
     else:
         safest = min(rows, key=lambda r: r["unsafe"])
         text += (

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from collections import defaultdict
 from importlib import resources
@@ -91,7 +92,8 @@ def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
     """Rank of each (experiment, label, scenario) cell among the cells of its experiment and
     scenario. Cells whose every run is feasible come first, by mean EE; then cells with
     some feasible runs, by the mean EE of those runs, marked ``*``; cells without a
-    feasible run are not ranked ("infeasible"). An infeasible run never lifts a cell."""
+    feasible run are not ranked ("infeasible"). An infeasible run never lifts a cell, and
+    cells of equal tier and mean share a rank."""
     tiers: dict[tuple, list] = defaultdict(list)
     for cell, recs in groups.items():
         ees = [float(r.metrics["ee"]) for r in recs if r.metrics.get("feasible")]
@@ -100,7 +102,8 @@ def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
             tiers[(cell[0], cell[2])].append((tier, -float(np.mean(ees)), cell))
     out = {cell: "infeasible" for cell in groups}
     for entries in tiers.values():
-        for rank, (tier, _, cell) in enumerate(sorted(entries), start=1):
+        for tier, neg_mean, cell in entries:  # ties share a rank ("1, 2, 2, 4")
+            rank = 1 + sum((t, m) < (tier, neg_mean) for t, m, _ in entries)
             out[cell] = f"{rank}{'*' if tier else ''}"
     return out
 
@@ -240,70 +243,6 @@ def gap_table(records: list[Record], references: dict[str, dict], labels: dict[s
                 "bound wall (s)": _fmt(b["reachable"]["details"].get("wall_s")),
             }
         )
-    return pd.DataFrame(rows)
-
-
-def normalised_scores(
-    records: list[Record], references: dict[str, dict]
-) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, str]]:
-    """Per method label: {task: (seeds,) EE normalised} and how each task was normalised.
-    A task is a problem (scenario label); its EE is divided by the certified reachable
-    bound where one is stored, else by the best known feasible EE of the store; an
-    infeasible run scores 0 (it failed the task's constraints, SPEC 10), so no aggregate
-    lifts it above a feasible one. Every experiment's runs of a label and problem pool as
-    one task."""
-    best = best_known(records)
-    scores: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    how: dict[str, str] = {}
-    for r in ok_records(records):
-        key = problem_key(r.job)
-        bound = _bound_of(references.get(key))
-        ref = bound["value"] if bound else best.get(key, (None,))[0]
-        if not ref:
-            continue
-        task = r.job["scenario_label"]
-        how[task] = "bound" if bound else "best known"
-        feasible = bool(r.metrics.get("feasible"))  # an infeasible run failed the task: 0
-        scores[r.job["label"]][task].append(float(r.metrics["ee"]) / ref if feasible else 0.0)
-    out = {m: {t: np.asarray(v) for t, v in tasks.items()} for m, tasks in scores.items()}
-    return out, how
-
-
-def iqm_table(scores: dict[str, dict[str, np.ndarray]]) -> pd.DataFrame:
-    """Per method: IQM of the normalised EE over all its runs, 95 % stratified bootstrap
-    interval, and the runs and tasks it rests on."""
-    from .rlstats import iqm_ci
-
-    rows = []
-    for label, tasks in sorted(scores.items()):
-        point, low, high = iqm_ci(tasks)
-        rows.append(
-            {
-                "method": label,
-                "IQM of EE / reference [95% CI]": f"{point:.4f} [{low:.4f}, {high:.4f}]",
-                "runs": int(sum(len(x) for x in tasks.values())),
-                "tasks": len(tasks),
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-def improvement_table(scores: dict[str, dict[str, np.ndarray]]) -> pd.DataFrame:
-    """P(row > column): the probability that a run of the row method beats a run of the
-    column method on the same task, averaged over their shared tasks (with 95 % CI)."""
-    from .rlstats import probability_of_improvement
-
-    labels = sorted(scores)
-    rows = []
-    for a in labels:
-        row = {"P(row > column)": a}
-        for b in labels:
-            if a == b:
-                row[b] = "-"
-                continue
-            point, low, high = probability_of_improvement(scores[a], scores[b])
-            row[b] = "-" if np.isnan(point) else f"{point:.2f} [{low:.2f}, {high:.2f}]"
-        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -533,22 +472,28 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
+_NUMBER = r"-?\d+(?:\.\d+)?(?:e[+-]?\d+)?"
+NUMERIC_CELL = re.compile(
+    rf"^(?:{_NUMBER}\*?(?: \[{_NUMBER}, {_NUMBER}\])?(?: \(n=\d+\))?|\d+/\d+)$"
+)
+"""A number, with an optional rank mark *, 95 % interval and run count, or a count k/n."""
+
+
 def _numeric_column(values) -> bool:
-    """True when every cell is a number or "-" (and at least one is a number)."""
+    """True when every cell is numeric (:data:`NUMERIC_CELL`), "-" or "infeasible", and at
+    least one is numeric."""
     cells = [str(v).strip() for v in values]
     numbers = 0
     for c in cells:
-        if c == "-":
+        if c in ("-", "infeasible"):
             continue
-        try:
-            float(c)
-        except ValueError:
+        if not NUMERIC_CELL.match(c):
             return False
         numbers += 1
     return numbers > 0
 
 
-LATEX_PREAMBLE = "\\usepackage{booktabs}\n\\usepackage{adjustbox}"
+LATEX_PREAMBLE = "\\usepackage[T1]{fontenc}\n\\usepackage{booktabs}\n\\usepackage{adjustbox}"
 """What a document needs to ``\\input`` the tables (every table is a ``table*`` whose
 tabular is shrunk to the text width when wider: it fits a two-column page by
 construction)."""
@@ -562,6 +507,8 @@ def to_latex(df: pd.DataFrame, caption: str, label: str) -> str:
         df = pd.DataFrame({"note": ["no rows"]})
     align = "".join("r" if _numeric_column(df[c]) else "l" for c in df.columns)
     tabular = df.to_latex(index=False, escape=True, column_format=align)
+    for text, latex in (("\\textasciicircum 2", "$^2$"), (">", "$>$"), ("<", "$<$")):
+        tabular = tabular.replace(text, latex)
     return (
         "\\begin{table*}[htbp]\n\\centering\\small\n"
         f"\\caption{{{_latex_escape(caption)}}}\n\\label{{{label}}}\n"
@@ -578,6 +525,8 @@ def _latex_escape(text: str) -> str:
         ("%", "\\%"),
         ("_", "\\_"),
         ("#", "\\#"),
+        (">", "$>$"),
+        ("<", "$<$"),
     ):
         text = text.replace(a, b)
     return text
