@@ -14,7 +14,8 @@ is kept.
 
 Returns the best plan the evaluator finds feasible (zero dynamics and safety
 violations, no more rate violations than the warm start): the best accepted
-round, or the warm start when it scores higher or nothing was accepted. A
+round, or the warm start when it is itself feasible and scores higher, or when
+nothing was accepted. A
 failed solve is recorded in the stats, never raised. Settings:
 :class:`NLPSettings`. The design, its decisions and what limits it at paper
 size are in docs/model.md, "The NLP baseline".
@@ -36,7 +37,13 @@ from uavbench.energy import propulsion_power_w
 from uavbench.evaluator import evaluate
 from uavbench.geometry import hull_vertices
 from uavbench.mathops import casadi_ops
-from uavbench.methods import MethodSpec, Problem, Solution, decomposable_memory_bytes
+from uavbench.methods import (
+    MethodSpec,
+    Problem,
+    Solution,
+    check_accel_margin,
+    decomposable_memory_bytes,
+)
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
 from uavbench.settings import (
@@ -427,6 +434,7 @@ def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
     """Outer rounds of :func:`run_round` from each start, re-associating on each accepted
     plan, then the best feasible plan visited (module docstring). With ``block_uavs > 0``,
     the decomposed NLP of ``baselines/nlp_blocks.py``."""
+    check_accel_margin("nlp", problem.scenario.params, ACCEL_MARGIN_M)
     if settings.block_uavs:
         from uavbench.baselines.nlp_blocks import solve_nlp_blocks
 
@@ -472,9 +480,11 @@ def multi_starts(problem: Problem, warm: Plan, n_starts: int, seed: int) -> list
 
 
 def _solution(problem, settings, warm, warm_met, rounds: list[Round], best) -> Solution:
-    """The returned plan (the best accepted round, or the warm start when it scores higher
-    or nothing was accepted) and the stats of the module docstring."""
-    beats_warm = best is not None and best[1].ee > warm_met.ee
+    """The returned plan (the best accepted round, or the warm start when it is feasible
+    and scores higher, or when nothing was accepted) and the stats of the module
+    docstring."""
+    warm_ok = not _judge(warm_met, warm_met)  # a receding-horizon start may be unsafe
+    beats_warm = best is not None and (best[1].ee > warm_met.ee or not warm_ok)
     if beats_warm:
         r, _, plan = best
         chosen, kept = f"round {r + 1}", rounds[r]
@@ -499,6 +509,7 @@ def _solution(problem, settings, warm, warm_met, rounds: list[Round], best) -> S
         "internal_ee": model_ee,
         "warm_start_ee": float(warm_met.ee),
         "beats_warm_start": beats_warm,
+        "warm_start_feasible": warm_ok,
         "fallback": best is None,
         "chosen": chosen,
         "repairs": {"power_clipped": 0, "steps_scaled": 0, **fixes},
@@ -524,9 +535,10 @@ class NLPSettings:
     """Smoothing speed of P(v), m/s: v = sqrt(||step||^2 / dt^2 + eps^2)."""
     rate_constraints: bool = True
     """Impose R_k >= R_min on the user-slots that can be the weakest of their UAV."""
-    max_wall_s: float = 600.0
-    """IPOPT's ``max_wall_time`` per round, s: a safety net only (results would depend on
-    the machine if it ever bound)."""
+    max_wall_s: float = 1e5
+    """IPOPT's ``max_wall_time`` per round, s: a safety net only, far above what
+    ``max_iter`` allows (results would depend on the machine's load if it ever bound; the
+    old 600 s was within reach of a paper-size solve on a busy machine)."""
     mpc_horizon: int = 20
     """Closed-loop track (``controller: replan``): slots of each receding-horizon solve."""
     mpc_every: int = 10

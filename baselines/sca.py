@@ -39,7 +39,13 @@ from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import blade_power_w, induced_root, parasite_coefficient, propulsion_power_w
 from uavbench.geometry import hull_vertices
-from uavbench.methods import MethodSpec, Problem, Solution, decomposable_memory_bytes
+from uavbench.methods import (
+    MethodSpec,
+    Problem,
+    Solution,
+    check_accel_margin,
+    decomposable_memory_bytes,
+)
 from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, SettingsError, check_choice, check_ints, check_numbers
@@ -535,12 +541,14 @@ class PositionSubproblem:
 
 @dataclass
 class Iterate:
-    """A point of the SCA: positions (T+1, M, 2) m, tx_power_w (T, M) W, and its
-    fixed-association EE, bit/J."""
+    """A point of the SCA: positions (T+1, M, 2) m, tx_power_w (T, M) W, its
+    fixed-association EE, bit/J, and whether the evaluator finds it feasible (the warm
+    start may not be: a receding-horizon solve starts from a measured position)."""
 
     positions: np.ndarray
     tx_power_w: np.ndarray
     ee: float
+    feasible: bool = True
 
 
 @dataclass
@@ -597,17 +605,18 @@ def sca_iteration(
     metrics = ub.evaluate(problem.scenario, ub.Plan(positions=new_pos, tx_power_w=new_pw))
     rate_viol = int((rates < fleet.params.r_min_bps).sum())
     rec.ee_fixed, rec.ee_eval = ee_new, float(metrics.ee)
-    rec.accepted = bool(
-        ee_new >= cur.ee * (1.0 - 1e-9) and power_ok and _feasible(metrics, rate_viol, mode)
-    )
+    feasible = _feasible(metrics, rate_viol, mode)
+    better = ee_new >= cur.ee * (1.0 - 1e-9) or not cur.feasible  # leaving infeasibility
+    rec.accepted = bool(better and power_ok and feasible)
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
-    return rec, Iterate(new_pos, new_pw, ee_new), failure
+    return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure
 
 
 def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     """Warm start from loiter, then :func:`sca_iteration` until converged or out of budget;
     a rejected step (solver inaccuracy) halves the trust region and retries. With
     ``block_uavs > 0``, the decomposed SCA of ``baselines/sca_blocks.py``."""
+    check_accel_margin("sca", problem.scenario.params, SPEED_MARGIN_M)
     if settings.block_uavs:
         from uavbench.baselines.sca_blocks import solve_blocks
 
@@ -615,8 +624,10 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     fleet = Fleet.from_problem(problem)
     warm = warm_plan(problem, settings.warm_start)
     cur = Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 0.0)
-    cur.ee = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)[0]
+    cur.ee, _, warm_rates, _ = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)
     warm_metrics = ub.evaluate(problem.scenario, warm)
+    warm_viol = int((warm_rates < fleet.params.r_min_bps).sum())
+    cur.feasible = _feasible(warm_metrics, warm_viol, settings.rate_constraints)
     t0 = time.perf_counter()
     sub = PositionSubproblem(fleet, settings.rate_constraints)
     build_s = time.perf_counter() - t0
@@ -634,8 +645,8 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
             rho *= 0.5
             continue
         gain = (new.ee - cur.ee) / cur.ee
-        cur = new
-        if gain < settings.tol:
+        was_feasible, cur = cur.feasible, new
+        if was_feasible and gain < settings.tol:  # a step out of infeasibility goes on
             status = "converged"
             break
     bar.close()
@@ -665,6 +676,7 @@ def _solution(
     evaluator_calls = sum(r.ee_eval is not None for r in log) + 1
     stats = {
         "status": status,
+        "chosen": "iterate" if any(r.accepted for r in log) else "warm_start",
         "iterations": len(log),
         "warnings": [
             f"iteration {i}: optimal_inaccurate"

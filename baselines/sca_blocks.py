@@ -439,9 +439,12 @@ def solve_decomposed(
     fleet = Fleet.from_problem(problem)
     warm = warm_plan(problem, settings.warm_start)
     cur = Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 0.0)
-    cur.ee = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)[0]
+    cur.ee, _, warm_rates, _ = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)
     warm_metrics = ub.evaluate(problem.scenario, warm)
     cur_viol = int(warm_metrics.rate_violations)
+    mode = "hard" if dec.hard_rates(settings) else "keep"
+    warm_fixed_viol = int((warm_rates < fleet.params.r_min_bps).sum())
+    cur.feasible = _feasible(warm_metrics, warm_fixed_viol, mode)
     blocks = block_ranges(fleet.M, settings.block_uavs)
     t0 = time.perf_counter()
     specs = dec.specs(fleet, blocks, settings)
@@ -463,8 +466,9 @@ def solve_decomposed(
                 rho *= 0.5
                 continue
             gain = (new.ee - cur.ee) / cur.ee
+            was_feasible = cur.feasible
             cur, cur_viol = new, rec["eval_rate_violations"]
-            if gain < tol:
+            if was_feasible and gain < tol:  # a step out of infeasibility goes on
                 status = "converged"
                 break
     bar.close()
@@ -502,14 +506,13 @@ def _iteration(
         eval_rate_violations=int(metrics.rate_violations),
     )
     mode = "hard" if dec.hard_rates(settings) else "keep"
+    feasible = _feasible(metrics, fixed_viol, mode)
+    better = ee_new >= cur.ee * (1.0 - 1e-9) or not cur.feasible  # leaving infeasibility
     rec["accepted"] = bool(
-        ee_new >= cur.ee * (1.0 - 1e-9)
-        and power_ok
-        and _feasible(metrics, fixed_viol, mode)
-        and int(metrics.rate_violations) <= cur_viol
+        better and power_ok and feasible and int(metrics.rate_violations) <= cur_viol
     )
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
-    return rec, Iterate(new_pos, new_pw, ee_new), failure
+    return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure
 
 
 def _solution(best: Iterate, log, status, build_s, warm_metrics, blocks, pool, seed) -> Solution:

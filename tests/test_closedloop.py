@@ -421,7 +421,7 @@ def test_mpc_re_solves_on_a_receding_horizon(method):
     assert res.metrics.dynamics_violations == 0
 
 
-def _scripted_mpc(tiny, horizon=20, every=10):
+def _scripted_mpc(tiny, horizon=20, every=10, stats=None):
     """An MpcController whose solver plans move j = (j + 1, 0) m per UAV at power
     (j + 1) / 100 W, from whatever start it is given; ``solves`` counts its calls."""
     from uavbench.closedloop import MpcController
@@ -437,7 +437,7 @@ def _scripted_mpc(tiny, horizon=20, every=10):
         start = sub.deployment.start
         positions = np.concatenate([start[None], start + np.cumsum(moves, axis=0)])
         power = np.repeat(np.arange(1, horizon + 1)[:, None] / 100, m, axis=1)
-        return Solution(ub.Plan(positions, power), {"status": "ok"}, op_counts={})
+        return Solution(ub.Plan(positions, power), stats or {"status": "ok"}, op_counts={})
 
     problem = make_problem(tiny)
     ctrl = MpcController(solve, problem, None, 0, horizon, every, lambda ops, links: 1.0)
@@ -873,3 +873,11 @@ def test_robustness_sentences_take_the_slowest_processor_and_name_ties():
     (sentence,) = robustness.sentences(records)
     assert sentence.startswith("**compute** at 9.6e+08 FLOP/s")
     assert "most EE retained: gpso (PSO) = hover (heuristic), 100 %" in sentence
+
+
+def test_mpc_records_a_solve_that_kept_its_warm_start(tiny):
+    stats = {"status": "Maximum_Iterations_Exceeded", "chosen": "warm_start"}
+    ctrl, _, problem = _scripted_mpc(tiny, stats=stats)
+    ctrl.reset(_obs(problem, 1))
+    ctrl.act(_obs(problem, 1))
+    assert ctrl.statuses == ["Maximum_Iterations_Exceeded (kept its warm start)"]

@@ -173,3 +173,38 @@ def test_infeasible_rate_target_detected_by_ipopt():
     assert s["return_status"] == "Infeasible_Problem_Detected", s["return_status"]
     assert s["success"] is False
     assert res.metrics.dynamics_violations == 0, res.metrics.dynamics_violations
+
+
+def _unsafe_warm_start(tiny):
+    """tiny plus a threat whose keep-out (100 m) ends 1 m beyond UAV 0's start, towards
+    its loiter circle, and that circle as the warm start: a receding-horizon solve's
+    situation, an unsafe warm start (17 threat slots) with a high EE."""
+    import dataclasses
+
+    warm, _ = loiter_plan(ub.make_problem(tiny))
+    start = ub.make_problem(tiny).start[0]
+    toward = warm.positions[:, 0].mean(axis=0) - start
+    center = start + toward / np.linalg.norm(toward) * 101.0
+    threat = {"center": [float(x) for x in center], "radius_m": 100.0 - tiny.params.d_safe_m}
+    threats = [{"center": [500, 500], "radius_m": 150}, threat]
+    sc = ub.load_scenario("tiny", overrides={"threats": threats})
+    return sc, dataclasses.replace(ub.make_problem(sc), warm_start=warm), warm
+
+
+def test_an_unsafe_warm_start_never_beats_a_feasible_round(tiny):
+    sc, problem, warm = _unsafe_warm_start(tiny)
+    warm_met = ub.evaluate(sc, warm)
+    assert warm_met.safety_violation_slots > 0
+    settings = nlp.NLP.resolve_budget("quick")
+    sol = nlp.NLP.solve(problem, settings, 0)
+    met = ub.evaluate(sc, sol.plan)
+    assert sol.stats["warm_start_feasible"] is False and sol.stats["chosen"] == "round 1"
+    assert met.safety_violation_slots == 0 and met.ee < warm_met.ee  # safe beats faster
+
+
+def test_an_acceleration_limit_inside_the_margin_is_refused(tiny):
+    sc = ub.load_scenario("tiny", overrides={"system": {"a_max_mps2": 0.01}})
+    for method in ("nlp", "sca"):
+        with pytest.raises(ValueError, match="margin; raise a_max_mps2") as info:
+            ub.run_method(method, sc, budget="quick")
+        assert "\n" not in str(info.value)

@@ -182,3 +182,19 @@ def test_paper_quick_is_valid_and_beats_loiter():
     assert met.dynamics_violations == 0 and met.safety_violation_slots == 0
     assert met.ee > res.stats["ee_warm_eval"], res.stats["status"]
     assert res.stats["dpp"] and res.stats["surrogate_monotone"]
+
+
+def test_a_step_out_of_infeasibility_is_accepted_whatever_its_ee(tiny, fleet):
+    """From an infeasible iterate (a receding-horizon solve's measured start) a feasible
+    step is accepted even when its EE is lower; from a feasible one it is not."""
+    problem = ub.make_problem(tiny)
+    settings = sca.SCA.resolve_budget(BUDGET)
+    warm = loiter_plan(problem)[0]
+    sub = sca.PositionSubproblem(fleet, settings.rate_constraints)
+    outcomes = {}
+    for feasible in (True, False):
+        cur = sca.Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 1e12, feasible)
+        rec, new, failure = sca.sca_iteration(problem, fleet, sub, cur, 20.0, settings)
+        assert failure is None and new.feasible and new.ee < cur.ee
+        outcomes[feasible] = rec.accepted
+    assert outcomes == {True: False, False: True}

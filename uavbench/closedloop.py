@@ -206,7 +206,10 @@ class MpcController:
         with quiet():
             solution = self.solve(sub, self.settings, self.seed)
         self.solve_times_s.append(time.perf_counter() - t0)
-        self.statuses.append(str(solution.stats.get("status", "ok")))
+        status = str(solution.stats.get("status", "ok"))
+        if solution.stats.get("chosen") == "warm_start":  # the solve found nothing better
+            status += " (kept its warm start)"
+        self.statuses.append(status)
         links = self.horizon * sub.n_uavs * sub.scenario.n_users
         self.last_flops = float(self.flops_of(solution.op_counts, links))
         self._plan, self._solved_at = solution.plan, obs.slot

@@ -269,6 +269,19 @@ def check_work(name: str, link_evals: float, limit: float, what: str) -> None:
         )
 
 
+def check_accel_margin(name: str, params, margin_m: float) -> None:
+    """:class:`SettingsError` (one line, before any work) when the acceleration limit's
+    change of move per slot, a_max dt^2, is no larger than the margin a solver keeps
+    below it: the solver could not keep the limit with its margin (SPEC 10)."""
+    limit = params.max_step_change_m
+    if limit is not None and limit <= margin_m:
+        raise SettingsError(
+            f"{name}: the acceleration limit allows {1e3 * limit:.3g} mm of change of move "
+            f"per slot (a_max dt^2), no more than its {1e3 * margin_m:.3g} mm margin; raise "
+            "a_max_mps2 or slot_s"
+        )
+
+
 def make_problem(
     scenario, clustering: str = "takm", n_uavs: int | None = None, work_dir: Path | None = None
 ) -> Problem:
