@@ -12,7 +12,7 @@ Prints, for the paper networks (actor and critic 3 x 256, batch as in the
   estimated from a few episodes of the real loop, or measured with ``--full``
   (run it once: it takes minutes). Targets: MATD3 < 8 min, MADDPG < 12 min.
 
-    nice python benchmarks/bench_learners.py [--threads 2] [--episodes 3] [--full]
+    nice python benchmarks/bench_learners.py [--threads 2] [--episodes 3] [--full] [--quick]
 
 The machine is shared: torch's threads spin at barriers, so with more threads
 than free cores the numbers collapse. Compare ``--threads 1`` and ``2``.
@@ -79,7 +79,7 @@ def decision_us(agent: MATD3Agent, hidden, repeat: int = 2000) -> tuple[float, f
     return out[0], out[1]
 
 
-def updates_per_s(cfg: MATD3Config, m: int, d: int, n: int = 200) -> float:
+def updates_per_s(cfg: MATD3Config, m: int, d: int, n: int = 200, warmup: int = 20) -> float:
     agent = MATD3Agent(cfg, m, d, seed=0)
     buf = ReplayBuffer(cfg.buffer_size, m, d, 3, device=agent.device)
     g = torch.Generator().manual_seed(0)
@@ -91,7 +91,7 @@ def updates_per_s(cfg: MATD3Config, m: int, d: int, n: int = 200) -> float:
         torch.rand(k, m, d, generator=g),
         torch.zeros(k),
     )
-    for _ in range(20):
+    for _ in range(warmup):
         agent.update(buf.sample(cfg.batch_size, agent.generator))
     _sync(agent.device)
     t0 = time.perf_counter()
@@ -106,7 +106,9 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def estimate_training_min(sc, cfg: MATD3Config, episodes: int, algo: str) -> tuple[float, float]:
+def estimate_training_min(
+    sc, cfg: MATD3Config, episodes: int, algo: str, env_steps: int = 500
+) -> tuple[float, float]:
     """Paper-budget wall estimate from ``episodes`` episodes with an update in every step
     (the first episode is the warm-up and is not timed).
 
@@ -128,7 +130,7 @@ def estimate_training_min(sc, cfg: MATD3Config, episodes: int, algo: str) -> tup
         callback=lambda ep, row: times.append(sc.params.n_slots / row["sps"]),
     )
     per_step = float(np.mean(times[1:])) / sc.params.n_slots  # episode 0 has the warm-up
-    no_update = 1.0 / env_steps_per_s(sc, 1, cfg.observation, 500)
+    no_update = 1.0 / env_steps_per_s(sc, 1, cfg.observation, env_steps)
     steps = cfg.episodes * sc.params.n_slots
     total = steps * per_step - cfg.learning_starts * max(per_step - no_update, 0.0)
     return total / 60.0, per_step
@@ -152,7 +154,9 @@ def main() -> None:
         action="store_true",
         help="run one whole paper-budget training of the first --algo",
     )
+    ap.add_argument("--quick", action="store_true", help="a tenth of the repeats (noisier)")
     args = ap.parse_args()
+    share = 10 if args.quick else 1
 
     torch.set_num_threads(args.threads)
     sc = ub.load_scenario("paper")
@@ -164,6 +168,7 @@ def main() -> None:
 
     print("\nenvironment (random actions)")
     for n_envs, obs, n in ((1, "own", 3000), (1, "rich", 3000), (64, "own", 100)):
+        n //= share
         print(
             f"  B = {n_envs:3d}, obs {obs:4s}: {env_steps_per_s(sc, n_envs, obs, n):10.0f} "
             "slot-steps/s"
@@ -178,7 +183,7 @@ def main() -> None:
     }
     cfg0 = paper_cfg[args.algo[0]]
     agent = MATD3Agent(cfg0, m, 2, seed=0)
-    stacked, looped = decision_us(agent, cfg0.actor_hidden)
+    stacked, looped = decision_us(agent, cfg0.actor_hidden, repeat=2000 // share)
     print(
         f"\nfleet decision, M = {m} actors {cfg0.actor_hidden}: stacked {stacked:.0f} us, "
         f"loop over agents {looped:.0f} us ({looped / stacked:.1f}x)"
@@ -188,7 +193,7 @@ def main() -> None:
     for algo in args.algo:
         cfg = paper_cfg[algo]
         flops = train.op_counts(MATD3Agent(cfg, m, 2, seed=0), cfg)["update_flops_mean"]
-        ups = updates_per_s(cfg, m, 2)
+        ups = updates_per_s(cfg, m, 2, n=200 // share, warmup=20 // share)
         print(
             f"  {algo:6s}: {ups:7.1f} updates/s ({1e3 / ups:.2f} ms, {flops / 1e9:.2f} GFLOP, "
             f"{flops * ups / 1e9:.0f} GFLOP/s)"
@@ -199,7 +204,9 @@ def main() -> None:
         f"{args.episodes} episodes"
     )
     for algo in args.algo:
-        minutes, per_step = estimate_training_min(sc, paper_cfg[algo], args.episodes, algo)
+        minutes, per_step = estimate_training_min(
+            sc, paper_cfg[algo], args.episodes, algo, env_steps=500 // share
+        )
         verdict = "ok" if minutes < TARGET_MIN[algo] else "over target"
         print(
             f"  {algo:6s}: {per_step * 1e3:.2f} ms per step with update -> {minutes:.1f} min "

@@ -28,7 +28,10 @@ FAST = {
     "bench_closedloop.py": (["--quick"], "rollout overhead per slot"),
     "bench_evaluator.py": (["--quick"], "PSO swarm, paper"),
     "bench_blocks.py": (["--sizes", "2", "--methods", "sca"], "| sca | 2 |"),
-    "bench_learners.py": (["--episodes", "1", "--algo", "matd3"], "paper-budget training"),
+    "bench_learners.py": (
+        ["--quick", "--episodes", "1", "--algo", "matd3"],
+        "paper-budget training",
+    ),
 }
 """script: (its cheapest arguments, a piece of its output), a few seconds each."""
 

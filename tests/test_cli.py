@@ -114,12 +114,13 @@ def test_run_all_refuses_flags_that_do_nothing(tmp_path, capsys):
     assert not (tmp_path / "store").exists()
 
 
-def test_closed_stdout_stops_quietly(tmp_path):
-    """``run-all --dry-run | head -1``: no broken-pipe error, exit 141 like a shell's. The
-    pipe's reading end is closed before the command starts, so every write fails."""
+def test_closed_stdout_stops_quietly():
+    """``python -m uavbench list | head -1``: no broken-pipe error, exit 141 like a
+    shell's. The pipe's reading end is closed before the command starts, so every write
+    fails."""
     read_end, write_end = os.pipe()
     os.close(read_end)
-    argv = ["run-all", "--profile", "paper", "--out", str(tmp_path), "--dry-run"]
+    argv = ["list"]
     try:
         proc = subprocess.run(
             [sys.executable, "-m", "uavbench", *argv], stdout=write_end, stderr=subprocess.PIPE
