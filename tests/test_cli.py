@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from conftest import hover
 
 import uavbench as ub
@@ -94,15 +95,14 @@ def test_user_errors_are_one_line(tmp_path):
         assert "Traceback" not in proc.stderr
 
 
-def test_usage_errors_are_one_line():
+def test_usage_errors_are_one_line(capsys):
     """argparse's own errors: one line naming the problem and where the help is."""
     for argv in (["frob"], ["run-all", "--jobs", "x"], ["run"]):
-        proc = subprocess.run(
-            [sys.executable, "-m", "uavbench", *argv], capture_output=True, text=True
-        )
-        assert proc.returncode == 2, (argv, proc.stderr)
-        lines = proc.stderr.strip().splitlines()
-        assert len(lines) == 1 and "error:" in lines[0] and "--help)" in lines[0], proc.stderr
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 2, argv
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and "error:" in lines[0] and "--help)" in lines[0], lines
 
 
 def test_run_all_refuses_flags_that_do_nothing(tmp_path, capsys):
