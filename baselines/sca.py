@@ -572,6 +572,23 @@ class Iteration:
     accepted: bool | None = None
 
 
+def warm_iterate(problem: Problem, fleet: Fleet, warm_start: str, mode: str):
+    """The first iterate, the warm start: its fixed-association EE and whether the
+    evaluator finds it feasible in rate ``mode``; and the warm start's metrics."""
+    warm = warm_plan(problem, warm_start)
+    ee, _, rates, _ = fixed_association_ee(fleet, warm.positions, warm.tx_power_w)
+    metrics = ub.evaluate(problem.scenario, warm)
+    viol = int((rates < fleet.params.r_min_bps).sum())
+    feasible = _feasible(metrics, viol, mode)
+    return Iterate(warm.positions.copy(), warm.tx_power_w.copy(), ee, feasible), metrics
+
+
+def improves(ee_new: float, cur: Iterate) -> bool:
+    """A step's EE is good enough to accept: no lower than the iterate's (to solver
+    tolerance), or any EE when the iterate is infeasible (the step leaves infeasibility)."""
+    return ee_new >= cur.ee * (1.0 - 1e-9) or not cur.feasible
+
+
 def _feasible(metrics, rate_viol: int, mode: str) -> bool:
     """Valid and safe per the evaluator; with hard rate constraints also R_min everywhere."""
     rate_ok = mode != "hard" or rate_viol == 0
@@ -606,8 +623,7 @@ def sca_iteration(
     rate_viol = int((rates < fleet.params.r_min_bps).sum())
     rec.ee_fixed, rec.ee_eval = ee_new, float(metrics.ee)
     feasible = _feasible(metrics, rate_viol, mode)
-    better = ee_new >= cur.ee * (1.0 - 1e-9) or not cur.feasible  # leaving infeasibility
-    rec.accepted = bool(better and power_ok and feasible)
+    rec.accepted = bool(improves(ee_new, cur) and power_ok and feasible)
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
     return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure
 
@@ -622,12 +638,7 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
 
         return solve_blocks(problem, settings, seed)
     fleet = Fleet.from_problem(problem)
-    warm = warm_plan(problem, settings.warm_start)
-    cur = Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 0.0)
-    cur.ee, _, warm_rates, _ = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)
-    warm_metrics = ub.evaluate(problem.scenario, warm)
-    warm_viol = int((warm_rates < fleet.params.r_min_bps).sum())
-    cur.feasible = _feasible(warm_metrics, warm_viol, settings.rate_constraints)
+    cur, warm_metrics = warm_iterate(problem, fleet, settings.warm_start, settings.rate_constraints)
     t0 = time.perf_counter()
     sub = PositionSubproblem(fleet, settings.rate_constraints)
     build_s = time.perf_counter() - t0

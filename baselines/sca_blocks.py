@@ -53,7 +53,6 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 import uavbench as ub
-from uavbench.baselines.heuristics import warm_plan
 from uavbench.baselines.sca import (
     DIST_MARGIN_M,
     OBJECTIVE_SCALE,
@@ -64,6 +63,7 @@ from uavbench.baselines.sca import (
     accel_cones,
     fixed_association_ee,
     hull_cones,
+    improves,
     induced_factor,
     keep_out_offset,
     min_rate_radius,
@@ -71,6 +71,7 @@ from uavbench.baselines.sca import (
     power_block,
     rate_bound_terms,
     speed_and_area,
+    warm_iterate,
 )
 from uavbench.energy import blade_power_w, parasite_coefficient, propulsion_power_w
 from uavbench.methods import Problem, Solution
@@ -437,14 +438,9 @@ def solve_decomposed(
     combined step and the acceptance test, until an accepted step gains less than ``tol``
     (relative) or ``iterations`` are spent; a rejected step halves the trust region."""
     fleet = Fleet.from_problem(problem)
-    warm = warm_plan(problem, settings.warm_start)
-    cur = Iterate(warm.positions.copy(), warm.tx_power_w.copy(), 0.0)
-    cur.ee, _, warm_rates, _ = fixed_association_ee(fleet, cur.positions, cur.tx_power_w)
-    warm_metrics = ub.evaluate(problem.scenario, warm)
-    cur_viol = int(warm_metrics.rate_violations)
     mode = "hard" if dec.hard_rates(settings) else "keep"
-    warm_fixed_viol = int((warm_rates < fleet.params.r_min_bps).sum())
-    cur.feasible = _feasible(warm_metrics, warm_fixed_viol, mode)
+    cur, warm_metrics = warm_iterate(problem, fleet, settings.warm_start, mode)
+    cur_viol = int(warm_metrics.rate_violations)
     blocks = block_ranges(fleet.M, settings.block_uavs)
     t0 = time.perf_counter()
     specs = dec.specs(fleet, blocks, settings)
@@ -507,9 +503,8 @@ def _iteration(
     )
     mode = "hard" if dec.hard_rates(settings) else "keep"
     feasible = _feasible(metrics, fixed_viol, mode)
-    better = ee_new >= cur.ee * (1.0 - 1e-9) or not cur.feasible  # leaving infeasibility
     rec["accepted"] = bool(
-        better and power_ok and feasible and int(metrics.rate_violations) <= cur_viol
+        improves(ee_new, cur) and power_ok and feasible and int(metrics.rate_violations) <= cur_viol
     )
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
     return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure

@@ -29,7 +29,6 @@ from timing import best_time
 import uavbench as ub
 from uavbench.baselines.pso import (
     BUDGETS,
-    PSOSettings,
     SlotObjective,
     _global_best_pso,
     initial_swarm,
@@ -37,6 +36,7 @@ from uavbench.baselines.pso import (
     seeded_global_numpy,
 )
 from uavbench.evaluator import score_slots
+from uavbench.registry import get_method
 
 
 def print_table(rows: list[tuple[str, str, str]]) -> None:
@@ -166,10 +166,8 @@ def main() -> None:
 
     sc = ub.load_scenario(args.scenario)
     problem = ub.make_problem(sc)
-    overrides = dict(BUDGETS[args.budget])
-    if args.threads is not None:
-        overrides["threads"] = args.threads
-    settings = PSOSettings(**overrides)
+    threads = {} if args.threads is None else {"threads": args.threads}
+    settings = get_method(args.method).resolve_budget(args.budget, threads)
     power = args.method == "opso"
     print(
         f"{args.method} on {sc.name}: M = {problem.n_uavs}, K = {sc.n_users}, "

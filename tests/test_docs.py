@@ -52,11 +52,9 @@ def test_links_and_anchors_resolve(doc):
 def _modules() -> dict[str, str]:
     """Short module names (``store``, ``sca``, ``train``) -> their import path."""
     names = {}
-    for folder, package in (("uavbench", "uavbench"), ("baselines", "uavbench.baselines")):
-        for file in (ROOT / folder).glob("*.py"):
-            names.setdefault(file.stem, f"{package}.{file.stem}")
-    for file in (ROOT / "learners").glob("*.py"):
-        names.setdefault(file.stem, f"uavbench.learners.{file.stem}")
+    for folder in ("uavbench", "baselines", "learners"):  # uavbench's name wins a clash
+        for file in sorted((ROOT / folder).glob("*.py")):
+            names.setdefault(file.stem, _import_name(file))
     names.pop("__init__", None)
     return names
 

@@ -14,7 +14,7 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
-from .comparisons import FAMILIES
+from .comparisons import family
 from .tables import _fmt, mean_ci, ok_records
 
 UNITS = {
@@ -155,7 +155,7 @@ def sentences(records) -> list[str]:
             rows.append(
                 {
                     "label": label,
-                    "family": FAMILIES.get(recs[0].job["method"], recs[0].job["method"]),
+                    "family": family(recs[0].job["method"]),
                     "ee": float(np.mean([r.metrics["ee"] for r in recs])),
                     "retained": _retained(recs, calm.get((exp, label), []))[0],
                     "feasible": all(bool(r.metrics["feasible"]) for r in recs),
