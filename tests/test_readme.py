@@ -87,3 +87,11 @@ def test_every_readme_command_and_option_exists():
         known = {opt for action in sub._actions for opt in action.option_strings}
         for option in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", text):
             assert option in known, f"`{' '.join(path)}` has no {option} (README)"
+
+
+def test_ci_runs_exactly_the_readmes_test_command():
+    """`.ci/run` ends with the README's quick-start command 2, word for word."""
+    command_2 = README.split("# 2. install and run the tests\n", 1)[1].splitlines()[0]
+    ci_run = Path(__file__).parents[1] / ".ci" / "run"
+    ci_lines = [line for line in ci_run.read_text().splitlines() if line.strip()]
+    assert ci_lines[-1] == command_2
