@@ -1,6 +1,7 @@
 """``index.html``: the report as one static page (issue: a report a paper would print).
 
-No framework and no network: the tables are pandas' HTML, sortable by a click on a
+No framework and no network: the tables are pandas' HTML (each cell on one line, a table
+wider than the page scrolls sideways), sortable by a click on a
 header through a few lines of inline JavaScript; the figures are the PNGs beside the
 page (``figures/``). When the page has loaded, a script counts the figures that failed
 to decode and writes the result to ``<body data-figures="...">`` ("ok N" or
@@ -15,9 +16,11 @@ from pathlib import Path
 import pandas as pd
 
 STYLE = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; }
+body { font-family: system-ui, sans-serif; margin: 2em auto; padding: 0 1.5em; max-width: 1400px; }
+div.wide { overflow-x: auto; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1.5em; }
 th, td { padding: 0.25em 0.6em; border-bottom: 1px solid #ddd; text-align: right; }
+td { white-space: nowrap; }
 th { cursor: pointer; background: #f4f4f4; position: sticky; top: 0; }
 td:first-child, th:first-child { text-align: left; }
 figure { display: inline-block; margin: 0.5em; }
@@ -80,7 +83,10 @@ def render(
     for name, (df, caption) in tables.items():
         parts.append(f'<h2 id="{html.escape(name)}">{html.escape(caption)}</h2>')
         frame = df if not df.empty else pd.DataFrame({"note": ["no rows"]})
-        parts.append(frame.to_html(index=False, escape=True, classes="sortable", border=0))
+        table = frame.to_html(index=False, escape=True, classes="sortable", border=0)
+        parts.append(
+            f'<div class="wide">{table}</div>'
+        )  # a wide table scrolls, cells stay on one line
     parts.append('<h2 id="figures">Figures</h2>')
     for path in figures:
         path = Path(path)
