@@ -617,4 +617,5 @@ NLP = MethodSpec(
     memory_hint=", nlp's block_uavs (the decomposition),",
     controller=_mpc,
     search_space=nlp_space,
+    plan_seeded=lambda s: s.block_uavs == 0 and s.n_starts > 1,  # only multi_starts draws
 )

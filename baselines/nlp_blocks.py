@@ -297,11 +297,10 @@ NLP_BLOCKS = Decomposition(
 
 
 def solve_nlp_blocks(problem: Problem, settings, seed: int) -> Solution:
-    """The decomposed NLP (module docstring)."""
+    """The decomposed NLP (module docstring); deterministic, ``seed`` is not used."""
     return solve_decomposed(
         problem,
         settings,
-        seed,
         NLP_BLOCKS,
         settings.block_iters,
         BLOCK_TOL,

@@ -661,7 +661,7 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
             status = "converged"
             break
     bar.close()
-    return _solution(fleet, sub, cur, log, status, build_s, warm_metrics, seed)
+    return _solution(fleet, sub, cur, log, status, build_s, warm_metrics)
 
 
 def _solution(
@@ -672,7 +672,6 @@ def _solution(
     status: str,
     build_s: float,
     warm_metrics,
-    seed: int,
 ) -> Solution:
     """The best accepted iterate as the plan; the iteration log and its checks as stats."""
     hist = {f.name: [getattr(r, f.name) for r in log] for f in fields(Iteration)}
@@ -704,7 +703,6 @@ def _solution(
         "ee_warm_eval": float(warm_metrics.ee),
         "ee_fixed": best.ee,
         "hull_vertices": [len(h) for h in fleet.hulls],
-        "seed": seed,
         "sca": hist,
     }
     ops = {
@@ -812,4 +810,5 @@ SCA = MethodSpec(
     memory_bytes=decomposable_memory_bytes(BLOCK_BYTES_PER_USER_SLOT),
     memory_hint=", sca's block_uavs (the decomposition),",
     controller=_mpc,
+    plan_seeded=lambda s: False,  # deterministic from the warm start, blocks or not
 )

@@ -412,11 +412,10 @@ SCA_BLOCKS = Decomposition(
 
 
 def solve_blocks(problem: Problem, settings, seed: int) -> Solution:
-    """The decomposed SCA (module docstring)."""
+    """The decomposed SCA (module docstring); deterministic, ``seed`` is not used."""
     return solve_decomposed(
         problem,
         settings,
-        seed,
         SCA_BLOCKS,
         settings.max_iters,
         settings.tol,
@@ -427,7 +426,6 @@ def solve_blocks(problem: Problem, settings, seed: int) -> Solution:
 def solve_decomposed(
     problem: Problem,
     settings,
-    seed: int,
     dec: Decomposition,
     iterations: int,
     tol: float,
@@ -468,7 +466,7 @@ def solve_decomposed(
                 status = "converged"
                 break
     bar.close()
-    return _solution(cur, log, status, build_s, warm_metrics, blocks, pool, seed)
+    return _solution(cur, log, status, build_s, warm_metrics, blocks, pool)
 
 
 def _iteration(
@@ -510,7 +508,7 @@ def _iteration(
     return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure
 
 
-def _solution(best: Iterate, log, status, build_s, warm_metrics, blocks, pool, seed) -> Solution:
+def _solution(best: Iterate, log, status, build_s, warm_metrics, blocks, pool) -> Solution:
     """The last accepted iterate as the plan; every block's status per iteration as stats."""
     statuses = [s for rec in log for s in rec["block_status"]]
     names, counts = np.unique(statuses, return_counts=True) if statuses else ([], [])
@@ -544,7 +542,6 @@ def _solution(best: Iterate, log, status, build_s, warm_metrics, blocks, pool, s
         "ee_warm_fixed": log[0]["ee_at_iterate"] if log else best.ee,
         "ee_warm_eval": float(warm_metrics.ee),
         "ee_fixed": best.ee,
-        "seed": seed,
         "loop": {k: [rec.get(k) for rec in log] for k in ITERATION_KEYS},
     }
     ops = {

@@ -86,6 +86,37 @@ def test_key_names_the_problem(tiny):
     assert cache_key(spec, make_problem(windy(tiny)), settings, 4) != key
 
 
+@pytest.mark.parametrize("method", ["sca", "nlp"])
+def test_a_seed_free_solve_is_shared_by_every_seed(tiny, tmp_path, method):
+    """The SCA and the one-start NLP do not use the seed: seed 3 loads seed 0's solve,
+    and that plan is the one seed 3 solves for itself."""
+    first = ub.run_method(method, tiny, seed=0, work_dir=tmp_path)
+    second = ub.run_method(method, tiny, seed=3, work_dir=tmp_path)
+    fresh = ub.run_method(method, tiny, seed=3)
+    assert first.stats["plan_cache"] == "solved" and second.stats["plan_cache"] == "loaded"
+    assert len(entries(tmp_path)) == 1 and "-sany-" in entries(tmp_path)[0]
+    np.testing.assert_array_equal(second.plan.positions, fresh.plan.positions)
+    np.testing.assert_array_equal(second.plan.tx_power_w, fresh.plan.tx_power_w)
+    assert second.metrics.ee == fresh.metrics.ee
+
+
+@pytest.mark.parametrize(
+    ("method", "budget", "seeded"),
+    [
+        ("gpso", "quick", True),
+        ("matd3", "quick", True),
+        ("hover", "quick", True),  # says nothing: keyed by seed
+        ("nlp", "quick", False),
+        ("nlp", {"n_starts": 2}, True),  # the perturbed starts are drawn from the seed
+        ("sca", "quick", False),
+    ],
+)
+def test_the_key_holds_the_seed_only_where_the_plan_depends_on_it(tiny, method, budget, seeded):
+    spec = get_method(method)
+    key = cache_key(spec, make_problem(tiny), spec.resolve_budget(budget, None), 4)
+    assert key["seed"] == (4 if seeded else None)
+
+
 @pytest.mark.parametrize("damage", ["plan bytes", "plan missing", "json", "key"])
 def test_a_damaged_entry_is_solved_again(tiny, tmp_path, damage):
     spec = get_method("loiter")

@@ -440,3 +440,14 @@ def test_jobs_run_in_seed_rounds():
         ("e", "a", "paper", 2),  # round 3
     ]
     assert sorted(seed_rounds(jobs), key=jobs.index) == jobs  # a permutation
+
+
+def test_a_profile_that_repeats_a_key_is_refused(tmp_path):
+    """Two ``seeds:`` in one profile: PyYAML alone would keep the last without a word."""
+    bad = tmp_path / "dup.yaml"
+    bad.write_text(
+        "name: dup\nseeds: [0]\nexperiments:\n  - {name: e, methods: [hover], scenarios: [tiny]}\n"
+        "seeds: [0, 1]\n"
+    )
+    with pytest.raises(ProfileError, match="found key 'seeds' a second time"):
+        load_profile(bad)

@@ -126,6 +126,11 @@ def _broken(**changes):
         ({"area_m": {"x": [10, 0], "y": [0, 1]}}, "area_m needs min < max"),
         ({"episode__slots": 0}, "episode.slots must be >= 1"),
         ({"system__v_max_mps": 0}, "v_max_mps must be > 0"),
+        (
+            {"system__blade_power_w": 0, "system__induced_power_w": 0},
+            r"blade_power_w \+ system.induced_power_w must be > 0",
+        ),
+        ({"system__loss_los_db": 30}, "loss_los_db = 30 must be <= system.loss_nlos_db = 20"),
         ({"users": {"hotspots": []}}, "no users"),
         ({"seed": -1}, "seed must be >= 0"),
         ({"deploy": {"restarts": 0}}, "deploy.restarts must be >= 1"),
@@ -148,6 +153,11 @@ def test_bad_files(tmp_path):
     bad.write_text("name: x\narea_m: {x: [0, 1], y: [0, 1]}\nusers: !!python/object:os.system {}\n")
     with pytest.raises(ub.ScenarioError, match="not valid YAML"):
         ub.load_scenario(bad)  # safe_load refuses python tags
+    tiny = (SCENARIO_DIR / "tiny.yaml").read_text()
+    bad.write_text(tiny + "seed: 3\n")  # a second seed: PyYAML would keep the last one
+    with pytest.raises(ub.ScenarioError, match="found key 'seed' a second time") as err:
+        ub.load_scenario(bad)
+    assert "\n" not in " ".join(str(err.value).split())
     with pytest.raises(ub.ScenarioError, match="unknown scenario 'nope'"):
         ub.load_scenario("nope")
     with pytest.raises(ub.ScenarioError, match="not found"):

@@ -167,6 +167,8 @@ def test_values_outside_the_plausible_range_are_refused(name):
         overrides = {"episode": {"slot_s": too_big}}
     elif name == "n_slots":
         overrides = {"episode": {"slots": int(too_big)}}
+    elif name == "loss_los_db":  # keep LoS <= NLoS, a check of its own
+        overrides = {"system": {name: too_big, "loss_nlos_db": too_big}}
     with pytest.raises(ScenarioError, match=f"{name} = .* plausible range"):
         ub.load_scenario("tiny", overrides=overrides)
 

@@ -289,9 +289,10 @@ class Metrics:
     users_per_uav: np.ndarray
     """(T, M) number of users served by each UAV."""
     coverage: Any
-    """Mean over slots of the fraction of users with R_k >= R_min."""
+    """Mean over slots of the fraction of users with R_k >= R_min (with activity, SPEC
+    10: of the slot's active users; 1 in a slot with none)."""
     coverage_per_slot: np.ndarray
-    """(T,) covered fraction per slot."""
+    """(T,) covered fraction per slot (of the active users, with activity)."""
     safety_violation_slots: Any
     """Slots with any collision, threat or bounds violation."""
     collision_slots: Any
@@ -303,9 +304,9 @@ class Metrics:
     safety_violation_pct: Any
     """safety_violation_slots as % of T."""
     rate_violations: Any
-    """User-slots with R_k < R_min."""
+    """User-slots with R_k < R_min (active user-slots only, with activity)."""
     rate_violation_pct: Any
-    """rate_violations as % of K*T."""
+    """rate_violations as % of K*T (of the active user-slots, with activity)."""
     speed_violations: Any
     """UAV-slots moving farther than V_max * delta_t."""
     power_violations: Any

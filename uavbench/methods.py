@@ -155,6 +155,15 @@ class MethodSpec:
     search_space: Callable[[Any], dict] | None = None
     """Its tunable settings: base settings -> {name: distribution} (:mod:`uavbench.tuning`,
     ``python -m uavbench tune``); None: nothing to tune."""
+    plan_seeded: Callable[[Any], bool] | None = None
+    """settings -> whether the offline plan depends on the seed; None: it does. The plan
+    cache (:mod:`uavbench.plancache`) keys a seed-free plan without the seed, so the
+    seeds of an experiment share one solve."""
+
+    def plan_depends_on_seed(self, settings) -> bool:
+        """Whether ``solve(problem, settings, seed)`` can give another plan for another
+        seed (``plan_seeded``; True when the method does not say)."""
+        return True if self.plan_seeded is None else bool(self.plan_seeded(settings))
 
     def resolve_budget(self, budget: str | dict = "quick", config: dict | None = None):
         """The settings of one run: a named budget, a dict merged over ``quick``, or

@@ -165,6 +165,17 @@ def check_params(p: SystemParams) -> None:
     for name in nonneg:
         if getattr(p, name) < 0:
             raise ValueError(f"system.{name} must be >= 0, got {getattr(p, name)}")
+    if p.blade_power_w + p.induced_power_w <= 0:
+        raise ValueError(
+            "system.blade_power_w + system.induced_power_w must be > 0: a UAV that draws no "
+            "power in hover has no energy efficiency (EE = 0 / 0)"
+        )
+    if p.loss_los_db > p.loss_nlos_db:
+        raise ValueError(
+            f"system.loss_los_db = {p.loss_los_db:g} must be <= system.loss_nlos_db = "
+            f"{p.loss_nlos_db:g}: a LoS link loses less than an NLoS one, and the gain must "
+            "fall with distance (SPEC 2; the association rule and the EE bounds rely on it)"
+        )
     if not isinstance(p.n_slots, int) or isinstance(p.n_slots, bool):
         raise ValueError(f"n_slots must be an integer, got {p.n_slots!r}")
     for name in ("noise_dbm", "p_max_dbm"):

@@ -17,9 +17,11 @@ job with the same key, in any process. Decisions written down here:
 
 * **Key.** sha256 of the canonical JSON of the method name, its settings
   (``as_dict``), the scenario's content hash (``Scenario.hash``: users, threats,
-  parameters, disturbances), the deployment's arrays and rule, and the seed. A
-  problem with a ``warm_start`` plan (the receding-horizon re-solves) is never
-  cached.
+  parameters, disturbances), the deployment's arrays and rule, and the seed; the seed
+  is None for a method whose plan does not depend on it at these settings
+  (``MethodSpec.plan_seeded``: the NLP with one start, the SCA), so every seed of an
+  experiment flies one solve and reports its times. A problem with a ``warm_start``
+  plan (the receding-horizon re-solves) is never cached.
 * **Timing stays the solve's.** A loaded solution carries the wall time, offline and
   online time, stats, curves and operation counts of the solve that made it, so the
   report's offline/online columns show what the method costs, not how fast a file
@@ -29,7 +31,7 @@ job with the same key, in any process. Decisions written down here:
   plan file's sha256 and the key's fields; an entry whose plan is missing, changed or
   made for another scenario, or whose JSON does not parse, is solved again and
   overwritten, never trusted. Concurrent workers that miss the same key both solve
-  and write the same bytes atomically (solves are deterministic per seed).
+  and write the same bytes atomically (solves are deterministic per key).
 * **Code versions.** Like the store's finished records (which ``run-all`` skips by
   job hash), an entry is reused by later code; start a fresh store, or delete
   ``plans/``, after changing what a method computes.
@@ -74,14 +76,15 @@ def cache_key(spec, problem, settings, seed: int) -> dict:
             "fleet_rule": dep.fleet_rule,
             "arrays_sha256": h.hexdigest(),
         },
-        "seed": int(seed),
+        "seed": int(seed) if spec.plan_depends_on_seed(settings) else None,
     }
 
 
 def entry_paths(work_dir: Path, key: dict) -> tuple[Path, Path]:
     """(plan .npz, sidecar .json) of the entry for ``key``."""
     digest = hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()
-    readable = f"{key['method']}-{key['scenario']}-m{key['deployment']['n_uavs']}-s{key['seed']}"
+    seed = "any" if key["seed"] is None else key["seed"]
+    readable = f"{key['method']}-{key['scenario']}-m{key['deployment']['n_uavs']}-s{seed}"
     stem = f"{re.sub(r'[^A-Za-z0-9._-]', '_', readable)}-{digest[:16]}"  # a name, not a path
     folder = Path(work_dir) / PLANS
     return folder / f"{stem}.npz", folder / f"{stem}.json"

@@ -54,6 +54,7 @@ import yaml
 
 from . import store
 from .settings import as_dict
+from .yamlio import safe_load_unique
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
 
@@ -149,7 +150,7 @@ def load_profile(name_or_path: str | Path) -> dict:
     if not path.is_file():
         raise ProfileError(f"profile file not found: {path}")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = safe_load_unique(path.read_text())
     except yaml.YAMLError as exc:
         raise ProfileError(f"{path}: not valid YAML ({exc})") from exc
     except UnicodeDecodeError as exc:

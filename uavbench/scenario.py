@@ -2,8 +2,8 @@
 
 A scenario file fixes the area, threats, user generator and its seed, the
 fleet (a fixed count or ``auto`` = Algorithm 2), the episode, overrides of the
-SPEC 1 defaults, and the deployment settings. Loading is strict: unknown keys,
-wrong types, non-finite numbers, negative radii or counts, users or launch
+SPEC 1 defaults, and the deployment settings. Loading is strict: unknown or repeated
+keys, wrong types, non-finite numbers, negative radii or counts, users or launch
 points outside the area, threats that leave no safe grid point, and a fixed
 fleet larger than K are each a :class:`ScenarioError` naming the field.
 
@@ -52,6 +52,7 @@ from .params import (
     check_rate_target,
     field_names,
 )
+from .yamlio import safe_load_unique
 
 SCENARIO_DIR = Path(next(iter(_shipped_scenarios.__path__)))
 """The shipped scenario files: the repository's top-level ``scenarios/``, installed as the
@@ -172,7 +173,7 @@ def load_scenario(
     """
     path = _resolve(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = safe_load_unique(path.read_text())
     except yaml.YAMLError as exc:
         raise ScenarioError(f"{path}: not valid YAML ({exc})") from exc
     except UnicodeDecodeError as exc:
