@@ -28,7 +28,8 @@ def test_single_user_bound_by_hand(tiny):
     powers = np.linspace(1e-6, p.p_max_w, 200_001)
     ratio = p.bandwidth_hz * np.log2(1 + g0 * powers / p.noise_w) / (powers + p_min)
     value = bounds.single_user_bound(tiny).value
-    assert value == pytest.approx(ratio.max(), rel=1e-9), (value, ratio.max())
+    # rounded outwards by RATE_RTOL, with powers up to the evaluator's P_max + POWER_TOL_W
+    assert value == pytest.approx(ratio.max(), rel=3 * bounds.RATE_RTOL), (value, ratio.max())
     assert value >= ratio.max()
 
 
@@ -191,3 +192,40 @@ def test_bound_is_sound_on_random_one_slot_problems(seed, alt):
     assume(ok.any())  # some feasible configuration on the grid
     best = float(s.ee[ok].max())
     assert best <= b.value <= 1.02 * best, (alt, n_uavs, k, b.value, best)
+
+
+def test_a_disturbed_world_is_refused(tiny):
+    """Wind lets a ground move exceed V_max dt: the discs would not hold the UAVs."""
+    from uavbench.scenario import with_disturbances
+
+    windy = with_disturbances(tiny, {"wind": {"mean_mps": [3, 0]}})
+    with pytest.raises(ValueError, match="static world only"):
+        bounds.ee_upper_bounds(windy, ub.deploy(windy))
+    assert bounds.single_user_bound(windy).value == bounds.single_user_bound(tiny).value
+
+
+def test_the_store_key_names_the_bound_version(tiny, monkeypatch):
+    """Bounds made by code with other values are not reused (BOUND_VERSION)."""
+    from uavbench import references
+
+    dep, st = ub.deploy(tiny), bounds.BoundSettings()
+    key = references.bound_key(tiny, dep, st)
+    monkeypatch.setattr(references, "BOUND_VERSION", bounds.BOUND_VERSION + 1)
+    assert references.bound_key(tiny, dep, st) != key
+
+
+def test_the_bound_covers_a_plan_at_the_evaluators_tolerances(tiny, tiny_bounds):
+    """A feasible plan at P_max + POWER_TOL_W (valid for the evaluator) that starts
+    START_ATOL_M off on both axes is covered, and below every bound."""
+    from uavbench.evaluator import POWER_TOL_W, evaluate
+
+    res = ub.run_method("loiter", tiny, seed=0)
+    plan = ub.Plan(
+        positions=res.plan.positions + bounds.START_ATOL_M,
+        tx_power_w=np.full_like(res.plan.tx_power_w, tiny.params.p_max_w + POWER_TOL_W),
+    )
+    met = evaluate(tiny, plan)
+    assert met.feasible and met.power_violations == 0
+    for bound in tiny_bounds.values():
+        assert bounds.covers(bound, plan, met)
+        assert met.ee <= bound.value

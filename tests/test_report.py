@@ -346,3 +346,36 @@ def test_opso_finding_quotes_the_papers_numbers_the_right_way_round():
     assert "cannot beat GPSO" in finding
     assert f"OPSO {ref['opso']:.2e} vs. GPSO {ref['gpso']:.2e} bit/J" in finding
     assert "5.30e+06" in finding and "3.90e+06" in finding
+
+
+def test_the_gap_compares_the_bound_with_covered_runs_only():
+    """A run from another start (a learner's pre-placement, say) or below the power floor
+    may beat the bound without contradicting it; the gap uses the best covered run."""
+    from types import SimpleNamespace
+
+    from uavbench.store import problem_key
+
+    job = {"experiment": "main", "scenario": "tiny", "scenario_label": "tiny", "seed": 0}
+    bound = {
+        "kind": "reachable",
+        "value": 10.0,
+        "details": {"power_floor_w": 0.25, "start_m": [[0.0, 0.0]]},
+    }
+    refs = {problem_key(job): {"bounds": {"reachable": bound}}}
+
+    def rec(label, ee, start, power):
+        facts = {"start_m": [start], "min_tx_power_w": power}
+        return SimpleNamespace(
+            ok=True,
+            job={**job, "label": label},
+            plan_facts=facts,
+            metrics={"ee": ee, "feasible": True},
+        )
+
+    records = [
+        rec("covered", 9.0, [0.0, 0.0], 1.0),
+        rec("elsewhere", 11.0, [5.0, 0.0], 1.0),
+        rec("whisper", 10.5, [0.0, 0.0], 0.1),
+    ]
+    assert tables.best_certified(records, refs) == {problem_key(job): (9.0, "covered")}
+    assert tables.best_known(records)[problem_key(job)] == (11.0, "elsewhere")

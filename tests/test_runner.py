@@ -451,3 +451,14 @@ def test_a_profile_that_repeats_a_key_is_refused(tmp_path):
     )
     with pytest.raises(ProfileError, match="found key 'seeds' a second time"):
         load_profile(bad)
+
+
+def test_bounds_in_a_closed_loop_experiment_are_refused(tmp_path):
+    bad = tmp_path / "cl.yaml"
+    bad.write_text(
+        "name: cl\nexperiments:\n  - {name: e, closed_loop: true, bounds: true,"
+        " methods: [{method: hover, controller: replay}],"
+        " scenarios: [{scenario: tiny, label: calm, disturbance: none, level: 0}]}\n"
+    )
+    with pytest.raises(ProfileError, match="bounds: true needs an open-loop experiment"):
+        load_profile(bad)

@@ -58,10 +58,26 @@ best first until the best box has every UAV's power range within a factor
 Lambda, the supremum of a smooth function of one variable taken on a dense grid with
 a safety margin (``curvature_margin``).
 
+Tolerances. The bound covers every plan the evaluator accepts, including those at the
+evaluator's tolerances: powers up to ``P_max + POWER_TOL_W`` (the top of the power boxes
+and of the single-user search), R_min tested as ``R_min (1 - RATE_RTOL)`` (the bound's
+rate arithmetic is not the evaluator's, so a plan exactly at R_min must not be pruned by
+an ulp), discs widened by the start tolerance of :func:`covers`, and the single-user
+value rounded outwards by ``1 + RATE_RTOL``. These move the values by about 1e-9
+relative; ``BOUND_VERSION`` in the store's key (:mod:`uavbench.references`) makes stores
+recompute bounds made before them.
+
+Disturbances. The static and reachable bounds are for SPEC 1-9's world: wind lets a
+ground move exceed ``V_max dt``, mobility moves the users and activity changes the
+bandwidth split, so :func:`ee_upper_bounds` refuses a scenario whose world is not static.
+GPS noise and decision delay change how a plan is made, not what a plan scores, and
+the single-user bound holds for any world (one user at h = 0 with the whole band and
+``P_min`` the least propulsion at any airspeed).
+
 The power floor. Step 2 lets a contested user be counted twice; it is harmless when
 every UAV transmits a meaningful power, because then almost every user has one
 candidate. A UAV that *whispers* (micro- to milliwatts) gets a huge rate for the one
-user directly below it (the SNR at 300 m is about 8e5 per watt) while its other users
+user directly below it (the SNR at 300 m is about 6.3e5 per watt) while its other users
 become contested, and the relaxation cannot tell that no other UAV can take them, so
 boxes with a whispering UAV never close. The static and reachable bounds therefore
 certify the plans in which every UAV transmits at least ``power_floor_frac`` P_max in
@@ -78,14 +94,14 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .channel import gain_from_sq_distance, path_loss_derivatives
 from .energy import min_propulsion_power_w
-from .evaluator import DIST_TOL_M
+from .evaluator import DIST_TOL_M, POWER_TOL_W
 from .settings import check_ints, check_numbers
 
 KINDS = ("single-user", "static", "reachable")
@@ -99,6 +115,14 @@ LBLESS_HALF_M = 2.0
 """Cells are not split below this half side for table entries that no cell centre can
 reach (no lower bound to prune against), m."""
 LN2 = math.log(2.0)
+RATE_RTOL = 1e-9
+"""Relative slack of the bound's R_min tests and of the single-user value (module doc,
+"Tolerances")."""
+START_ATOL_M = 1e-6
+"""Largest per-axis distance of a covered plan's start from the bound's start, m."""
+BOUND_VERSION = 2
+"""Changes whenever the bound's values change; part of the store's key. 2: the
+tolerances of the module doc."""
 
 
 @dataclass(frozen=True)
@@ -175,12 +199,13 @@ def single_user_bound(scenario) -> Bound:
     def neg_ratio(power):
         return -p.bandwidth_hz * math.log2(1.0 + g0 * power / p.noise_w) / (power + p_min)
 
+    top_w = p.p_max_w + POWER_TOL_W  # the most power the evaluator accepts
     res = minimize_scalar(
-        neg_ratio, bounds=(0.0, p.p_max_w), method="bounded", options={"xatol": 1e-12}
+        neg_ratio, bounds=(0.0, top_w), method="bounded", options={"xatol": 1e-12}
     )
     # the ratio is unimodal (concave over linear); the end points guard the optimiser
-    best = max(-neg_ratio(x) for x in (float(res.x), p.p_max_w, 1e-12))
-    return Bound(best, "single-user", {"p_min_w": p_min, "g0": g0})
+    best = max(-neg_ratio(x) for x in (float(res.x), top_w, 1e-12))
+    return Bound(best * (1.0 + RATE_RTOL), "single-user", {"p_min_w": p_min, "g0": g0})
 
 
 # --------------------------------------------------------------------------- geometry
@@ -674,7 +699,7 @@ def slot_bound(geom: _Geometry, regions: list[_Region], st: BoundSettings) -> tu
     p = geom.params
     problem = _SlotProblem(geom, regions, st)
     m = len(regions)
-    root = (np.full(m, st.power_floor_frac * p.p_max_w), np.full(m, p.p_max_w))
+    root = (np.full(m, st.power_floor_frac * p.p_max_w), np.full(m, p.p_max_w + POWER_TOL_W))
     value, info = problem.box_bound(*root, COARSE_TOL)
     if not np.isfinite(value):
         return value, {"boxes": 1, "inner_solves": problem.inner_calls, "resolved": True}
@@ -713,9 +738,11 @@ def slot_bound(geom: _Geometry, regions: list[_Region], st: BoundSettings) -> tu
 
 
 def _geometry(scenario, st: BoundSettings) -> _Geometry:
+    """What the slot bounds read; R_min lowered by ``RATE_RTOL`` (module doc, "Tolerances")."""
+    relaxed = replace(scenario.params, r_min_bps=scenario.params.r_min_bps * (1.0 - RATE_RTOL))
     return _Geometry(
         users=np.asarray(scenario.users, dtype=np.float64),
-        params=scenario.params,
+        params=relaxed,
         p_min_w=min_propulsion_power_w(scenario.params),
         keep_out_centers=scenario.threat_centers_m,
         keep_out_radii=scenario.keep_out_radii_m,
@@ -763,6 +790,12 @@ def ee_upper_bounds(
     st = settings or BoundSettings()
     if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
         raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
+    if not scenario.disturbances.world_is_static:
+        raise ValueError(
+            f"{scenario.name}: the static and reachable EE bounds hold for a static world "
+            "only (wind, user mobility, activity and pop-up threats change what a plan can "
+            "score); bound the undisturbed scenario"
+        )
     t0 = time.perf_counter()
     geom = _geometry(scenario, st)
     p = scenario.params
@@ -772,9 +805,10 @@ def ee_upper_bounds(
         "start_m": np.asarray(deployment.start, dtype=np.float64).tolist(),
     }
     starts, ends = zip(*slot_groups(p.n_slots, st), strict=True)
+    start_tol = math.sqrt(2.0) * START_ATOL_M  # a covered plan's start may be that far off
     regions = [
         [
-            _Region((float(c[0]), float(c[1])), end * (p.max_step_m + DIST_TOL_M))
+            _Region((float(c[0]), float(c[1])), end * (p.max_step_m + DIST_TOL_M) + start_tol)
             for c in deployment.start
         ]
         for end in ends
@@ -843,8 +877,8 @@ def covers_facts(bound: dict, start_m, min_tx_power_w: float, feasible: bool) ->
         return True
     if not bool(feasible):
         return False
-    if min_tx_power_w < bound["details"]["power_floor_w"] * (1.0 - 1e-12):
+    if min_tx_power_w < bound["details"]["power_floor_w"]:  # the boxes start at the floor
         return False
     start, want = np.asarray(start_m, dtype=np.float64), np.asarray(bound["details"]["start_m"])
     # both discs are centred on the deployment's start
-    return start.shape == want.shape and bool(np.allclose(start, want, rtol=0, atol=1e-6))
+    return start.shape == want.shape and bool(np.allclose(start, want, rtol=0, atol=START_ATOL_M))

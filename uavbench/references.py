@@ -19,7 +19,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from .bounds import BoundSettings, ee_upper_bounds
+from .bounds import BOUND_VERSION, BoundSettings, ee_upper_bounds
 
 POWER_FRACTIONS = (0.125, 0.25, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
 """Transmit power as a fraction of P_max in the power sweep."""
@@ -29,9 +29,10 @@ IGNORED_PARAMS = ("a_max_mps2", "e_max_bit_per_j", "zeta_e", "zeta_c", "zeta_saf
 
 def bound_key(scenario, deployment, settings: BoundSettings) -> str:
     """sha256 (16 hex) of what the references read: users, threats, the relevant system
-    parameters, the start positions and the bound settings."""
+    parameters, the start positions, the bound settings and ``BOUND_VERSION``."""
     params = {k: v for k, v in asdict(scenario.params).items() if k not in IGNORED_PARAMS}
     h = hashlib.sha256()
+    h.update(f"bounds-v{BOUND_VERSION}".encode())
     h.update(json.dumps(params, sort_keys=True, default=str).encode())
     h.update(json.dumps(asdict(settings), sort_keys=True).encode())
     for arr in (

@@ -18,7 +18,7 @@ experiments; each is the product of its methods, scenarios and seeds::
         method_config:            # optional: config for a method wherever it appears
           matd3: {train_scenario: paper}
         bounds: true              # optional: certified EE bounds of its problems,
-        #   computed once per problem beside the jobs (uavbench.references)
+        #   computed once per problem beside the jobs (uavbench.references); open loop only
       - name: robustness
         closed_loop: true         # the closed-loop track (uavbench.closedloop)
         methods:
@@ -188,6 +188,11 @@ def load_profile(name_or_path: str | Path) -> dict:
             )
         if not isinstance(exp.get("bounds", False), bool):
             raise ProfileError(f"{where}.bounds must be true or false")
+        if exp.get("bounds", False) and exp.get("closed_loop", False):
+            raise ProfileError(
+                f"{where}: bounds: true needs an open-loop experiment; the certified bounds "
+                "hold for the undisturbed world only (bound its calm scenarios in one)"
+            )
         _check_closed_loop(exp, where)
     return raw
 

@@ -40,7 +40,8 @@ are not ranked, and equal means share a rank; the EE interval is a percentile bo
 of the mean, which undercovers at few seeds (at n = 2 it spans the two runs); **bound**
 is the problem's certified reachable EE upper bound (see "Optimality gap"), **EE/bound**
 the mean EE over it, and **certified** the runs the bound provably covers (feasible,
-from the TAKM start, every power at or above the bound's power floor); **EE/best** is
+from the TAKM start, every power at or above the bound's power floor; for the other
+runs EE/bound compares, it does not certify, and may exceed 100 %); **EE/best** is
 the mean EE over the best feasible EE any run in this store reached on the same problem;
 **coverage** is the mean share of users with R_k >= R_min; **unsafe slots** the share of
 slots with any collision, threat or bounds violation; **rate viol.** the share of
@@ -70,7 +71,7 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
         "gap": (
             tables.gap_table(records, references, labels),
-            "Certified EE upper bounds and the optimality gap of the best known plan",
+            "Certified EE upper bounds and the optimality gap of the best certified plan",
         ),
         "iqm": (
             comparisons.iqm_table(scores),

@@ -221,11 +221,30 @@ def _max(values) -> float:
     return max(known) if known else math.nan
 
 
+def best_certified(records: list[Record], references: dict[str, dict]):
+    """Per problem with stored bounds: the highest EE of a run its reachable bound covers
+    (feasible, from the bound's start, powers at or above its floor), and its label."""
+    from ..bounds import covers_facts
+
+    best: dict[str, tuple[float, str]] = {}
+    for r in ok_records(records):
+        key = problem_key(r.job)
+        bound = _bound_of(references.get(key))
+        if bound is None or not r.plan_facts:
+            continue
+        facts = r.plan_facts
+        if covers_facts(bound, facts["start_m"], facts["min_tx_power_w"], r.metrics["feasible"]):
+            ee = float(r.metrics["ee"])
+            if key not in best or ee > best[key][0]:
+                best[key] = (ee, r.job["label"])
+    return best
+
+
 def gap_table(records: list[Record], references: dict[str, dict], labels: dict[str, str]):
-    """Per problem with stored bounds: the three certified bounds, the best known feasible
-    EE (and who found it), and the optimality gap 1 - best known / reachable bound.
+    """Per problem with stored bounds: the three certified bounds, the best EE of a run the
+    bounds cover (and who found it), and the optimality gap 1 - that EE / reachable bound.
     ``labels``: problem key -> scenario label."""
-    best = best_known(records)
+    best = best_certified(records, references)
     rows = []
     for key, refs in references.items():
         b = refs["bounds"]
@@ -237,7 +256,7 @@ def gap_table(records: list[Record], references: dict[str, dict], labels: dict[s
                 "single-user (Mbit/J)": f"{b['single-user']['value'] / 1e6:.3f}",
                 "static (Mbit/J)": f"{b['static']['value'] / 1e6:.4f}",
                 "reachable (Mbit/J)": f"{reach / 1e6:.4f}",
-                "best known (Mbit/J)": "-" if ee is None else f"{ee / 1e6:.4f}",
+                "best certified (Mbit/J)": "-" if ee is None else f"{ee / 1e6:.4f}",
                 "found by": who,
                 "gap (%)": "-" if ee is None else f"{100 * (1 - ee / reach):.2f}",
                 "bound wall (s)": _fmt(b["reachable"]["details"].get("wall_s")),
@@ -363,8 +382,10 @@ GAP_TEXT = (
     "TAKM deployment with every transmit power at or above the bound's power floor (1/8 "
     "P_max by default). The bounds ignore an acceleration limit (a constraint only removes "
     "plans), so a problem with one shares the bound of the same problem without. "
-    "**best known** is the highest EE of a feasible run in this store; **gap** = 1 - best "
-    "known / reachable: no certified plan beats the best known by more than that."
+    "**best certified** is the highest EE of a run in this store that the bounds cover "
+    "(a run from another start, such as a learner's random or pre-placed initialisation, "
+    "or with a power below the floor, is not compared with them); **gap** = 1 - best "
+    "certified / reachable: no covered plan beats the best certified one by more than that."
 )
 
 
