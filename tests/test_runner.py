@@ -462,3 +462,25 @@ def test_bounds_in_a_closed_loop_experiment_are_refused(tmp_path):
     )
     with pytest.raises(ProfileError, match="bounds: true needs an open-loop experiment"):
         load_profile(bad)
+
+
+def test_a_new_bound_version_recomputes_the_bounds(tmp_path, monkeypatch):
+    """Scenario facts keep their bound key; facts made by other bound code (another
+    BOUND_VERSION) are made again, so their problems get bound tasks under new keys."""
+    from uavbench import bounds, references, runner
+
+    profile = load_profile(TINY_PROFILE)
+    profile["experiments"][1]["bounds"] = True
+    jobs, _ = expand_jobs(profile)
+    exps = bound_experiments(profile)
+    first = runner.record_scenarios(jobs, tmp_path, exps)
+    assert first
+    monkeypatch.setattr(store, "read_references", lambda root: {t.key: {} for t in first})
+    assert runner.record_scenarios(jobs, tmp_path, exps) == []  # all stored, same version
+    monkeypatch.setattr(bounds, "BOUND_VERSION", bounds.BOUND_VERSION + 1)
+    monkeypatch.setattr(references, "BOUND_VERSION", bounds.BOUND_VERSION)
+    again = runner.record_scenarios(jobs, tmp_path, exps)
+    assert len(again) == len(first)
+    assert {t.key for t in again}.isdisjoint(t.key for t in first)
+    facts = store.read_scenario_facts(tmp_path)
+    assert {f["bound_version"] for f in facts if "bound_key" in f} == {bounds.BOUND_VERSION}

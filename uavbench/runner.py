@@ -671,8 +671,12 @@ def record_scenarios(
     """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
     once, for the report's maps and clustering facts; returns the bound tasks still to
     compute, one per problem a job of ``bound_experiments`` runs on (problems that share a
-    bound key share the task). A scenario that cannot be loaded or deployed is skipped
-    here; its jobs record the error."""
+    bound key share the task). Facts whose bound key was made by other bound code
+    (``bound_version`` is not :data:`~uavbench.bounds.BOUND_VERSION`) are made again, so
+    the bound is recomputed under its new key. A scenario that cannot be loaded or
+    deployed is skipped here; its jobs record the error."""
+    from .bounds import BOUND_VERSION
+
     existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
     wants_bound = {store.problem_key(asdict(j)) for j in jobs if j.experiment in bound_experiments}
@@ -685,7 +689,8 @@ def record_scenarios(
             continue
         seen.add(key)
         facts = existing.get(key)
-        if facts is None or (key in wants_bound and "bound_key" not in facts):
+        stale_bound = facts is not None and facts.get("bound_version") != BOUND_VERSION
+        if facts is None or (key in wants_bound and ("bound_key" not in facts or stale_bound)):
             facts = _problem_facts(job, with_bound_key=key in wants_bound)
             if facts is None:
                 continue
@@ -700,7 +705,7 @@ def record_scenarios(
 
 def _problem_facts(job: Job, with_bound_key: bool) -> dict | None:
     """A job's problem: spec, scenario hash, TAKM and CKM deployments (and bound key)."""
-    from .bounds import BoundSettings
+    from .bounds import BOUND_VERSION, BoundSettings
     from .deploy import DEPLOY_SEED, DeploymentError, deploy
     from .references import bound_key
     from .scenario import ScenarioError
@@ -720,6 +725,7 @@ def _problem_facts(job: Job, with_bound_key: bool) -> dict | None:
     }
     if with_bound_key:
         facts["bound_key"] = bound_key(sc, takm, BoundSettings())
+        facts["bound_version"] = BOUND_VERSION
     return facts
 
 
