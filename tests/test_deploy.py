@@ -77,6 +77,34 @@ def test_impossible_rate_target_is_a_clear_error():
     sc = ub.load_scenario("paper", overrides={"system": {"r_min_bps": 1.5e8}, "uavs": {"max": 3}})
     with pytest.raises(ub.DeploymentError, match="no fleet of up to 3 UAVs"):
         ub.deploy(sc)
+    sc = ub.load_scenario(
+        "paper",
+        overrides={"uavs": {"max": 3}, "deploy": {"fleet_search": "bisect"}},  # paper needs 4
+    )
+    with pytest.raises(ub.DeploymentError, match=r"no fleet among M = [0-9, ]*3 \(the bisect"):
+        ub.deploy(sc)
+
+
+def test_bisect_names_what_it_tried_because_it_skips_fleet_sizes():
+    """Growing by 25 %, the search skips M = 9 of 1..10: when only that M serves, it
+    fails, and its error (above) names the sizes it tried instead of claiming none serves."""
+    from uavbench.deploy import _bisect_fleet, _linear_fleet
+
+    assert _linear_fleet(lambda m: m == 9, 1, 10) == 9
+    assert _bisect_fleet(lambda m: m == 9, 1, 10) is None
+    assert _bisect_fleet(lambda m: m >= 7, 1, 10) == 7  # monotone: the same M as linear
+
+
+def test_paper_uav_order_is_pinned(paper):
+    """With one launch point every Hungarian assignment costs the same, so the UAV order is
+    scipy's tie-break; PSO and the learners index UAVs, so a scipy that breaks ties another
+    way would change their numbers. This pins the order the published runs used."""
+    dep = ub.deploy(paper)
+    np.testing.assert_allclose(
+        dep.start,
+        [[659.4486, 3162.5912], [1060.0, 1150.0], [3195.3324, 627.388], [3205.048, 3033.8074]],
+        atol=1e-3,
+    )
 
 
 def test_takm_centroids_are_safe_means_or_projected_onto_the_grid(paper):

@@ -379,3 +379,10 @@ def test_the_gap_compares_the_bound_with_covered_runs_only():
     ]
     assert tables.best_certified(records, refs) == {problem_key(job): (9.0, "covered")}
     assert tables.best_known(records)[problem_key(job)] == (11.0, "elsewhere")
+
+
+def test_cluster_sizes_are_listed_in_the_papers_cluster_order():
+    ours = [[3200, 3000], [700, 3400], [3250, 600], [1000, 1200]]
+    paper = [[3224.35, 3088.92], [3249.8, 596], [1060, 1170], [727.2, 3433.1]]
+    assert tables.in_paper_order(ours, [82, 57, 196, 65], paper) == [82, 196, 65, 57]
+    assert tables.in_paper_order(ours[:3], [1, 2, 3], paper) == [1, 2, 3]  # another M: as is

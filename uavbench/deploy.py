@@ -385,6 +385,13 @@ def min_fleet(scenario, seed: int = 0, cap: int | None = None) -> tuple[int, Clu
     if found is not None:
         return found, tried[found][0]
     worst = tried[max(tried)][1]
+    if bisect:  # it skips M on the way up: an untried M may still serve
+        raise DeploymentError(
+            f"no fleet among M = {', '.join(map(str, sorted(tried)))} (the bisect search's "
+            f"tries up to {cap}) gives every user R_min = {p.r_min_bps:g} bit/s (worst user "
+            f"at M={max(tried)}: {worst:.4g} bit/s); fleet_search: linear tries every M, or "
+            "raise uavs.max or lower r_min_bps"
+        )
     raise DeploymentError(
         f"no fleet of up to {cap} UAVs gives every user R_min = "
         f"{p.r_min_bps:g} bit/s (worst user at M={max(tried)}: {worst:.4g} bit/s); "

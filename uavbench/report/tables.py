@@ -428,11 +428,16 @@ def paper_table(records: list[Record], deployment_facts: dict | None = None) -> 
                 "ratio": "-",
             }
         )
+        sizes = in_paper_order(
+            deployment_facts["takm"]["centroids_m"],
+            deployment_facts["takm_sizes"],
+            clus["takm_centroids"],
+        )
         rows.append(
             {
-                "quantity": "TAKM users per cluster",
+                "quantity": "TAKM users per cluster (in the paper's cluster order)",
                 "paper": "/".join(map(str, clus["takm_users"])),
-                "suite": "/".join(map(str, deployment_facts["takm_sizes"])),
+                "suite": "/".join(map(str, sizes)),
                 "ratio": "-",
             }
         )
@@ -453,6 +458,20 @@ def paper_table(records: list[Record], deployment_facts: dict | None = None) -> 
             }
         )
     return pd.DataFrame(rows)
+
+
+def in_paper_order(centroids_m, sizes, paper_centroids_m) -> list[int]:
+    """``sizes`` of the suite's clusters listed in the order of the paper's clusters: each
+    paper centroid matched to one suite centroid by least total distance (the suite's UAV
+    order is the Hungarian launch matching's, which with one launch point is arbitrary)."""
+    from scipy.optimize import linear_sum_assignment
+
+    ours, theirs = np.asarray(centroids_m, float), np.asarray(paper_centroids_m, float)
+    if ours.shape != theirs.shape:
+        return list(sizes)
+    cost = np.linalg.norm(theirs[:, None, :] - ours[None, :, :], axis=-1)
+    paper_idx, suite_idx = linear_sum_assignment(cost)
+    return [int(sizes[j]) for _, j in sorted(zip(paper_idx, suite_idx, strict=True))]
 
 
 def _paper_row(text, paper_value, recs, unit):
