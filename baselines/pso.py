@@ -22,8 +22,10 @@ Decisions the paper leaves open:
 * Initial swarm. "Particles start from the current positions": every decision is
   a move of at most V_max * delta_t (3 m) from where the fleet is, so every
   particle starts there; what remains to choose is the move. Particle 0 is the
-  hover decision (speed 0, P_max), so a slot's reward is never below that of
-  staying put; particle 1 repeats the previous slot's best decision (the warm
+  hover decision (speed 0, P_max), so without an acceleration limit a slot's reward
+  is never below that of staying put (with one, ``decode_actions`` projects the hover
+  move onto the moves the limit allows, and staying put may not be among them);
+  particle 1 repeats the previous slot's best decision (the warm
   start of a receding horizon; random at t = 1); the others are uniform over the
   decision box, from a local ``np.random.Generator``.
 * Boundary handling ``nearest``. pyswarms' default ``periodic`` wraps a particle
@@ -437,8 +439,11 @@ class ReplanController:
     fleet knows then (no wind model: moves are planned in still air), on one thread.
     Under a decision delay the command is held ``obs.hold_slots`` slots, so it flies the
     chosen move over that many, at 1 / hold of its speed, instead of overshooting it
-    hold times. ``last_flops``: the decision's particle evaluations x
-    (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
+    hold times. The swarm plans from the measured q_(slot-1), not from where the fleet
+    will be when the command takes effect (``obs.effect_slot``): it does not predict the
+    flight of the command still being flown, as a certainty-equivalent controller that
+    knows no motion model of its own would not. ``last_flops``: the decision's particle
+    evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
 
     scenario: object
     n_uavs: int

@@ -584,7 +584,8 @@ class PolicyController:
         last = self.last_action if t > 0 else None
         if last is None:
             last = np.full((self.start_m.shape[0], ACTION_DIM), 0.5)
-        seen = env.observation_of(obs.positions_m[None], last[None], t)
+        in_force = (obs.threat_centers_m, obs.keep_out_m)  # a pop-up threat once it is there
+        seen = env.observation_of(obs.positions_m[None], last[None], t, in_force)
         seen = np.clip(seen, env.observation_low, env.observation_high)
         with _Threads(self.cfg.torch_threads):
             a = self.agent.act_numpy(seen).astype(np.float64)  # (1, M, 3)

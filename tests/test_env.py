@@ -42,6 +42,16 @@ def test_pettingzoo_seed(tiny, observation):
     )
 
 
+def test_actions_for_missing_or_unknown_agents_are_refused(tiny):
+    env = ub.parallel_env(tiny, seed=0)
+    env.reset(seed=0)
+    act = {a: np.full(3, 0.5, np.float32) for a in env.agents}
+    with pytest.raises(ValueError, match=r"missing actions for \['uav_1'\]"):
+        env.step({"uav_0": act["uav_0"]})
+    with pytest.raises(ValueError, match=r"actions for unknown agents \['uav_9'\]"):
+        env.step({**act, "uav_9": act["uav_0"]})
+
+
 def test_agents_spaces_and_truncation(tiny):
     env = ub.parallel_env(tiny, seed=0)
     assert env.possible_agents == ["uav_0", "uav_1"]

@@ -96,6 +96,35 @@ def test_local_threat_features_by_hand(paper):
     assert (o >= env.observation_low).all() and (o <= env.observation_high).all()
 
 
+def test_local_observation_sees_a_pop_up_threat_once_it_is_in_force(paper):
+    """The nearest keep-out of the local observation is taken over the threats in force:
+    the closed-loop controller passes the slot's (a pop-up threat among them), and the
+    environment's own observation under a pop-up world uses the next slot's."""
+    from uavbench.scenario import with_disturbances
+
+    env = BatchedUAVEnv(paper, n_uavs=4, observation="local")
+    env.reset()
+    pos = env.pos.copy()
+    near = pos[0, 0] + np.array([0.0, 60.0])  # 60 m north of UAV 0, radius 10 m + d_safe
+    keep = 10.0 + paper.params.d_safe_m
+    in_force = (np.vstack([paper.threat_centers_m, near]), np.append(paper.keep_out_radii_m, keep))
+    plain, seen = env.observation_of(pos), env.observation_of(pos, threats=in_force)
+    assert seen[0, 0, 5] == pytest.approx((60.0 - keep) / 4000.0, rel=1e-5)
+    np.testing.assert_allclose(seen[0, 0, 6:8], [0.0, -1.0], atol=1e-6)  # away from it: south
+    np.testing.assert_array_equal(plain[0, 1:], seen[0, 1:])  # the others: as before
+    scenario_threats = (paper.threat_centers_m, paper.keep_out_radii_m)
+    np.testing.assert_array_equal(plain, env.observation_of(pos, threats=scenario_threats))
+
+    popup = {"popup_threat": {"center": near.tolist(), "radius_m": 10, "slot": 2}}
+    windy = with_disturbances(paper, popup)
+    env = BatchedUAVEnv(windy, n_uavs=4, observation="local", seed=0)
+    first = env.reset()  # deciding slot 1: the threat is not there yet
+    hover = np.zeros((1, 4, 3))
+    np.testing.assert_array_equal(first[0, 0, 5:8], plain[0, 0, 5:8])
+    second, *_ = env.step(hover)  # deciding slot 2: it is
+    assert second[0, 0, 5] == pytest.approx((60.0 - keep) / 4000.0, rel=1e-5)
+
+
 def test_layouts_play_each_layout_like_its_own_env(paper):
     """A batch of two layouts scores each episode exactly as a one-layout environment of
     that layout does (its users, its deployment, its loiter base)."""

@@ -30,13 +30,16 @@ Observations (float32):
   extent (3 N); the fraction of all users in each cell of a G x G grid over the
   area, row-major from (x_min, y_min), x fastest (G^2, the same for every
   UAV; it changes with the user layout); the fraction of users horizontally
-  nearest to this UAV (1). D = 2M + 3N + G^2 + 1.
+  nearest to this UAV (1). D = 2M + 3N + G^2 + 1. Its threats and users are the
+  scenario's (the block has a fixed size): under disturbances it sees neither a pop-up
+  threat nor the users' walks and activity.
 * ``"local"`` (``matd3-strong``): what one UAV can know on board, whatever M: own
   position (2, as ``own``); the unit direction to its cluster's centroid (2; zero at
   the centroid) and the distance to it divided by the larger area extent (1); the
   signed distance to the nearest keep-out edge (``|q - c_n| - r_n - d_safe``, negative
   inside) divided by the larger extent (1) and the unit direction away from that
-  threat's centre (2; the threat map is known before take-off); its own last action
+  threat's centre (2; over the threats in force: the map known before take-off, and a
+  pop-up threat from its slot on, in training and in the closed loop); its own last action
   (3; 0.5 each before the first slot, the zero residual); the time ``t / T`` (1). D = 12.
 
 Actions (``action``):
@@ -451,7 +454,8 @@ class BatchedUAVEnv:
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Start B new episodes; returns obs (B, M, D) float32.
 
-        ``seed`` re-seeds the generator (only ``random`` starts draw from it).
+        ``seed`` re-seeds the generator: ``random`` starts and, with disturbances, each
+        episode's world (wind, GPS errors, user paths and activity) draw from it.
         """
         if seed is not None:
             self.rng = np.random.default_rng(seed)
@@ -633,7 +637,10 @@ class BatchedUAVEnv:
         pos = self.pos
         if self._worlds is not None and self._worlds["gps_noise_m"] is not None:
             pos = pos + self._worlds["gps_noise_m"][self.t]
-        obs = self.observation_of(pos)
+        threats = None
+        if self._worlds is not None and self.disturbed:  # the threats in force next slot
+            threats = self._worlds["world"].threats_at(self.t + 1)
+        obs = self.observation_of(pos, threats=threats)
         if self.disturbed:
             obs = np.clip(obs, self.observation_low, self.observation_high)
         return obs
@@ -643,11 +650,15 @@ class BatchedUAVEnv:
         positions_m: np.ndarray,
         last_action: np.ndarray | None = None,
         slot_index: int | None = None,
+        threats: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Observations (B, M, D) float32 of fleet positions (B, M, 2) m, as the UAVs would
         see them there (the closed-loop track feeds measured positions). ``local`` also
-        takes the last action (B, M, 3) and the slots played ``t`` (default: the
-        environment's own)."""
+        takes the last action (B, M, 3), the slots played ``t`` (default: the
+        environment's own) and the threats in force, (centres (N, 2) m, keep-out radii
+        (N,) m) (default: the scenario's), so that its nearest keep-out can be a pop-up
+        threat. ``rich`` has one block per scenario threat (a fixed size): a pop-up threat
+        is not in it, and its user density and shares are the scenario's users."""
         pos = np.asarray(positions_m, dtype=np.float64)
         own = (pos - self._lo) / self._extent  # (B, M, 2)
         if self.observation == "own":
@@ -655,7 +666,7 @@ class BatchedUAVEnv:
         if self.observation == "local":
             last = self._last_action if last_action is None else last_action
             t = self.t if slot_index is None else slot_index
-            return self._local(pos, own, last, t)
+            return self._local(pos, own, last, t, threats)
         b, m = pos.shape[0], self.n_uavs
         rel = (pos[:, None, :, :] - pos[:, :, None, :]) / self._extent  # (B, M, M, 2)
         others = rel[:, np.arange(m)[:, None], self._others].reshape(b, m, -1)
@@ -673,18 +684,20 @@ class BatchedUAVEnv:
         parts = [own, others, threats, density, share]
         return np.concatenate(parts, axis=-1).astype(np.float32)
 
-    def _local(self, pos, own, last_action, t: int) -> np.ndarray:
-        """The ``local`` observation (module docstring), (B, M, 12) float32."""
+    def _local(self, pos, own, last_action, t: int, threats=None) -> np.ndarray:
+        """The ``local`` observation (module docstring), (B, M, 12) float32; ``threats``:
+        (centres, keep-out radii) in force (default: the scenario's)."""
         scale = self._extent.max()
         to_centroid = self._centroids - pos  # (B, M, 2)
         dist = np.linalg.norm(to_centroid, axis=-1, keepdims=True)
         direction = np.divide(to_centroid, dist, out=np.zeros_like(to_centroid), where=dist > 0)
         parts = [own, direction, dist / scale]
-        centres = self.scenario.threat_centers_m
+        sc = self.scenario
+        centres, keep_out = threats or (sc.threat_centers_m, sc.keep_out_radii_m)
         if len(centres):
             away = pos[:, :, None, :] - centres  # (B, M, N, 2)
             gap = np.linalg.norm(away, axis=-1)  # (B, M, N)
-            margin = gap - self.scenario.keep_out_radii_m
+            margin = gap - keep_out
             n = margin.argmin(axis=-1)[..., None]
             near_gap = np.take_along_axis(gap, n, axis=-1)
             near_away = np.take_along_axis(away, n[..., None], axis=-2)[..., 0, :]

@@ -78,9 +78,10 @@ class UAVParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         """Start an episode; ``options`` is accepted and ignored.
 
-        ``seed`` re-seeds the environment's generator. Only ``init="random"`` draws its
-        starts from it: with ``takm``, ``ckm`` or ``preplace`` every episode starts from
-        the same deterministic positions, whatever the seed. Each agent's info holds its
+        ``seed`` re-seeds the environment's generator. ``init="random"`` draws its starts
+        from it, and a disturbed scenario its episode's world (wind, GPS errors, user
+        paths and activity): with ``takm``, ``ckm`` or ``preplace`` every episode starts
+        from the same deterministic positions, whatever the seed. Each agent's info holds its
         ``position`` and ``start`` (m) and the ``slot`` (0)."""
         obs = self.env.reset(seed=seed)[0]
         self._obs = obs
@@ -134,6 +135,9 @@ class UAVParallelEnv(ParallelEnv):
         missing = set(self.agents) - set(actions)
         if missing:
             raise ValueError(f"missing actions for {sorted(missing)}")
+        unknown = set(actions) - set(self.agents)
+        if unknown:
+            raise ValueError(f"actions for unknown agents {sorted(unknown)}; agents: {self.agents}")
         a = np.stack([np.asarray(actions[ag], dtype=np.float64) for ag in self.agents])[None]
         obs, reward, done, info = self.env.step(a)
         self._obs = obs[0]
