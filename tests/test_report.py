@@ -386,3 +386,24 @@ def test_cluster_sizes_are_listed_in_the_papers_cluster_order():
     paper = [[3224.35, 3088.92], [3249.8, 596], [1060, 1170], [727.2, 3433.1]]
     assert tables.in_paper_order(ours, [82, 57, 196, 65], paper) == [82, 196, 65, 57]
     assert tables.in_paper_order(ours[:3], [1, 2, 3], paper) == [1, 2, 3]  # another M: as is
+
+
+def test_provenance_counts_records_whose_settings_this_code_resolves_differently():
+    """A store filled over sessions can hold records of a budget that changed since; the
+    report says how many (run-all redoes them) and names one."""
+    from types import SimpleNamespace
+
+    from uavbench.registry import get_method
+    from uavbench.report.build import _stale_note
+    from uavbench.settings import as_dict
+
+    now = as_dict(get_method("gpso").resolve_budget("quick", None))
+    job = {"method": "gpso", "budget": "quick", "config": None}
+    fresh = SimpleNamespace(key="main/gpso/tiny/seed0", job=job, stats={"settings": now})
+    old = SimpleNamespace(
+        key="main/gpso/tiny/seed1", job=job, stats={"settings": {**now, "iterations": 3}}
+    )
+    assert _stale_note([fresh]) == ""
+    note = _stale_note([fresh, old])
+    assert note.startswith(" 1 record(s) ran with settings this code resolves differently")
+    assert "`main/gpso/tiny/seed1`" in note and "iterations" in note

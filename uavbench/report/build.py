@@ -350,7 +350,31 @@ def _provenance_line(root: Path, records) -> str:
         f"Generated {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M} UTC by "
         f"`python -m uavbench report {root}` from {len(records)} job record(s): "
         f"{len(ok)} ok, {len(records) - len(ok)} failed; summed job wall time {wall:.0f} s. "
-        f"uavbench {prov.get('uavbench', '?')}, {_commits(ok)}."
+        f"uavbench {prov.get('uavbench', '?')}, {_commits(ok)}.{_stale_note(ok)}"
+    )
+
+
+def _stale_note(records) -> str:
+    """Records that ran with settings their job no longer resolves to in this code (a
+    budget changed since; ``run-all`` redoes them): counted and one named, or nothing."""
+    from types import SimpleNamespace
+
+    from ..runner import stale_settings
+
+    stale = []
+    for r in records:
+        job = SimpleNamespace(
+            method=r.job["method"], budget=r.job.get("budget"), config=r.job.get("config")
+        )
+        why = stale_settings(r, job)
+        if why is not None:
+            stale.append((r.key, why))
+    if not stale:
+        return ""
+    key, why = stale[0]
+    return (
+        f" {len(stale)} record(s) ran with settings this code resolves differently, so "
+        f"`run-all` would redo them; e.g. `{key}`: {why}."
     )
 
 
