@@ -19,8 +19,9 @@ def test_script_is_valid_and_names_real_things(path):
     subprocess.run(["bash", "-n", str(path)], check=True)
     text = path.read_text()
     experiments = {e["name"] for e in load_profile("paper")["experiments"]}
-    for name in re.findall(r"--experiments (\S+)", text):
-        assert name in experiments, name
+    for names in re.findall(r"--experiments (\S+)", text):
+        for name in names.split(","):
+            assert name in experiments, name
     for name in re.findall(r"--methods (\S+)", text):
         assert name in METHODS, name
 
@@ -32,6 +33,14 @@ def test_every_method_and_experiment_has_a_script():
     text = " ".join(p.read_text() for p in SCRIPTS)
     for exp in load_profile("paper")["experiments"]:
         assert f"--experiments {exp['name']}" in text, exp["name"]
+
+
+def test_the_whole_profile_script_runs_every_experiment_once():
+    text = (Path(__file__).parents[1] / "scripts" / "paper_profile.sh").read_text()
+    steps = [names.split(",") for names in re.findall(r"--experiments (\S+)", text)]
+    assert steps[-1] == ["tune"]  # its tunings would otherwise run before every other job
+    named = [name for step in steps for name in step]
+    assert sorted(named) == sorted(e["name"] for e in load_profile("paper")["experiments"])
 
 
 def test_readme_names_every_script():
