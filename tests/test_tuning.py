@@ -251,3 +251,75 @@ def test_tune_end_to_end_on_local_ray(tmp_path):
     first = tuning.read_tuned(tmp_path / "p", "gpso")
     assert main(args) == 0
     assert tuning.read_tuned(tmp_path / "p", "gpso") == first
+
+
+def _tuned_file(root, protocol: Protocol, **best):
+    """A tuned file as `tune` writes it, with one trial whose parameters are ``best``."""
+    spec = get_method(protocol.method)
+    base = tuning.base_settings(protocol)
+    space = tuning.space_of(spec, base)
+    trial = {"params": best, "score": 1.0, "runs": [], "error": None, "wall_s": 1.0}
+    content = tuning._tuned_content(spec, protocol, space, base, None, [trial], 1.0)
+    tuning.write_tuned(root, protocol.method, content)
+    return content
+
+
+def test_a_tuning_is_up_to_date_only_while_this_code_makes_the_same_settings(tmp_path):
+    """A budget or settings field changed since the tuning (a field's new default, say)
+    would compare the tuned settings, another algorithm, with today's default: tune again.
+    A field added since, at its default, is no change."""
+    protocol = Protocol("gpso", scenario="tiny", trials=2)
+    content = _tuned_file(tmp_path, protocol, w=0.5)
+    assert tuning.up_to_date(tmp_path, protocol)
+    assert not tuning.up_to_date(tmp_path, replace(protocol, trials=3))  # another protocol
+    changed = {**content, "settings": {**content["settings"], "iterations": 99}}
+    tuning.write_tuned(tmp_path, "gpso", changed)
+    assert not tuning.up_to_date(tmp_path, protocol)  # the quick budget resolves otherwise
+    older = {**content, "settings": dict(content["settings"])}
+    del older["settings"]["max_link_evals"]  # written before the field existed: its default
+    tuning.write_tuned(tmp_path, "gpso", older)
+    assert tuning.up_to_date(tmp_path, protocol)
+    other_space = {**content, "space": {}}
+    tuning.write_tuned(tmp_path, "gpso", other_space)
+    assert not tuning.up_to_date(tmp_path, protocol)
+
+
+def test_the_tuning_table_pairs_current_runs_by_scenario_and_seed():
+    """Default and tuned runs meet on the same scenario and seed; a tuned run of an older
+    tuning (other settings) and a default run of a changed budget are left out."""
+    from types import SimpleNamespace
+
+    from uavbench.report.tuning import tuning_table
+    from uavbench.settings import as_dict
+
+    quick = as_dict(get_method("gpso").resolve_budget("quick"))
+    tuned_settings = {**quick, "w": 0.5}
+    info = {"method": "gpso", "settings": tuned_settings, "protocol": {"trials": 2}}
+
+    def rec(budget, settings, seed, ee, label="paper"):
+        job = {
+            "experiment": "tune",
+            "method": "gpso",
+            "budget": budget,
+            "config": None,
+            "scenario_label": label,
+            "seed": seed,
+        }
+        return SimpleNamespace(
+            ok=True, job=job, stats={"settings": settings}, metrics={"ee": ee, "feasible": True}
+        )
+
+    records = [
+        rec("quick", quick, 0, 5.0e6),
+        rec("quick", quick, 1, 4.0e6),
+        rec({"tuned": tuned_settings}, tuned_settings, 0, 5.5e6),
+        rec({"tuned": tuned_settings}, tuned_settings, 1, 4.4e6),
+        rec({"tuned": tuned_settings}, tuned_settings, 2, 9.9e6),  # no default partner
+        rec({"tuned": {**quick, "w": 0.9}}, {**quick, "w": 0.9}, 0, 1.0e6),  # an older tuning
+        rec("quick", {**quick, "iterations": 99}, 2, 1.0e6),  # ran before the budget changed
+    ]
+    (row,) = tuning_table(records, [info]).to_dict("records")
+    assert row["default EE (Mbit/J)"].endswith("(n=2)") and row["tuned EE (Mbit/J)"].startswith(
+        "4.950"
+    )
+    assert row["change (%) [95% CI]"].startswith("10 ")  # +10 % on both seeds

@@ -330,7 +330,10 @@ def cmd_run_all(args) -> int:
         return _dry_run(profile["name"], jobs, out, args.jobs)
     t0 = time.perf_counter()
     validate_jobs([j for j in jobs if j.budget != "tuned"])  # before any (long) tuning
-    tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
+    from .store import locked
+
+    with locked(out, wait=args.wait):  # a second run-all is refused before hours of tuning
+        tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
     jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
     validate_jobs(jobs)
     print(

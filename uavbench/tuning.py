@@ -574,12 +574,37 @@ def profile_protocols(profile: dict, jobs: list) -> list[Protocol]:
 
 
 def up_to_date(root: str | Path, protocol: Protocol) -> bool:
-    """True when the store holds a tuned file made by exactly ``protocol``."""
+    """True when the store holds a tuned file made by exactly ``protocol`` that this code
+    would still make: over today's search space, with settings equal to what today's base
+    budget plus the file's best parameters resolve to. A budget or a settings field that
+    changed since (a new field's default, say) makes the tuned settings another algorithm
+    than the default budget it is compared with, so the method is tuned again. As for
+    finished records (:func:`uavbench.runner.stale_settings`), a field added since the file
+    was written counts as unchanged at its default."""
+    from .registry import get_method
+
     try:
         content = read_tuned(root, protocol.method)
     except TuneError:
         return False
-    return content.get("protocol") == protocol.as_dict()
+    if content.get("protocol") != protocol.as_dict():
+        return False
+    spec = get_method(protocol.method)
+    space = space_of(spec, base_settings(protocol))
+    if _canon(content.get("space")) != _canon({k: _describe(v) for k, v in space.items()}):
+        return False
+    best = (content.get("best") or {}).get("params", {})
+    try:
+        now = spec.resolve_budget(protocol.base_budget, {**dict(protocol.config), **best})
+    except ValueError:  # a best parameter this code no longer accepts
+        return False
+    stored = {**_canon(as_dict(spec.settings_type())), **_canon(content["settings"])}
+    return _canon(as_dict(now)) == stored
+
+
+def _canon(value):
+    """``value`` as it reads back from a tuned file's JSON."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
 
 
 def run_profile_tuning(

@@ -2,10 +2,14 @@
 held-out layouts and seeds, with the budget the tuning had (:mod:`uavbench.tuning`).
 
 A method is compared in every experiment that holds jobs of it with ``budget: tuned``
-(resolved to ``{"tuned": settings}`` in the record) and jobs of it without: the EE, the
-feasible runs and the violations pooled over that experiment's scenarios and seeds (the
-held-out ones: :func:`uavbench.tuning.check_held_out` keeps the tuning layouts and seeds
-out of them). The tuning columns come from ``<store>/tuned/<method>.json``.
+(resolved to ``{"tuned": settings}`` in the record) and jobs of it without, on the runs
+the two sides share: the same scenario and seed (the held-out ones:
+:func:`uavbench.tuning.check_held_out` keeps the tuning layouts and seeds out of them).
+Only current records count: a tuned run with the settings of the store's tuned file (an
+older tuning's runs stay in ``runs/`` under their own hash), a default run whose settings
+this code still resolves its budget to. **change** is the mean over the shared runs of
+tuned EE / default EE - 1, with its 95 % bootstrap interval. The tuning columns come from
+``<store>/tuned/<method>.json``.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
-from ..tuning import is_tuned
+from ..tuning import _canon, is_tuned
 from .tables import _fmt, mean_ci, ok_records
 
 TEXT = (
@@ -24,37 +28,69 @@ TEXT = (
     "budget, on training user layouts and seeds, and scored here on held-out ones. "
     "**tuning score** is the mean over the training runs of the EE in Mbit/J for a feasible "
     "plan and minus its violation percentages otherwise (`uavbench.tuning.run_score`); "
-    "**default** and **tuned** are the held-out EE of the default and the tuned budget, "
-    "with their feasible runs."
+    "**default** and **tuned** are the held-out EE of the default and the tuned budget on "
+    "the same scenarios and seeds (only runs of today's settings and of the store's tuned "
+    "file), with their feasible runs; **change** is the mean over those runs of tuned / "
+    "default EE - 1, with a 95 % bootstrap interval; **trials** counts the trials that "
+    "finished within the time budget against those asked for."
 )
 
 
 def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
     """One row per (experiment, method) with default and tuned runs (module docstring)."""
     files = {t["method"]: t for t in tuned}
-    cells: dict[tuple, dict[str, list]] = defaultdict(lambda: {"default": [], "tuned": []})
+    cells: dict[tuple, dict[str, dict]] = defaultdict(lambda: {"default": {}, "tuned": {}})
     for r in ok_records(records):
         side = "tuned" if is_tuned(r.job["budget"]) else "default"
-        cells[(r.job["experiment"], r.job["method"])][side].append(r)
+        if not _current(r, side, files.get(r.job["method"])):
+            continue
+        run = (r.job["scenario_label"], r.job["seed"])
+        cells[(r.job["experiment"], r.job["method"])][side][run] = r
     rows = []
     for (exp, method), sides in sorted(cells.items()):
-        if not sides["tuned"] or not sides["default"]:
+        shared = sorted(set(sides["default"]) & set(sides["tuned"]))
+        if not shared:
             continue
-        info = files.get(method, {})
-        rows.append(_row(exp, method, sides["default"], sides["tuned"], info))
+        default = [sides["default"][k] for k in shared]
+        tuned_runs = [sides["tuned"][k] for k in shared]
+        rows.append(_row(exp, method, default, tuned_runs, files.get(method, {})))
     return pd.DataFrame(rows)
+
+
+def _current(record, side: str, info: dict | None) -> bool:
+    """Whether a record belongs to the comparison today (module docstring)."""
+    from types import SimpleNamespace
+
+    from ..registry import get_method
+    from ..runner import stale_settings
+    from ..settings import as_dict
+
+    if side == "default":
+        job = SimpleNamespace(
+            method=record.job["method"],
+            budget=record.job["budget"],
+            config=record.job.get("config"),
+        )
+        return stale_settings(record, job) is None
+    if not info:
+        return False
+    defaults = _canon(as_dict(get_method(record.job["method"]).settings_type()))
+    ran = (record.stats or {}).get("settings", {})
+    return {**defaults, **_canon(ran)} == {**defaults, **_canon(info["settings"])}
 
 
 def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
     d_ee, t_ee = _ee(default), _ee(tuned)
     protocol = info.get("protocol", {})
     trials = info.get("trials", [])
+    change = mean_ci([100.0 * (t / d - 1.0) for t, d in zip(t_ee, d_ee, strict=True)])
+    ci = "" if np.isnan(change[1]) else f" [{_fmt(change[1], 3)}, {_fmt(change[2], 3)}]"
     return {
         "experiment": exp,
         "method": method,
         "default EE (Mbit/J)": _cell(d_ee),
         "tuned EE (Mbit/J)": _cell(t_ee),
-        "change (%)": _fmt(100.0 * (np.mean(t_ee) / np.mean(d_ee) - 1.0), 3),
+        "change (%) [95% CI]": f"{_fmt(change[0], 3)}{ci}",
         "default feasible": _feasible(default),
         "tuned feasible": _feasible(tuned),
         "tuning score default": _fmt((info.get("default") or {}).get("score"), 4),
