@@ -870,9 +870,46 @@ def test_robustness_sentences_take_the_slowest_processor_and_name_ties():
         records.append(_loop_record(label, method, "none", 0, 4.0e6))
         records.append(_loop_record(label, method, "compute", 1.28e12, 4.0e6))
         records.append(_loop_record(label, method, "compute", 9.6e8, 4.0e6))
+    jetson, stm32 = robustness.sentences(records)  # mildest first: the fastest processor
+    assert jetson.startswith("**compute** at 1.28e+12 FLOP/s")
+    assert stm32.startswith("**compute** at 9.6e+08 FLOP/s")
+    assert "most EE retained: gpso (PSO) = hover (heuristic), 100 %" in stm32
+
+
+def test_robustness_statistics_rest_on_feasible_runs_and_name_every_tie():
+    """EE retained pairs only seeds with a feasible calm run; the best MARL's EE is that of
+    its feasible runs; a receding-horizon solver is its own family; tied fewest-unsafe
+    methods are all named; the compute table's calm row is "calm", not 0 FLOP/s."""
+    from uavbench.report import robustness
+
+    def rec(label, method, dist, level, ee, seed, feasible=True, unsafe=0.0, controller="replay"):
+        r = _loop_record(label, method, dist, level, ee, seed)
+        r.job["controller"] = controller
+        r.metrics.update(feasible=feasible, safety_violation_pct=unsafe, coverage=1.0)
+        r.metrics.update(rate_violation_pct=0.0)
+        return r
+
+    records = [
+        rec("matd3", "matd3", "none", 0, 4.0e6, 0),
+        rec("matd3", "matd3", "none", 0, 8.0e6, 1, False),
+        rec("matd3", "matd3", "wind", 6, 3.0e6, 0),
+        rec("matd3", "matd3", "wind", 6, 9.0e6, 1, False, 1.0),
+        rec("nlp-mpc", "nlp", "none", 0, 5.0e6, 0, controller="replan"),
+        rec("nlp-mpc", "nlp", "wind", 6, 5.0e6, 0, False, 0.5, controller="replan"),
+    ]
+    table = robustness.disturbance_tables(records)["wind"]
+    row = table[(table.method == "matd3") & (table.level == "6")].iloc[0]
+    assert row["EE retained (%)"] == "75 (1 pairs)"  # seed 1's calm run is infeasible
     (sentence,) = robustness.sentences(records)
-    assert sentence.startswith("**compute** at 9.6e+08 FLOP/s")
-    assert "most EE retained: gpso (PSO) = hover (heuristic), 100 %" in sentence
+    assert "fewest unsafe slots: matd3 = nlp-mpc (0.5 %)" in sentence
+    assert "best MARL: matd3, 3 Mbit/J of its feasible runs (1/2 runs feasible" in sentence
+    assert robustness.loop_family(records[4]) == "receding-horizon solver"
+    compute = [
+        rec("gpso", "gpso", "none", 0, 4.0e6, 0),
+        rec("gpso", "gpso", "compute", 9.6e8, 4.0e6, 0),
+    ]
+    levels = robustness.disturbance_tables(compute)["compute"]["level"].tolist()
+    assert levels == ["calm", "9.6e+08"]
 
 
 def test_mpc_records_a_solve_that_kept_its_warm_start(tiny):

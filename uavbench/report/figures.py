@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -279,16 +280,23 @@ def robustness(
     log_x: tuple[str, ...] = ("compute",),
 ) -> list[Path]:
     """EE (top row) and unsafe slots (bottom row) against each disturbance's level, one
-    line per method with its 95 % bootstrap band over seeds (closed-loop track). A
-    disturbance in ``log_x`` gets a log axis and no level-0 point (its undisturbed case
-    is the infinitely fast processor)."""
+    line per method with its 95 % bootstrap band over seeds (closed-loop track); each
+    method has its own colour and marker (up to 20 methods), and a hollow marker is a
+    level where not every run is feasible. A disturbance in ``log_x`` gets a log axis and
+    no level-0 point (its undisturbed case is the infinitely fast processor)."""
     plt = _plt()
     dists = sorted(curves)
     fig, axes = plt.subplots(
         2, len(dists), figsize=(3.2 * len(dists), 5.6), squeeze=False, sharey="row"
     )
+    labels = sorted({label for per in curves.values() for label in per})
+    colours = plt.get_cmap("tab20").colors
+    style = {
+        label: (colours[i % len(colours)], "osD^v<>ph*"[i % 10]) for i, label in enumerate(labels)
+    }
     for col, dist in enumerate(dists):
         for label, pts in sorted(curves[dist].items()):
+            colour, marker = style[label]
             if dist in log_x:
                 pts = [p for p in pts if p[0] > 0]
             x = np.array([p[0] for p in pts])
@@ -298,11 +306,23 @@ def robustness(
             for row, (mid, lo, hi) in enumerate(((1, 2, 3), (4, 5, 6))):
                 scale = 1e6 if row == 0 else 1.0
                 y = np.array([p[mid] for p in pts]) / scale
-                (line,) = axes[row, col].plot(x, y, marker="o", lw=1.2, label=label)
+                axes[row, col].plot(x, y, color=colour, lw=1.2, label=label)
+                feasible = np.array([bool(p[7]) if len(p) > 7 else True for p in pts])
+                for filled in (True, False):
+                    sel = feasible == filled
+                    axes[row, col].scatter(
+                        x[sel],
+                        y[sel],
+                        marker=marker,
+                        s=22,
+                        edgecolors=colour,
+                        facecolors=colour if filled else "none",
+                        zorder=3,
+                    )
                 low = np.array([p[lo] for p in pts]) / scale
                 high = np.array([p[hi] for p in pts]) / scale
                 if np.isfinite(low).all():
-                    axes[row, col].fill_between(x, low, high, color=line.get_color(), alpha=0.15)
+                    axes[row, col].fill_between(x, low, high, color=colour, alpha=0.12)
         if dist in log_x:
             for row in range(2):
                 axes[row, col].set_xscale("log")
@@ -311,7 +331,16 @@ def robustness(
         axes[1, col].set_xlabel(f"level ({unit})" if unit else "level")
     axes[0, 0].set_ylabel("EE (Mbit/J)")
     axes[1, 0].set_ylabel("unsafe slots (%)")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=7)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    handles = [
+        plt.Line2D([], [], color=style[lab][0], marker=style[lab][1], lw=1.2, label=lab)
+        for lab in labels
+    ]
+    handles.append(
+        plt.Line2D(
+            [], [], color="grey", marker="o", mfc="none", lw=0, label="not all runs feasible"
+        )
+    )
+    ncol = min(7, len(handles))
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=7)
+    fig.tight_layout(rect=(0, 0.04 + 0.035 * math.ceil(len(handles) / ncol), 1, 1))
     return save(fig, path, pdf)

@@ -4,7 +4,13 @@ one measured sentence per disturbance (SPEC 10; :mod:`uavbench.closedloop`).
 Records of closed-loop experiments carry the scenario entry's ``disturbance`` and
 ``level``; the entry with ``disturbance: none`` is the undisturbed reference. *EE
 retained* is the mean over seeds of EE(level) / EE(undisturbed) of the same method and
-seed -- every method meets the same world for a seed, so the ratio is paired.
+seed -- every method meets the same world for a seed, so the ratio is paired -- over the
+seeds whose undisturbed run is feasible (a ratio to a plan that broke the constraints
+says nothing); the table gives the number of pairs where it is below the runs. The
+sentences cover every level of every disturbance, mildest first; a cell's EE in them is
+the mean over its runs when every run is feasible, else over its feasible runs, as the
+main table ranks. The receding-horizon controllers of the NLP and the SCA (``replan``)
+are their own family here, "receding-horizon solver".
 """
 
 from __future__ import annotations
@@ -60,10 +66,26 @@ level is the lowest."""
 
 
 def _retained(recs, calm) -> tuple[float, int]:
-    """Mean over shared seeds of EE(level) / EE(calm), and the number of pairs."""
-    base = {r.job["seed"]: float(r.metrics["ee"]) for r in calm}
+    """Mean over the seeds with a feasible undisturbed run (of positive EE) of EE(level) /
+    EE(calm), and the number of such pairs."""
+    base = {
+        r.job["seed"]: float(r.metrics["ee"])
+        for r in calm
+        if r.metrics.get("feasible") and float(r.metrics["ee"]) > 0
+    }
     ratios = [float(r.metrics["ee"]) / base[r.job["seed"]] for r in recs if r.job["seed"] in base]
     return (float(np.mean(ratios)) if ratios else float("nan")), len(ratios)
+
+
+def loop_family(record) -> str:
+    """The method's family, with the NLP's and the SCA's ``replan`` controllers (receding
+    horizon MPCs; the controller that flew, ``auto`` resolved) apart from their
+    whole-horizon plans."""
+    fam = family(record.job["method"])
+    flown = (record.stats or {}).get("controller") or record.job.get("controller")
+    if fam == "whole-horizon solver" and flown == "replan":
+        return "receding-horizon solver"
+    return fam
 
 
 def disturbance_tables(records) -> dict[str, pd.DataFrame]:
@@ -76,7 +98,8 @@ def disturbance_tables(records) -> dict[str, pd.DataFrame]:
         if dist == "none":
             continue
         reference = calm.get((exp, label), [])
-        for lvl, group in ([(0.0, reference)] if reference else []) + [(level, recs)]:
+        calm_level = "calm" if dist in WEAKER_AT_HIGHER_LEVEL else 0.0  # not 0 FLOP/s
+        for lvl, group in ([(calm_level, reference)] if reference else []) + [(level, recs)]:
             out[dist].append(_row(label, lvl, group, reference))
     tables = {}
     for dist, rows in out.items():
@@ -86,8 +109,10 @@ def disturbance_tables(records) -> dict[str, pd.DataFrame]:
 
 
 def _order(item):
+    """By disturbance, method, then level from mild to strong (FLOP/s: high to low)."""
     (exp, label, dist, level), _ = item
-    return (dist, label, -1.0 if level is None else level, exp)
+    lvl = -1.0 if level is None else level
+    return (dist, label, -lvl if dist in WEAKER_AT_HIGHER_LEVEL else lvl, exp)
 
 
 def _row(label: str, level, recs, reference) -> dict:
@@ -99,7 +124,7 @@ def _row(label: str, level, recs, reference) -> dict:
     return {
         "method": label,
         "controller": recs[0].stats.get("controller", ""),
-        "level": _fmt(level, 4) if level is not None else "",
+        "level": level if isinstance(level, str) else ("" if level is None else _fmt(level, 4)),
         "EE (Mbit/J)": f"{_fmt(mean / 1e6, 4)}{ci} (n={len(ee)})",
         "coverage (%)": _fmt(100 * np.mean([r.metrics["coverage"] for r in recs]), 4),
         "unsafe slots (%)": _fmt(np.mean([r.metrics["safety_violation_pct"] for r in recs]), 3),
@@ -109,13 +134,15 @@ def _row(label: str, level, recs, reference) -> dict:
             float(np.mean([r.stats.get("decision_flops", 0.0) for r in recs])), 3
         ),
         "delay (slots)": "/".join(map(str, delays)),
-        "EE retained (%)": "" if pairs == 0 else _fmt(100 * retained, 4),
+        "EE retained (%)": ""
+        if pairs == 0
+        else _fmt(100 * retained, 4) + (f" ({pairs} pairs)" if pairs < len(recs) else ""),
     }
 
 
 def curves(records) -> dict[str, dict[str, list[tuple]]]:
-    """disturbance -> label -> [(level, EE mean, low, high, unsafe mean, low, high)], the
-    undisturbed reference as level 0."""
+    """disturbance -> label -> [(level, EE mean, low, high, unsafe mean, low, high, every
+    run feasible)], the undisturbed reference as level 0."""
     cells, calm = _cells(records)
     out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for (exp, label, dist, level), recs in sorted(cells.items(), key=_order):
@@ -131,41 +158,46 @@ def curves(records) -> dict[str, dict[str, list[tuple]]]:
 def _point(level: float, recs) -> tuple:
     ee = mean_ci([float(r.metrics["ee"]) for r in recs])
     unsafe = mean_ci([float(r.metrics["safety_violation_pct"]) for r in recs])
-    return (float(level), *ee, *unsafe)
+    return (float(level), *ee, *unsafe, all(bool(r.metrics["feasible"]) for r in recs))
 
 
 def sentences(records) -> list[str]:
-    """Per disturbance, at its strongest level (the lowest FLOP/s for compute): the method
-    (and family) with the highest EE among methods with every run feasible, the one that
-    keeps the most of its undisturbed EE (every one of them when tied), the best MARL
-    method, and the infeasible ones -- only what the table shows."""
+    """Per disturbance and level, mildest first (for compute: from the fastest processor
+    to the slowest): the method (and family) with the highest EE among methods with every
+    run feasible, the one that keeps the most of its undisturbed EE (every one of them
+    when tied), the best MARL method, and the infeasible ones -- only what the table
+    shows."""
     cells, calm = _cells(records)
-    strongest: dict[str, float] = {}
+    levels: dict[str, set] = defaultdict(set)
     for _, _, dist, level in cells:
         if dist != "none" and level is not None:
-            pick = min if dist in WEAKER_AT_HIGHER_LEVEL else max
-            strongest[dist] = pick(level, strongest.get(dist, level))
+            levels[dist].add(level)
     out = []
-    for dist in sorted(strongest):
-        level = strongest[dist]
-        rows = []
-        for (exp, label, d, lvl), recs in cells.items():
-            if d != dist or lvl != level:
-                continue
-            rows.append(
-                {
-                    "label": label,
-                    "family": family(recs[0].job["method"]),
-                    "ee": float(np.mean([r.metrics["ee"] for r in recs])),
-                    "retained": _retained(recs, calm.get((exp, label), []))[0],
-                    "feasible": all(bool(r.metrics["feasible"]) for r in recs),
-                    "n_feasible": sum(bool(r.metrics["feasible"]) for r in recs),
-                    "n": len(recs),
-                    "unsafe": float(np.mean([r.metrics["safety_violation_pct"] for r in recs])),
-                }
-            )
-        out.append(_sentence(dist, level, rows))
+    for dist in sorted(levels):
+        for level in sorted(levels[dist], reverse=dist in WEAKER_AT_HIGHER_LEVEL):
+            rows = [
+                _sentence_row(label, recs, calm.get((exp, label), []))
+                for (exp, label, d, lvl), recs in cells.items()
+                if d == dist and lvl == level
+            ]
+            out.append(_sentence(dist, level, rows))
     return out
+
+
+def _sentence_row(label: str, recs, calm) -> dict:
+    feasible = [r for r in recs if r.metrics["feasible"]]
+    shown = feasible if feasible else recs  # the feasible runs' mean, as the main table ranks
+    return {
+        "label": label,
+        "family": loop_family(recs[0]),
+        "ee": float(np.mean([r.metrics["ee"] for r in shown])),
+        "retained": _retained(recs, calm)[0],
+        "pairs": _retained(recs, calm)[1],
+        "feasible": len(feasible) == len(recs),
+        "n_feasible": len(feasible),
+        "n": len(recs),
+        "unsafe": float(np.mean([r.metrics["safety_violation_pct"] for r in recs])),
+    }
 
 
 def _best(rows: list[dict], key: str) -> list[dict]:
@@ -188,23 +220,27 @@ def _sentence(dist: str, level: float, rows: list[dict]) -> str:
             f"highest EE with every run feasible: {_names(top)}, "
             f"{_fmt(top[0]['ee'] / 1e6, 4)} Mbit/J"
         )
-        kept = [r for r in ok if not np.isnan(r["retained"])]
+        kept = [r for r in ok if r["pairs"] == r["n"]]  # every run against a feasible calm one
         if kept:
             most = _best(kept, "retained")
             text += f"; most EE retained: {_names(most)}, {_fmt(100 * most[0]['retained'], 4)} %"
     else:
-        safest = min(rows, key=lambda r: r["unsafe"])
+        for r in rows:
+            r["safe"] = -r["unsafe"]
+        safest = _best(rows, "safe")
+        names = " = ".join(r["label"] for r in safest)
         text += (
-            f"no method keeps every run feasible; fewest unsafe slots: {safest['label']} "
-            f"({_fmt(safest['unsafe'], 3)} %)"
+            f"no method keeps every run feasible; fewest unsafe slots: {names} "
+            f"({_fmt(safest[0]['unsafe'], 3)} %)"
         )
     marl = [r for r in rows if r["family"] == "MARL"]
     if marl:
         best = max(marl, key=lambda r: (r["n_feasible"], r["ee"]))
+        runs = "" if best["feasible"] or not best["n_feasible"] else " of its feasible runs"
         state = (
             f"{best['n_feasible']}/{best['n']} runs feasible, {_fmt(best['unsafe'], 3)} % unsafe"
         )
-        text += f"; best MARL: {best['label']}, {_fmt(best['ee'] / 1e6, 4)} Mbit/J ({state})"
+        text += f"; best MARL: {best['label']}, {_fmt(best['ee'] / 1e6, 4)} Mbit/J{runs} ({state})"
     infeasible = sorted(r["label"] for r in rows if not r["feasible"])
     if infeasible:
         text += f"; not feasible in every run: {', '.join(infeasible)}"
