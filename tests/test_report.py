@@ -407,3 +407,29 @@ def test_provenance_counts_records_whose_settings_this_code_resolves_differently
     note = _stale_note([fresh, old])
     assert note.startswith(" 1 record(s) ran with settings this code resolves differently")
     assert "`main/gpso/tiny/seed1`" in note and "iterations" in note
+
+
+def test_runs_of_an_earlier_tuning_are_left_out_and_counted():
+    """A re-tune runs its jobs under a new hash; the old tuned runs stay in runs/ and
+    would otherwise join the new ones in every table."""
+    from types import SimpleNamespace
+
+    from uavbench.registry import get_method
+    from uavbench.report.build import _current_tunings
+    from uavbench.settings import as_dict
+
+    quick = as_dict(get_method("gpso").resolve_budget("quick"))
+    now, before = {**quick, "w": 0.5}, {**quick, "w": 0.9}
+
+    def rec(budget, settings):
+        job = {"method": "gpso", "budget": budget, "config": None}
+        return SimpleNamespace(ok=True, job=job, stats={"settings": settings})
+
+    default, new, old = (
+        rec("quick", quick),
+        rec({"tuned": now}, now),
+        rec({"tuned": before}, before),
+    )
+    kept, left_out = _current_tunings([default, new, old], [{"method": "gpso", "settings": now}])
+    assert kept == [default, new] and left_out == 1
+    assert _current_tunings([default, old], []) == ([default, old], 0)  # no tuned file

@@ -19,7 +19,7 @@ import numpy as np
 from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
-from ..tuning import read_all_tuned
+from ..tuning import is_tuned, read_all_tuned
 from . import comparisons, figures, robustness, tables
 from . import html as html_page
 from . import tuning as tuning_report
@@ -59,6 +59,8 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     every = store.load_records(root)
     if not every:
         raise store.StoreError(f"{root}: the store holds no finished jobs")
+    tuned = read_all_tuned(root)
+    every, superseded = _current_tunings(every, tuned)
     records = [r for r in every if not r.job.get("controller")]  # the static benchmark
     loop = [r for r in every if r.job.get("controller")]  # the closed-loop track
     fig_dir = root / "figures"
@@ -92,7 +94,6 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     }
     for dist, df in robustness.disturbance_tables(loop).items():
         named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
-    tuned = read_all_tuned(root)
     if tuned:
         named["tuning"] = (
             tuning_report.tuning_table(records, tuned),
@@ -132,11 +133,15 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
             "Closed loop: EE and unsafe slots against each disturbance's level, the mean "
             f"over {_span(n)} run(s) per point with its 95 % bootstrap band."
         )
-    md = _markdown(root, every, named, figs, _paper_sweep(references), scores, captions)
+    md = _markdown(root, every, named, figs, _paper_sweep(references), scores, captions, superseded)
     md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
     md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
     page = html_page.render(
-        f"uavbench report: {root.name}", _provenance_line(root, every), named, figs, captions
+        f"uavbench report: {root.name}",
+        _provenance_line(root, every, superseded),
+        named,
+        figs,
+        captions,
     )
     # tables, the page and the report move into place together, REPORT.md last
     texts += [
@@ -341,7 +346,21 @@ def curve_sets(records) -> tuple[dict, dict]:
     return learning, iterative
 
 
-def _provenance_line(root: Path, records) -> str:
+def _current_tunings(records, tuned: list[dict]) -> tuple[list, int]:
+    """The records without those of a superseded tuning: a ``budget: tuned`` run whose
+    settings are not the store's tuned file's (a re-tune runs its jobs under a new hash;
+    the old runs stay in ``runs/``). Returns (kept, how many were left out)."""
+    files = {t["method"]: t for t in tuned}
+    kept = [
+        r
+        for r in records
+        if not (r.ok and is_tuned(r.job.get("budget")) and r.job["method"] in files)
+        or tuning_report._current(r, "tuned", files[r.job["method"]])
+    ]
+    return kept, len(records) - len(kept)
+
+
+def _provenance_line(root: Path, records, superseded: int = 0) -> str:
     """When, by which command, from how many records and with which code."""
     ok = tables.ok_records(records)
     prov = next((r.provenance for r in ok), {})
@@ -351,6 +370,12 @@ def _provenance_line(root: Path, records) -> str:
         f"`python -m uavbench report {root}` from {len(records)} job record(s): "
         f"{len(ok)} ok, {len(records) - len(ok)} failed; summed job wall time {wall:.0f} s. "
         f"uavbench {prov.get('uavbench', '?')}, {_commits(ok)}.{_stale_note(ok)}"
+        + (
+            f" {superseded} record(s) of an earlier tuning (settings other than the store's "
+            "tuned file) are left out."
+            if superseded
+            else ""
+        )
     )
 
 
@@ -425,12 +450,14 @@ def _robustness_markdown(named: dict, sentences: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _markdown(root: Path, records, named, figs, paper_sweep, scores, captions: dict) -> str:
+def _markdown(
+    root: Path, records, named, figs, paper_sweep, scores, captions: dict, superseded: int = 0
+) -> str:
     failed = [r for r in records if not r.ok]
     lines = [
         f"# uavbench report: {root.name}",
         "",
-        _provenance_line(root, records),
+        _provenance_line(root, records, superseded),
         "",
         "## Energy efficiency",
         "",
