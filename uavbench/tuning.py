@@ -591,18 +591,18 @@ def up_to_date(root: str | Path, protocol: Protocol) -> bool:
         return False
     spec = get_method(protocol.method)
     space = space_of(spec, base_settings(protocol))
-    if _canon(content.get("space")) != _canon({k: _describe(v) for k, v in space.items()}):
+    if as_json(content.get("space")) != as_json({k: _describe(v) for k, v in space.items()}):
         return False
     best = (content.get("best") or {}).get("params", {})
     try:
         now = spec.resolve_budget(protocol.base_budget, {**dict(protocol.config), **best})
     except ValueError:  # a best parameter this code no longer accepts
         return False
-    stored = {**_canon(as_dict(spec.settings_type())), **_canon(content["settings"])}
-    return _canon(as_dict(now)) == stored
+    stored = {**as_json(as_dict(spec.settings_type())), **as_json(content["settings"])}
+    return as_json(as_dict(now)) == stored
 
 
-def _canon(value):
+def as_json(value):
     """``value`` as it reads back from a tuned file's JSON."""
     return json.loads(json.dumps(value, sort_keys=True, default=str))
 

@@ -355,7 +355,7 @@ def _current_tunings(records, tuned: list[dict]) -> tuple[list, int]:
         r
         for r in records
         if not (r.ok and is_tuned(r.job.get("budget")) and r.job["method"] in files)
-        or tuning_report._current(r, "tuned", files[r.job["method"]])
+        or tuning_report.is_current(r, "tuned", files[r.job["method"]])
     ]
     return kept, len(records) - len(kept)
 

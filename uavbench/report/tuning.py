@@ -19,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
-from ..tuning import _canon, is_tuned
+from ..tuning import as_json, is_tuned
 from .tables import _fmt, mean_ci, ok_records
 
 TEXT = (
@@ -42,7 +42,7 @@ def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
     cells: dict[tuple, dict[str, dict]] = defaultdict(lambda: {"default": {}, "tuned": {}})
     for r in ok_records(records):
         side = "tuned" if is_tuned(r.job["budget"]) else "default"
-        if not _current(r, side, files.get(r.job["method"])):
+        if not is_current(r, side, files.get(r.job["method"])):
             continue
         run = (r.job["scenario_label"], r.job["seed"])
         cells[(r.job["experiment"], r.job["method"])][side][run] = r
@@ -57,7 +57,7 @@ def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _current(record, side: str, info: dict | None) -> bool:
+def is_current(record, side: str, info: dict | None) -> bool:
     """Whether a record belongs to the comparison today (module docstring)."""
     from types import SimpleNamespace
 
@@ -74,9 +74,9 @@ def _current(record, side: str, info: dict | None) -> bool:
         return stale_settings(record, job) is None
     if not info:
         return False
-    defaults = _canon(as_dict(get_method(record.job["method"]).settings_type()))
+    defaults = as_json(as_dict(get_method(record.job["method"]).settings_type()))
     ran = (record.stats or {}).get("settings", {})
-    return {**defaults, **_canon(ran)} == {**defaults, **_canon(info["settings"])}
+    return {**defaults, **as_json(ran)} == {**defaults, **as_json(info["settings"])}
 
 
 def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
