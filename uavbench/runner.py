@@ -53,7 +53,7 @@ import numpy as np
 import yaml
 
 from . import store
-from .settings import as_dict
+from .settings import as_dict, changed_fields, json_form
 from .yamlio import safe_load_unique
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -802,24 +802,26 @@ def stale_settings(rec: store.Record, job: Job) -> str | None:
         defaults = as_dict(spec.settings_type())
     except ValueError:  # validate_jobs reports a job that no longer resolves
         return None
-
-    def canon(settings: dict) -> dict:
-        return json.loads(json.dumps(settings, sort_keys=True, default=str))
-
-    ran, now, defaults = canon(ran), canon(now), canon(defaults)
-    missing = object()
-    changed = sorted(
-        k
-        for k in set(ran) | set(now)
-        if ran.get(k, defaults.get(k, missing)) != now.get(k, missing)
-    )
+    changed = changed_fields(ran, now, defaults)
     if not changed:
         return None
+    ran, now = json_form(ran), json_form(now)
     first = changed[0]
     return (
         f"its settings changed since it ran ({len(changed)} field(s), e.g. {first}: "
         f"{ran.get(first)!r} -> {now.get(first)!r})"
     )
+
+
+def stale_record(rec: store.Record) -> str | None:
+    """:func:`stale_settings` of a record against the job it records (method, budget and
+    config as it ran): what the report asks of a store it did not run."""
+    from types import SimpleNamespace
+
+    job = SimpleNamespace(
+        method=rec.job["method"], budget=rec.job.get("budget"), config=rec.job.get("config")
+    )
+    return stale_settings(rec, job)
 
 
 def run_jobs(

@@ -12,6 +12,7 @@ object a method's ``solve`` receives (:meth:`uavbench.methods.MethodSpec.resolve
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from typing import Any
 
@@ -94,6 +95,25 @@ def as_dict(settings) -> dict:
     return {
         k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(settings).items()
     }
+
+
+def json_form(value):
+    """``value`` as it reads back from JSON (tuples as lists, keys sorted, others as str):
+    the form in which settings from a record or a tuned file are compared."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
+
+
+def changed_fields(ran: dict, now: dict, defaults: dict) -> list[str]:
+    """The settings fields in which ``ran`` and ``now`` differ, sorted. A field either
+    lacks counts as ``defaults``' value (it was written before the field existed, i.e.
+    without it); a field neither has nor ``defaults`` knows counts as changed."""
+    ran, now, defaults = json_form(ran), json_form(now), json_form(defaults)
+    missing = object()
+    return sorted(
+        k
+        for k in set(ran) | set(now)
+        if ran.get(k, defaults.get(k, missing)) != now.get(k, defaults.get(k, missing))
+    )
 
 
 def field_names(settings_type) -> list[str]:

@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from .atomic import atomic_open
-from .settings import as_dict
+from .settings import as_dict, changed_fields, json_form
 
 TUNED_DIR = "tuned"
 REFUSED_SCORE = -1e9
@@ -591,20 +591,14 @@ def up_to_date(root: str | Path, protocol: Protocol) -> bool:
         return False
     spec = get_method(protocol.method)
     space = space_of(spec, base_settings(protocol))
-    if as_json(content.get("space")) != as_json({k: _describe(v) for k, v in space.items()}):
+    if json_form(content.get("space")) != json_form({k: _describe(v) for k, v in space.items()}):
         return False
     best = (content.get("best") or {}).get("params", {})
     try:
         now = spec.resolve_budget(protocol.base_budget, {**dict(protocol.config), **best})
     except ValueError:  # a best parameter this code no longer accepts
         return False
-    stored = {**as_json(as_dict(spec.settings_type())), **as_json(content["settings"])}
-    return as_json(as_dict(now)) == stored
-
-
-def as_json(value):
-    """``value`` as it reads back from a tuned file's JSON."""
-    return json.loads(json.dumps(value, sort_keys=True, default=str))
+    return not changed_fields(content["settings"], as_dict(now), as_dict(spec.settings_type()))
 
 
 def run_profile_tuning(

@@ -382,18 +382,9 @@ def _provenance_line(root: Path, records, superseded: int = 0) -> str:
 def _stale_note(records) -> str:
     """Records that ran with settings their job no longer resolves to in this code (a
     budget changed since; ``run-all`` redoes them): counted and one named, or nothing."""
-    from types import SimpleNamespace
+    from ..runner import stale_record
 
-    from ..runner import stale_settings
-
-    stale = []
-    for r in records:
-        job = SimpleNamespace(
-            method=r.job["method"], budget=r.job.get("budget"), config=r.job.get("config")
-        )
-        why = stale_settings(r, job)
-        if why is not None:
-            stale.append((r.key, why))
+    stale = [(r.key, why) for r in records if (why := stale_record(r)) is not None]
     if not stale:
         return ""
     key, why = stale[0]

@@ -187,12 +187,13 @@ def sentences(records) -> list[str]:
 def _sentence_row(label: str, recs, calm) -> dict:
     feasible = [r for r in recs if r.metrics["feasible"]]
     shown = feasible if feasible else recs  # the feasible runs' mean, as the main table ranks
+    retained, pairs = _retained(recs, calm)
     return {
         "label": label,
         "family": loop_family(recs[0]),
         "ee": float(np.mean([r.metrics["ee"] for r in shown])),
-        "retained": _retained(recs, calm)[0],
-        "pairs": _retained(recs, calm)[1],
+        "retained": retained,
+        "pairs": pairs,
         "feasible": len(feasible) == len(recs),
         "n_feasible": len(feasible),
         "n": len(recs),
@@ -200,10 +201,10 @@ def _sentence_row(label: str, recs, calm) -> dict:
     }
 
 
-def _best(rows: list[dict], key: str) -> list[dict]:
-    """The rows sharing the highest ``key`` (a tie names every one of them)."""
-    top = max(r[key] for r in rows)
-    return sorted((r for r in rows if r[key] == top), key=lambda r: r["label"])
+def _best(rows: list[dict], key: str, sign: float = 1.0) -> list[dict]:
+    """The rows sharing the highest ``sign * key`` (a tie names every one of them)."""
+    top = max(sign * r[key] for r in rows)
+    return sorted((r for r in rows if sign * r[key] == top), key=lambda r: r["label"])
 
 
 def _names(rows: list[dict]) -> str:
@@ -225,9 +226,7 @@ def _sentence(dist: str, level: float, rows: list[dict]) -> str:
             most = _best(kept, "retained")
             text += f"; most EE retained: {_names(most)}, {_fmt(100 * most[0]['retained'], 4)} %"
     else:
-        for r in rows:
-            r["safe"] = -r["unsafe"]
-        safest = _best(rows, "safe")
+        safest = _best(rows, "unsafe", sign=-1.0)  # the fewest
         names = " = ".join(r["label"] for r in safest)
         text += (
             f"no method keeps every run feasible; fewest unsafe slots: {names} "

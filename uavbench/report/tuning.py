@@ -19,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
-from ..tuning import as_json, is_tuned
+from ..tuning import is_tuned
 from .tables import _fmt, mean_ci, ok_records
 
 TEXT = (
@@ -59,24 +59,17 @@ def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
 
 def is_current(record, side: str, info: dict | None) -> bool:
     """Whether a record belongs to the comparison today (module docstring)."""
-    from types import SimpleNamespace
-
     from ..registry import get_method
-    from ..runner import stale_settings
-    from ..settings import as_dict
+    from ..runner import stale_record
+    from ..settings import as_dict, changed_fields
 
     if side == "default":
-        job = SimpleNamespace(
-            method=record.job["method"],
-            budget=record.job["budget"],
-            config=record.job.get("config"),
-        )
-        return stale_settings(record, job) is None
+        return stale_record(record) is None
     if not info:
         return False
-    defaults = as_json(as_dict(get_method(record.job["method"]).settings_type()))
+    defaults = as_dict(get_method(record.job["method"]).settings_type())
     ran = (record.stats or {}).get("settings", {})
-    return {**defaults, **as_json(ran)} == {**defaults, **as_json(info["settings"])}
+    return not changed_fields(ran, info["settings"], defaults)
 
 
 def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
