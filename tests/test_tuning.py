@@ -205,31 +205,32 @@ def test_profile_tuning_refuses_a_scored_layout(tmp_path):
         tuning.profile_protocols(bad, expand_jobs(bad)[0])
 
 
-def test_tune_end_to_end_on_local_ray(tmp_path):
+def test_tune_end_to_end_on_local_ray(tmp_path, capsys):
     """The CLI tunes GPSO on tiny (2 trials on a local Ray instance); trial 0 is the quick
     budget, the file holds complete settings, and a profile run reads them; a second
-    run-all finds the tuning done and keeps it."""
+    run-all finds the tuning done and keeps it. `tune` names its Ray Tune experiment by
+    what makes the tuning, so the same tuning run again restores it (Tuner.restore): a
+    finished one gives back its trials without running any, where it used to start a
+    fresh experiment beside it."""
     pytest.importorskip("ray.tune")
     pytest.importorskip("optuna")
     out = tmp_path / "store"
-    rc = main(
-        [
-            "tune",
-            "gpso",
-            "--scenario",
-            "tiny",
-            "--trials",
-            "2",
-            "--layouts",
-            "2",
-            "--seeds",
-            "100",
-            "--out",
-            str(out),
-        ]
-    )
-    assert rc == 0
+    args = ["tune", "gpso", "--scenario", "tiny", "--trials", "2", "--layouts", "2"]
+    args += ["--seeds", "100", "--out", str(out)]
+    assert main(args) == 0
     content = tuning.read_tuned(out, "gpso")
+    (experiment,) = (out / "tune").iterdir()
+    assert experiment.name.startswith("gpso-") and not content["resumed"]
+    tuning.tuned_path(out, "gpso").unlink()  # as if the run died before writing its file
+    capsys.readouterr()
+    assert main(args) == 0
+    log = capsys.readouterr().out
+    assert f"resuming {experiment}" in log and "trial 1/2" not in log  # nothing ran again
+    again = tuning.read_tuned(out, "gpso")
+    assert [t["params"] for t in again["trials"]] == [t["params"] for t in content["trials"]]
+    assert [t["score"] for t in again["trials"]] == [t["score"] for t in content["trials"]]
+    assert again["crashed"] == [] and again["resumed"]
+    assert list((out / "tune").iterdir()) == [experiment]
     assert len(content["trials"]) == 2
     base = get_method("gpso").resolve_budget("quick")
     assert content["default"] is not None
@@ -251,6 +252,121 @@ def test_tune_end_to_end_on_local_ray(tmp_path):
     first = tuning.read_tuned(tmp_path / "p", "gpso")
     assert main(args) == 0
     assert tuning.read_tuned(tmp_path / "p", "gpso") == first
+
+
+def test_the_experiment_name_follows_what_makes_the_tuning():
+    protocol = Protocol("gpso", scenario="tiny", trials=2)
+    spec = get_method("gpso")
+    base = tuning.base_settings(protocol)
+    space = tuning.space_of(spec, base)
+    name = tuning.experiment_name(protocol, base, space)
+    assert name == tuning.experiment_name(protocol, base, space)
+    assert name.startswith("gpso-") and len(name) == len("gpso-") + 12
+    assert tuning.experiment_name(replace(protocol, trials=3), base, space) != name
+    other_base = replace(base, iterations=base.iterations + 1)
+    assert tuning.experiment_name(protocol, other_base, space) != name
+    assert tuning.experiment_name(protocol, base, {}) != name
+
+
+class _RayTaskError(Exception):
+    """Stands in for Ray's wrapper of a trial's exception (its ``cause``)."""
+
+    def __init__(self, cause):
+        super().__init__("wrapped")
+        self.cause = cause
+
+
+def _result(index, config, score=None, error=None):
+    """A Ray Tune result as `_finish` reads it (trial folder, config, metrics, error)."""
+    from types import SimpleNamespace
+
+    metrics = None
+    if score is not None:
+        metrics = {"score": score, "runs": "[]", "error": "", "trial_wall_s": 2.0}
+    path = f"/store/tune/x/_trial_abc12_{index:05d}_{index}_w=0.5_2026-12-18"
+    return SimpleNamespace(config=config, metrics=metrics, error=error, path=path)
+
+
+class _Grid(list):
+    """Stands in for Ray Tune's ResultGrid: results, and the trials' end states."""
+
+    experiment_path = "/store/tune/x"
+
+    def __init__(self, results, unfinished: int = 0):
+        super().__init__(results)
+        self.num_errors = sum(r.error is not None for r in results)
+        self.num_terminated = len(results) - self.num_errors - unfinished
+
+
+def test_a_crashed_trial_is_listed_and_left_out_of_the_best(tmp_path):
+    """A trial that raised something other than a refusal used to vanish from the tuned
+    file; it is now listed under `crashed` with its error, and the best trial is taken
+    from the trials that finished. When none finished, the error names the crash; a run
+    with a trial still pending was interrupted and writes no file."""
+    protocol = Protocol("gpso", scenario="tiny", trials=2)
+    spec = get_method("gpso")
+    base = tuning.base_settings(protocol)
+    space = tuning.space_of(spec, base)
+    point = tuning.default_point(space, base)
+    crash = _RayTaskError(ZeroDivisionError("float division by zero"))
+    grid = _Grid([_result(1, point, error=crash), _result(0, point, score=5.0)])
+    content = tuning._finish(spec, protocol, space, base, None, grid, tmp_path, 9.0)
+    assert [t["score"] for t in content["trials"]] == [5.0]
+    assert content["crashed"] == [
+        {
+            "params": tuning.decode(space, point),
+            "error": "ZeroDivisionError: float division by zero",
+        }
+    ]
+    assert tuning.read_tuned(tmp_path, "gpso")["crashed"] == content["crashed"]
+    budgeted = replace(protocol, time_budget_s=60.0)  # the budget ended after one trial
+    with pytest.raises(TuneError, match="1 crashed, first: ZeroDivisionError: float division"):
+        tuning._finish(spec, budgeted, space, base, None, _Grid(grid[:1]), tmp_path, 9.0)
+    with pytest.raises(TuneError, match="interrupted after 0 of 2 trial"):  # no budget
+        tuning._finish(spec, protocol, space, base, None, _Grid(grid[:1]), tmp_path, 9.0)
+    pending = _Grid([*grid, _result(2, point)], unfinished=1)
+    with pytest.raises(TuneError, match="interrupted after 1 of 2 trial"):
+        tuning._finish(spec, budgeted, space, base, None, pending, tmp_path, 9.0)
+    error_file = tmp_path / "error.txt"
+    error_file.write_text("Traceback (most recent call last):\n  ...\nKeyError: 'x'\n")
+    assert tuning._error_line(str(error_file)) == "KeyError: 'x'"
+
+
+@pytest.mark.slow
+def test_a_killed_tuning_resumes_with_its_finished_trials(tmp_path):
+    """Kill `tune` (SIGINT, as Ctrl+C) after its first trial; the same command again
+    resumes the experiment: the first trial is kept, and the tuning ends with every
+    trial it asked for."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip("ray.tune")
+    pytest.importorskip("optuna")
+    out = tmp_path / "store"
+    cmd = [sys.executable, "-m", "uavbench", "tune", "gpso", "--scenario", "tiny"]
+    cmd += ["--trials", "4", "--layouts", "2", "--seeds", "100", "--out", str(out)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
+    first_line, deadline = None, time.monotonic() + 300
+    for line in proc.stdout:
+        if "trial 1/4 score" in line.decode():
+            first_line = line.decode()
+            break
+        assert time.monotonic() < deadline, "no trial finished in 300 s"
+    proc.send_signal(signal.SIGINT)
+    rest = proc.communicate(timeout=120)[0].decode()
+    assert proc.returncode != 0 and "tuning interrupted after" in rest, rest
+    assert first_line is not None and not tuning.tuned_path(out, "gpso").exists()
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "resuming" in done.stdout
+    content = tuning.read_tuned(out, "gpso")
+    assert len(content["trials"]) == 4
+    first_score = float(first_line.split("score ")[1].split()[0])
+    assert any(abs(t["score"] - first_score) < 1e-4 for t in content["trials"])
 
 
 def _tuned_file(root, protocol: Protocol, **best):
@@ -323,3 +439,8 @@ def test_the_tuning_table_pairs_current_runs_by_scenario_and_seed():
         "4.950"
     )
     assert row["change (%) [95% CI]"].startswith("10 ")  # +10 % on both seeds
+    assert row["trials"] == "0/2" and row["tuning wall (s)"] == "-"
+    crashed = {**info, "crashed": [{"params": {}, "error": "KeyError: 'x'"}], "resumed": True}
+    crashed["wall_s"] = 12.0
+    (row,) = tuning_table(records, [crashed]).to_dict("records")
+    assert row["trials"] == "0/2 (1 crashed)" and row["tuning wall (s)"] == "12 (resumed)"

@@ -292,7 +292,10 @@ def cmd_tune(args) -> int:
     space_of(get_method(protocol.method), base_settings(protocol))  # errors before Ray starts
     content = tune(protocol, args.out, jobs=args.jobs, address=args.address)
     best, default = content["best"], content["default"]
+    crashed = content.get("crashed", [])
     print(f"{args.method}: {len(content['trials'])} trial(s) in {content['wall_s']:.0f} s")
+    if crashed:
+        print(f"{len(crashed)} trial(s) crashed, first: {crashed[0]['error']}")
     if default is not None:
         print(f"default score {default['score']:.4f}")
     print(f"best score    {best['score']:.4f}  {json.dumps(best['params'], sort_keys=True)}")
@@ -530,7 +533,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Tune METHOD on the training user layouts and seeds with Ray Tune's "
         "Optuna searcher; trial 0 is the base budget. The best settings go to "
         "<out>/tuned/METHOD.json, which `run --budget tuned --out <out>` and a profile's "
-        "`budget: tuned` read. Score the tuned budget on other layouts and seeds.",
+        "`budget: tuned` read. Score the tuned budget on other layouts and seeds. A killed "
+        "or interrupted tuning resumes when the same command runs again (the Ray Tune "
+        "experiment <out>/tune/METHOD-KEY; delete it to tune afresh).",
     )
     p.add_argument("method", help="registered method name (see `list`)")
     p.add_argument("--scenario", default="paper", help="scenario name or YAML path")

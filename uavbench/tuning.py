@@ -26,10 +26,20 @@ The protocol (docs/architecture.md, "Tuning"):
 With ``jobs = 1`` the trials run one after another and the search is reproducible
 (Optuna's sampler is seeded); more concurrent trials finish in an order that can change
 what the sampler proposes next.
+
+A tuning is resumable. Its Ray Tune experiment is ``<store>/tune/<method>-<key>``, with
+``key`` a hash of the protocol, the base settings and the search space
+(:func:`experiment_name`); when that folder holds a restorable experiment (a tuning that
+was killed or interrupted), :func:`tune` resumes it with ``Tuner.restore``: its finished
+trials are kept, its unfinished ones run again, and Ray Tune carries over the part of
+``time_budget_s`` that is left. A trial that crashes (an exception other than the
+ValueError a method raises for settings it refuses) is not resumed: it is logged, listed
+under ``crashed`` in the tuned file, and left out of the best trial.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from dataclasses import asdict, dataclass, replace
@@ -322,6 +332,7 @@ def tune(
     start = default_point(space, base)
     root = Path(root).resolve()
     _check_before_ray(protocol, root, jobs)
+    experiment = root / "tune" / experiment_name(protocol, base, space)
     started = False
     if not ray.is_initialized():
         kwargs = {"address": address} if address else {"num_cpus": jobs}
@@ -329,13 +340,22 @@ def tune(
         started = True
     t0 = time.perf_counter()
     try:
+        trainable = ray_tune.with_resources(
+            ray_tune.with_parameters(_trial, protocol=protocol, space=space), {"cpu": 1}
+        )
+        if ray_tune.Tuner.can_restore(experiment):
+            log(f"tune {protocol.method}: resuming {experiment}")
+            tuner = ray_tune.Tuner.restore(
+                str(experiment), trainable, resume_unfinished=True, resume_errored=False
+            )
+            grid = tuner.fit()
+            wall = time.perf_counter() - t0
+            return _finish(spec, protocol, space, base, start, grid, root, wall, resumed=True)
         searcher = OptunaSearch(
             points_to_evaluate=[start] if start else None, seed=protocol.search_seed
         )
         tuner = ray_tune.Tuner(
-            ray_tune.with_resources(
-                ray_tune.with_parameters(_trial, protocol=protocol, space=space), {"cpu": 1}
-            ),
+            trainable,
             param_space=to_ray(space),
             tune_config=ray_tune.TuneConfig(
                 metric="score",
@@ -346,21 +366,50 @@ def tune(
                 time_budget_s=protocol.time_budget_s,
             ),
             run_config=ray_tune.RunConfig(
-                name=f"{protocol.method}-{int(time.time())}",
-                storage_path=str(root / "tune"),
+                name=experiment.name,
+                storage_path=str(experiment.parent),
                 verbose=0,
                 callbacks=[_log_trials(log, protocol)],
             ),
         )
         grid = tuner.fit()
+        return _finish(spec, protocol, space, base, start, grid, root, time.perf_counter() - t0)
     finally:
         if started:
             ray.shutdown()
-    wall = time.perf_counter() - t0
-    trials = _trial_table(grid, space)
+
+
+def experiment_name(protocol: Protocol, base, space: dict) -> str:
+    """``<method>-<key>``: the Ray Tune experiment of one tuning, keyed by what makes it
+    (protocol, base settings, search space), so that running the same tuning again
+    resumes it and another tuning starts beside it."""
+    made_of = {
+        "version": TUNED_VERSION,
+        "protocol": protocol.as_dict(),
+        "settings": as_dict(base),
+        "space": {k: _describe(v) for k, v in space.items()},
+    }
+    digest = hashlib.sha256(json.dumps(json_form(made_of), sort_keys=True).encode())
+    return f"{protocol.method}-{digest.hexdigest()[:12]}"
+
+
+def _finish(
+    spec, protocol, space, base, start, grid, root: Path, wall: float, resumed: bool = False
+) -> dict:
+    """The tuned file of a finished Ray Tune run: written, and returned. An interrupted
+    run (Ray Tune ends ``fit`` gracefully on Ctrl+C) writes nothing: it is resumed next
+    time. ``wall`` is this sitting's; ``resumed`` says that earlier ones came first."""
+    trials, crashed = _trial_table(grid, space), _crashed_trials(grid, space)
+    if _interrupted(grid, protocol, len(trials) + len(crashed)):
+        raise TuneError(
+            f"{protocol.method}: tuning interrupted after {len(trials)} of {protocol.trials} "
+            f"trial(s); run the same command again to resume {grid.experiment_path}"
+        )
     if not trials:
-        raise TuneError(f"{protocol.method}: no trial finished (time budget too short?)")
+        why = f"; {len(crashed)} crashed, first: {crashed[0]['error']}" if crashed else ""
+        raise TuneError(f"{protocol.method}: no trial finished (time budget too short?){why}")
     content = _tuned_content(spec, protocol, space, base, start, trials, wall)
+    content["crashed"], content["resumed"] = crashed, resumed
     write_tuned(root, protocol.method, content)
     return content
 
@@ -406,12 +455,17 @@ def _log_trials(log, protocol: Protocol):
                 f"score {result['score']:.4f} ({result['trial_wall_s']:.0f} s)"
             )
 
+        def on_trial_error(self, iteration, trials, trial, **info) -> None:
+            log(f"tune {protocol.method}: a trial crashed: {_error_line(trial.error_file)}")
+
     return LogTrials()
 
 
 def _trial_table(grid, space: dict) -> list[dict]:
+    """The finished trials in the order they started (a restored run lists them in
+    another): parameters, score, runs, refusal (if any), wall time."""
     rows = []
-    for result in grid:
+    for result in _in_trial_order(grid):
         if result.metrics is None or "score" not in result.metrics:
             continue
         m = result.metrics
@@ -425,6 +479,50 @@ def _trial_table(grid, space: dict) -> list[dict]:
             }
         )
     return rows
+
+
+def _interrupted(grid, protocol: Protocol, ended: int) -> bool:
+    """Whether ``fit`` returned before the tuning ended: a trial still pending or running
+    (the time budget stops every trial), or fewer trials than asked with no time budget
+    (which alone ends a tuning early)."""
+    stopped = grid.num_terminated + grid.num_errors
+    return stopped < len(grid) or (protocol.time_budget_s is None and ended < protocol.trials)
+
+
+def _crashed_trials(grid, space: dict) -> list[dict]:
+    """The trials that raised (not a refusal, which is scored): parameters and error."""
+    return [
+        {"params": decode(space, result.config), "error": _error_line(result.error)}
+        for result in _in_trial_order(grid)
+        if result.error is not None
+    ]
+
+
+def _in_trial_order(grid) -> list:
+    """Ray Tune's results in trial order, read off the trial folder's name,
+    ``_trial_<run id>_<index>_<tag>`` (any other name sorts first, in Ray's order)."""
+
+    def index(result) -> int:
+        parts = Path(result.path).name.removeprefix("_trial_").split("_")
+        return int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else -1
+
+    return sorted(grid, key=index)
+
+
+def _error_line(error) -> str:
+    """One line of a trial's error: the exception, or the last line of its error file."""
+    if error is None:
+        return "unknown error"
+    if isinstance(error, BaseException):
+        cause = getattr(error, "cause", None) or error  # Ray wraps the trial's exception
+        text = f"{type(cause).__name__}: {cause}"
+    else:
+        try:
+            text = Path(error).read_text()
+        except OSError:
+            text = str(error)
+    lines = [line.strip() for line in str(text).strip().splitlines() if line.strip()]
+    return lines[-1][:300] if lines else "unknown error"
 
 
 def _tuned_content(spec, protocol, space, base, start, trials, wall) -> dict:

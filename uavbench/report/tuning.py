@@ -32,7 +32,9 @@ TEXT = (
     "the same scenarios and seeds (only runs of today's settings and of the store's tuned "
     "file), with their feasible runs; **change** is the mean over those runs of tuned / "
     "default EE - 1, with a 95 % bootstrap interval; **trials** counts the trials that "
-    "finished within the time budget against those asked for."
+    "finished within the time budget against those asked for, and the trials that crashed "
+    "(an error other than refused settings; left out of the best trial), if any; **tuning "
+    "wall** is the wall time of the tuning, or of its last sitting when it was resumed."
 )
 
 
@@ -75,7 +77,7 @@ def is_current(record, side: str, info: dict | None) -> bool:
 def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
     d_ee, t_ee = _ee(default), _ee(tuned)
     protocol = info.get("protocol", {})
-    trials = info.get("trials", [])
+    trials, crashed = info.get("trials", []), info.get("crashed", [])
     change = mean_ci([100.0 * (t / d - 1.0) for t, d in zip(t_ee, d_ee, strict=True)])
     ci = "" if np.isnan(change[1]) else f" [{_fmt(change[1], 3)}, {_fmt(change[2], 3)}]"
     return {
@@ -88,8 +90,10 @@ def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
         "tuned feasible": _feasible(tuned),
         "tuning score default": _fmt((info.get("default") or {}).get("score"), 4),
         "tuning score best": _fmt((info.get("best") or {}).get("score"), 4),
-        "trials": f"{len(trials)}/{protocol.get('trials', '-')}",
-        "tuning wall (s)": _fmt(info.get("wall_s"), 3),
+        "trials": f"{len(trials)}/{protocol.get('trials', '-')}"
+        + (f" ({len(crashed)} crashed)" if crashed else ""),
+        "tuning wall (s)": _fmt(info.get("wall_s"), 3)
+        + (" (resumed)" if info.get("resumed") else ""),
     }
 
 
