@@ -912,6 +912,41 @@ def test_robustness_statistics_rest_on_feasible_runs_and_name_every_tie():
     assert levels == ["calm", "9.6e+08"]
 
 
+def test_a_crashed_run_is_no_feasible_run_in_the_robustness_sentences():
+    """A method with one finished, feasible run and one crashed job at a level used to be
+    'feasible in every run' there; the crash now counts against it, by name. A level
+    where every job of a method crashed is still described."""
+    from uavbench import store
+    from uavbench.report import robustness
+
+    def crashed(label, method, dist, level, seed):
+        ok = _loop_record(label, method, dist, level, 0.0, seed)
+        return store.Record(
+            job=ok.job, key=ok.key, config_hash="h", status="failed", error="RuntimeError: x"
+        )
+
+    records = [
+        _loop_record("gpso", "gpso", "none", 0, 4.0e6),
+        _loop_record("gpso", "gpso", "wind", 6, 4.0e6),
+        crashed("gpso", "gpso", "wind", 6, 1),
+        _loop_record("hover", "hover", "none", 0, 3.0e6),
+        _loop_record("hover", "hover", "wind", 6, 3.0e6),
+        crashed("matd3", "matd3", "wind", 6, 0),
+    ]
+    (sentence,) = robustness.sentences(records)
+    assert "highest EE with every run feasible: hover (heuristic), 3 Mbit/J" in sentence
+    assert "not feasible in every run: gpso (1 crashed), matd3 (1 crashed)." in sentence
+    assert "best MARL" not in sentence  # its only job crashed: no EE to give
+    (only_crashes,) = robustness.sentences([crashed("gpso", "gpso", "gps", 5, 0)])
+    assert only_crashes == (
+        "**gps** at 5 m: no run finished; not feasible in every run: gpso (1 crashed)."
+    )
+    for r in records:
+        r.metrics.update(coverage=1.0, rate_violation_pct=0.0)
+    table = robustness.disturbance_tables(records)["wind"]
+    assert table[table.method == "gpso"]["feasible"].tolist() == ["1/1", "1/1"]  # as main's
+
+
 def test_mpc_records_a_solve_that_kept_its_warm_start(tiny):
     stats = {"status": "Maximum_Iterations_Exceeded", "chosen": "warm_start"}
     ctrl, _, problem = _scripted_mpc(tiny, stats=stats)

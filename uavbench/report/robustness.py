@@ -9,8 +9,10 @@ seeds whose undisturbed run is feasible (a ratio to a plan that broke the constr
 says nothing); the table gives the number of pairs where it is below the runs. The
 sentences cover every level of every disturbance, mildest first; a cell's EE in them is
 the mean over its runs when every run is feasible, else over its feasible runs, as the
-main table ranks. The receding-horizon controllers of the NLP and the SCA (``replan``)
-are their own family here, "receding-horizon solver".
+main table ranks; a job that failed (crashed) counts as a run that is not feasible there,
+while the tables, like the main ones, leave it to the failed-jobs list. The
+receding-horizon controllers of the NLP and the SCA (``replan``) are their own family
+here, "receding-horizon solver".
 """
 
 from __future__ import annotations
@@ -46,6 +48,14 @@ def _by_cell(records) -> dict[tuple, list]:
         j = r.job
         cells[(j["experiment"], j["label"], j["disturbance"], j.get("level"))].append(r)
     return {k: sorted(v, key=lambda r: r.job["seed"]) for k, v in cells.items()}
+
+
+def _failed_cells(records) -> dict[tuple, list]:
+    """The failed closed-loop jobs of a sweep, by cell as :func:`_by_cell`."""
+    failed = [
+        r for r in records if not r.ok and r.job.get("controller") and r.job.get("disturbance")
+    ]
+    return _by_cell(failed)
 
 
 def _cells(records) -> tuple[dict[tuple, list], dict[tuple, list]]:
@@ -168,36 +178,46 @@ def sentences(records) -> list[str]:
     when tied), the best MARL method, and the infeasible ones -- only what the table
     shows."""
     cells, calm = _cells(records)
+    failed = _failed_cells(records)
     levels: dict[str, set] = defaultdict(set)
-    for _, _, dist, level in cells:
+    for _, _, dist, level in [*cells, *failed]:
         if dist != "none" and level is not None:
             levels[dist].add(level)
     out = []
     for dist in sorted(levels):
         for level in sorted(levels[dist], reverse=dist in WEAKER_AT_HIGHER_LEVEL):
+            keys = sorted({k for k in [*cells, *failed] if k[2] == dist and k[3] == level})
             rows = [
-                _sentence_row(label, recs, calm.get((exp, label), []))
-                for (exp, label, d, lvl), recs in cells.items()
-                if d == dist and lvl == level
+                _sentence_row(
+                    key[1], cells.get(key, []), calm.get(key[:2], []), failed.get(key, [])
+                )
+                for key in keys
             ]
             out.append(_sentence(dist, level, rows))
     return out
 
 
-def _sentence_row(label: str, recs, calm) -> dict:
+def _sentence_row(label: str, recs, calm, failed=()) -> dict:
+    """A cell's facts for the sentences: finished runs ``recs`` and failed jobs ``failed``
+    (a crashed run is not feasible; EE and unsafe slots are those of the finished runs)."""
     feasible = [r for r in recs if r.metrics["feasible"]]
     shown = feasible if feasible else recs  # the feasible runs' mean, as the main table ranks
     retained, pairs = _retained(recs, calm)
+    nan = float("nan")
     return {
         "label": label,
-        "family": loop_family(recs[0]),
-        "ee": float(np.mean([r.metrics["ee"] for r in shown])),
+        "family": loop_family((recs or failed)[0]),
+        "ee": float(np.mean([r.metrics["ee"] for r in shown])) if shown else nan,
         "retained": retained,
         "pairs": pairs,
-        "feasible": len(feasible) == len(recs),
+        "feasible": bool(recs) and len(feasible) == len(recs) and not failed,
         "n_feasible": len(feasible),
-        "n": len(recs),
-        "unsafe": float(np.mean([r.metrics["safety_violation_pct"] for r in recs])),
+        "n": len(recs) + len(failed),
+        "n_finished": len(recs),
+        "crashed": len(failed),
+        "unsafe": float(np.mean([r.metrics["safety_violation_pct"] for r in recs]))
+        if recs
+        else nan,
     }
 
 
@@ -225,14 +245,16 @@ def _sentence(dist: str, level: float, rows: list[dict]) -> str:
         if kept:
             most = _best(kept, "retained")
             text += f"; most EE retained: {_names(most)}, {_fmt(100 * most[0]['retained'], 4)} %"
-    else:
-        safest = _best(rows, "unsafe", sign=-1.0)  # the fewest
+    elif any(r["n_finished"] for r in rows):
+        safest = _best([r for r in rows if r["n_finished"]], "unsafe", sign=-1.0)  # the fewest
         names = " = ".join(r["label"] for r in safest)
         text += (
             f"no method keeps every run feasible; fewest unsafe slots: {names} "
             f"({_fmt(safest[0]['unsafe'], 3)} %)"
         )
-    marl = [r for r in rows if r["family"] == "MARL"]
+    else:
+        text += "no run finished"
+    marl = [r for r in rows if r["family"] == "MARL" and r["n_finished"]]
     if marl:
         best = max(marl, key=lambda r: (r["n_feasible"], r["ee"]))
         runs = "" if best["feasible"] or not best["n_feasible"] else " of its feasible runs"
@@ -240,7 +262,11 @@ def _sentence(dist: str, level: float, rows: list[dict]) -> str:
             f"{best['n_feasible']}/{best['n']} runs feasible, {_fmt(best['unsafe'], 3)} % unsafe"
         )
         text += f"; best MARL: {best['label']}, {_fmt(best['ee'] / 1e6, 4)} Mbit/J{runs} ({state})"
-    infeasible = sorted(r["label"] for r in rows if not r["feasible"])
+    infeasible = sorted(
+        r["label"] + (f" ({r['crashed']} crashed)" if r["crashed"] else "")
+        for r in rows
+        if not r["feasible"]
+    )
     if infeasible:
         text += f"; not feasible in every run: {', '.join(infeasible)}"
     return text + "."
