@@ -243,6 +243,13 @@ class MATD3Config:
             raise SettingsError(
                 "matd3: critic mean_field is one shared critic; set critic_per_agent false"
             )
+        for name in ("train_scenario", "checkpoint_dir"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, str) or not value):
+                raise SettingsError(
+                    f"matd3: {name} must be a non-empty string (a name or a path) or null, "
+                    f"got {value!r}"
+                )
         if self.train_disturbances is not None and not isinstance(self.train_disturbances, dict):
             raise SettingsError(
                 "matd3: train_disturbances must be a disturbances mapping or null, got "

@@ -37,7 +37,11 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _print_json(obj) -> None:
-    print(json.dumps(obj, indent=2, default=_json_default))
+    """Strict JSON, as records hold it: numpy values as numbers and lists, a NaN as null
+    and an infinity as the string "inf" (:func:`uavbench.store.to_jsonable`)."""
+    from .store import to_jsonable
+
+    print(json.dumps(to_jsonable(obj), indent=2, default=_json_default, allow_nan=False))
 
 
 def _print_rows(info: dict) -> None:
@@ -204,21 +208,30 @@ def cmd_evaluate(args) -> int:
 
 
 def _parse_config(pairs: list[str]) -> dict:
-    """``key=value`` pairs; values parsed as YAML scalars (numbers, booleans, strings)."""
+    """``key=value`` pairs (every ``--config`` flag's, in order); values parsed as YAML
+    scalars (numbers, booleans, strings), and a number YAML 1.1 reads as a string
+    (``1e-3``) as a number, as scenario files are read. A key given twice is an error."""
     import yaml
+
+    from .scenario import _NUMERIC_STR
 
     out = {}
     for pair in pairs or []:
         if "=" not in pair:
             raise ValueError(f"--config expects key=value, got {pair!r}")
-        key, value = pair.split("=", 1)
+        key, value = (part.strip() for part in pair.split("=", 1))
+        if not key:
+            raise ValueError(f"--config expects key=value, got {pair!r}")
+        if key in out:
+            raise ValueError(f"--config {key} is given twice")
         try:
-            out[key.strip()] = yaml.safe_load(value)
+            parsed = yaml.safe_load(value)
         except yaml.YAMLError as exc:
             reason = " ".join(str(exc).split())
-            raise ValueError(
-                f"--config {key.strip()}: {value!r} is not a YAML value ({reason})"
-            ) from None
+            raise ValueError(f"--config {key}: {value!r} is not a YAML value ({reason})") from None
+        if isinstance(parsed, str) and _NUMERIC_STR.match(parsed):
+            parsed = float(parsed)
+        out[key] = parsed
     return out
 
 
@@ -330,6 +343,9 @@ def cmd_run_all(args) -> int:
     _check_run_all_flags(args, profile, jobs)
     out = Path(args.out) if args.out else Path("reports") / profile["name"]
     if args.dry_run:
+        from .tuning import profile_protocols
+
+        profile_protocols(profile, jobs)  # the tune: blocks, as a real run checks them
         return _dry_run(profile["name"], jobs, out, args.jobs)
     t0 = time.perf_counter()
     validate_jobs([j for j in jobs if j.budget != "tuned"])  # before any (long) tuning
@@ -514,7 +530,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="quick | paper | tuned (the settings `tune` wrote to --out) | handtuned "
         "(learners) (default quick)",
     )
-    p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="method settings")
+    p.add_argument(
+        "--config", nargs="*", action="extend", metavar="KEY=VALUE", help="method settings"
+    )
     _user_seed_arg(p)
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
     p.add_argument(
@@ -546,7 +564,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--layouts", default="2,3", help="training user seeds (default %(default)s)")
     p.add_argument("--seeds", default="100", help="training method seeds (default %(default)s)")
     p.add_argument("--budget", default="quick", help="base budget (default %(default)s)")
-    p.add_argument("--config", nargs="*", metavar="KEY=VALUE", help="fixed method settings")
+    p.add_argument(
+        "--config", nargs="*", action="extend", metavar="KEY=VALUE", help="fixed method settings"
+    )
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
     p.add_argument(
         "--jobs", type=int, default=1, help="concurrent trials (default 1: reproducible)"

@@ -38,6 +38,7 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .geometry import inside_area
@@ -164,6 +165,37 @@ def parse_disturbances(block, params) -> Disturbances:
             f"got {parts['popup_threat'].slot}"
         )
     return Disturbances(**parts)
+
+
+PLAUSIBLE_DISTURBANCES = {
+    "wind.mean_mps": 60.0,
+    "wind.gust_sigma_mps": 30.0,
+    "gps.sigma_m": 1000.0,
+    "mobility.speed_mps": 60.0,
+}
+"""Plausible largest value of each disturbance size: wind up to hurricane force (60 m/s
+mean speed, 30 m/s gusts), a position error of 1 km (no fix at all), users moving like
+cars on a highway (60 m/s). Beyond them the numbers overflow the model (a wind of 1e300
+m/s made an infinite propulsion power), so a scenario is refused unless it sets
+``allow_unphysical: true``."""
+
+
+def check_plausible_disturbances(d: Disturbances) -> None:
+    """Raise ``ValueError`` naming the first disturbance size above
+    :data:`PLAUSIBLE_DISTURBANCES`."""
+    sizes = {
+        "wind.mean_mps": None if d.wind is None else math.hypot(*d.wind.mean_mps),
+        "wind.gust_sigma_mps": None if d.wind is None else d.wind.gust_sigma_mps,
+        "gps.sigma_m": None if d.gps is None else d.gps.sigma_m,
+        "mobility.speed_mps": None if d.mobility is None else d.mobility.speed_mps,
+    }
+    for name, most in PLAUSIBLE_DISTURBANCES.items():
+        value = sizes[name]
+        if value is not None and value > most:
+            raise ValueError(
+                f"disturbances.{name} = {value:g} is above its plausible largest value "
+                f"{most:g}; set allow_unphysical: true in the scenario to run it anyway"
+            )
 
 
 def _wind(block, where, params) -> Wind:

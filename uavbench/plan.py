@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +66,8 @@ class Plan:
                 missing = {"positions", "tx_power_w"} - set(data.files)
                 if missing:
                     raise PlanError(f"{path}: plan file lacks {sorted(missing)}")
+                for name in ("positions", "tx_power_w"):
+                    _check_stored_size(data, name, path)
                 return cls(positions=data["positions"], tx_power_w=data["tx_power_w"])
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # damaged files
             if isinstance(exc, PlanError):
@@ -74,6 +77,31 @@ class Plan:
             else:
                 reason = " ".join(str(exc).split())
             raise PlanError(f"{path}: cannot read plan: {reason}") from None
+
+
+MAX_PLAN_VALUES = 100_000_000
+"""Most numbers one stored plan array may hold (800 MB of float64; a city plan holds
+T x M x 2 = 12 800): a larger header is refused before anything is allocated."""
+
+
+def _check_stored_size(data, name: str, path) -> None:
+    """Refuse an array whose ``.npy`` header in the archive claims more than
+    :data:`MAX_PLAN_VALUES` numbers (a few bytes can claim terabytes)."""
+    readers = {
+        (1, 0): np.lib.format.read_array_header_1_0,
+        (2, 0): np.lib.format.read_array_header_2_0,
+    }
+    with data.zip.open(f"{name}.npy") as fh:
+        reader = readers.get(np.lib.format.read_magic(fh))
+        if reader is None:
+            return  # another format version: np.load reads (and checks) it itself
+        shape = reader(fh)[0]
+    size = math.prod(shape)
+    if size > MAX_PLAN_VALUES:
+        raise PlanError(
+            f"{path}: {name} claims shape {tuple(shape)}, {size:.3g} numbers (at most "
+            f"{MAX_PLAN_VALUES:.0e}); not a plan"
+        )
 
 
 def real_array(value, name: str, copy: bool = False) -> np.ndarray:

@@ -186,6 +186,7 @@ def load_profile(name_or_path: str | Path) -> dict:
                 f"{where}.method_config must map method names to configs (mappings), "
                 f"got {method_config!r:.60}"
             )
+        _check_method_config(method_config, exp["methods"], where)
         if not isinstance(exp.get("bounds", False), bool):
             raise ProfileError(f"{where}.bounds must be true or false")
         if exp.get("bounds", False) and exp.get("closed_loop", False):
@@ -386,8 +387,14 @@ def validate_jobs(jobs: list[Job]) -> None:
     scenarios: dict[str, Any] = {}
     for job in jobs:
         where = f"{job.key}"
-        if isinstance(job.seed, bool) or not isinstance(job.seed, int) or job.seed < 0:
-            raise ProfileError(f"{where}: the seed must be an integer >= 0, got {job.seed!r}")
+        if (
+            isinstance(job.seed, bool)
+            or not isinstance(job.seed, int)
+            or not 0 <= job.seed <= MAX_SEED
+        ):
+            raise ProfileError(
+                f"{where}: the seed must be an integer from 0 to 2**63 - 1, got {job.seed!r}"
+            )
         try:
             settings = get_method(job.method).resolve_budget(job.budget, job.config)
         except ValueError as exc:
@@ -412,6 +419,29 @@ def validate_jobs(jobs: list[Job]) -> None:
                 scenarios[train] = load_scenario(train)
             except ValueError as exc:
                 raise ProfileError(f"{where}: train_scenario {train!r}: {exc}") from None
+
+
+def _check_method_config(method_config: dict, entries, where: str) -> None:
+    """Every ``method_config`` key is a registered method the experiment runs (a config for
+    a method it does not run, or a misspelt name, would be dropped without a word)."""
+    from .registry import METHODS
+
+    if entries == "all":
+        runs = set(METHODS)
+    else:
+        runs = {e if isinstance(e, str) else e.get("method") for e in entries}
+    for name in method_config:
+        if name not in METHODS:
+            raise ProfileError(f"{where}.method_config: unknown method {name!r}")
+        if name not in runs:
+            raise ProfileError(
+                f"{where}.method_config: {name!r} is not a method of this experiment "
+                f"(it runs {', '.join(sorted(runs))})"
+            )
+
+
+MAX_SEED = 2**63 - 1
+"""Largest method seed: torch's manual_seed takes a signed 64-bit integer."""
 
 
 def _check_train_disturbances(settings, scenario, where: str) -> None:

@@ -42,7 +42,12 @@ import numpy as np
 import yaml
 
 from . import scenarios as _shipped_scenarios
-from .disturbances import NO_DISTURBANCES, Disturbances, parse_disturbances
+from .disturbances import (
+    NO_DISTURBANCES,
+    Disturbances,
+    check_plausible_disturbances,
+    parse_disturbances,
+)
 from .geometry import inside_area, outside_threats, safe_grid, safe_grid_tree
 from .params import (
     OPTIONAL_FIELDS,
@@ -266,6 +271,11 @@ def build_scenario(raw: dict) -> Scenario:
     users = _users(raw["users"], params, threats, seed)
     n_uavs, max_uavs, launch = _uavs(raw.get("uavs", {}), params, users.shape[0])
     disturbances = parse_disturbances(raw.get("disturbances"), params)
+    if not raw.get("allow_unphysical", False):
+        try:
+            check_plausible_disturbances(disturbances)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
     users.setflags(write=False)
     launch.setflags(write=False)
     config = json.loads(json.dumps(raw, default=str))
@@ -317,12 +327,19 @@ def _num(value: Any, where: str, minimum: float | None = None, strict: bool = Fa
     return value
 
 
-def _int(value: Any, where: str, minimum: int | None = None) -> int:
+def _int(value: Any, where: str, minimum: int | None = None, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ScenarioError(f"{where} must be an integer, got {value!r}")
     if minimum is not None and value < minimum:
         raise ScenarioError(f"{where} must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ScenarioError(f"{where} must be <= {maximum:.0e}, got {value}")
     return value
+
+
+MAX_USERS = 10_000_000
+"""Most users one ``users:`` entry may draw (100 times ``city-100k``'s): a count beyond it
+would only fail later, allocating its arrays."""
 
 
 def _str(value: Any, where: str) -> str:
@@ -428,11 +445,13 @@ def _users(block: Any, params: SystemParams, threats, seed: int) -> np.ndarray:
     parts.append(_trapped_users(block.get("trapped", {"count": 0}), params, threats, rng))
     uniform = block.get("uniform", {"count": 0})
     _keys(uniform, "users.uniform", {"count"})
-    n_uniform = _int(uniform.get("count", 0), "users.uniform.count", minimum=0)
+    n_uniform = _int(uniform.get("count", 0), "users.uniform.count", minimum=0, maximum=MAX_USERS)
     x0, x1, y0, y1 = params.area_m
     parts.append(rng.uniform((x0, y0), (x1, y1), size=(n_uniform, 2)))
     parts.append(_explicit_users(block.get("points", []), params))
     users = np.concatenate(parts).astype(np.float64)
+    if users.shape[0] > MAX_USERS:
+        raise ScenarioError(f"users: {users.shape[0]} users, at most {MAX_USERS:.0e}")
     if users.shape[0] == 0:
         raise ScenarioError("users: the scenario has no users")
     return users
@@ -455,7 +474,7 @@ def _hotspot_users(block: Any, params: SystemParams, rng: np.random.Generator) -
             std = np.full(2, _num(std, f"{where}.std_m"))
         if (std < 0).any():
             raise ScenarioError(f"{where}.std_m must be >= 0, got {std.tolist()}")
-        count = _int(spot["count"], f"{where}.count", minimum=0)
+        count = _int(spot["count"], f"{where}.count", minimum=0, maximum=MAX_USERS)
         parts.append(_truncated(lambda n, c=center, s=std: rng.normal(c, s, (n, 2)), count, params))
     return np.concatenate(parts) if parts else np.zeros((0, 2))
 
@@ -463,7 +482,7 @@ def _hotspot_users(block: Any, params: SystemParams, rng: np.random.Generator) -
 def _trapped_users(block: Any, params, threats, rng: np.random.Generator) -> np.ndarray:
     """Uniform users inside discs: the threats, or explicit ``zones`` (same shape as threats)."""
     _keys(block, "users.trapped", {"count", "zones"})
-    count = _int(block.get("count", 0), "users.trapped.count", minimum=0)
+    count = _int(block.get("count", 0), "users.trapped.count", minimum=0, maximum=MAX_USERS)
     if count == 0:
         return np.zeros((0, 2))
     zones = _threats(block["zones"], "users.trapped.zones") if "zones" in block else threats

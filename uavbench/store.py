@@ -26,6 +26,7 @@ import csv
 import functools
 import hashlib
 import json
+import math
 import os
 import platform
 import subprocess
@@ -190,17 +191,20 @@ def _wrong_types(data: dict) -> list[str]:
 
 
 def to_jsonable(value: Any) -> Any:
-    """numpy scalars and arrays -> Python numbers and lists, recursively."""
+    """numpy scalars and arrays -> Python numbers and lists, recursively; a non-finite
+    float (numpy's or Python's, in an array or not) -> ``None`` for NaN and ``"inf"`` /
+    ``"-inf"``, so the output is strict JSON and ``to_jsonable`` of what it returned, or of
+    that read back from JSON, is the same (the records' results seal relies on it)."""
     if isinstance(value, dict):
         return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [to_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return to_jsonable(value.tolist())
     if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None if np.isnan(value) else str(value)
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else str(value)
     return value
 
 

@@ -575,11 +575,22 @@ def read_tuned(root: str | Path, method: str) -> dict:
             f"no tuned budget for {method} in {Path(root)} (expected {path}); run "
             f"`python -m uavbench tune {method} --out {Path(root)}` first"
         )
+    return _tuned_file(path)
+
+
+def _tuned_file(path: Path) -> dict:
+    """A tuned budget file's content; :class:`TuneError` naming the file when it is not
+    one (not JSON, not an object, another version, no settings mapping)."""
     try:
         content = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise TuneError(f"{path}: not valid JSON ({exc})") from None
-    if content.get("version") != TUNED_VERSION or "settings" not in content:
+    if (
+        not isinstance(content, dict)
+        or content.get("version") != TUNED_VERSION
+        or not isinstance(content.get("settings"), dict)
+        or not isinstance(content.get("best", {}), dict)
+    ):
         raise TuneError(f"{path}: not a tuned budget file of version {TUNED_VERSION}")
     return content
 
@@ -589,7 +600,7 @@ def read_all_tuned(root: str | Path) -> list[dict]:
     folder = Path(root) / TUNED_DIR
     if not folder.is_dir():
         return []
-    return [json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))]
+    return [_tuned_file(p) for p in sorted(folder.glob("*.json"))]
 
 
 def resolve_tuned_jobs(jobs: list, root: str | Path) -> list:

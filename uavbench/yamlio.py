@@ -45,5 +45,9 @@ UniqueKeySafeLoader.add_constructor(
 
 
 def safe_load_unique(text: str):
-    """``yaml.safe_load(text)``, refusing a mapping that repeats a key (module doc)."""
-    return yaml.load(text, Loader=UniqueKeySafeLoader)  # noqa: S506 - a SafeLoader subclass
+    """``yaml.safe_load(text)``, refusing a mapping that repeats a key (module doc); a
+    document nested deeper than Python's recursion limit is a ``yaml.YAMLError`` too."""
+    try:
+        return yaml.load(text, Loader=UniqueKeySafeLoader)  # noqa: S506 - a SafeLoader subclass
+    except RecursionError:
+        raise yaml.YAMLError("the document is nested too deeply to load") from None
