@@ -50,14 +50,18 @@ def test_a_record_with_an_infinite_metric_verifies_after_writing(tmp_path):
         job={"experiment": "e"},
         key="e/k",
         config_hash="h",
-        status="ok",
+        status="failed",
+        error="x",
         metrics={"ee": np.float64("inf"), "worst_rate_bps": np.float64("nan")},
     )
     before = store.results_sha256(record)
     (tmp_path / "record.json").write_text(json.dumps(record.to_json()))
+    assert '"ee": "inf"' in (tmp_path / "record.json").read_text()  # strict JSON on disk
     back = store.Record(**json.loads((tmp_path / "record.json").read_text()))
     assert store.results_sha256(back) == before
-    assert back.metrics == {"ee": "inf", "worst_rate_bps": None}
+    read = store.Record.from_json(json.loads((tmp_path / "record.json").read_text()))
+    assert store.results_sha256(read) == before  # numbers again, for the report
+    assert read.metrics["ee"] == float("inf") and np.isnan(read.metrics["worst_rate_bps"])
 
 
 def test_an_implausible_disturbance_is_refused_unless_allowed(tmp_path, capsys):

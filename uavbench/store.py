@@ -156,6 +156,9 @@ class Record:
         wrong = _wrong_types(data)
         if wrong:
             raise StoreError(f"{where}: wrong type of {', '.join(wrong)}")
+        for name in ("metrics", "per_slot", "final_rates_bps"):
+            if name in data:
+                data[name] = from_jsonable(data[name])
         return cls(**data)
 
 
@@ -205,6 +208,21 @@ def to_jsonable(value: Any) -> Any:
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return None if math.isnan(value) else str(value)
+    return value
+
+
+def from_jsonable(value: Any) -> Any:
+    """The numbers :func:`to_jsonable` wrote: ``"inf"`` / ``"-inf"`` -> float infinities and
+    ``None`` -> NaN, recursively (for the results fields of a record, whose numbers are
+    all floats; ``to_jsonable`` of the output is the input, so the results seal holds)."""
+    if isinstance(value, dict):
+        return {k: from_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [from_jsonable(v) for v in value]
+    if value is None:
+        return math.nan
+    if value in ("inf", "-inf"):
+        return float(value)
     return value
 
 
