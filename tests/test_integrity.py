@@ -88,6 +88,19 @@ def _edit_field(job_dir, path, value):
     (job_dir / store.RECORD).write_text(json.dumps(data))
 
 
+def _copy_other_job(job_dir):
+    """Replace the job's files with another finished job's (a copied folder)."""
+    other = next(d for d in sorted(job_dir.parent.iterdir()) if d.is_dir() and d != job_dir)
+    for name in (store.RECORD, store.PLAN):
+        shutil.copy(other / name, job_dir / name)
+
+
+def _delete_job_field(job_dir):
+    data = json.loads((job_dir / store.RECORD).read_text())
+    del data["job"]["method"]
+    (job_dir / store.RECORD).write_text(json.dumps(data))
+
+
 _IDENTITY = ("scenario", "scenario_hash", "user_seed", "n_uavs", "n_slots")
 
 CORRUPTIONS = {
@@ -100,6 +113,12 @@ CORRUPTIONS = {
     "a seed as text": (lambda d: _edit_field(d, "job.seed", "zero"), "wrong type of job.seed"),
     "stats as text": (lambda d: _edit_field(d, "stats", "x"), "wrong type of stats"),
     "wall time as text": (lambda d: _edit_field(d, "wall_s", "slow"), "wrong type of wall_s"),
+    "edited stats": (
+        lambda d: _edit_field(d, "stats.online_per_slot_s", 1e-9),
+        "job or stats were edited",
+    ),
+    "another job's files": (_copy_other_job, "another job"),
+    "job field deleted": (_delete_job_field, "job or stats were edited"),
 }
 
 
@@ -292,3 +311,38 @@ def test_wait_queues_behind_the_holder(tmp_path):
     with pytest.raises(store.StoreError, match="in use"), store.locked(tmp_path):
         with store.locked(tmp_path):
             pass
+
+
+def test_a_scenario_edited_after_the_run_is_redone_with_its_facts(tmp_path):
+    """A record (and the stored scenario facts, hence a bound key) of a scenario YAML edited
+    since used to be skipped as finished and then refused by the report, forever; run-all
+    now redoes the job and rewrites the facts. A YAML path as a label stays in the store."""
+    from importlib import resources
+
+    from uavbench.runner import Job, finished_or_why
+
+    text = resources.files("uavbench.scenarios").joinpath("tiny.yaml").read_text()
+    path = tmp_path / "mine.yaml"
+    path.write_text(text)
+    job = Job(
+        experiment="main",
+        method="hover",
+        label="hover",
+        scenario=str(path),
+        scenario_label=str(path),
+    )
+    root = tmp_path / "store"
+    quiet = {"n_workers": 1, "progress": False, "log": lambda *_: None}
+    assert run_jobs([job], root, **quiet)["done"] == 1
+    (facts_file,) = (root / "scenarios").iterdir()  # inside the store, a safe name
+    assert facts_file.name.startswith("_tmp_")  # '/tmp/...' made safe, not a path outside
+    before = json.loads(facts_file.read_text())["scenario_hash"]
+    path.write_text(text.replace("count: 18}", "count: 17}", 1))
+    why = finished_or_why(root / "runs" / job.dirname, job)
+    assert why.startswith("its scenario changed since it ran")
+    lines = []
+    assert run_jobs([job], root, n_workers=1, progress=False, log=lines.append)["done"] == 1
+    assert any(line.startswith("redo ") and "scenario changed" in line for line in lines)
+    (facts_file,) = (root / "scenarios").iterdir()
+    assert json.loads(facts_file.read_text())["scenario_hash"] != before
+    build_report(root)  # the report takes the re-run record

@@ -367,6 +367,7 @@ def test_a_setting_added_later_at_its_default_is_not_a_change(tmp_path):
     job_dir = tmp_path / "runs" / job.dirname
     rec = json.loads((job_dir / "record.json").read_text())
     del rec["stats"]["settings"]["c1"]  # as if c1 had not existed when it ran
+    del rec["integrity"]["job_sha256"]  # (nor the seal of the job's stats, written since)
     (job_dir / "record.json").write_text(json.dumps(rec))
     assert finished_or_why(job_dir, job) is None
     rec["stats"]["settings"]["c1"] = 0.123  # ran with another value

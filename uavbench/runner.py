@@ -43,6 +43,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -709,6 +710,7 @@ def record_scenarios(
 
     existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
+    hashes: dict = {}
     wants_bound = {store.problem_key(asdict(j)) for j in jobs if j.experiment in bound_experiments}
     tasks: dict[str, BoundTask] = {}
     seen = set()
@@ -720,11 +722,18 @@ def record_scenarios(
         seen.add(key)
         facts = existing.get(key)
         stale_bound = facts is not None and facts.get("bound_version") != BOUND_VERSION
-        if facts is None or (key in wants_bound and ("bound_key" not in facts or stale_bound)):
+        now = current_scenario_hash(job, hashes)
+        edited = facts is not None and now is not None and facts.get("scenario_hash") != now
+        if (
+            facts is None
+            or edited
+            or (key in wants_bound and ("bound_key" not in facts or stale_bound))
+        ):
             facts = _problem_facts(job, with_bound_key=key in wants_bound)
             if facts is None:
                 continue
-            name = f"{job.scenario_label}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
+            label = re.sub(r"[^A-Za-z0-9._-]", "_", job.scenario_label).lstrip(".")[:60]
+            name = f"{label or 'scenario'}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
             store.write_scenario_facts(root, name, facts)
         if key in wants_bound and facts["bound_key"] not in stored_bounds:
             tasks.setdefault(
@@ -798,10 +807,15 @@ def run_task(task, root: str | Path) -> dict:
     return run_job(task, root)
 
 
-def finished_or_why(job_dir: Path, job: Job | None = None) -> str | None:
+def finished_or_why(
+    job_dir: Path, job: Job | None = None, hashes: dict | None = None
+) -> str | None:
     """None for a job whose record is ok and verifies (:func:`store.verify_record`), else
     why it must run: "not run", "failed before", what is wrong with its files, or (given
-    the ``job``) that its method's resolved settings are no longer those it ran with."""
+    the ``job``) that it is not this job's record, that its scenario changed since it ran
+    (its content hash), or that its method's resolved settings are no longer those it ran
+    with. ``hashes`` caches the scenarios' hashes over many calls
+    (:func:`current_scenario_hash`)."""
     try:
         rec = store.read_record(job_dir)
     except store.StoreError as exc:
@@ -810,7 +824,28 @@ def finished_or_why(job_dir: Path, job: Job | None = None) -> str | None:
         return "not run"
     if not rec.ok:
         return "failed before"
-    return store.verify_record(rec) or (None if job is None else stale_settings(rec, job))
+    why = store.verify_record(rec)
+    if why is not None or job is None:
+        return why
+    if rec.key != job.key or rec.config_hash != job.config_hash:
+        return f"its record is another job's ({rec.key}, config {rec.config_hash})"
+    ran_on = (rec.provenance or {}).get("scenario_hash")
+    now = current_scenario_hash(job, {} if hashes is None else hashes)
+    if ran_on and now and ran_on != now:
+        return f"its scenario changed since it ran (hash {ran_on[:12]} -> {now[:12]})"
+    return stale_settings(rec, job)
+
+
+def current_scenario_hash(job: Job, cache: dict) -> str | None:
+    """The content hash of the job's scenario as it loads today (None when it does not
+    load: the job records that error when it runs); ``cache`` maps problem keys to it."""
+    key = store.problem_key(asdict(job))
+    if key not in cache:
+        try:
+            cache[key] = job.load_scenario().hash
+        except (ValueError, OSError):
+            cache[key] = None
+    return cache[key]
 
 
 def stale_settings(rec: store.Record, job: Job) -> str | None:
@@ -889,9 +924,9 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
 
     (root / "runs").mkdir(parents=True, exist_ok=True)
     store.clean_partial(root)
-    todo, skipped = [], 0
+    todo, skipped, hashes = [], 0, {}
     for job in jobs:
-        why = finished_or_why(root / "runs" / job.dirname, job)
+        why = finished_or_why(root / "runs" / job.dirname, job, hashes)
         if why is None:
             skipped += 1
         else:
@@ -958,6 +993,7 @@ def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
     finished). Reads the store only: nothing runs and nothing is written."""
     root = Path(root)
     groups: dict[tuple[str, str], dict] = {}
+    hashes: dict = {}
     for job in jobs:
         row = groups.setdefault(
             (job.experiment, job.label),
@@ -965,7 +1001,7 @@ def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
         )
         row["jobs"] += 1
         walls = row.setdefault("_walls", [])
-        if finished_or_why(root / "runs" / job.dirname, job) is None:
+        if finished_or_why(root / "runs" / job.dirname, job, hashes) is None:
             row["finished"] += 1
             walls.append(store.read_record(root / "runs" / job.dirname).wall_s)
     rows = []

@@ -286,6 +286,17 @@ def results_sha256(record: Record) -> str:
     return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 
 
+JOB_FIELDS = ("job", "key", "config_hash", "stats", "deployment", "dims", "r_min_bps")
+"""The record fields that say which job ran and how (the report publishes ``stats``: times,
+operation counts, settings), covered by :func:`job_sha256`."""
+
+
+def job_sha256(record: Record) -> str:
+    """sha256 of the record's job and run facts (canonical JSON of JOB_FIELDS)."""
+    blob = {name: to_jsonable(getattr(record, name)) for name in JOB_FIELDS}
+    return hashlib.sha256(json.dumps(blob, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def seal(record: Record, job_dir: Path, identity: dict) -> None:
     """Fill ``record.integrity`` from the files in ``job_dir`` and the results."""
     curves = job_dir / CURVES
@@ -293,8 +304,14 @@ def seal(record: Record, job_dir: Path, identity: dict) -> None:
         "plan_sha256": file_sha256(job_dir / PLAN),
         "curves_sha256": file_sha256(curves) if curves.is_file() else None,
         "results_sha256": results_sha256(record),
+        "job_sha256": job_sha256(record),
         **identity,
     }
+
+
+def _dirname(record: Record) -> str:
+    """The folder name the runner gives the record's job (``Job.dirname``)."""
+    return f"{str(record.key).replace('/', '__')}__{record.config_hash}"
 
 
 def verify_record(record: Record) -> str | None:
@@ -322,6 +339,10 @@ def verify_record(record: Record) -> str | None:
         return f"{CURVES} changed since the run (sha256 mismatch)"
     if results_sha256(record) != seal_.get("results_sha256"):
         return "the record's metrics were edited since the run (sha256 mismatch)"
+    if "job_sha256" in seal_ and job_sha256(record) != seal_["job_sha256"]:  # newer seals
+        return "the record's job or stats were edited since the run (sha256 mismatch)"
+    if record.path is not None and Path(record.path).name != _dirname(record):
+        return f"the record is that of another job ({record.key}) than its folder's"
     try:
         identity = read_plan_identity(plan)
     except PlanError as exc:
