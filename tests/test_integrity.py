@@ -308,9 +308,6 @@ def test_wait_queues_behind_the_holder(tmp_path):
         waited = time.time() - t0
     holder.wait(timeout=30)
     assert waited > 0.5
-    with pytest.raises(store.StoreError, match="in use"), store.locked(tmp_path):
-        with store.locked(tmp_path):
-            pass
 
 
 def test_a_scenario_edited_after_the_run_is_redone_with_its_facts(tmp_path):
@@ -346,3 +343,97 @@ def test_a_scenario_edited_after_the_run_is_redone_with_its_facts(tmp_path):
     (facts_file,) = (root / "scenarios").iterdir()
     assert json.loads(facts_file.read_text())["scenario_hash"] != before
     build_report(root)  # the report takes the re-run record
+
+
+def test_the_lock_is_reentrant_in_its_process_and_held_across_the_block(tmp_path):
+    """run-all holds one lock from its tuning through its jobs (run_jobs locks again
+    inside): there used to be a gap between the two in which a --wait run took the store."""
+    probe = [
+        sys.executable,
+        "-c",
+        "import sys; from pathlib import Path; from uavbench import store\n"
+        "try:\n"
+        f"    with store.locked(Path({str(tmp_path)!r})): pass\n"
+        "except store.StoreError: sys.exit(3)",
+    ]
+    with store.locked(tmp_path):
+        with store.locked(tmp_path):  # the same process: no deadlock, no error
+            assert subprocess.run(probe, timeout=60).returncode == 3
+        assert subprocess.run(probe, timeout=60).returncode == 3  # still held
+    assert subprocess.run(probe, timeout=60).returncode == 0
+
+
+def _slow_profile(tmp_path, n_seeds: int) -> Path:
+    path = tmp_path / "slow.yaml"
+    seeds = ", ".join(str(s) for s in range(n_seeds))
+    path.write_text(
+        f"name: slow\nbudget: quick\nseeds: [{seeds}]\nexperiments:\n  - name: main\n"
+        "    methods: [{method: gpso, config: {iterations: 40}}]\n    scenarios: [tiny]\n"
+    )
+    return path
+
+
+def _run_all_until_first_job(tmp_path, n_seeds: int, jobs: int):
+    cmd = [sys.executable, "-m", "uavbench", "run-all", "--profile"]
+    cmd += [str(_slow_profile(tmp_path, n_seeds)), "--out", str(tmp_path / "store")]
+    cmd += ["--jobs", str(jobs), "--no-progress", "--no-report", "--no-bounds"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )
+    deadline = time.monotonic() + 240
+    for line in proc.stdout:
+        if line.startswith(b"done "):
+            return proc
+        assert time.monotonic() < deadline, "no job finished in 240 s"
+    raise AssertionError("run-all ended before a job finished")
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(x) for x in out.stdout.split()]
+
+
+def test_ctrl_c_stops_run_all_instead_of_running_every_queued_job(tmp_path):
+    import signal
+
+    proc = _run_all_until_first_job(tmp_path, n_seeds=12, jobs=1)
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl+C: the whole process group
+    proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert time.monotonic() - t0 < 60
+    runs = (tmp_path / "store" / "runs").iterdir()
+    finished = [d for d in runs if (d / "record.json").exists()]
+    assert len(finished) <= 3, finished  # the queued jobs did not run on after the interrupt
+
+
+def test_workers_die_with_a_killed_run_all(tmp_path):
+    """A SIGKILLed run-all frees its lock at once; its workers used to run on, writing
+    into the store a second run-all then held."""
+    import signal
+
+    proc = _run_all_until_first_job(tmp_path, n_seeds=8, jobs=2)
+    workers = _children(proc.pid)
+    assert workers
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{w}").exists() for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    alive = [w for w in workers if Path(f"/proc/{w}").exists()]
+    for w in alive:  # (reaped zombies are gone; a live orphan would fail the test)
+        state = Path(f"/proc/{w}/stat").read_text().split()[2]
+        assert state == "Z", f"worker {w} still running after its run-all was killed"
+
+
+def test_a_finished_record_is_never_overwritten_as_crashed(pristine):
+    """When a worker dies (or raises) after writing its job's ok record, the runner takes
+    that record instead of writing a 'worker crashed' one over it."""
+    from uavbench.runner import _finished_summary
+
+    root, jobs = pristine
+    summary = _finished_summary(jobs[0], root)
+    assert summary["status"] == "ok" and summary["key"] == jobs[0].key
+    missing = type(jobs[0])(**{**jobs[0].__dict__, "seed": 99})
+    assert _finished_summary(missing, root) is None

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
 
 import pytest
 
@@ -91,8 +93,24 @@ def test_bad_merges_are_one_line_errors(stores, tmp_path, capsys):
     assert "no results store here" in capsys.readouterr().err
     assert main(["merge", str(root / "a"), str(root / "a")]) == 2
     assert "cannot be merged into itself" in capsys.readouterr().err
-    with store.locked(tmp_path / "busy"):
-        assert main(["merge", str(tmp_path / "busy"), str(root / "a")]) == 2
+    busy = tmp_path / "busy"
+    holder = subprocess.Popen(  # another process: a lock is re-entrant in its own
+        [
+            sys.executable,
+            "-c",
+            "import time; from pathlib import Path; from uavbench import store\n"
+            f"with store.locked(Path({str(busy)!r})):\n"
+            "    print('held', flush=True); time.sleep(60)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert main(["merge", str(busy), str(root / "a")]) == 2
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
     assert "in use by another run-all" in capsys.readouterr().err
 
 

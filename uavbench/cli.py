@@ -351,25 +351,25 @@ def cmd_run_all(args) -> int:
     validate_jobs([j for j in jobs if j.budget != "tuned"])  # before any (long) tuning
     from .store import locked
 
-    with locked(out, wait=args.wait):  # a second run-all is refused before hours of tuning
+    with locked(out, wait=args.wait):  # refused before hours of tuning; held to the end
         tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
-    jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
-    validate_jobs(jobs)
-    print(
-        f"profile {profile['name']}: {len(jobs)} job(s) -> {out}"
-        + (f" ({tuned} method(s) tuned first)" if tuned else "")
-    )
-    with_bounds = set() if args.no_bounds else bound_experiments(profile)
-    counts = run_jobs(
-        jobs,
-        out,
-        executor=args.executor,
-        n_workers=args.jobs,
-        address=args.address,
-        progress=not args.no_progress,
-        bound_experiments=with_bounds,
-        wait=args.wait,
-    )
+        jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
+        validate_jobs(jobs)
+        print(
+            f"profile {profile['name']}: {len(jobs)} job(s) -> {out}"
+            + (f" ({tuned} method(s) tuned first)" if tuned else "")
+        )
+        with_bounds = set() if args.no_bounds else bound_experiments(profile)
+        counts = run_jobs(
+            jobs,
+            out,
+            executor=args.executor,
+            n_workers=args.jobs,
+            address=args.address,
+            progress=not args.no_progress,
+            bound_experiments=with_bounds,
+            wait=args.wait,
+        )
     print(
         f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped, "
         f"{counts['bounds']} bound(s) computed in {time.perf_counter() - t0:.0f} s"

@@ -597,30 +597,76 @@ def summary_line(s: dict) -> str:
 
 
 def _worker_init() -> None:
+    _die_with_parent()
     store.code_commit()  # the code this worker imports now, before any later edit
     os.environ["UAVBENCH_PROGRESS"] = "0"  # the runner's bar counts the jobs
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 
+def _die_with_parent() -> None:
+    """Linux: have the kernel send this worker SIGTERM when the run-all that started it
+    dies (``PR_SET_PDEATHSIG``), so a killed run-all leaves no worker writing into the store
+    after its lock is free; elsewhere nothing."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        pr_set_pdeathsig = 1
+        libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _run_local(jobs: list[Job], root: Path, n_workers: int, on_done) -> None:
+    """Run the tasks in a pool of spawned workers. Ctrl+C (or any exception here) cancels
+    the tasks not started and stops the workers instead of running every queued task to
+    the end. A worker that dies (killed, out of memory) breaks the pool: its task and every
+    task not yet done are recorded as crashed (a re-run redoes them), except those whose
+    record was written and verifies, which count as done."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
 
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(
-        max_workers=n_workers, mp_context=ctx, initializer=_worker_init
-    ) as pool:
+    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init)
+    try:
         futures = {pool.submit(run_task, job, root): job for job in jobs}
         for fut in as_completed(futures):
             job = futures[fut]
             try:
-                on_done(fut.result())
-            except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
-                on_done(_record_crash(job, root, exc))
-            except Exception as exc:
-                on_done(_record_crash(job, root, exc))
+                result = fut.result()
+            except Exception as exc:  # the worker died (BrokenProcessPool), or raised
+                result = _finished_summary(job, root) or _record_crash(job, root, exc)
+            on_done(result)
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _finished_summary(job, root: Path) -> dict | None:
+    """The summary of a job whose ok record was written and verifies (its worker died
+    after writing it, or reporting it failed): never overwrite a finished result."""
+    if isinstance(job, BoundTask) or finished_or_why(root / "runs" / job.dirname, job):
+        return None
+    return _summary(store.read_record(root / "runs" / job.dirname))
+
+
+def _stop_pool(pool) -> None:
+    """Cancel the tasks not started and terminate the workers now (the executor has no
+    public way to stop a running task; its worker processes are ``pool._processes``)."""
+    workers = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in workers:
+        proc.terminate()
+    for proc in workers:
+        proc.join(timeout=10)
 
 
 def _require_ray():
@@ -645,9 +691,10 @@ def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, o
             done, _ = ray.wait(list(pending), num_returns=1)
             job = pending.pop(done[0])
             try:
-                on_done(ray.get(done[0]))
+                result = ray.get(done[0])
             except Exception as exc:
-                on_done(_record_crash(job, root, exc))
+                result = _finished_summary(job, root) or _record_crash(job, root, exc)
+            on_done(result)
     finally:
         if started:
             ray.shutdown()

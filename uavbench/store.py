@@ -447,11 +447,17 @@ LOCK = ".lock"
 def locked(root: Path, wait: bool = False):
     """Hold the store's lock (``ROOT/.lock``, an exclusive ``flock`` released when the
     process ends, however it ends) for the block. Another holder is a :class:`StoreError`
-    naming its PID, or, with ``wait``, a wait until it lets go."""
+    naming its PID, or, with ``wait``, a wait until it lets go. Re-entrant: a block inside
+    one of this process on the same store holds the same lock (run-all holds it from its
+    tuning through its jobs, with no gap for another run to take it)."""
     import fcntl
 
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
+    held = root.resolve()
+    if held in _HELD:
+        yield
+        return
     fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
@@ -464,9 +470,17 @@ def locked(root: Path, wait: bool = False):
             ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        yield
+        _HELD.add(held)
+        try:
+            yield
+        finally:
+            _HELD.discard(held)
     finally:
         os.close(fd)  # releases the lock
+
+
+_HELD: set[Path] = set()
+"""The stores this process holds the lock of (:func:`locked`)."""
 
 
 def clean_partial(root: Path) -> int:
