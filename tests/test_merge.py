@@ -137,3 +137,26 @@ def test_unreadable_source_facts_are_a_one_line_error(stores, tmp_path, capsys):
     (src / store.SCENARIOS / "broken.json").write_text("{not json")
     assert main(["merge", str(tmp_path / "dest"), str(src)]) == 2
     assert "unreadable scenario facts" in capsys.readouterr().err
+
+
+def test_tuned_budget_files_are_merged_and_disagreeing_ones_refused(stores, tmp_path):
+    """A merge of a store with `budget: tuned` jobs used to leave the tuned files behind:
+    the merged store then lacked its Tuning section and would tune again."""
+    import json as _json
+
+    root, _ = stores
+    src = tmp_path / "src"
+    shutil.copytree(root / "a", src)
+    content = {"version": 1, "method": "gpso", "settings": {"w": 0.5}, "best": {"params": {}}}
+    (src / "tuned").mkdir()
+    (src / "tuned" / "gpso.json").write_text(_json.dumps(content))
+    dest = tmp_path / "dest"
+    counts = merge_stores(dest, [src])
+    assert counts.tuned == 1
+    assert _json.loads((dest / "tuned" / "gpso.json").read_text()) == content
+    other = tmp_path / "other"
+    shutil.copytree(src, other)
+    (other / "tuned" / "gpso.json").write_text(_json.dumps({**content, "settings": {"w": 0.9}}))
+    with pytest.raises(store.StoreError, match="hold other tuned settings for gpso"):
+        merge_stores(tmp_path / "dest2", [src, other])
+    assert not (tmp_path / "dest2" / "runs").exists()  # refused before anything is copied

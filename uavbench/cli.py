@@ -419,8 +419,8 @@ def cmd_merge(args) -> int:
     print(
         f"merged into {args.dest}: {counts.jobs} job(s), {counts.bounds} bound file(s), "
         f"{counts.scenarios} scenario fact(s), {counts.cached} cached policy or plan "
-        f"file(s); {counts.kept} job(s) already there, {counts.failed_skipped} failed "
-        f"job(s) not copied, {len(counts.refused)} refused"
+        f"file(s), {counts.tuned} tuned budget(s); {counts.kept} job(s) already there, "
+        f"{counts.failed_skipped} failed job(s) not copied, {len(counts.refused)} refused"
     )
     for line in counts.refused:
         print(f"refused {line}", file=sys.stderr)

@@ -10,7 +10,10 @@
 * the bound files (``bounds/``) it lacks, and the scenario facts (``scenarios/``) of
   the problems it has none for (under any label);
 * the caches it lacks: trained policies (``policies/*.pt``) and solved plans
-  (``policies/plans/``), so later jobs in the destination load them.
+  (``policies/plans/``), so later jobs in the destination load them;
+* the tuned budget files (``tuned/``) it lacks, so its ``budget: tuned`` jobs resolve as
+  in the source; two stores with different tuned settings for one method are refused
+  (their tuned jobs would be two algorithms under one name).
 
 A source job that does not verify is refused, named with the reason, and not copied;
 failed source jobs are not copied (``run-all`` on the destination runs them). The
@@ -32,6 +35,8 @@ from . import store
 from .atomic import TMP_SUFFIX, atomic_open
 from .runner import finished_or_why
 
+TUNED = "tuned"
+"""The tuned budget files' folder (:data:`uavbench.tuning.TUNED_DIR`)."""
 STAGING = ".merge-tmp"
 """Folder of the destination where a job directory is assembled before its rename."""
 CACHE = "policies"
@@ -50,6 +55,8 @@ class MergeCounts:
     bounds: int = 0
     scenarios: int = 0
     cached: int = 0
+    tuned: int = 0
+    """Tuned budget files copied."""
     refused: list[str] = field(default_factory=list)
     """``key (dir): reason`` of each source job that did not verify."""
 
@@ -62,6 +69,7 @@ def merge_stores(dest: str | Path, sources: list[str | Path], wait: bool = False
             raise store.StoreError(f"{src}: no results store here (expected {src / 'runs'})")
         if src.resolve() == dest.resolve():
             raise store.StoreError(f"{src}: a store cannot be merged into itself")
+    _check_tuned_agree(dest, sources)
     counts = MergeCounts()
     with store.locked(dest, wait=wait):
         (dest / "runs").mkdir(parents=True, exist_ok=True)
@@ -74,8 +82,25 @@ def merge_stores(dest: str | Path, sources: list[str | Path], wait: bool = False
             plans_src, plans_dest = src / CACHE / "plans", dest / CACHE / "plans"
             counts.cached += _copy_missing(plans_src, plans_dest, "*.npz")  # plans first:
             counts.cached += _copy_missing(plans_src, plans_dest, "*.json")  # json commits
+            counts.tuned += _copy_missing(src / TUNED, dest / TUNED, "*.json")
         shutil.rmtree(dest / STAGING, ignore_errors=True)
     return counts
+
+
+def _check_tuned_agree(dest: Path, sources) -> None:
+    """Refuse a merge where two of the stores hold other tuned settings for one method."""
+    from .tuning import read_all_tuned
+
+    seen: dict[str, tuple[Path, dict]] = {}
+    for root in [dest, *map(Path, sources)]:
+        for content in read_all_tuned(root):
+            method = content.get("method")
+            first = seen.setdefault(method, (root, content["settings"]))
+            if first[1] != content["settings"]:
+                raise store.StoreError(
+                    f"{root} and {first[0]} hold other tuned settings for {method}; merge "
+                    "stores tuned alike (or delete one tuned/ file and re-run its jobs)"
+                )
 
 
 def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
@@ -103,6 +128,11 @@ def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
         staged = dest / STAGING / job_dir.name
         staged.parent.mkdir(parents=True, exist_ok=True)
         shutil.copytree(job_dir, staged, ignore=shutil.ignore_patterns(f".*{TMP_SUFFIX}"))
+        why = finished_or_why(staged)  # the copy itself: the source may be written meanwhile
+        if why is not None:
+            shutil.rmtree(staged)
+            counts.refused.append(f"{rec.key} ({job_dir.name}): {why} (changed while copied)")
+            continue
         if target.exists():  # a failed, partial or unverifiable job: replaced whole
             shutil.rmtree(target)
         os.replace(staged, target)

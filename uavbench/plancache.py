@@ -64,7 +64,7 @@ def cache_key(spec, problem, settings, seed: int) -> dict:
     h = hashlib.sha256()
     for arr in arrays:
         h.update(np.ascontiguousarray(arr).tobytes())
-    return {
+    key = {
         "version": CACHE_VERSION,
         "method": spec.name,
         "settings": to_jsonable(as_dict(settings)),
@@ -78,6 +78,10 @@ def cache_key(spec, problem, settings, seed: int) -> dict:
         },
         "seed": int(seed) if spec.plan_depends_on_seed(settings) else None,
     }
+    device = getattr(settings, "torch_device", None)  # a learner's plan: another device
+    if device is not None and device.type != "cpu":  # gives other weights ("auto" resolved;
+        key["device"] = device.type  # CPU keys unchanged, as in learners/train.py)
+    return key
 
 
 def entry_paths(work_dir: Path, key: dict) -> tuple[Path, Path]:
