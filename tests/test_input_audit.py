@@ -136,9 +136,14 @@ def test_yaml_nested_too_deeply_is_one_line(tmp_path, capsys):
     assert "nested too deeply" in _error(capsys)
 
 
-def test_a_seed_beyond_64_bits_is_refused_up_front(capsys):
-    args = ["run", "matd3", "--scenario", "tiny", "--seed", str(2**64), "--config", "episodes=1"]
-    assert main(args) == 2
+def test_a_profile_seed_beyond_64_bits_is_refused_up_front(tmp_path, capsys):
+    """A seed of 2**64 used to pass validation and fail inside torch at run time."""
+    path = tmp_path / "p.yaml"
+    path.write_text(
+        f"name: p\nbudget: quick\nseeds: [{2**64}]\nexperiments:\n  - name: e\n"
+        "    methods: [hover]\n    scenarios: [tiny]\n"
+    )
+    assert main(["run-all", "--profile", str(path), "--dry-run"]) == 2
     assert "from 0 to 2**63 - 1" in _error(capsys)
 
 
@@ -183,3 +188,32 @@ def test_profile_blocks_a_run_would_refuse_are_refused_by_the_dry_run(
 ):
     assert main(["run-all", "--profile", _profile(tmp_path, extra), "--dry-run"]) == 2
     assert message in _error(capsys)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["deploy", "tiny", "--seed", "-1"],
+        ["run", "hover", "--scenario", "tiny", "--seed", str(2**63)],
+        ["scenario", "show", "tiny", "--user-seed", "-3"],
+    ],
+)
+def test_a_seed_flag_out_of_range_names_its_option(args, capsys):
+    """`deploy tiny --seed -1` used to print only 'expected non-negative integer'."""
+    assert main(args) == 2
+    flag = next(a for a in args if a.endswith("seed"))
+    assert f"{flag} must be an integer from 0 to 2**63 - 1" in _error(capsys)
+
+
+def test_an_infinite_tuning_time_budget_is_refused():
+    from uavbench.tuning import Protocol, TuneError
+
+    with pytest.raises(TuneError, match="finite number > 0"):
+        Protocol("gpso", time_budget_s=float("inf"))
+
+
+def test_a_hotspot_outside_the_area_is_named_in_plain_numbers(tmp_path):
+    path = tmp_path / "out.yaml"
+    path.write_text(_tiny_text().replace("center: [250, 300]", "center: [2500, 300]"))
+    with pytest.raises(ScenarioError, match=r"center \(2500, 300\) is outside the area"):
+        load_scenario(str(path))

@@ -45,7 +45,7 @@ def _tiny_path():
 
 
 CASES = [
-    (["run", "loiter", "--scenario", "tiny", "--seed", "-1"], "seed must be an integer >= 0"),
+    (["run", "loiter", "--scenario", "tiny", "--seed", "-1"], "--seed must be an integer from 0"),
     (["run", "loiter", "--scenario", "tiny", "--n-uavs", "0"], "n_uavs must be between 1"),
     (["run", "loiter", "--scenario", "tiny", "--n-uavs", "999"], "K = 40 users, got 999"),
     (["run", "gpso", "--scenario", "tiny", "--config", "n_particles=abc"], "n_particles"),

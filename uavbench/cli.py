@@ -528,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--budget",
         default="quick",
         help="quick | paper | tuned (the settings `tune` wrote to --out) | handtuned "
-        "(learners) (default quick)",
+        "(matd3, maddpg) (default quick)",
     )
     p.add_argument(
         "--config", nargs="*", action="extend", metavar="KEY=VALUE", help="method settings"
@@ -645,9 +645,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+SEED_OPTIONS = ("seed", "user_seed", "world_seed", "search_seed")
+"""The integer seed flags: 0 to 2**63 - 1, the range numpy and torch both take."""
+
+
+def _check_seeds(args) -> None:
+    """A seed flag out of range is a one-line error naming the flag (numpy's own message,
+    'expected non-negative integer', named none)."""
+    for name in SEED_OPTIONS:
+        value = getattr(args, name, None)
+        if value is not None and not 0 <= value <= 2**63 - 1:
+            flag = "--" + name.replace("_", "-")
+            raise ValueError(f"{flag} must be an integer from 0 to 2**63 - 1, got {value}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        _check_seeds(args)
         return args.func(args)
     except BrokenPipeError:  # stdout closed early (`... | head`): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

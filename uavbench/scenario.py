@@ -466,7 +466,9 @@ def _hotspot_users(block: Any, params: SystemParams, rng: np.random.Generator) -
         _keys(spot, where, {"center", "std_m", "count"}, required={"center", "std_m", "count"})
         center = np.array(_point(spot["center"], f"{where}.center"))
         if not inside_area(center, params.area_m):
-            raise ScenarioError(f"{where}.center {tuple(center)} is outside the area")
+            raise ScenarioError(
+                f"{where}.center ({center[0]:g}, {center[1]:g}) is outside the area"
+            )
         std = spot["std_m"]
         if isinstance(std, (list, tuple)):
             std = np.array(_point(std, f"{where}.std_m"))

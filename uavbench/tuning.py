@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -197,10 +198,14 @@ class Protocol:
     def __post_init__(self) -> None:
         if not isinstance(self.trials, int) or isinstance(self.trials, bool) or self.trials < 1:
             raise TuneError(f"trials must be an integer >= 1, got {self.trials!r}")
-        if self.time_budget_s is not None and not (
-            isinstance(self.time_budget_s, (int, float)) and self.time_budget_s > 0
+        budget = self.time_budget_s
+        if budget is not None and not (
+            isinstance(budget, (int, float))
+            and not isinstance(budget, bool)
+            and math.isfinite(budget)
+            and budget > 0
         ):
-            raise TuneError(f"time_budget_s must be > 0, got {self.time_budget_s!r}")
+            raise TuneError(f"time_budget_s must be a finite number > 0 (or none), got {budget!r}")
         for name in ("layouts", "seeds"):
             values = getattr(self, name)
             if not values or not all(
