@@ -4,6 +4,7 @@ carry their problem's identity; report files appear whole; one run-all per store
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -394,6 +395,16 @@ def _children(pid: int) -> list[int]:
     return [int(x) for x in out.stdout.split()]
 
 
+def _workers(pid: int) -> list[int]:
+    """The pool's worker processes of a run-all (not multiprocessing's resource tracker)."""
+    found = []
+    for child in _children(pid):
+        with contextlib.suppress(OSError):
+            if "spawn_main" in Path(f"/proc/{child}/cmdline").read_text():
+                found.append(child)
+    return found
+
+
 def test_ctrl_c_stops_run_all_instead_of_running_every_queued_job(tmp_path):
     import signal
 
@@ -414,8 +425,8 @@ def test_workers_die_with_a_killed_run_all(tmp_path):
     import signal
 
     proc = _run_all_until_first_job(tmp_path, n_seeds=8, jobs=2)
-    workers = _children(proc.pid)
-    assert workers
+    workers = _workers(proc.pid)
+    assert len(workers) == 2
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     deadline = time.monotonic() + 30
@@ -437,3 +448,17 @@ def test_a_finished_record_is_never_overwritten_as_crashed(pristine):
     assert summary["status"] == "ok" and summary["key"] == jobs[0].key
     missing = type(jobs[0])(**{**jobs[0].__dict__, "seed": 99})
     assert _finished_summary(missing, root) is None
+
+
+def test_a_killed_worker_does_not_end_the_run(tmp_path):
+    """A worker that dies (OOM, kill -9) breaks its pool: every job not yet done used to be
+    recorded as crashed and run-all ended. The jobs go on in a fresh pool, the one that was
+    running included (it crashed once), and every job finishes."""
+    import signal
+
+    proc = _run_all_until_first_job(tmp_path, n_seeds=8, jobs=2)
+    os.kill(_workers(proc.pid)[0], signal.SIGKILL)
+    out = proc.communicate(timeout=300)[0].decode()
+    assert proc.returncode == 0, out
+    records = [store.read_record(d) for d in (tmp_path / "store" / "runs").iterdir()]
+    assert len(records) == 8 and all(r.ok for r in records), out

@@ -495,6 +495,7 @@ def run_job(job: Job, root: str | Path) -> dict:
     root = Path(root)
     job_dir = root / "runs" / job.dirname
     job_dir.mkdir(parents=True, exist_ok=True)
+    os.utime(job_dir)  # marks the start (the runner tells a running job from a queued one)
     record = store.Record(
         job=asdict(job), key=job.key, config_hash=job.config_hash, status="failed"
     )
@@ -627,27 +628,76 @@ def _die_with_parent() -> None:
 def _run_local(jobs: list[Job], root: Path, n_workers: int, on_done) -> None:
     """Run the tasks in a pool of spawned workers. Ctrl+C (or any exception here) cancels
     the tasks not started and stops the workers instead of running every queued task to
-    the end. A worker that dies (killed, out of memory) breaks the pool: its task and every
-    task not yet done are recorded as crashed (a re-run redoes them), except those whose
-    record was written and verifies, which count as done."""
+    the end. A worker that dies (killed, out of memory) breaks the pool; the tasks not
+    done go on in a fresh pool, and a task that was running when a pool broke
+    :data:`MAX_CRASHES` times is recorded as crashed (a re-run redoes it). A task whose
+    record was written and verifies counts as done, whatever its worker did after."""
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = mp.get_context("spawn")
+    crashes: dict[str, int] = {}
+    todo = list(jobs)
+    while todo:
+        todo = _run_pool(todo, root, n_workers, on_done, ctx, crashes)
+
+
+MAX_CRASHES = 2
+"""How many broken pools a task may be running in before it is recorded as crashed."""
+
+
+def _run_pool(tasks, root: Path, n_workers: int, on_done, ctx, crashes: dict) -> list:
+    """One pool's run of ``tasks``; returns those to run again after the pool broke."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    started = time.time()
     pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init)
+    again, charged = [], False
     try:
-        futures = {pool.submit(run_task, job, root): job for job in jobs}
+        futures = {pool.submit(run_task, task, root): task for task in tasks}
         for fut in as_completed(futures):
-            job = futures[fut]
+            task = futures[fut]
             try:
                 result = fut.result()
-            except Exception as exc:  # the worker died (BrokenProcessPool), or raised
-                result = _finished_summary(job, root) or _record_crash(job, root, exc)
+            except BrokenProcessPool as exc:  # a worker died: this pool runs nothing more
+                result = _finished_summary(task, root)
+                if result is None and _was_running(task, root, started):
+                    charged = True
+                    name = _task_name(task)
+                    crashes[name] = crashes.get(name, 0) + 1
+                    if crashes[name] >= MAX_CRASHES:
+                        result = _record_crash(task, root, exc)
+                if result is None:
+                    again.append(task)
+                    continue
+            except Exception as exc:  # the task raised in its worker
+                result = _finished_summary(task, root) or _record_crash(task, root, exc)
             on_done(result)
     except BaseException:
         _stop_pool(pool)
         raise
     pool.shutdown(wait=True)
+    if again and not charged:  # broke with no task running (at start-up, say): count it
+        for task in again:  # against every task, so a pool that never runs ends
+            crashes[_task_name(task)] = crashes.get(_task_name(task), 0) + 1
+        done = [t for t in again if crashes[_task_name(t)] >= MAX_CRASHES]
+        for task in done:
+            on_done(_record_crash(task, root, RuntimeError("the worker pool broke at start")))
+        again = [t for t in again if t not in done]
+    return again
+
+
+def _task_name(task) -> str:
+    return task.name if isinstance(task, BoundTask) else task.dirname
+
+
+def _was_running(task, root: Path, started: float) -> bool:
+    """Whether a task had started in the pool that broke: a job touches its folder when it
+    starts (:func:`run_job`); a bound task leaves no trace, so it counts as running."""
+    if isinstance(task, BoundTask):
+        return True
+    job_dir = root / "runs" / task.dirname
+    return job_dir.is_dir() and job_dir.stat().st_mtime >= started - 1.0
 
 
 def _finished_summary(job, root: Path) -> dict | None:
