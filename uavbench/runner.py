@@ -621,7 +621,10 @@ def _die_with_parent() -> None:
         libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
     except (OSError, AttributeError):
         return
-    if os.getppid() == 1:  # the parent died before prctl took effect
+    import multiprocessing as mp
+
+    parent = mp.parent_process()  # (not "ppid == 1": run-all may be PID 1 in a container)
+    if parent is not None and os.getppid() != parent.pid:  # it died before prctl took effect
         os._exit(1)
 
 
