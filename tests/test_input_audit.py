@@ -217,3 +217,19 @@ def test_a_hotspot_outside_the_area_is_named_in_plain_numbers(tmp_path):
     path.write_text(_tiny_text().replace("center: [250, 300]", "center: [2500, 300]"))
     with pytest.raises(ScenarioError, match=r"center \(2500, 300\) is outside the area"):
         load_scenario(str(path))
+
+
+def test_flags_that_do_nothing_say_so(tmp_path, capsys):
+    """`--fleet-search` on a fixed fleet and `--world-seed` on a static world used to be
+    accepted without a word."""
+    from uavbench.plan import Plan
+
+    assert main(["deploy", "tiny", "--fleet-search", "bisect", "--json"]) == 0
+    assert "note: --fleet-search has no effect here" in capsys.readouterr().err
+    sc = load_scenario("tiny")
+    t = sc.params.n_slots
+    positions = np.broadcast_to(sc.launch_m, (t + 1, 2, 2)).copy()
+    path = tmp_path / "hover.npz"
+    Plan(positions=positions, tx_power_w=np.full((t, 2), 0.1)).save(path)
+    assert main(["evaluate", str(path), "--scenario", "tiny", "--world-seed", "3"]) == 0
+    assert "note: --world-seed has no effect" in capsys.readouterr().err

@@ -111,6 +111,12 @@ def cmd_deploy(args) -> int:
     sc = load_scenario(args.name, user_seed=args.user_seed, overrides=search)
     takm = deploy(sc, seed=args.seed, clustering="takm", n_uavs=args.n_uavs)
     ckm = deploy(sc, seed=args.seed, clustering="ckm", n_uavs=takm.n_uavs)
+    if args.fleet_search and takm.fleet_rule != "algorithm2":
+        print(
+            "note: --fleet-search has no effect here: Algorithm 2 does not run "
+            f"(M = {takm.n_uavs}, fleet rule {takm.fleet_rule!r})",
+            file=sys.stderr,
+        )
     out = {
         "scenario": sc.name,
         "n_uavs": takm.n_uavs,
@@ -199,6 +205,11 @@ def cmd_evaluate(args) -> int:
         from .sim import make_world
 
         world = make_world(sc, plan.n_uavs, args.world_seed)
+    elif args.world_seed is not None:
+        print(
+            f"note: --world-seed has no effect: scenario {sc.name!r} has no disturbances",
+            file=sys.stderr,
+        )
     metrics = evaluate(sc, plan, world).summary()
     if args.json:
         _print_json({"scenario": sc.name, "plan": str(args.plan), **metrics})
