@@ -41,7 +41,7 @@ def _print_json(obj) -> None:
     and an infinity as the string "inf" (:func:`uavbench.store.to_jsonable`)."""
     from .store import to_jsonable
 
-    print(json.dumps(to_jsonable(obj), indent=2, default=_json_default, allow_nan=False))
+    print(json.dumps(to_jsonable(obj), indent=2, allow_nan=False))
 
 
 def _print_rows(info: dict) -> None:
@@ -50,14 +50,6 @@ def _print_rows(info: dict) -> None:
     for key, value in info.items():
         shown = f"{value:.6g}" if isinstance(value, float) else value
         print(f"{key:{width}s}{shown}")
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 # --------------------------------------------------------------------------- commands
@@ -657,17 +649,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 SEED_OPTIONS = ("seed", "user_seed", "world_seed", "search_seed")
-"""The integer seed flags: 0 to 2**63 - 1, the range numpy and torch both take."""
+"""The integer seed flags: 0 to runner.MAX_SEED, the range numpy and torch both take."""
 
 
 def _check_seeds(args) -> None:
     """A seed flag out of range is a one-line error naming the flag (numpy's own message,
     'expected non-negative integer', named none)."""
-    for name in SEED_OPTIONS:
-        value = getattr(args, name, None)
-        if value is not None and not 0 <= value <= 2**63 - 1:
+    seeds = {name: getattr(args, name, None) for name in SEED_OPTIONS}
+    if all(value is None for value in seeds.values()):
+        return
+    from .runner import MAX_SEED, SEED_LIMIT_TEXT
+
+    for name, value in seeds.items():
+        if value is not None and not 0 <= value <= MAX_SEED:
             flag = "--" + name.replace("_", "-")
-            raise ValueError(f"{flag} must be an integer from 0 to 2**63 - 1, got {value}")
+            raise ValueError(f"{flag} must be an integer from 0 to {SEED_LIMIT_TEXT}, got {value}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -111,8 +111,7 @@ class Job:
     @property
     def dirname(self) -> str:
         """The job's directory name in the store."""
-        safe = self.key.replace("/", "__")
-        return f"{safe}__{self.config_hash}"
+        return store.job_dirname(self.key, self.config_hash)
 
     def load_scenario(self):
         """The job's scenario, with its user seed and overrides."""
@@ -394,7 +393,8 @@ def validate_jobs(jobs: list[Job]) -> None:
             or not 0 <= job.seed <= MAX_SEED
         ):
             raise ProfileError(
-                f"{where}: the seed must be an integer from 0 to 2**63 - 1, got {job.seed!r}"
+                f"{where}: the seed must be an integer from 0 to {SEED_LIMIT_TEXT}, "
+                f"got {job.seed!r}"
             )
         try:
             settings = get_method(job.method).resolve_budget(job.budget, job.config)
@@ -443,6 +443,7 @@ def _check_method_config(method_config: dict, entries, where: str) -> None:
 
 MAX_SEED = 2**63 - 1
 """Largest method seed: torch's manual_seed takes a signed 64-bit integer."""
+SEED_LIMIT_TEXT = "2**63 - 1"
 
 
 def _check_train_disturbances(settings, scenario, where: str) -> None:
@@ -797,7 +798,10 @@ def load_spec(spec: dict):
 
 
 def record_scenarios(
-    jobs: list[Job], root: Path, bound_experiments: frozenset[str] | set[str] = frozenset()
+    jobs: list[Job],
+    root: Path,
+    bound_experiments: frozenset[str] | set[str] = frozenset(),
+    hashes: dict | None = None,
 ) -> list[BoundTask]:
     """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
     once, for the report's maps and clustering facts; returns the bound tasks still to
@@ -805,12 +809,13 @@ def record_scenarios(
     bound key share the task). Facts whose bound key was made by other bound code
     (``bound_version`` is not :data:`~uavbench.bounds.BOUND_VERSION`) are made again, so
     the bound is recomputed under its new key. A scenario that cannot be loaded or
-    deployed is skipped here; its jobs record the error."""
+    deployed is skipped here; its jobs record the error. ``hashes``: the scenario-hash
+    cache of :func:`current_scenario_hash`, shared with the caller's checks."""
     from .bounds import BOUND_VERSION
 
     existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
-    hashes: dict = {}
+    hashes = {} if hashes is None else hashes
     wants_bound = {store.problem_key(asdict(j)) for j in jobs if j.experiment in bound_experiments}
     tasks: dict[str, BoundTask] = {}
     seen = set()
@@ -924,11 +929,9 @@ def finished_or_why(
         return "not run"
     if not rec.ok:
         return "failed before"
-    why = store.verify_record(rec)
+    why = store.verify_record(rec)  # also: the record is its folder's job's
     if why is not None or job is None:
         return why
-    if rec.key != job.key or rec.config_hash != job.config_hash:
-        return f"its record is another job's ({rec.key}, config {rec.config_hash})"
     ran_on = (rec.provenance or {}).get("scenario_hash")
     now = current_scenario_hash(job, {} if hashes is None else hashes)
     if ran_on and now and ran_on != now:
@@ -1036,7 +1039,7 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0}
     if skipped:
         log(f"{skipped} finished job(s) found in {root}, skipped")
-    todo = [*record_scenarios(jobs, root, bound_experiments), *seed_rounds(todo)]
+    todo = [*record_scenarios(jobs, root, bound_experiments, hashes), *seed_rounds(todo)]
     if not todo:
         return counts
     n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo)))

@@ -309,9 +309,9 @@ def seal(record: Record, job_dir: Path, identity: dict) -> None:
     }
 
 
-def _dirname(record: Record) -> str:
-    """The folder name the runner gives the record's job (``Job.dirname``)."""
-    return f"{str(record.key).replace('/', '__')}__{record.config_hash}"
+def job_dirname(key: str, config_hash: str) -> str:
+    """A job's folder name in the store, from its key and config hash (``Job.dirname``)."""
+    return f"{str(key).replace('/', '__')}__{config_hash}"
 
 
 def verify_record(record: Record) -> str | None:
@@ -341,7 +341,9 @@ def verify_record(record: Record) -> str | None:
         return "the record's metrics were edited since the run (sha256 mismatch)"
     if "job_sha256" in seal_ and job_sha256(record) != seal_["job_sha256"]:  # newer seals
         return "the record's job or stats were edited since the run (sha256 mismatch)"
-    if record.path is not None and Path(record.path).name != _dirname(record):
+    if record.path is not None and Path(record.path).name != job_dirname(
+        record.key, record.config_hash
+    ):
         return f"the record is that of another job ({record.key}) than its folder's"
     try:
         identity = read_plan_identity(plan)
