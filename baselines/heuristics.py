@@ -37,6 +37,7 @@ from uavbench.evaluator import DIST_TOL_M, evaluate
 from uavbench.geometry import inside_area, separated
 from uavbench.methods import MethodSpec, NoSettings, Problem, Solution
 from uavbench.plan import Plan
+from uavbench.sim import static_world
 
 N_DIRECTIONS = 16
 
@@ -183,8 +184,10 @@ def _first_separated(options: list, start: int, others: list, d_min_m: float) ->
 
 def _rate_blame(scenario, plan: Plan, assignment: np.ndarray) -> tuple[list[int], int]:
     """The UAVs to blame for the plan's user-slots below R_min (each one's serving UAV and
-    its deployment UAV), ascending, and the number of such user-slots."""
-    metrics = evaluate(scenario, plan)
+    its deployment UAV), ascending, and the number of such user-slots. Scored in the calm
+    world (SPEC 1-9) on purpose: the loiter plan is an offline plan, also when the
+    environment builds its residual base on a disturbed scenario."""
+    metrics = evaluate(scenario, plan, static_world(scenario, plan.n_uavs))
     t, k = np.nonzero(metrics.rates_bps < scenario.params.r_min_bps)
     blamed = np.union1d(metrics.association[t, k], assignment[k])
     return [int(m) for m in blamed], len(k)

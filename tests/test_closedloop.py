@@ -672,7 +672,10 @@ def test_closed_loop_runner_and_report(tmp_path, monkeypatch):
     assert ok["status"] == "ok"
 
 
-def test_evaluate_cli_needs_the_world_seed(tmp_path, capsys):
+def test_evaluate_cli_scores_a_closed_loop_plan_in_its_world(tmp_path, capsys):
+    """A closed-loop job's plan carries its world seed (the job's): ``evaluate`` scores it
+    there unasked; a disagreeing --world-seed, or a plan without a seed and no flag, is a
+    one-line error (exit 2)."""
     from uavbench.cli import main
     from uavbench.runner import Job, run_job
 
@@ -688,32 +691,33 @@ def test_evaluate_cli_needs_the_world_seed(tmp_path, capsys):
     )
     assert run_job(job, tmp_path)["status"] == "ok"
     plan = tmp_path / "runs" / job.dirname / "plan.npz"
+    assert ub.Plan.load(plan).world_seed == 3
     scen = tmp_path / "w.yaml"
     scen.write_text(
         (ub.scenario.SCENARIO_DIR / "tiny.yaml").read_text()
         + "disturbances: {wind: {mean_mps: [3, 0]}}\n"
     )
-    assert main(["evaluate", str(plan), "--scenario", str(scen), "--force"]) == 2
+    record = json.loads((tmp_path / "runs" / job.dirname / "record.json").read_text())
+    for flags in ([], ["--world-seed", "3"]):
+        args = ["evaluate", str(plan), "--scenario", str(scen), "--force", "--json", *flags]
+        assert main(args) == 0
+        got = json.loads(capsys.readouterr().out)
+        assert got["ee"] == record["metrics"]["ee"] and got["world_seed"] == 3
+        assert math.isfinite(got["ee"])
+    assert (
+        main(["evaluate", str(plan), "--scenario", str(scen), "--force", "--world-seed", "4"]) == 2
+    )
+    err = capsys.readouterr().err
+    assert "disagrees with the plan's world seed 3" in err and len(err.splitlines()) == 1
+    bare = tmp_path / "bare.npz"
+    loaded = ub.Plan.load(plan)
+    ub.Plan(loaded.positions, loaded.tx_power_w).save(bare)
+    assert main(["evaluate", str(bare), "--scenario", str(scen)]) == 2
     assert "--world-seed" in capsys.readouterr().err
     assert (
-        main(
-            [
-                "evaluate",
-                str(plan),
-                "--scenario",
-                str(scen),
-                "--force",
-                "--world-seed",
-                "3",
-                "--json",
-            ]
-        )
-        == 0
+        main(["evaluate", str(bare), "--scenario", str(scen), "--world-seed", "3", "--json"]) == 0
     )
-    got = json.loads(capsys.readouterr().out)
-    record = json.loads((tmp_path / "runs" / job.dirname / "record.json").read_text())
-    assert got["ee"] == record["metrics"]["ee"]
-    assert math.isfinite(got["ee"])
+    assert json.loads(capsys.readouterr().out)["ee"] == record["metrics"]["ee"]
 
 
 # --------------------------------------------------------------------------- environment

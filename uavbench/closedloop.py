@@ -335,7 +335,8 @@ class Rollout:
 
 def rollout(scenario, controller: Controller, start_m, seed: int, world=None) -> Rollout:
     """Fly ``controller`` from ``start_m`` (M, 2) through ``world`` (default: the
-    scenario's world for ``seed``), with the decision timing of the module docstring."""
+    scenario's world for ``seed``), with the decision timing of the module docstring. The
+    realised plan carries the world's seed (``Plan.world_seed``; None for a calm world)."""
     p = scenario.params
     start = np.asarray(start_m, dtype=np.float64)
     m, t_slots = start.shape[0], p.n_slots
@@ -370,7 +371,8 @@ def rollout(scenario, controller: Controller, start_m, seed: int, world=None) ->
         power[s - 1] = command[1]
         bar.update()
     bar.close()
-    return Rollout(Plan(positions, power), world, delay, flops0, len(decide_s), decide_s)
+    plan = Plan(positions, power, world_seed=world.seed)  # the world it flew (SPEC 10)
+    return Rollout(plan, world, delay, flops0, len(decide_s), decide_s)
 
 
 @dataclass

@@ -82,7 +82,8 @@ Observation bounds are exact: no UAV can travel farther than
 
 Disturbances (SPEC 10). When the scenario has a ``disturbances:`` section
 (:mod:`uavbench.disturbances`), every episode of the batch draws its own world
-(:func:`uavbench.sim.make_world`, seeded from the environment's generator): the
+(:func:`uavbench.sim.make_world` with a world seed drawn from the environment's
+generator, so every ``reset``, seeded or not, draws fresh worlds): the
 action's move is an *air* move, the wind adds ``w_t * slot_s``, users walk and switch
 on and off, a pop-up threat counts from its slot, and the observation is built from
 the GPS-measured positions (scoring uses the true ones). The acceleration limit then
@@ -90,7 +91,11 @@ applies to the air moves. The bounds widen by the reach of the wind (mean + 6 gu
 std) and 6 GPS std, and an observation beyond them is clipped. A decision delay
 (``compute``) is a property of a controller's operation count and applies in
 :func:`uavbench.closedloop.rollout`, not here: the environment applies each action in
-its slot.
+its slot. The episodes' world seeds are :attr:`BatchedUAVEnv.world_seeds` (each
+agent's reset info ``world_seed`` in the PettingZoo adapter) and travel on
+:meth:`BatchedUAVEnv.plan` (``Plan.world_seed``): ``make_world(scenario, M, seed)``
+draws the identical world, so ``ub.evaluate(scenario, env.plan())`` scores the episode
+in the world it flew, to the env's own numbers.
 
 Initial positions (``init``):
 
@@ -121,7 +126,7 @@ from .evaluator import score_slots
 from .geometry import decode_actions, safe_step_fraction, separated
 from .plan import Plan
 from .scenario import Scenario, load_scenario
-from .sim import SlotWorld, make_world
+from .sim import SlotWorld, World, make_world
 
 INITS = ("takm", "ckm", "preplace", "random")
 OBSERVATIONS = ("own", "rich", "local")
@@ -340,6 +345,7 @@ class BatchedUAVEnv:
         self._base = self._base_moves() if action == "residual" else None  # (T, B|1, M, 2)
         self._last_action = np.full((self.n_envs, self.n_uavs, ACTION_DIM), 0.5)
         self._worlds = None
+        self._world_seeds: tuple[int, ...] | None = None
         self.obs_dim = len(self.observation_low)
         self.t = 0
         self.pos = np.zeros((self.n_envs, self.n_uavs, 2))
@@ -455,7 +461,8 @@ class BatchedUAVEnv:
         """Start B new episodes; returns obs (B, M, D) float32.
 
         ``seed`` re-seeds the generator: ``random`` starts and, with disturbances, each
-        episode's world (wind, GPS errors, user paths and activity) draw from it.
+        episode's world (wind, GPS errors, user paths and activity) draw from it, the
+        world through a world seed (:attr:`world_seeds`).
         """
         if seed is not None:
             self.rng = np.random.default_rng(seed)
@@ -479,7 +486,8 @@ class BatchedUAVEnv:
     def _draw_worlds(self) -> None:
         """One world per episode, seeded from the generator; stacked slot-major."""
         seeds = self.rng.integers(0, 2**32, size=self.n_envs)
-        worlds = [make_world(self.scenario, self.n_uavs, int(x)) for x in seeds]
+        self._world_seeds = tuple(int(x) for x in seeds)
+        worlds = [make_world(self.scenario, self.n_uavs, x) for x in self._world_seeds]
         first = worlds[0]
 
         def stack(name):
@@ -494,6 +502,36 @@ class BatchedUAVEnv:
             "gps_noise_m": stack("gps_noise_m"),
             "world": first,
         }
+
+    @property
+    def world_seeds(self) -> tuple[int, ...] | None:
+        """(B,) world seeds of the current episodes, one per episode (SPEC 10):
+        ``make_world(scenario, M, seed)`` draws the world episode i flies; None without
+        disturbances or before the first ``reset``."""
+        return self._world_seeds if self.disturbed else None
+
+    def world(self, i: int = 0) -> World | None:
+        """The :class:`~uavbench.sim.World` of episode ``i`` (read-only views of the batch's
+        arrays, the same numbers as ``make_world(scenario, M, world_seeds[i])``); None
+        without disturbances or before the first ``reset``."""
+        if self.world_seeds is None:
+            return None
+        w, first = self._worlds, self._worlds["world"]
+
+        def one(name):
+            return None if w[name] is None else w[name][:, i]
+
+        return World(
+            first.n_slots,
+            one("users_m"),
+            one("active"),
+            one("wind_mps"),
+            first.threat_centers_m,
+            first.keep_out_m,
+            first.threat_from_slot,
+            one("gps_noise_m"),
+            self._world_seeds[i],
+        )
 
     def _slot_world(self, t: int) -> SlotWorld | None:
         """The batch's world in slot t + 1 (index t), or None without disturbances (with
@@ -729,10 +767,17 @@ class BatchedUAVEnv:
         return self._power[: self.t]
 
     def plan(self, i: int = 0) -> Plan:
-        """The :class:`Plan` of episode ``i`` of the batch, over the slots played so far."""
+        """The :class:`Plan` of episode ``i`` of the batch, over the slots played so far,
+        with its world seed under disturbances (``Plan.world_seed``, SPEC 10), so that
+        ``ub.evaluate(scenario, env.plan(i))`` scores it in the world it flew."""
         if self.t < 1:
             raise RuntimeError("no slot has been played yet")
-        return plan_from_episode(self._traj[: self.t + 1, i], self._power[: self.t, i])
+        seeds = self.world_seeds
+        return plan_from_episode(
+            self._traj[: self.t + 1, i],
+            self._power[: self.t, i],
+            world_seed=None if seeds is None else seeds[i],
+        )
 
     def get_rng_state(self) -> dict:
         """The generator's state as plain Python types (for checkpoints)."""
@@ -743,12 +788,18 @@ class BatchedUAVEnv:
         self.rng.bit_generator.state = state
 
 
-def plan_from_episode(positions: Sequence | np.ndarray, tx_power_w: Sequence | np.ndarray) -> Plan:
+def plan_from_episode(
+    positions: Sequence | np.ndarray,
+    tx_power_w: Sequence | np.ndarray,
+    world_seed: int | None = None,
+) -> Plan:
     """A :class:`Plan` from an episode's recording.
 
     positions: T+1 fleet positions (M, 2) m, the start first (e.g. the start
-    plus every step's ``info["positions"]``); tx_power_w: T fleet powers (M,) W.
+    plus every step's ``info["positions"]``); tx_power_w: T fleet powers (M,) W;
+    world_seed: the episode's world seed under disturbances (the reset info's
+    ``world_seed``; SPEC 10).
     """
     pos = np.asarray([np.asarray(x, dtype=np.float64) for x in positions])
     pw = np.asarray([np.asarray(x, dtype=np.float64) for x in tx_power_w])
-    return Plan(positions=pos, tx_power_w=pw)
+    return Plan(positions=pos, tx_power_w=pw, world_seed=world_seed)

@@ -22,6 +22,14 @@ Decisions where SPEC.md is silent (also in docs/model.md):
   (:class:`~uavbench.plan.PlanError`), not violations: SPEC 6 lists P_m >= 0 as a
   dynamics check, but a negative power has no rate (log2 of 1 + a negative SNR).
 * A plan may have any T >= 1 and M >= 1; the runner insists on the scenario's T.
+
+The world (SPEC 10). A plan of a scenario with disturbances is scored in the world it
+flew: the ``world`` given, else the world of the plan's ``world_seed`` (plans from the
+environment and the closed loop carry it), else, when every seed gives the same score
+(a pop-up threat, GPS errors or a compute rate only), the scenario's world of seed 0.
+With wind, user mobility or activity and neither, :func:`scoring_world` refuses
+(:class:`~uavbench.plan.PlanError`) rather than score the calm world in its place;
+``world=uavbench.sim.static_world(scenario, M)`` asks for the calm world explicitly.
 """
 
 from __future__ import annotations
@@ -35,7 +43,7 @@ from .channel import gain_from_sq_distance, rate_bps
 from .energy import propulsion_power_w
 from .geometry import inside_area, outside_threats, separated
 from .plan import Plan, PlanError, check_plan_arrays, real_array
-from .sim import SlotWorld, World
+from .sim import SlotWorld, World, make_world, seeded_disturbances
 
 _STATIC = SlotWorld()
 
@@ -359,9 +367,34 @@ class Metrics:
         return out
 
 
+def scoring_world(
+    scenario, n_uavs: int, world: World | None = None, world_seed: int | None = None
+) -> World | None:
+    """The world a plan of ``scenario`` with ``n_uavs`` UAVs is scored in (SPEC 10; module
+    docstring): ``world`` when given; None (the static path of SPEC 1-9) when the
+    scenario's world never changes; else the world of ``world_seed``
+    (:func:`~uavbench.sim.make_world`), or of seed 0 when no seed changes the score.
+    :class:`~uavbench.plan.PlanError`, one line, when wind, user mobility or activity
+    make the score depend on a world that neither names."""
+    if world is not None:
+        return world
+    if scenario.disturbances.world_is_static:
+        return None
+    seeded = seeded_disturbances(scenario)
+    if world_seed is None and seeded:
+        raise PlanError(
+            f"scenario {scenario.name!r} has disturbances ({', '.join(seeded)}): pass world= "
+            "(or a plan from env.plan(), which carries its world seed) to score the plan in "
+            "the world it flew; world=uavbench.sim.static_world(scenario, M) scores the calm one"
+        )
+    return make_world(scenario, n_uavs, 0 if world_seed is None else world_seed)
+
+
 def evaluate_batch(scenario, positions_m, tx_power_w, world: World | None = None) -> Metrics:
     """Score B plans: positions (B, T+1, M, 2) m, tx_power_w (B, T, M) W, all in the same
-    ``world`` (:class:`~uavbench.sim.World`; None: the static world of SPEC 1-9).
+    ``world`` (:class:`~uavbench.sim.World`; None: the scenario's world when it is the
+    same for every seed, else a :class:`~uavbench.plan.PlanError`, see
+    :func:`scoring_world`; a static world: SPEC 1-9).
 
     Identical to B calls of :func:`evaluate`; the B*T slots are scored in
     chunks of about ``CHUNK_LINKS`` links.
@@ -374,6 +407,7 @@ def evaluate_batch(scenario, positions_m, tx_power_w, world: World | None = None
     cur = pos[:, 1:].reshape(b * t, m, 2)
     prev = pos[:, :-1].reshape(b * t, m, 2)
     flat_pw = pw.reshape(b * t, m)
+    world = scoring_world(scenario, m, world)
     if world is not None and world.n_slots != t:
         raise PlanError(f"the world has {world.n_slots} slots, the plans have {t}")
     world = None if world is None or world.is_static else world
@@ -499,8 +533,15 @@ def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -
 
 
 def evaluate(scenario, plan: Plan, world: World | None = None) -> Metrics:
-    """Score one plan (SPEC 3-7), in ``world`` when given (SPEC 10). The single source of
-    every reported metric."""
+    """Score one plan (SPEC 3-7) in the world it flew (SPEC 10): ``world`` when given, else
+    that of ``plan.world_seed`` (:func:`scoring_world`). The single source of every
+    reported metric."""
     if not isinstance(plan, Plan):
         raise PlanError(f"evaluate() takes a uavbench.Plan, got {type(plan).__name__}")
+    world = scoring_world(scenario, plan.n_uavs, world, plan.world_seed)
+    if world is not None and world.n_slots != plan.n_slots:
+        raise PlanError(
+            f"the world has {world.n_slots} slots, the plan {plan.n_slots} (a plan of a "
+            "whole episode is scored; env.plan() before the episode's end is a part of one)"
+        )
     return evaluate_batch(scenario, plan.positions[None], plan.tx_power_w[None], world)[0]

@@ -9,6 +9,12 @@ setting); for one network per UAV, name them without the separator:
 ``ub.parallel_env("paper", agent_names="uav{i}")``. Centralised critics get the global
 state from :meth:`UAVParallelEnv.state` (every agent's observation, concatenated) and
 its :attr:`~UAVParallelEnv.state_space`; ``render_mode="rgb_array"`` draws the map.
+
+Scoring an episode outside (SPEC 10). Under disturbances every reset draws the
+episode's world from a world seed; each agent's reset info holds it (``world_seed``,
+None in a calm scenario) and :meth:`UAVParallelEnv.plan` carries it, so
+``ub.evaluate(scenario, env.plan())`` scores the flown episode in its own world, and
+``env.plan().save(path)`` keeps it for ``python -m uavbench evaluate``.
 """
 
 from __future__ import annotations
@@ -82,13 +88,20 @@ class UAVParallelEnv(ParallelEnv):
         from it, and a disturbed scenario its episode's world (wind, GPS errors, user
         paths and activity): with ``takm``, ``ckm`` or ``preplace`` every episode starts
         from the same deterministic positions, whatever the seed. Each agent's info holds its
-        ``position`` and ``start`` (m) and the ``slot`` (0)."""
+        ``position`` and ``start`` (m), the ``slot`` (0) and the episode's ``world_seed``
+        (:attr:`world_seed`)."""
         obs = self.env.reset(seed=seed)[0]
         self._obs = obs
         self.agents = list(self.possible_agents)
         pos = self.env.pos[0]
+        world_seed = self.world_seed
         infos = {
-            a: {"position": pos[i].copy(), "start": pos[i].copy(), "slot": 0}
+            a: {
+                "position": pos[i].copy(),
+                "start": pos[i].copy(),
+                "slot": 0,
+                "world_seed": world_seed,
+            }
             for i, a in enumerate(self.agents)
         }
         return ({a: obs[i] for i, a in enumerate(self.agents)}, infos)
@@ -169,8 +182,17 @@ class UAVParallelEnv(ParallelEnv):
             self.agents = []
         return out
 
+    @property
+    def world_seed(self) -> int | None:
+        """The world seed of the current episode (SPEC 10): ``uavbench.sim.make_world(
+        scenario, M, world_seed)`` draws the world it flies; None in a calm scenario or
+        before the first reset."""
+        seeds = self.env.world_seeds
+        return None if seeds is None else seeds[0]
+
     def plan(self) -> Plan:
-        """The :class:`Plan` of the current (or just finished) episode."""
+        """The :class:`Plan` of the current (or just finished) episode, with its
+        ``world_seed``: ``ub.evaluate(scenario, env.plan())`` scores it in its world."""
         return self.env.plan(0)
 
     def close(self) -> None:

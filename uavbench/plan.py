@@ -24,10 +24,16 @@ class Plan:
     positions:   (T+1, M, 2) m; ``positions[0]`` is the start, slot t flies
                  from ``positions[t-1]`` to ``positions[t]``.
     tx_power_w:  (T, M) W; ``tx_power_w[t-1]`` is the total power of slot t.
+    world_seed:  optional identity of the world the plan flew (SPEC 10): the seed with
+                 which ``uavbench.sim.make_world(scenario, M, world_seed)`` draws it
+                 again. The environment's and the closed loop's plans carry it, and
+                 :func:`~uavbench.evaluator.evaluate` scores a plan of a disturbed
+                 scenario in that world. None: made without one (offline, calm).
     """
 
     positions: np.ndarray
     tx_power_w: np.ndarray
+    world_seed: int | None = None
 
     def __post_init__(self) -> None:
         pos = real_array(self.positions, "positions", copy=True)
@@ -37,6 +43,7 @@ class Plan:
         pw.setflags(write=False)
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "tx_power_w", pw)
+        object.__setattr__(self, "world_seed", check_world_seed(self.world_seed))
 
     @property
     def n_slots(self) -> int:
@@ -50,14 +57,18 @@ class Plan:
 
     def save(self, path: str | Path, identity: dict | None = None) -> None:
         """Write ``positions`` and ``tx_power_w`` to an ``.npz`` file atomically, with the
-        ``identity`` of the problem it was made for (:func:`plan_identity`) when given."""
+        ``identity`` of the problem it was made for (:func:`plan_identity`) when given and
+        the ``world_seed`` (an int64 scalar) when the plan has one."""
         extra = {} if identity is None else {"identity": np.array(json.dumps(identity))}
+        if self.world_seed is not None:
+            extra["world_seed"] = np.array(self.world_seed, dtype=np.int64)
         with atomic_open(path, "wb") as fh:
             np.savez(fh, positions=self.positions, tx_power_w=self.tx_power_w, **extra)
 
     @classmethod
     def load(cls, path: str | Path) -> Plan:
-        """Read a plan written by :meth:`save` (or any npz with the same two arrays)."""
+        """Read a plan written by :meth:`save` (or any npz with the same two arrays; a
+        file without ``world_seed``, as older versions wrote, loads with None)."""
         try:
             data = np.load(path, allow_pickle=False)
             if not isinstance(data, np.lib.npyio.NpzFile):
@@ -68,7 +79,11 @@ class Plan:
                     raise PlanError(f"{path}: plan file lacks {sorted(missing)}")
                 for name in ("positions", "tx_power_w"):
                     _check_stored_size(data, name, path)
-                return cls(positions=data["positions"], tx_power_w=data["tx_power_w"])
+                return cls(
+                    positions=data["positions"],
+                    tx_power_w=data["tx_power_w"],
+                    world_seed=_stored_world_seed(data, path),
+                )
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # damaged files
             if isinstance(exc, PlanError):
                 raise
@@ -77,6 +92,36 @@ class Plan:
             else:
                 reason = " ".join(str(exc).split())
             raise PlanError(f"{path}: cannot read plan: {reason}") from None
+
+
+MAX_WORLD_SEED = 2**63 - 1
+"""Largest world seed a plan carries (an int64 in the file; the runner's seed range)."""
+
+
+def check_world_seed(seed) -> int | None:
+    """``seed`` as a Python int in [0, :data:`MAX_WORLD_SEED`], or None;
+    :class:`PlanError` for anything else (a bool, a float, a negative number)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise PlanError(f"world_seed must be an integer or None, got {seed!r:.40}")
+    if not 0 <= int(seed) <= MAX_WORLD_SEED:
+        raise PlanError(f"world_seed must be from 0 to 2**63 - 1, got {seed}")
+    return int(seed)
+
+
+def _stored_world_seed(data, path) -> int | None:
+    """The ``world_seed`` entry of a plan archive (None when absent): an integer scalar."""
+    if "world_seed" not in data.files:
+        return None
+    _check_stored_size(data, "world_seed", path)
+    value = data["world_seed"]
+    if value.shape != () or value.dtype.kind not in "iu":
+        raise PlanError(f"{path}: world_seed must be one integer, got {value.dtype} {value.shape}")
+    try:
+        return check_world_seed(value.item())
+    except PlanError as exc:
+        raise PlanError(f"{path}: {exc}") from None
 
 
 MAX_PLAN_VALUES = 100_000_000

@@ -80,6 +80,9 @@ class World:
     """(N',) first slot (1..T) of each threat: 1 for the scenario's, t0 for a pop-up."""
     gps_noise_m: np.ndarray | None
     """(T+1, M, 2) position errors, m."""
+    seed: int | None = None
+    """The world seed it was drawn from (``make_world(scenario, M, seed)`` draws it again);
+    None for a world without disturbances."""
 
     @property
     def is_static(self) -> bool:
@@ -122,13 +125,30 @@ class World:
 
 
 def static_world(scenario, n_uavs: int) -> World:
-    """The world of a scenario without disturbances."""
+    """The world of a scenario without disturbances (also the explicit way to score a plan
+    of a disturbed scenario in its calm world, SPEC 1-9)."""
     return make_world(scenario, n_uavs, seed=0, disturbances=None)
+
+
+SEEDED_DISTURBANCES = ("wind", "mobility", "activity")
+"""The disturbances whose draws change how a given plan scores (SPEC 10). A pop-up
+threat is the same in every world; GPS errors and the compute rate change what the
+controllers see and when they act, never the score of a given plan."""
+
+
+def seeded_disturbances(scenario) -> list[str]:
+    """The scenario's disturbances in :data:`SEEDED_DISTURBANCES`: empty when every world
+    seed scores a given plan alike (so ``make_world(scenario, M, 0)`` is its world)."""
+    d = scenario.disturbances
+    return [name for name in SEEDED_DISTURBANCES if getattr(d, name) is not None]
 
 
 def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
     """Draw the world of one episode of ``scenario`` for a fleet of ``n_uavs`` (module
-    docstring); ``disturbances`` defaults to the scenario's own (None: none)."""
+    docstring); ``disturbances`` defaults to the scenario's own (None: none). A function
+    of (scenario, M, seed) only: the environment and the closed loop draw their episodes'
+    worlds through it, so the seed they report (``World.seed``, ``Plan.world_seed``)
+    draws the identical world again."""
     d = scenario.disturbances if disturbances is ... else disturbances
     p = scenario.params
     t = p.n_slots
@@ -153,7 +173,8 @@ def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
             centers = np.vstack([centers, np.array(pt.center)[None]])
             keep_out = np.append(keep_out, pt.radius_m + p.d_safe_m)
             from_slot = np.append(from_slot, pt.slot)
-    return World(t, users, active, wind, centers, keep_out, from_slot, noise)
+    drawn = None if d is None or not d.any else int(seed)
+    return World(t, users, active, wind, centers, keep_out, from_slot, noise, drawn)
 
 
 def wind_series(wind, n_slots: int, slot_s: float, rng: np.random.Generator) -> np.ndarray:
