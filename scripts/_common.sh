@@ -3,7 +3,7 @@
 # Usage inside a script: run_paper [run-all filters...]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-OUT="${UAVBENCH_OUT:-reports/paper}"
+OUT="${UAVBENCH_OUT:-runs/paper}"
 run_paper() {
   python -m uavbench run-all --profile paper --out "$OUT" --no-report "$@" || status=$?
   python -m uavbench report "$OUT"

@@ -32,6 +32,10 @@ FAST = {
         ["--quick", "--episodes", "1", "--algo", "matd3"],
         "paper-budget training",
     ),
+    "bench_quick.py": (
+        ["--profile", "../tests/data/tiny-profile.yaml", "--jobs", "1"],
+        "first finished job after",
+    ),
 }
 """script: (its cheapest arguments, a piece of its output), a few seconds each."""
 

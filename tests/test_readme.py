@@ -95,3 +95,29 @@ def test_ci_runs_exactly_the_readmes_test_command():
     ci_run = Path(__file__).parents[1] / ".ci" / "run"
     ci_lines = [line for line in ci_run.read_text().splitlines() if line.strip()]
     assert ci_lines[-1] == command_2
+
+
+def test_every_run_and_scenario_the_docs_name_exists():
+    """A command that fails as typed is worse than none: every method a `run` names is a
+    registered method or a profile label (`uavbench.labels`), and every `--scenario`
+    or `scenario show` argument a shipped scenario (or a placeholder in capitals)."""
+    import uavbench as ub
+    from uavbench.labels import profile_labels
+
+    runnable = set(ub.methods()) | set(profile_labels())
+    scenarios = set(ub.available_scenarios())
+    checked = 0
+    for path, text in _commands():
+        words = text.split()
+        if path == ["run"] and words and not words[0].startswith("-"):
+            for name in words[0].split("|"):
+                assert name in runnable, f"`run {name}` (docs): no such method or label"
+                checked += 1
+        if path == ["scenario", "show"] and words:
+            assert words[0] in scenarios, f"`scenario show {words[0]}` (docs): no such scenario"
+        for i, word in enumerate(words[:-1]):
+            if word == "--scenario" and not words[i + 1].isupper():
+                name = words[i + 1]
+                assert name in scenarios, f"`--scenario {name}` (docs): no such scenario"
+                checked += 1
+    assert checked >= 5, checked

@@ -771,6 +771,21 @@ def slot_groups(n_slots: int, st: BoundSettings) -> list[tuple[int, int]]:
     return list(zip([1, *(e + 1 for e in ends[:-1])], ends, strict=True))
 
 
+def group_regions(scenario, deployment, st: BoundSettings) -> list[list[_Region]]:
+    """Per slot group (:func:`slot_groups`), the discs every UAV is confined to by its last
+    slot: radius ``end (V_max dt + tolerance)`` around its start, plus the start tolerance
+    of :func:`covers`."""
+    p = scenario.params
+    start_tol = math.sqrt(2.0) * START_ATOL_M  # a covered plan's start may be that far off
+    return [
+        [
+            _Region((float(c[0]), float(c[1])), end * (p.max_step_m + DIST_TOL_M) + start_tol)
+            for c in deployment.start
+        ]
+        for _, end in slot_groups(p.n_slots, st)
+    ]
+
+
 def ee_upper_bounds(
     scenario,
     deployment,
@@ -805,14 +820,7 @@ def ee_upper_bounds(
         "start_m": np.asarray(deployment.start, dtype=np.float64).tolist(),
     }
     starts, ends = zip(*slot_groups(p.n_slots, st), strict=True)
-    start_tol = math.sqrt(2.0) * START_ATOL_M  # a covered plan's start may be that far off
-    regions = [
-        [
-            _Region((float(c[0]), float(c[1])), end * (p.max_step_m + DIST_TOL_M) + start_tol)
-            for c in deployment.start
-        ]
-        for end in ends
-    ]
+    regions = group_regions(scenario, deployment, st)
     found = _map_groups(geom, regions, st, n_workers, progress)
     groups = [
         {"slots": [a, b], "radius_m": reg[0].radius_m, "bound": value, **info}

@@ -11,6 +11,7 @@ import argparse
 import json
 import os
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,7 @@ def _print_rows(info: dict) -> None:
 
 
 def cmd_list(args) -> int:
+    from .labels import profile_labels
     from .runner import available_profiles
 
     info = {
@@ -63,10 +65,15 @@ def cmd_list(args) -> int:
         "scenarios": available_scenarios(),
         "profiles": available_profiles(),
     }
+    labels = profile_labels()
     if args.json:
-        _print_json(info)
-    else:
-        _print_rows({key: ", ".join(names) for key, names in info.items()})
+        _print_json({**info, "labels": {k: asdict(v) for k, v in labels.items()}})
+        return 0
+    _print_rows({key: ", ".join(names) for key, names in info.items()})
+    print("labels (the profiles' names for a method with settings; `run LABEL` runs one):")
+    width = max((len(k) for k in labels), default=0)
+    for name, label in labels.items():
+        print(f"  {name:{width}s}  {label.describe()}")
     return 0
 
 
@@ -180,33 +187,72 @@ def cmd_bound(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    """Score a plan file in the world it flew (SPEC 10): the plan's world seed, else
+    ``--world-seed``. The text gives EE in Mbit/J in ``run``'s words (the headline of
+    :func:`uavbench.console.result_words`), then every metric with its unit; ``--json``
+    keeps SI units (bit/J)."""
+    from .console import pct_text, result_words
     from .plan import identity_mismatch, read_plan_identity
+    from .sim import make_world, seeded_disturbances
 
     sc = load_scenario(args.scenario, user_seed=args.user_seed)
     plan = Plan.load(args.plan)
     why = identity_mismatch(read_plan_identity(args.plan), sc, plan)
     if why is not None and not args.force:
         raise ValueError(f"{args.plan}: {why}; pass --force to score it anyway")
-    world = None
-    if sc.disturbances.any:
-        if args.world_seed is None:
-            raise ValueError(
-                f"scenario {sc.name!r} has disturbances: pass --world-seed (the job's seed) "
-                "to score the plan in that world"
-            )
-        from .sim import make_world
-
-        world = make_world(sc, plan.n_uavs, args.world_seed)
-    elif args.world_seed is not None:
+    seed, origin = plan.world_seed, "carried by the plan"
+    if args.world_seed is not None and seed is not None and args.world_seed != seed:
+        raise ValueError(
+            f"{args.plan}: --world-seed {args.world_seed} disagrees with the plan's world seed "
+            f"{seed} (the world it flew); leave --world-seed out"
+        )
+    if seed is None and args.world_seed is not None:
+        seed, origin = args.world_seed, "--world-seed"
+    seeded = seeded_disturbances(sc)
+    if seeded and seed is None:
+        raise ValueError(
+            f"scenario {sc.name!r} has disturbances ({', '.join(seeded)}) and the plan carries "
+            "no world seed: pass --world-seed (a closed-loop job's seed, an env episode's "
+            "world_seed) to score the plan in the world it flew"
+        )
+    if not sc.disturbances.any and args.world_seed is not None:
         print(
             f"note: --world-seed has no effect: scenario {sc.name!r} has no disturbances",
             file=sys.stderr,
         )
+    world = None
+    if sc.disturbances.world_is_static:
+        seed, words = None, "static (the plan's score is the same in every world seed)"
+        if not sc.disturbances.any:
+            words = f"calm (scenario {sc.name!r} has no disturbances)"
+    elif seed is None:
+        words = "the scenario's (a pop-up threat: the same for every world seed)"
+    else:
+        world, words = make_world(sc, plan.n_uavs, seed), f"seed {seed} ({origin})"
     metrics = evaluate(sc, plan, world).summary()
     if args.json:
-        _print_json({"scenario": sc.name, "plan": str(args.plan), **metrics})
-    else:
-        _print_rows(metrics)
+        _print_json({"scenario": sc.name, "plan": str(args.plan), "world_seed": seed, **metrics})
+        return 0
+    units = {
+        "ee": lambda v: f"{v / 1e6:.6g} Mbit/J",
+        "coverage": pct_text,
+        "safety_violation_pct": lambda v: pct_text(v / 100),
+        "rate_violation_pct": lambda v: pct_text(v / 100),
+        "worst_rate_bps": lambda v: f"{v:.6g} bit/s",
+        "max_accel_mps2": lambda v: f"{v:.6g} m/s^2",
+        "max_heading_change_deg": lambda v: f"{v:.6g} deg",
+    }
+    per_uav = ("speed_violations", "power_violations", "accel_violations", "dynamics_violations")
+    counted = {"rate_violations": "user-slots", **dict.fromkeys(per_uav, "UAV-slots")}
+    shown = {"world": words}
+    for key, value in metrics.items():
+        if key in units:
+            value = units[key](value)
+        elif key in counted or key.endswith("_slots"):
+            value = f"{value} {counted.get(key, 'slots')}"
+        shown[key] = value
+    print(result_words(metrics))
+    _print_rows(shown)
     return 0
 
 
@@ -238,15 +284,38 @@ def _parse_config(pairs: list[str]) -> dict:
     return out
 
 
+def _resolve_label(args) -> tuple[str, dict, str, str | None]:
+    """``run``'s method, settings, budget and controller: a registered method as given, or
+    a profile label (:mod:`uavbench.labels`) with the command line's settings on top of
+    the label's; a --controller other than the label's is refused."""
+    from .labels import profile_labels
+    from .registry import METHODS
+
+    config = _parse_config(args.config)
+    if args.method in METHODS:
+        return args.method, config, args.budget or "quick", args.controller
+    label = profile_labels().get(args.method)
+    if label is None:
+        return args.method, config, args.budget or "quick", args.controller  # refused later
+    if args.controller and label.controller and args.controller != label.controller:
+        raise ValueError(
+            f"{args.method} is {label.method} with controller {label.controller}; "
+            f"--controller {args.controller} contradicts it (run {label.method} instead)"
+        )
+    budget = args.budget or label.budget or "quick"
+    return label.method, {**label.config, **config}, budget, args.controller or label.controller
+
+
 def cmd_run(args) -> int:
     from .runner import Job, run_job, summary_line
 
+    method, config, budget, controller = _resolve_label(args)
     job = Job(
         experiment="single",
-        method=args.method,
+        method=method,
         label=args.method,
-        config=_parse_config(args.config),
-        budget=args.budget,
+        config=config,
+        budget=budget,
         scenario=args.scenario,
         scenario_label=args.scenario
         if args.user_seed is None
@@ -254,7 +323,7 @@ def cmd_run(args) -> int:
         user_seed=args.user_seed,
         n_uavs=args.n_uavs,
         seed=args.seed,
-        controller=args.controller,
+        controller=controller,
     )
     from . import store
     from .runner import validate_jobs
@@ -344,7 +413,7 @@ def cmd_run_all(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     _check_run_all_flags(args, profile, jobs)
-    out = Path(args.out) if args.out else Path("reports") / profile["name"]
+    out = Path(args.out) if args.out else Path("runs") / profile["name"]
     if args.dry_run:
         from .tuning import profile_protocols
 
@@ -375,7 +444,9 @@ def cmd_run_all(args) -> int:
         )
     print(
         f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped, "
-        f"{counts['bounds']} bound(s) computed in {time.perf_counter() - t0:.0f} s"
+        f"{counts['bounds']} bound(s) computed"
+        + (f", {counts['bounds_shipped']} shipped" if counts["bounds_shipped"] else "")
+        + f" in {time.perf_counter() - t0:.0f} s"
     )
     if not args.no_report:
         written = build_report(out, pdf=args.pdf)
@@ -438,6 +509,11 @@ def cmd_report(args) -> int:
         f"report: {written['report']}\ntables: {written['tables']}\npage: {written['html']}\n"
         f"figures: {len(written['figures'])} file(s) in {Path(args.results) / 'figures'}"
     )
+    if args.publish is not None:
+        from .report.publish import publish
+
+        copied = publish(args.results, args.publish)
+        print(f"published: {len(copied)} file(s) in {args.publish}")
     return 0
 
 
@@ -518,20 +594,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--world-seed",
         type=int,
         help="a scenario with disturbances: score in the world of this seed (a closed-loop "
-        "job's seed)",
+        "job's seed, an env episode's world_seed); a plan that carries its world seed "
+        "needs none, and a different one is an error",
     )
     _json_arg(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("run", help="run one method on one scenario and store its record")
-    p.add_argument("method", help="registered method name (see `list`)")
+    p.add_argument(
+        "method",
+        help="registered method name, or a label of the shipped profiles such as sca-mpc "
+        "or matd3-takm (its method, settings and controller; `list` shows them all)",
+    )
     p.add_argument("--scenario", default="paper", help="scenario name or YAML path")
     p.add_argument("--seed", type=int, default=0, help="method seed (default 0)")
     p.add_argument(
         "--budget",
-        default="quick",
         help="quick | paper | tuned (the settings `tune` wrote to --out) | handtuned "
-        "(matd3, maddpg) (default quick)",
+        "(matd3, maddpg) (default: a label's own budget, else quick)",
     )
     p.add_argument(
         "--config", nargs="*", action="extend", metavar="KEY=VALUE", help="method settings"
@@ -544,7 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="closed-loop track: fly the method in the scenario's disturbed world "
         "(auto = replan where the method has a feedback form, else replay)",
     )
-    p.add_argument("--out", default="reports/single", help="results store (default %(default)s)")
+    p.add_argument("--out", default="runs/single", help="results store (default %(default)s)")
     _json_arg(p)
     p.set_defaults(func=cmd_run)
 
@@ -576,7 +656,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     p.add_argument("--search-seed", type=int, default=0, help="Optuna sampler seed (default 0)")
-    p.add_argument("--out", default="reports/tune", help="results store (default %(default)s)")
+    p.add_argument("--out", default="runs/tune", help="results store (default %(default)s)")
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("run-all", help="run a profile (methods x scenarios x seeds) and report")
@@ -597,7 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: start a local Ray)",
     )
     p.add_argument("--jobs", type=int, help="parallel jobs (default: the number of cores)")
-    p.add_argument("--out", help="results store (default reports/<profile>)")
+    p.add_argument("--out", help="results store (default runs/<profile>)")
     p.add_argument("--experiments", help="comma-separated experiment names to keep")
     p.add_argument("--methods", help="comma-separated method names or labels to keep")
     p.add_argument("--scenarios", help="comma-separated scenario names or labels to keep")
@@ -630,6 +710,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("results", type=Path, help="results store directory (run-all --out)")
     p.add_argument("--pdf", action="store_true", help="also write figures as PDF")
+    p.add_argument(
+        "--publish",
+        type=Path,
+        metavar="DIR",
+        help="then copy the report (REPORT.md, tables.tex, index.html, figures/, not the "
+        "store) into DIR, e.g. reports/quick to republish the committed quick report",
+    )
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser(

@@ -79,3 +79,26 @@ def compute_references(
         "power_sweep": power_sweep(scenario, problem),
         "wall_s": time.perf_counter() - t0,
     }
+
+
+SHIPPED_DIR = "data/bounds"
+"""Where the package keeps the references of its shipped scenarios (under ``uavbench/``),
+one ``<key>.json`` per problem, written by ``scripts/ship_bounds.py``."""
+
+
+def shipped_references() -> dict[str, dict]:
+    """The references that ship with the package, by :func:`bound_key`: a run-all copies
+    the one a problem needs into its store instead of computing it (the key hashes every
+    input of the bound and ``BOUND_VERSION``, so a shipped file is only ever found for the
+    exact problem it was computed on). Empty when none ship."""
+    from importlib import resources
+
+    folder = resources.files("uavbench").joinpath(SHIPPED_DIR)
+    if not folder.is_dir():
+        return {}
+    out = {}
+    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".json"):
+            refs = json.loads(entry.read_text())
+            out[refs["key"]] = refs
+    return out

@@ -46,6 +46,7 @@ import os
 import re
 import time
 import traceback
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -489,10 +490,8 @@ def resolved_controller(job: Job) -> str:
 
 def run_job(job: Job, root: str | Path) -> dict:
     """Run one job and write its :class:`~uavbench.store.Record`; never raises for a failing
-    method. Returns the one-line summary of :func:`summary_line`."""
-    from .methods import run_method
-    from .plan import plan_identity
-
+    method. The warnings it raises are caught, not printed, and kept in the record
+    (:func:`warning_entries`). Returns the one-line summary of :func:`summary_line`."""
     root = Path(root)
     job_dir = root / "runs" / job.dirname
     job_dir.mkdir(parents=True, exist_ok=True)
@@ -501,6 +500,51 @@ def run_job(job: Job, root: str | Path) -> dict:
         job=asdict(job), key=job.key, config_hash=job.config_hash, status="failed"
     )
     t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # every one, kept in the record (not printed),
+        for quiet in QUIET_WARNINGS:  # less those Python hides by default
+            warnings.simplefilter("ignore", quiet)
+        _run_into(record, job, root, job_dir)
+    record.warnings = warning_entries(caught)
+    record.wall_s = time.perf_counter() - t0
+    if record.provenance:
+        store.note_moved_checkout(record.provenance)  # a change during the job counts too
+    store.write_record(job_dir, record)
+    return _summary(record)
+
+
+QUIET_WARNINGS = (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning)
+"""Warning categories a job's record leaves out (Python's default filters hide them too)."""
+
+
+def warning_entries(caught: list) -> list[dict]:
+    """Caught warnings, once each in order of first appearance, with their count:
+    {category, message, where (file name:line), count}."""
+    entries: dict[tuple, dict] = {}
+    for w in caught:
+        where = f"{Path(w.filename).name}:{w.lineno}"
+        key = (w.category.__name__, str(w.message), where)
+        if key in entries:
+            entries[key]["count"] += 1
+        else:
+            entries[key] = {"category": key[0], "message": key[1], "where": where, "count": 1}
+    return list(entries.values())
+
+
+def warning_lines(key: str, entries: list[dict]) -> list[str]:
+    """The console lines of a job's caught warnings, one per distinct warning."""
+    return [
+        f"warning {key}: {w['where']} {w['category']}: {w['message']}"
+        + (f" (x{w['count']})" if w["count"] > 1 else "")
+        for w in entries
+    ]
+
+
+def _run_into(record: store.Record, job: Job, root: Path, job_dir: Path) -> None:
+    """Run the job and fill ``record`` (ok with its sealed plan, or failed with the error)."""
+    from .methods import run_method
+    from .plan import plan_identity
+
     try:
         scenario = job.load_scenario()
         record.provenance = store.provenance(scenario)
@@ -529,11 +573,6 @@ def run_job(job: Job, root: str | Path) -> dict:
     except Exception as exc:  # a failing job is recorded, the others go on
         record.error = f"{type(exc).__name__}: {exc}"
         record.traceback = traceback.format_exc(limit=20)
-    record.wall_s = time.perf_counter() - t0
-    if record.provenance:
-        store.note_moved_checkout(record.provenance)  # a change during the job counts too
-    store.write_record(job_dir, record)
-    return _summary(record)
 
 
 def _closed_loop(controller: str):
@@ -568,30 +607,43 @@ def _fill_ok(record: store.Record, result, scenario) -> None:
     record.stats = result.stats
 
 
+SUMMARY_METRICS = (
+    "ee",
+    "coverage",
+    "feasible",
+    "valid",
+    "safety_violation_pct",
+    "safety_violation_slots",
+    "rate_violations",
+    "dynamics_violations",
+)
+"""The metrics a job's console line reads (:func:`uavbench.console.result_words`)."""
+
+
 def _summary(record: store.Record) -> dict:
     out = {"key": record.key, "status": record.status, "wall_s": record.wall_s}
     if record.ok:
-        m = record.metrics
-        out.update(
-            ee=m["ee"], coverage=m["coverage"], safety=m["safety_violation_pct"], valid=m["valid"]
-        )
+        out["metrics"] = {k: record.metrics.get(k) for k in SUMMARY_METRICS}
     else:
         out["error"] = record.error
+    out["warnings"] = warning_lines(record.key, record.warnings or [])
     return out
 
 
 def summary_line(s: dict) -> str:
-    """One line per finished job or bound task."""
+    """One line per finished job or bound task: EE in Mbit/J, feasible or infeasible (SPEC
+    10, with what makes it infeasible), coverage and unsafe slots that never round a share
+    below 1 to 100 % (:mod:`uavbench.console`), and the solver warnings the job caught."""
+    from .console import result_words
+
     if s["status"] == "ok" and "bound" in s:
         bound = s["bound"] / 1e6
-        return f"done   {s['key']}: EE upper bound {bound:.4f} Mbit/J ({s['wall_s']:.1f} s)"
+        source = "shipped" if s.get("shipped") else f"{s['wall_s']:.1f} s"
+        return f"done   {s['key']}: EE upper bound {bound:.4f} Mbit/J ({source})"
     if s["status"] == "ok":
-        flag = "" if s["valid"] else "  INVALID"
-        return (
-            f"done   {s['key']}: EE {s['ee'] / 1e6:.4f} Mbit/J, "
-            f"coverage {100 * s['coverage']:.1f} %, unsafe slots {s['safety']:.1f} % "
-            f"({s['wall_s']:.1f} s){flag}"
-        )
+        n_warn = len(s.get("warnings") or [])
+        warned = f", {n_warn} kind(s) of warning" if n_warn else ""
+        return f"done   {s['key']}: {result_words(s['metrics'])} ({s['wall_s']:.1f} s{warned})"
     return f"FAILED {s['key']}: {s['error']}"
 
 
@@ -802,6 +854,7 @@ def record_scenarios(
     root: Path,
     bound_experiments: frozenset[str] | set[str] = frozenset(),
     hashes: dict | None = None,
+    use_shipped: bool = True,
 ) -> list[BoundTask]:
     """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
     once, for the report's maps and clustering facts; returns the bound tasks still to
@@ -810,11 +863,15 @@ def record_scenarios(
     (``bound_version`` is not :data:`~uavbench.bounds.BOUND_VERSION`) are made again, so
     the bound is recomputed under its new key. A scenario that cannot be loaded or
     deployed is skipped here; its jobs record the error. ``hashes``: the scenario-hash
-    cache of :func:`current_scenario_hash`, shared with the caller's checks."""
+    cache of :func:`current_scenario_hash`, shared with the caller's checks. A bound that
+    ships with the package (:func:`~uavbench.references.shipped_references`, same key) is
+    copied into the store instead of computed, unless ``use_shipped`` is False."""
     from .bounds import BOUND_VERSION
+    from .references import shipped_references
 
     existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
+    shipped = shipped_references() if use_shipped else {}
     hashes = {} if hashes is None else hashes
     wants_bound = {store.problem_key(asdict(j)) for j in jobs if j.experiment in bound_experiments}
     tasks: dict[str, BoundTask] = {}
@@ -840,6 +897,10 @@ def record_scenarios(
             label = re.sub(r"[^A-Za-z0-9._-]", "_", job.scenario_label).lstrip(".")[:60]
             name = f"{label or 'scenario'}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
             store.write_scenario_facts(root, name, facts)
+        bkey = facts.get("bound_key")
+        if key in wants_bound and bkey in shipped and bkey not in stored_bounds:
+            store.write_references(root, shipped[bkey])  # shipped: computed already
+            stored_bounds.add(bkey)
         if key in wants_bound and facts["bound_key"] not in stored_bounds:
             tasks.setdefault(
                 facts["bound_key"], BoundTask(spec, job.scenario_label, facts["bound_key"])
@@ -1003,10 +1064,11 @@ def run_jobs(
     bound_experiments: frozenset[str] | set[str] = frozenset(),
     wait: bool = False,
 ) -> dict:
-    """Run the jobs not yet finished, and the bound tasks (:class:`BoundTask`) of the
-    problems that jobs of ``bound_experiments`` run on and the store lacks, first (they
-    are the longest), then the jobs in :func:`seed_rounds`; returns counts {done, failed,
-    skipped, bounds}. The store is locked meanwhile (:func:`store.locked`; ``wait`` queues
+    """Run the jobs not yet finished, in :func:`seed_rounds`, and beside them
+    (:func:`beside`) the bound tasks (:class:`BoundTask`) of the problems that jobs of
+    ``bound_experiments`` run on and whose bound is neither stored nor shipped; returns
+    counts {done, failed, skipped, bounds (computed), bounds_shipped (copied from the
+    package)}. The store is locked meanwhile (:func:`store.locked`; ``wait`` queues
     behind another run)."""
     if isinstance(n_workers, bool) or (
         n_workers is not None and not (isinstance(n_workers, int) and n_workers >= 1)
@@ -1036,13 +1098,18 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
             todo.append(job)
             if why != "not run":
                 log(f"redo   {job.key}: {why}")
-    counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0}
+    counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0, "bounds_shipped": 0}
     if skipped:
         log(f"{skipped} finished job(s) found in {root}, skipped")
-    todo = [*record_scenarios(jobs, root, bound_experiments, hashes), *seed_rounds(todo)]
+    stored = set(store.read_references(root))
+    bound_tasks = record_scenarios(jobs, root, bound_experiments, hashes)
+    counts["bounds_shipped"] = len(set(store.read_references(root)) - stored)
+    if counts["bounds_shipped"]:
+        log(f"{counts['bounds_shipped']} certified bound(s) taken from the package's shipped files")
+    n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo) + len(bound_tasks)))
+    todo = beside(bound_tasks, seed_rounds(todo), n_workers)
     if not todo:
         return counts
-    n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo)))
     bar = tqdm(total=len(todo), desc="tasks", unit="task", disable=not progress)
 
     def on_done(summary: dict) -> None:
@@ -1050,7 +1117,8 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
             counts["bounds" if summary["status"] == "ok" else "failed"] += 1
         else:
             counts["done" if summary["status"] == "ok" else "failed"] += 1
-        bar.write(summary_line(summary)) if progress else log(summary_line(summary))
+        for line in [summary_line(summary), *summary.get("warnings", [])]:
+            bar.write(line) if progress else log(line)
         bar.update(1)
 
     try:
@@ -1061,6 +1129,21 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     finally:
         bar.close()
     return counts
+
+
+def beside(bound_tasks: list, jobs: list, n_workers: int) -> list:
+    """The run order of bound tasks and jobs: the bounds (minutes each) go beside the jobs,
+    not before them, so a run prints its first results at once: with n workers the first
+    bound is queued after n jobs and each further one after n more jobs (one worker: a
+    bound after every job). Bounds left when the jobs run out come last. Bounds that ship
+    with the package (:func:`record_scenarios`) are no tasks at all."""
+    jobs_before = max(1, n_workers)
+    out, queue = [], list(bound_tasks)
+    for i, job in enumerate(jobs, start=1):
+        out.append(job)
+        if queue and i % jobs_before == 0:
+            out.append(queue.pop(0))
+    return out + queue
 
 
 def seed_rounds(jobs: list[Job]) -> list[Job]:

@@ -1,6 +1,6 @@
 """The results store: one directory per job, written atomically.
 
-Layout under the store root (``--out``, default ``reports/<profile>/``)::
+Layout under the store root (``--out``, default ``runs/<profile>/``)::
 
     runs/<job-dir>/plan.npz      the plan (positions, tx_power_w), re-scorable
     runs/<job-dir>/curves.csv    per-episode training curves (learners only)
@@ -108,6 +108,11 @@ class Record:
     identity (scenario, scenario hash, user seed, M, T)."""
     error: str | None = None
     traceback: str | None = None
+    warnings: list = field(default_factory=list)
+    """The warnings the job raised while it ran (a solver's "Solution may be inaccurate",
+    say), once each: {category, message, where (file:line), count}; caught per job by the
+    runner (:func:`uavbench.runner.run_job`), printed once with the job's key and counted
+    in the report. Not part of the seal: they describe the run, not its results."""
     path: Path | None = field(default=None, compare=False)
     """The job directory the record was read from (not stored)."""
 
@@ -186,6 +191,9 @@ def _wrong_types(data: dict) -> list[str]:
     wrong += [
         k for k in _OBJECT_FIELDS if data.get(k) is not None and not isinstance(data[k], dict)
     ]
+    found = data.get("warnings", [])
+    if not isinstance(found, list) or not all(isinstance(w, dict) for w in found):
+        wrong.append("warnings")
     for k in ("wall_s", "r_min_bps"):
         value = data.get(k)
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):

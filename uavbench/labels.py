@@ -1,0 +1,90 @@
+"""The method labels the shipped profiles (and so the reports) use, e.g. ``sca-mpc`` or
+``matd3-takm``: each is a registered method with settings and, in a closed-loop
+experiment, a controller. ``python -m uavbench run LABEL`` runs the label as the
+profiles define it, and ``list`` shows what each label is."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+EXPERIMENT_SETTINGS = ("train_scenario",)
+"""Settings that belong to an experiment, not to the label (a learner trained on another
+scenario, for unseen layouts): left out of what ``run LABEL`` runs."""
+
+
+@dataclass(frozen=True)
+class Label:
+    """What a profile label stands for."""
+
+    label: str
+    method: str
+    config: dict = field(default_factory=dict)
+    """The label's settings, less :data:`EXPERIMENT_SETTINGS`."""
+    budget: str | None = None
+    """The label's own budget (``tuned`` for a ``-tuned`` label), None: the run's."""
+    controller: str | None = None
+    """The closed-loop controller, resolved (``replan``, ``track``, ``replay``), when every
+    experiment that uses the label flies it in the closed loop with that controller; None
+    when it is (also) part of the static benchmark."""
+    profiles: tuple[str, ...] = ()
+    """The shipped profiles that use it."""
+
+    def describe(self) -> str:
+        """E.g. "sca, closed loop with controller replan (profiles paper, quick)"."""
+        parts = [self.method]
+        parts += [f"{k}={v}" for k, v in sorted(self.config.items())]
+        if self.budget is not None:
+            parts.append(f"budget {self.budget}")
+        if self.controller is not None:
+            parts.append(f"closed loop with controller {self.controller}")
+        where = f"profile{'s' if len(self.profiles) > 1 else ''} {', '.join(self.profiles)}"
+        return f"{', '.join(parts)} ({where})"
+
+
+def _entries():
+    """(profile, label, method, config, budget, controller) of every labelled method entry
+    of the shipped profiles; the controller resolved, None in a static experiment."""
+    from .registry import METHODS, get_method
+    from .runner import available_profiles, load_profile
+
+    for name in available_profiles():
+        for exp in load_profile(name)["experiments"]:
+            if exp["methods"] == "all":
+                continue
+            for entry in exp["methods"]:
+                if isinstance(entry, str) or entry.get("label", entry["method"]) in METHODS:
+                    continue
+                config = {
+                    k: v for k, v in entry.get("config", {}).items() if k not in EXPERIMENT_SETTINGS
+                }
+                controller = None
+                if exp.get("closed_loop"):
+                    controller = entry.get("controller", "auto")
+                    if controller == "auto":
+                        has_feedback = get_method(entry["method"]).controller is not None
+                        controller = "replan" if has_feedback else "replay"
+                yield name, entry["label"], entry["method"], config, entry.get("budget"), controller
+
+
+def profile_labels() -> dict[str, Label]:
+    """Every label of the shipped profiles that is not itself a method name, by label. A
+    label the profiles define in two different ways (other method, settings or budget) is
+    left out: ``run`` could not tell which is meant."""
+    seen: dict[str, dict] = {}
+    for profile, label, method, config, budget, controller in _entries():
+        what = (method, config, budget)
+        slot = seen.setdefault(label, {"what": what, "controllers": set(), "profiles": []})
+        if slot["what"] != what:
+            slot["clash"] = True
+        slot["controllers"].add(controller)
+        if profile not in slot["profiles"]:
+            slot["profiles"].append(profile)
+    out = {}
+    for label, slot in sorted(seen.items()):
+        if slot.get("clash"):
+            continue
+        method, config, budget = slot["what"]
+        loops = slot["controllers"]
+        controller = next(iter(loops)) if len(loops) == 1 else None
+        out[label] = Label(label, method, config, budget, controller, tuple(slot["profiles"]))
+    return out
