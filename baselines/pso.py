@@ -11,9 +11,16 @@ becomes ``positions[t]`` and ``tx_power_w[t-1]`` of the plan.
   The speed limit and the power range of SPEC 6 hold by construction. Threats,
   collisions and leaving the area do not: the safety penalty of the reward prices
   them, as in the paper, and the swarm's decision is used as is (no clipping).
-* Cost: minus the slot reward of paper eq. 22 (SPEC 7) from the shared evaluator,
-  for the whole swarm in one vectorised call per PSO iteration
-  (:class:`SlotObjective`, optionally split over threads).
+* Cost: minus the slot reward of paper eq. 22 (SPEC 7), for the whole swarm in one
+  vectorised call per PSO iteration (:class:`SlotObjective`, optionally split over
+  threads). It is the shared evaluator's number bit for bit, computed by the exact
+  fast kernel of :mod:`baselines.pso_kernel`: within one slot every particle keeps
+  each UAV within V_max * delta_t (3 m) of where it is, so bounds on the channel gain
+  over those discs settle almost every user's association (SPEC 3) without computing
+  it, and only the serving UAV's gain is computed for each (particle, user) pair
+  (N x K gains instead of N x M x K). :data:`KERNEL` = ``full`` scores with the
+  evaluator's ``score_slots`` instead; the plans are the same, bit for bit
+  (``tests/test_pso.py``; docs/performance.md has the speed).
 * Budgets: the paper's N_p = 250 particles, I = 400 iterations per slot,
   w = 0.7, c1 = c2 = 1.5; ``quick`` is 20 x 15.
 
@@ -63,6 +70,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from uavbench.baselines.pso_kernel import swarm_rewards
 from uavbench.closedloop import FLOP_PER_LINK, Command
 from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, score_slots
 from uavbench.geometry import decode_actions
@@ -85,6 +93,12 @@ MAX_PART_LINKS = 1 << 18
 """Most links (particle x UAV x user) scored in one evaluator call. On the paper
 scenario, parts of 64..125 particles (100k..200k links) were fastest on one core,
 whole swarms of 250 (400k links) about 20 % slower."""
+KERNELS = ("fast", "full")
+KERNEL = "fast"
+"""How :class:`SlotObjective` scores a swarm unless told: ``fast``, the exact kernel of
+:mod:`baselines.pso_kernel` (the channel only where the association can change), or
+``full``, the evaluator's ``score_slots`` on every link. Both give the same bits; ``full``
+is kept for the tests and the benchmark that compare them."""
 BAD_COST = 1e6
 """Stand-in for a non-finite cost (never seen: the evaluator is finite on finite
 input); counted in the stats as ``nonfinite_costs``."""
@@ -187,9 +201,11 @@ class SlotObjective:
 
     Called by pyswarms as ``objective(x, prev_m=...)`` with decisions x (N, D),
     D = 2M (GPSO) or 3M (OPSO), and ``prev_m`` (M, 2) m the fleet's current
-    positions; returns the costs (N,). The swarm is scored by the evaluator's
-    ``score_slots`` (the decoded input is finite and non-negative by
-    construction, so its checks are skipped) in the parts of :func:`swarm_parts`;
+    positions; returns the costs (N,). The swarm is scored by the exact fast kernel
+    (:func:`~baselines.pso_kernel.swarm_rewards`) or, with ``kernel="full"``, the
+    evaluator's ``score_slots`` (the same bits; default :data:`KERNEL`; the decoded
+    input is finite and non-negative by construction, so the evaluator's checks are
+    skipped) in the parts of :func:`swarm_parts`;
     with ``threads > 1`` the parts run in a thread pool (numpy's ufuncs release
     the GIL). Slots are independent in the evaluator, so the costs are identical
     for any split. Use as a context manager to shut the pool down.
@@ -198,7 +214,17 @@ class SlotObjective:
     ``seconds`` (wall time inside the objective), ``nonfinite`` (cleaned costs).
     """
 
-    def __init__(self, scenario, n_uavs: int, optimise_power: bool, threads: int = 1):
+    def __init__(
+        self,
+        scenario,
+        n_uavs: int,
+        optimise_power: bool,
+        threads: int = 1,
+        kernel: str | None = None,
+    ):
+        self.kernel = KERNEL if kernel is None else kernel
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
         self.scenario = scenario
         self.n_uavs = n_uavs
         self.optimise_power = optimise_power
@@ -246,9 +272,10 @@ class SlotObjective:
         def score(part: slice) -> np.ndarray:
             n = part.stop - part.start
             world = None if self.world is None else self.world.broadcast(n)
-            return score_slots(
-                self.scenario, positions[part], prev[part], power[part], world
-            ).reward
+            args = (self.scenario, positions[part], prev[part], power[part], world)
+            if self.kernel == "fast":
+                return swarm_rewards(*args)
+            return score_slots(*args).reward
 
         if self._pool is None or len(parts) == 1:
             return np.concatenate([score(part) for part in parts])

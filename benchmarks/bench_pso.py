@@ -2,18 +2,23 @@
 
 The paper budget is 100 slots x 250 particles x 400 iterations = 10^7 particle
 evaluations per episode (1.6 * 10^10 links on `paper`, M = 4, K = 400). This
-script measures, on one scenario:
+script measures, on one scenario, the two objective kernels side by side (``full``:
+the evaluator's ``score_slots`` on every link; ``fast``: the exact kernel of
+baselines/pso_kernel.py, the channel only where the association can change):
 
 * the objective's throughput in particle evaluations per second: one unsplit
   ``slot_metrics`` call per swarm (with input checks, the plain way), one unsplit
-  ``score_slots`` call, and :class:`baselines.pso.SlotObjective` with 1 and
-  ``--threads`` threads (the swarm split into cache-sized parts / halves);
-* one slot at the given budget (default the paper's 250 x 400): wall time and
-  the share spent in pyswarms itself (swarm update, bookkeeping) versus the
-  objective; the episode time is estimated as T times that slot;
-* with ``--episode``, the whole episode through ``ub.run_method`` (minutes on
-  2 cores; the machine may be shared, so run it deliberately), scored against
-  ``hover``.
+  ``score_slots`` call, one unsplit ``swarm_rewards`` call (the fast kernel), and
+  :class:`baselines.pso.SlotObjective` with each kernel on 1 and ``--threads``
+  threads (the swarm split into cache-sized parts / halves); every case is checked
+  to give the same rewards bit for bit;
+* one slot at the given budget (default the paper's 250 x 400) with each kernel: wall
+  time and the share spent in pyswarms itself (swarm update, bookkeeping) versus the
+  objective, and whether both kernels found the same best decision; the episode time
+  is estimated as T times that slot;
+* with ``--episode``, the whole episode through ``ub.run_method`` with the default
+  (fast) kernel (minutes on 2 cores; the machine may be shared, so run it
+  deliberately), scored against ``hover``.
 
     nice python benchmarks/bench_pso.py [--episode] [--method gpso] [--threads 2]
 """
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 
 import numpy as np
 from timing import best_time
@@ -29,12 +35,14 @@ from timing import best_time
 import uavbench as ub
 from uavbench.baselines.pso import (
     BUDGETS,
+    KERNELS,
     SlotObjective,
     _global_best_pso,
     initial_swarm,
     optimise_slot,
     seeded_global_numpy,
 )
+from uavbench.baselines.pso_kernel import swarm_rewards
 from uavbench.evaluator import score_slots
 from uavbench.registry import get_method
 
@@ -54,68 +62,82 @@ def objective_rows(sc, problem, optimise_power, n_particles, threads, calls) -> 
     m, k = problem.n_uavs, sc.n_users
     x = rng.uniform(size=(n_particles, (3 if optimise_power else 2) * m))
     prev = problem.start
-    rows = []
-    with SlotObjective(sc, m, optimise_power, threads=1) as one:
+    with SlotObjective(sc, m, optimise_power) as one:
         pos, power = one.decode(x, prev)
-        prev_b = np.broadcast_to(prev, pos.shape)
-        cases = [
-            ("slot_metrics, whole swarm", lambda: ub.slot_metrics(sc, pos, prev_b, power)),
-            ("score_slots, whole swarm", lambda: score_slots(sc, pos, prev_b, power)),
-            ("SlotObjective, 1 thread", lambda: one(x, prev)),
-        ]
-        for name, fn in cases:
-            dt = best_time(fn, calls)
-            rows.append(
-                (
-                    f"objective: {name}",
-                    f"{n_particles / dt:,.0f}",
-                    f"particle-evals/s ({n_particles * m * k / dt:.3g} links/s)",
-                )
+    prev_b = np.broadcast_to(prev, pos.shape)
+    cases = [
+        ("slot_metrics, whole swarm", lambda: ub.slot_metrics(sc, pos, prev_b, power).reward),
+        ("score_slots, whole swarm", lambda: score_slots(sc, pos, prev_b, power).reward),
+        ("swarm_rewards (fast), whole swarm", lambda: swarm_rewards(sc, pos, prev_b, power)),
+    ]
+    objectives = [
+        (f"SlotObjective {kernel}, {n} thread(s)", SlotObjective(sc, m, optimise_power, n, kernel))
+        for n in sorted({1, threads})
+        for kernel in KERNELS[::-1]  # full (the evaluator) first
+    ]
+    cases += [(name, functools.partial(lambda o: -o(x, prev), obj)) for name, obj in objectives]
+    rows, reference, seconds = [], None, {}
+    for name, fn in cases:
+        reward = fn()
+        reference = reward if reference is None else reference
+        if not np.array_equal(reward, reference):
+            raise RuntimeError(f"{name}: the rewards differ from slot_metrics'")
+        dt = seconds[name] = best_time(fn, calls)
+        rows.append(
+            (
+                f"objective: {name}",
+                f"{n_particles / dt:,.0f}",
+                f"particle-evals/s ({n_particles * m * k / dt:.3g} links/s)",
             )
-    if threads > 1:
-        with SlotObjective(sc, m, optimise_power, threads=threads) as many:
-            dt = best_time(lambda: many(x, prev), calls)
-            rows.append(
-                (
-                    f"objective: SlotObjective, {threads} threads",
-                    f"{n_particles / dt:,.0f}",
-                    f"particle-evals/s ({n_particles * m * k / dt:.3g} links/s)",
-                )
-            )
+        )
+    for _, obj in objectives:
+        obj.__exit__(None, None, None)
+    for n in sorted({1, threads}):
+        full, fast = (seconds[f"SlotObjective {kernel}, {n} thread(s)"] for kernel in KERNELS[::-1])
+        rows.append((f"objective speed-up, {n} thread(s)", f"{full / fast:.2f}", "x (full / fast)"))
     return rows
 
 
 def slot_rows(sc, problem, optimise_power, settings, seed) -> list:
     m, t_slots = problem.n_uavs, sc.params.n_slots
-    rng = np.random.default_rng(seed)
     n, iters = settings.n_particles, settings.iterations
     _global_best_pso()  # import pyswarms before timing
-    with (
-        SlotObjective(sc, m, optimise_power, settings.threads) as objective,
-        seeded_global_numpy(np.random.SeedSequence(seed)),
-    ):
-        init = initial_swarm(rng, n, m, optimise_power, None)
-        res = optimise_slot(objective, problem.start, init, settings)
-    pyswarms_s = res.wall_s - res.objective_s
-    return [
-        (f"one slot {n} x {iters}: wall", f"{res.wall_s:.2f}", "s"),
-        (
-            "one slot: in the objective",
-            f"{res.objective_s:.2f}",
-            f"s ({n * iters / res.objective_s:,.0f} particle-evals/s)",
-        ),
-        (
-            "one slot: in pyswarms itself",
-            f"{pyswarms_s:.3f}",
-            f"s ({100 * pyswarms_s / res.wall_s:.1f} % of the slot)",
-        ),
-        ("one slot: best reward (eq. 22)", f"{res.reward:.4f}", ""),
-        (
-            f"episode estimate ({t_slots} slots)",
-            f"{t_slots * res.wall_s / 60:.1f}",
-            f"min (target < 10 min; {settings.threads} thread(s))",
-        ),
+    rows, results = [], {}
+    for kernel in KERNELS[::-1]:  # full first: the old path
+        rng = np.random.default_rng(seed)
+        with (
+            SlotObjective(sc, m, optimise_power, settings.threads, kernel) as objective,
+            seeded_global_numpy(np.random.SeedSequence(seed)),
+        ):
+            init = initial_swarm(rng, n, m, optimise_power, None)
+            res = results[kernel] = optimise_slot(objective, problem.start, init, settings)
+        pyswarms_s = res.wall_s - res.objective_s
+        rows += [
+            (f"one slot {n} x {iters}, {kernel}: wall", f"{res.wall_s:.2f}", "s"),
+            (
+                f"one slot, {kernel}: in the objective",
+                f"{res.objective_s:.2f}",
+                f"s ({n * iters / res.objective_s:,.0f} particle-evals/s)",
+            ),
+            (
+                f"one slot, {kernel}: in pyswarms itself",
+                f"{pyswarms_s:.3f}",
+                f"s ({100 * pyswarms_s / res.wall_s:.1f} % of the slot)",
+            ),
+            (f"one slot, {kernel}: best reward (eq. 22)", f"{res.reward:.4f}", ""),
+            (
+                f"episode estimate, {kernel} ({t_slots} slots)",
+                f"{t_slots * res.wall_s / 60:.1f}",
+                f"min ({settings.threads} thread(s))",
+            ),
+        ]
+    full, fast = results["full"], results["fast"]
+    same = np.array_equal(full.decision, fast.decision) and full.reward == fast.reward
+    rows += [
+        ("one slot: speed-up", f"{full.wall_s / fast.wall_s:.2f}", "x wall (full / fast)"),
+        ("one slot: same best decision", "yes" if same else "NO", "bit for bit"),
     ]
+    return rows
 
 
 def episode_rows(sc, method, settings, seed) -> list:
