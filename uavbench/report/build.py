@@ -20,7 +20,7 @@ from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
 from ..tuning import is_tuned, read_all_tuned
-from . import comparisons, figures, robustness, tables
+from . import comparisons, figures, findings, robustness, tables
 from . import html as html_page
 from . import tuning as tuning_report
 
@@ -99,8 +99,8 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
             tuning_report.tuning_table(records, tuned),
             "Equal tuning budgets: default and tuned budgets on held-out layouts and seeds",
         )
-    texts = [
-        (tex_dir / f"{name}.tex", tables.to_latex(df, caption, f"tab:{name}"))
+    texts = [  # a table too wide for a two-column page is split into parts (latex.SPLITS)
+        (tex_dir / f"{name}.tex", tables.latex_tables(name, df, caption))
         for name, (df, caption) in named.items()
     ]
     figs, captions = _figures(records, facts, fig_dir, pdf)
@@ -131,9 +131,23 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         n = sorted({len(r) for r in robustness.cell_runs(loop).values()})
         captions["robustness"] = (
             "Closed loop: EE and unsafe slots against each disturbance's level, the mean "
-            f"over {_span(n)} run(s) per point with its 95 % bootstrap band."
+            f"over {_span(n)} run(s) per point with its 95 % bootstrap band; level 0 is "
+            "the method undisturbed (`calm` on the compute axis, whose processors go from "
+            "the fastest to the slowest), and a hollow marker a level where not every run "
+            "is feasible."
         )
-    md = _markdown(root, every, named, figs, _paper_sweep(references), scores, captions, superseded)
+    findings_md = findings.markdown(records, loop, references, scores)
+    md = _markdown(
+        root,
+        every,
+        named,
+        figs,
+        _paper_sweep(references),
+        scores,
+        captions,
+        superseded,
+        findings_md=findings_md,
+    )
     md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
     md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
     page = html_page.render(
@@ -142,6 +156,7 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
         named,
         figs,
         captions,
+        findings_md=findings_md,
     )
     # tables, the page and the report move into place together, REPORT.md last
     texts += [
@@ -280,7 +295,9 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[lis
         main = {k: v for k, v in iterative.items() if k.split("/")[1] in ("paper", "tiny")}
         written += figures.convergence(main or iterative, fig_dir / "convergence.png", pdf)
         captions["convergence"] = (
-            f"Convergence of the iterative solvers: {len(main or iterative)} run(s)."
+            f"Convergence of the iterative solvers: {len(main or iterative)} run(s), the EE "
+            "(Mbit/J) of each iteration; a step's predicted gain, where logged, on the "
+            "right axis."
         )
     for exp, xlabel in (
         ("user-sweep", "scenario (users, fleet)"),
@@ -442,12 +459,23 @@ def _robustness_markdown(named: dict, sentences: list[str]) -> str:
 
 
 def _markdown(
-    root: Path, records, named, figs, paper_sweep, scores, captions: dict, superseded: int = 0
+    root: Path,
+    records,
+    named,
+    figs,
+    paper_sweep,
+    scores,
+    captions: dict,
+    superseded: int = 0,
+    findings_md: str = "",
 ) -> str:
+    """REPORT.md: the title, the findings (:mod:`uavbench.report.findings`), then the
+    provenance line, the tables and the figures."""
     failed = [r for r in records if not r.ok]
     lines = [
         f"# uavbench report: {root.name}",
         "",
+        *([findings_md, ""] if findings_md else []),
         _provenance_line(root, records, superseded),
         "",
         "## Energy efficiency",

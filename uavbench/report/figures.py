@@ -164,18 +164,73 @@ def _without_seed(run_name: str) -> str:
     return head if head and tail[:1] == "s" and tail[1:].isdigit() else run_name
 
 
+CONVERGENCE_CURVES = {
+    "ee_at_iterate": ("EE at the iterate the step starts from", "ee"),
+    "surrogate_ee": ("surrogate optimum (lower bound on the position step's EE)", "ee"),
+    "ee_fixed": ("EE after the iteration (fixed association)", "ee"),
+    "ee_eval": ("EE after the iteration (evaluator)", "ee"),
+    "predicted_gain": ("predicted EE gain of the step", "gain"),
+}
+"""What the optimisers' per-iteration columns (bit/J each) are, for the legend, and which
+axis shows them: ``ee`` the EE axis, ``gain`` a second axis for step sizes (a gain is
+orders of magnitude below the EE). Other columns go on the second axis, by name."""
+
+
 def convergence(curves: dict[str, dict], path: str | Path, pdf: bool = False) -> list[Path]:
-    """Per-iteration curves of optimisers (every numeric column vs iteration), a panel per run."""
+    """Per-iteration curves of the iterative solvers, a panel per run (``label/scenario/sN``):
+    the EE columns in Mbit/J on the left axis, a step's predicted gain (Mbit/J) and any
+    other numeric column on a right axis, integer iteration ticks from 1, one legend
+    below that says what each curve is."""
+    from matplotlib.ticker import MaxNLocator
+
     plt = _plt()
     n = len(curves)
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 3.6), squeeze=False, layout="constrained")
+    legend = {}
     for ax, (name, c) in zip(axes[0], curves.items(), strict=True):
-        for key, values in c.items():
-            ax.plot(np.arange(len(values)), values, lw=1.2, marker=".", label=key)
+        twin = None
+        for i, (key, values) in enumerate(c.items()):
+            y = np.array([v if isinstance(v, (int, float)) else np.nan for v in values], float)
+            if not np.isfinite(y).any():
+                continue
+            text, kind = CONVERGENCE_CURVES.get(key, (key.replace("_", " "), "other"))
+            if kind != "ee" and twin is None:
+                twin = ax.twinx()
+                twin.set_ylabel("predicted gain (Mbit/J)" if kind == "gain" else "other")
+            target = ax if kind == "ee" else twin
+            scale = 1e-6 if kind in ("ee", "gain") else 1.0
+            (line,) = target.plot(
+                np.arange(1, len(y) + 1),
+                y * scale,
+                lw=1.4,
+                marker="o",
+                ms=3,
+                color=f"C{i % 10}",
+                ls="-" if kind == "ee" else "--",
+                label=text,
+            )
+            legend.setdefault(text, line)
         ax.set_xlabel("iteration")
-        ax.set_title(name, fontsize=9)
-        ax.legend(fontsize=7)
+        ax.set_ylabel("EE (Mbit/J)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.set_title(_run_title(name), fontsize=9)
+    fig.legend(
+        legend.values(),
+        legend.keys(),
+        loc="outside lower center",
+        ncol=min(n, 2, len(legend)),
+        fontsize=7,
+    )
     return save(fig, path, pdf)
+
+
+def _run_title(run_name: str) -> str:
+    """``sca/paper/s0`` -> "sca on paper, seed 0" (the name itself otherwise)."""
+    parts = run_name.split("/")
+    if len(parts) == 3 and parts[2][:1] == "s" and parts[2][1:].isdigit():
+        return f"{parts[0]} on {parts[1]}, seed {parts[2][1:]}"
+    return run_name
 
 
 def rate_distribution(
@@ -247,6 +302,11 @@ def power_sweep(sweeps: dict[str, dict], path: str | Path, pdf: bool = False) ->
     return save(fig, path, pdf)
 
 
+PROFILE_STYLES = ("-", "--", "-.", ":")
+"""Line styles of the performance profiles, cycled with the colours (tab10): lines that
+coincide (methods at the same EE) stay apart by their dashes."""
+
+
 def performance_profiles(
     profiles: dict[str, tuple],
     thresholds: np.ndarray,
@@ -255,19 +315,36 @@ def performance_profiles(
     title: str | None = None,
 ) -> list[Path]:
     """Share of runs whose normalised EE exceeds each threshold, one step line per method
-    with its 95 % stratified bootstrap band (Agarwal et al. 2021)."""
+    with its 95 % stratified bootstrap band (Agarwal et al. 2021). The bands are light
+    (alpha 0.07, no edge) and drawn first; the lines go on top, each method with its own
+    colour and line style."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8.4, 4.0), layout="constrained")
-    for name, (frac, low, high) in profiles.items():
-        (line,) = ax.step(thresholds, frac, where="post", lw=1.2, label=name)
+    styles = {
+        name: (f"C{i % 10}", PROFILE_STYLES[(i + i // 10) % len(PROFILE_STYLES)])
+        for i, name in enumerate(profiles)
+    }
+    for name, (_, low, high) in profiles.items():
         ax.fill_between(
-            thresholds, low, high, step="post", color=line.get_color(), alpha=0.15, lw=0
+            thresholds,
+            low,
+            high,
+            step="post",
+            color=styles[name][0],
+            alpha=0.07,
+            lw=0,
+            edgecolor="none",
+            zorder=1,
         )
+    for name, (frac, _, _) in profiles.items():
+        colour, ls = styles[name]
+        ax.step(thresholds, frac, where="post", lw=1.6, color=colour, ls=ls, zorder=3, label=name)
     if title:
         ax.set_title(title, fontsize=9)
     ax.set_xlabel("EE / reference (certified bound, else best known)")
     ax.set_ylabel("fraction of runs above")
     ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.25, lw=0.5)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the curves
     return save(fig, path, pdf)
 
@@ -277,13 +354,17 @@ def robustness(
     path: str | Path,
     pdf: bool = False,
     units: dict[str, str] | None = None,
-    log_x: tuple[str, ...] = ("compute",),
+    categorical: tuple[str, ...] = ("compute",),
+    descending: tuple[str, ...] = ("compute",),
 ) -> list[Path]:
     """EE (top row) and unsafe slots (bottom row) against each disturbance's level, one
     line per method with its 95 % bootstrap band over seeds (closed-loop track); each
     method has its own colour and marker (up to 20 methods), and a hollow marker is a
-    level where not every run is feasible. A disturbance in ``log_x`` gets a log axis and
-    no level-0 point (its undisturbed case is the infinitely fast processor)."""
+    level where not every run is feasible. Level 0 is the undisturbed run. A disturbance
+    in ``categorical`` puts its levels at equal steps, "calm" first (a processor's FLOP/s:
+    the calm case, an infinitely fast one, has no place on a FLOP/s axis), from the
+    largest level down for one in ``descending`` (so the disturbance grows to the right
+    in every panel)."""
     plt = _plt()
     dists = sorted(curves)
     fig, axes = plt.subplots(
@@ -295,40 +376,17 @@ def robustness(
         label: (colours[i % len(colours)], "osD^v<>ph*"[i % 10]) for i, label in enumerate(labels)
     }
     for col, dist in enumerate(dists):
+        where, ticks = level_positions(curves[dist], dist in categorical, dist in descending)
         for label, pts in sorted(curves[dist].items()):
-            colour, marker = style[label]
-            if dist in log_x:
-                pts = [p for p in pts if p[0] > 0]
-            x = np.array([p[0] for p in pts])
-            order = np.argsort(x)
-            pts = [pts[i] for i in order]
-            x = x[order]
-            for row, (mid, lo, hi) in enumerate(((1, 2, 3), (4, 5, 6))):
-                scale = 1e6 if row == 0 else 1.0
-                y = np.array([p[mid] for p in pts]) / scale
-                axes[row, col].plot(x, y, color=colour, lw=1.2, label=label)
-                feasible = np.array([bool(p[7]) if len(p) > 7 else True for p in pts])
-                for filled in (True, False):
-                    sel = feasible == filled
-                    axes[row, col].scatter(
-                        x[sel],
-                        y[sel],
-                        marker=marker,
-                        s=22,
-                        edgecolors=colour,
-                        facecolors=colour if filled else "none",
-                        zorder=3,
-                    )
-                low = np.array([p[lo] for p in pts]) / scale
-                high = np.array([p[hi] for p in pts]) / scale
-                if np.isfinite(low).all():
-                    axes[row, col].fill_between(x, low, high, color=colour, alpha=0.12)
-        if dist in log_x:
-            for row in range(2):
-                axes[row, col].set_xscale("log")
-        axes[0, col].set_title(dist)
+            _robustness_lines(axes[:, col], pts, where, style[label])
         unit = (units or {}).get(dist, "")
-        axes[1, col].set_xlabel(f"level ({unit})" if unit else "level")
+        for ax in axes[:, col]:
+            if ticks:
+                ax.set_xticks([x for x, _ in ticks], [t for _, t in ticks])
+                ax.set_xlim(-0.5, len(ticks) - 0.5)
+        axes[0, col].set_title(dist)
+        note = ", decreasing" if ticks and dist in descending else ""
+        axes[1, col].set_xlabel(f"level ({unit}{note})" if unit else "level")
     axes[0, 0].set_ylabel("EE (Mbit/J)")
     axes[1, 0].set_ylabel("unsafe slots (%)")
     handles = [
@@ -344,3 +402,45 @@ def robustness(
     fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=7)
     fig.tight_layout(rect=(0, 0.04 + 0.035 * math.ceil(len(handles) / ncol), 1, 1))
     return save(fig, path, pdf)
+
+
+def level_positions(
+    per_label: dict[str, list[tuple]], categorical: bool, descending: bool
+) -> tuple[dict[float, float], list[tuple[int, str]] | None]:
+    """Where each level of a disturbance goes on x, and the tick labels of a categorical
+    axis (None for a numeric one): categorical levels at 0, 1, ... -- "calm" (level 0)
+    first, then the others ascending, or descending when ``descending``."""
+    levels = sorted({float(p[0]) for pts in per_label.values() for p in pts})
+    if not categorical:
+        return {lv: lv for lv in levels}, None
+    order = [lv for lv in levels if lv == 0.0]
+    order += sorted((lv for lv in levels if lv != 0.0), reverse=descending)
+    ticks = [(i, "calm" if lv == 0.0 else f"{lv:.3g}") for i, lv in enumerate(order)]
+    return {lv: float(i) for i, lv in enumerate(order)}, ticks
+
+
+def _robustness_lines(axes, pts, where: dict[float, float], style) -> None:
+    """One method's EE (``axes[0]``) and unsafe-slot (``axes[1]``) line, markers (hollow
+    where not every run is feasible) and band, at the x of ``where``."""
+    colour, marker = style
+    pts = sorted(pts, key=lambda p: where[float(p[0])])
+    x = np.array([where[float(p[0])] for p in pts])
+    feasible = np.array([bool(p[7]) if len(p) > 7 else True for p in pts])
+    for ax, (mid, lo, hi), scale in zip(axes, ((1, 2, 3), (4, 5, 6)), (1e6, 1.0), strict=True):
+        y = np.array([p[mid] for p in pts]) / scale
+        ax.plot(x, y, color=colour, lw=1.2)
+        for filled in (True, False):
+            sel = feasible == filled
+            ax.scatter(
+                x[sel],
+                y[sel],
+                marker=marker,
+                s=22,
+                edgecolors=colour,
+                facecolors=colour if filled else "none",
+                zorder=3,
+            )
+        low = np.array([p[lo] for p in pts]) / scale
+        high = np.array([p[hi] for p in pts]) / scale
+        if np.isfinite(low).all():
+            ax.fill_between(x, low, high, color=colour, alpha=0.12, lw=0)

@@ -3,14 +3,14 @@
 Every metric in these tables is a field the shared evaluator wrote into a
 record (``record["metrics"]``); nothing here computes EE, coverage or a
 violation. Each table is a pandas DataFrame of display strings, rendered to
-Markdown by :func:`to_markdown` and to booktabs LaTeX by :func:`to_latex`.
+Markdown by :func:`to_markdown` and to booktabs LaTeX by :func:`to_latex` and
+:func:`latex_tables` (:mod:`uavbench.report.latex`, re-exported here).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import re
 import warnings
 from collections import defaultdict
 from importlib import resources
@@ -20,6 +20,7 @@ import pandas as pd
 from scipy import stats as sstats
 
 from ..store import Record, problem_key
+from .latex import LATEX_PREAMBLE, latex_tables, numeric_column, to_latex  # noqa: F401
 
 GROUP = ("experiment", "label", "scenario_label")
 
@@ -510,63 +511,3 @@ def to_markdown(df: pd.DataFrame) -> str:
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
-_NUMBER = r"-?\d+(?:\.\d+)?(?:e[+-]?\d+)?"
-NUMERIC_CELL = re.compile(
-    rf"^(?:{_NUMBER}\*?(?: \[{_NUMBER}, {_NUMBER}\])?(?: \(n=\d+\))?|\d+/\d+)$"
-)
-"""A number, with an optional rank mark *, 95 % interval and run count, or a count k/n."""
-
-
-def _numeric_column(values) -> bool:
-    """True when every cell is numeric (:data:`NUMERIC_CELL`), "-" or "infeasible", and at
-    least one is numeric."""
-    cells = [str(v).strip() for v in values]
-    numbers = 0
-    for c in cells:
-        if c in ("-", "infeasible"):
-            continue
-        if not NUMERIC_CELL.match(c):
-            return False
-        numbers += 1
-    return numbers > 0
-
-
-LATEX_PREAMBLE = "\\usepackage[T1]{fontenc}\n\\usepackage{booktabs}\n\\usepackage{adjustbox}"
-"""What a document needs to ``\\input`` the tables (every table is a ``table*`` whose
-tabular is shrunk to the text width when wider: it fits a two-column page by
-construction)."""
-
-
-def to_latex(df: pd.DataFrame, caption: str, label: str) -> str:
-    """One ``\\input``-able booktabs ``table*`` (strings escaped for LaTeX): numeric
-    columns right-aligned (their cells share the significant digits of :func:`_fmt`),
-    text columns left-aligned, and the tabular capped at the text width."""
-    if df.empty:
-        df = pd.DataFrame({"note": ["no rows"]})
-    align = "".join("r" if _numeric_column(df[c]) else "l" for c in df.columns)
-    tabular = df.to_latex(index=False, escape=True, column_format=align)
-    for text, latex in (("\\textasciicircum 2", "$^2$"), (">", "$>$"), ("<", "$<$")):
-        tabular = tabular.replace(text, latex)
-    return (
-        "\\begin{table*}[htbp]\n\\centering\\small\n"
-        f"\\caption{{{_latex_escape(caption)}}}\n\\label{{{label}}}\n"
-        "\\begin{adjustbox}{max width=\\textwidth}\n"
-        f"{tabular}"
-        "\\end{adjustbox}\n\\end{table*}\n"
-    )
-
-
-def _latex_escape(text: str) -> str:
-    for a, b in (
-        ("\\", "\\textbackslash{}"),
-        ("&", "\\&"),
-        ("%", "\\%"),
-        ("_", "\\_"),
-        ("#", "\\#"),
-        (">", "$>$"),
-        ("<", "$<$"),
-    ):
-        text = text.replace(a, b)
-    return text
