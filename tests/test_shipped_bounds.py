@@ -91,14 +91,15 @@ def test_every_shipped_bound_equals_a_fresh_computation(problems):
 
 def test_run_all_takes_the_shipped_bound_instead_of_computing_it(tmp_path, problems):
     """The problems of the quick profile's bound experiments need no bound task: their
-    files are copied into the store, byte-equal in content to the shipped ones."""
+    files are copied into the store, equal to the shipped ones but for the mark that says
+    so, which the report's gap table shows beside the bound's wall time."""
     profile = load_profile("quick")
     jobs, _ = expand_jobs(profile, experiments=["main"], methods=["hover"], seeds=[0])
     tasks = record_scenarios(jobs, tmp_path, bound_experiments(profile))
     assert tasks == []
     stored = store.read_references(tmp_path)
     shipped = shipped_references()
-    assert stored and all(stored[k] == shipped[k] for k in stored)
+    assert stored and all(stored[k] == {**shipped[k], "shipped": True} for k in stored)
     assert record_scenarios(jobs, tmp_path / "b", bound_experiments(profile), use_shipped=False)
     lines = []
     counts = run_jobs(
@@ -111,5 +112,8 @@ def test_run_all_takes_the_shipped_bound_instead_of_computing_it(tmp_path, probl
     )
     assert counts["bounds"] == 0 and counts["bounds_shipped"] == 1, counts
     assert any("taken from the package's shipped files" in line for line in lines), lines
+    from uavbench.report.tables import _bound_wall
+
+    assert all(_bound_wall(refs).endswith(" (shipped)") for refs in stored.values())
     facts = store.read_scenario_facts(tmp_path)
     assert all(f.get("bound_version") == BOUND_VERSION for f in facts if "bound_key" in f)

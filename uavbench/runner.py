@@ -899,7 +899,7 @@ def record_scenarios(
             store.write_scenario_facts(root, name, facts)
         bkey = facts.get("bound_key")
         if key in wants_bound and bkey in shipped and bkey not in stored_bounds:
-            store.write_references(root, shipped[bkey])  # shipped: computed already
+            store.write_references(root, {**shipped[bkey], "shipped": True})  # computed once
             stored_bounds.add(bkey)
         if key in wants_bound and facts["bound_key"] not in stored_bounds:
             tasks.setdefault(

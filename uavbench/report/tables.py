@@ -241,6 +241,13 @@ def best_certified(records: list[Record], references: dict[str, dict]):
     return best
 
 
+def _bound_wall(refs: dict) -> str:
+    """The bound's computation time, s; for a bound shipped with the package (copied into
+    the store, not computed by this run) the time it took when it was computed, marked."""
+    wall = _fmt(refs["bounds"]["reachable"]["details"].get("wall_s"))
+    return f"{wall} (shipped)" if refs.get("shipped") else wall
+
+
 def gap_table(records: list[Record], references: dict[str, dict], labels: dict[str, str]):
     """Per problem with stored bounds: the three certified bounds, the best EE of a run the
     bounds cover (and who found it), and the optimality gap 1 - that EE / reachable bound.
@@ -260,7 +267,7 @@ def gap_table(records: list[Record], references: dict[str, dict], labels: dict[s
                 "best certified (Mbit/J)": "-" if ee is None else f"{ee / 1e6:.4f}",
                 "found by": who,
                 "gap (%)": "-" if ee is None else f"{100 * (1 - ee / reach):.2f}",
-                "bound wall (s)": _fmt(b["reachable"]["details"].get("wall_s")),
+                "bound wall (s)": _bound_wall(refs),
             }
         )
     return pd.DataFrame(rows)
@@ -386,7 +393,11 @@ GAP_TEXT = (
     "**best certified** is the highest EE of a run in this store that the bounds cover "
     "(a run from another start, such as a learner's random or pre-placed initialisation, "
     "or with a power below the floor, is not compared with them); **gap** = 1 - best "
-    "certified / reachable: no covered plan beats the best certified one by more than that."
+    "certified / reachable: no covered plan beats the best certified one by more than that. "
+    "**bound wall** is the time the bound took to compute; *(shipped)* marks a bound that "
+    "ships with the package (`uavbench/data/bounds`, keyed by everything the bound reads) "
+    "and was copied into the store instead of computed: its time is that of the machine "
+    "that computed it."
 )
 
 
