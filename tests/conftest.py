@@ -1,11 +1,46 @@
-"""Shared fixtures: scenarios are loaded once per session (they are immutable)."""
+"""Shared fixtures: scenarios are loaded once per session (they are immutable); the
+session fails when it leaves paths in the git work tree (:mod:`worktree`)."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
+import worktree
 
 import uavbench as ub
+
+TREE_BEFORE = pytest.StashKey[tuple]()
+"""(work tree root, its entries at session start), or (None, None) outside a checkout."""
+
+
+def pytest_sessionstart(session):
+    """The work tree's entries before anything is collected or run."""
+    root = worktree.git_root(Path(__file__).resolve().parent)
+    session.config.stash[TREE_BEFORE] = (root, worktree.tree_state(root) if root else None)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def clean_work_tree(request):
+    """After the last test: fail (an error at its teardown) naming every path the session
+    created in the git work tree, ignored ones included, caches excepted
+    (``UAVBENCH_TREE_CHECK=0`` turns it off)."""
+    yield
+    root, before = request.config.stash[TREE_BEFORE]
+    if root is None or os.environ.get("UAVBENCH_TREE_CHECK") == "0":
+        return
+    left = worktree.new_entries(before, worktree.tree_state(root))
+    if left:
+        listing = "\n".join(f"  {entry}" for entry in left)
+        pytest.fail(
+            f"the test session left {len(left)} path(s) in the work tree {root} "
+            f"(git status, ignored files included); a test must write under its tmp_path "
+            f"(pass --out, or cwd=tmp_path):\n{listing}\n(paths you made yourself while "
+            "the tests ran show too: then re-run, or set UAVBENCH_TREE_CHECK=0)",
+            pytrace=False,
+        )
 
 
 @pytest.fixture(scope="session")

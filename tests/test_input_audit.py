@@ -76,21 +76,23 @@ def test_an_implausible_disturbance_is_refused_unless_allowed(tmp_path, capsys):
     assert load_scenario(str(path)).disturbances.wind.mean_mps[0] == 1e300
 
 
-def test_every_config_flag_counts_and_a_key_given_twice_is_an_error(capsys):
-    args = ["run", "gpso", "--scenario", "tiny", "--json"]
+def test_every_config_flag_counts_and_a_key_given_twice_is_an_error(tmp_path, capsys):
+    args = ["run", "gpso", "--scenario", "tiny", "--json", "--out", str(tmp_path)]
     args += ["--config", "n_particles=4", "--config", "iterations=2", "w=1e-3"]
     assert main(args) == 0
     settings = json.loads(capsys.readouterr().out)["stats"]["settings"]
     assert (settings["n_particles"], settings["iterations"], settings["w"]) == (4, 2, 0.001)
-    twice = ["run", "gpso", "--scenario", "tiny", "--config", "w=0.5", "--config", "w=0.6"]
+    twice = ["run", "gpso", "--scenario", "tiny", "--out", str(tmp_path)]
+    twice += ["--config", "w=0.5", "--config", "w=0.6"]
     assert main(twice) == 2
     assert "--config w is given twice" in _error(capsys)
 
 
 @pytest.mark.parametrize("value", ["5", "true", "[1]", "''"])
-def test_a_learner_path_setting_of_another_type_is_one_line(value, capsys):
+def test_a_learner_path_setting_of_another_type_is_one_line(value, tmp_path, capsys):
     """`--config train_scenario=5` used to raise a TypeError traceback."""
     args = ["run", "matd3", "--scenario", "tiny", "--config", f"train_scenario={value}"]
+    args += ["--out", str(tmp_path)]
     assert main(args) == 2
     assert "train_scenario must be a non-empty string" in _error(capsys)
 
@@ -198,9 +200,9 @@ def test_profile_blocks_a_run_would_refuse_are_refused_by_the_dry_run(
         ["scenario", "show", "tiny", "--user-seed", "-3"],
     ],
 )
-def test_a_seed_flag_out_of_range_names_its_option(args, capsys):
+def test_a_seed_flag_out_of_range_names_its_option(args, tmp_path, capsys):
     """`deploy tiny --seed -1` used to print only 'expected non-negative integer'."""
-    assert main(args) == 2
+    assert main([*args, "--out", str(tmp_path)] if args[0] == "run" else args) == 2
     flag = next(a for a in args if a.endswith("seed"))
     assert f"{flag} must be an integer from 0 to 2**63 - 1" in _error(capsys)
 

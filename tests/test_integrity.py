@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from jobgate import Gate, gate_path, launch, running, workers
 
 import uavbench as ub
 from uavbench import store
@@ -22,7 +23,7 @@ from uavbench.atomic import commit_texts
 from uavbench.cli import main
 from uavbench.plan import PlanError
 from uavbench.report.build import build_report
-from uavbench.runner import expand_jobs, load_profile, run_jobs
+from uavbench.runner import expand_jobs, load_profile, run_job, run_jobs, seed_rounds
 
 TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
 
@@ -291,24 +292,73 @@ def test_a_second_run_all_on_the_same_store_refuses(tmp_path):
     assert out.stderr.count("\n") == 1
 
 
+def _blocked_flock_pids(lock: Path) -> set[int]:
+    """PIDs with a request for the flock of ``lock`` blocked in the kernel (the '->' lines
+    of /proc/locks: a process queued behind the holder)."""
+    ino = os.stat(lock).st_ino
+    pids = set()
+    for line in Path("/proc/locks").read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 7 and fields[1] == "->" and fields[2] == "FLOCK":
+            if int(fields[6].split(":")[-1]) == ino:
+                pids.add(int(fields[5]))
+    return pids
+
+
 def test_wait_queues_behind_the_holder(tmp_path):
+    """`--wait` queues behind the holder: the waiter is seen blocked on the lock while the
+    holder holds it, and takes it (its PID in the lock file) once the holder lets go.
+    Synchronised on states (the holder's 'held', the kernel's queue), never on a time."""
+    if not Path("/proc/locks").exists():
+        pytest.skip("needs /proc/locks (Linux) to see the waiter queued")
+    take = "import sys; from pathlib import Path; from uavbench import store\n"
+    take += f"root = Path({str(tmp_path)!r})\n"
     holder = subprocess.Popen(
         [
             sys.executable,
             "-c",
-            "import sys, time; from uavbench import store\n"
-            f"with store.locked(__import__('pathlib').Path({str(tmp_path)!r})):\n"
-            "    print('held', flush=True); time.sleep(2)",
+            take + "with store.locked(root):\n    print('held', flush=True); sys.stdin.readline()",
         ],
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
     )
-    assert holder.stdout.readline().strip() == "held"
-    t0 = time.time()
-    with store.locked(tmp_path, wait=True):
-        waited = time.time() - t0
-    holder.wait(timeout=30)
-    assert waited > 0.5
+    waiter = None
+    try:
+        assert holder.stdout.readline().strip() == "held", "the holder never took the lock"
+        waiter = subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                take + "with store.locked(root, wait=True):\n"
+                "    print('got', (root / store.LOCK).read_text().strip(), flush=True)",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 240
+        while waiter.pid not in _blocked_flock_pids(tmp_path / store.LOCK):
+            assert waiter.poll() is None, (
+                f"the waiter ended (exit {waiter.returncode}) instead of queueing behind "
+                f"the holder: {waiter.communicate()}"
+            )
+            assert time.monotonic() < deadline, "the waiter never queued on the lock in 240 s"
+            time.sleep(0.05)
+        assert waiter.poll() is None, "the waiter ended while the holder held the lock"
+        holder.stdin.write("release\n")
+        holder.stdin.flush()
+        assert holder.wait(timeout=60) == 0, "the holder failed to let go"
+        out, err = waiter.communicate(timeout=60)
+        assert waiter.returncode == 0, f"the waiter failed after the holder let go: {err}"
+        assert out.split() == ["got", str(waiter.pid)], (
+            f"the waiter should hold the lock, its PID {waiter.pid} in the lock file: {out!r}"
+        )
+    finally:
+        for proc in (holder, waiter):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=30)
 
 
 def test_a_scenario_edited_after_the_run_is_redone_with_its_facts(tmp_path):
@@ -364,78 +414,113 @@ def test_the_lock_is_reentrant_in_its_process_and_held_across_the_block(tmp_path
     assert subprocess.run(probe, timeout=60).returncode == 0
 
 
-def _slow_profile(tmp_path, n_seeds: int) -> Path:
-    path = tmp_path / "slow.yaml"
+def _hover_jobs(tmp_path, n_seeds: int) -> tuple[Path, list]:
+    """A profile of hover on tiny, seeds 0..n-1 (a fraction of a second each), and its
+    jobs in the order run-all runs them with one worker (seed 0 first)."""
+    path = tmp_path / "hover.yaml"
     seeds = ", ".join(str(s) for s in range(n_seeds))
     path.write_text(
-        f"name: slow\nbudget: quick\nseeds: [{seeds}]\nexperiments:\n  - name: main\n"
-        "    methods: [{method: gpso, config: {iterations: 40}}]\n    scenarios: [tiny]\n"
+        f"name: hover\nbudget: quick\nseeds: [{seeds}]\nexperiments:\n"
+        "  - {name: main, methods: [hover], scenarios: [tiny]}\n"
     )
-    return path
+    jobs, _ = expand_jobs(load_profile(path))
+    return path, seed_rounds(jobs)
 
 
-def _run_all_until_first_job(tmp_path, n_seeds: int, jobs: int):
-    cmd = [sys.executable, "-m", "uavbench", "run-all", "--profile"]
-    cmd += [str(_slow_profile(tmp_path, n_seeds)), "--out", str(tmp_path / "store")]
-    cmd += ["--jobs", str(jobs), "--no-progress", "--no-report", "--no-bounds"]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, start_new_session=True
+def _run_all_args(profile: Path, root: Path, jobs: int) -> list[str]:
+    return [
+        "--profile",
+        str(profile),
+        "--out",
+        str(root),
+        "--jobs",
+        str(jobs),
+        "--no-progress",
+        "--no-report",
+        "--no-bounds",
+    ]
+
+
+def _ok(root: Path, job) -> bool:
+    """Whether ``job`` has an ok record in the store (False while it has none, or one
+    being written)."""
+    with contextlib.suppress(OSError, ValueError, store.StoreError):
+        record = store.read_record(root / "runs" / job.dirname)
+        return record is not None and record.ok
+    return False
+
+
+@pytest.fixture
+def gates():
+    """Make :class:`jobgate.Gate` s; all closed when the test ends."""
+    made = []
+
+    def make(job, root):
+        made.append(Gate(job, root))
+        return made[-1]
+
+    yield make
+    for gate in made:
+        gate.close()
+
+
+def test_a_gate_sits_where_the_job_reads_its_cached_solve(tmp_path):
+    """The gates the run-all tests park jobs at are the plan-cache entries the jobs read:
+    run one job in this process; its cache entry is the gate's path."""
+    _, jobs = _hover_jobs(tmp_path, 1)
+    root = tmp_path / "store"
+    assert run_job(jobs[0], root)["status"] == "ok"
+    entries = sorted((root / "policies" / "plans").glob("*.json"))
+    assert entries == [gate_path(jobs[0], root)], (
+        f"the job wrote {entries}, the gate would be {gate_path(jobs[0], root)}"
     )
-    deadline = time.monotonic() + 240
-    for line in proc.stdout:
-        if line.startswith(b"done "):
-            return proc
-        assert time.monotonic() < deadline, "no job finished in 240 s"
-    raise AssertionError("run-all ended before a job finished")
 
 
-def _children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
-    return [int(x) for x in out.stdout.split()]
-
-
-def _workers(pid: int) -> list[int]:
-    """The pool's worker processes of a run-all (not multiprocessing's resource tracker)."""
-    found = []
-    for child in _children(pid):
-        with contextlib.suppress(OSError):
-            if "spawn_main" in Path(f"/proc/{child}/cmdline").read_text():
-                found.append(child)
-    return found
-
-
-def test_ctrl_c_stops_run_all_instead_of_running_every_queued_job(tmp_path):
+def test_ctrl_c_stops_run_all_instead_of_running_every_queued_job(tmp_path, gates):
+    """Ctrl+C used to let the pool run every queued job to the end. One worker: seed 0
+    finishes; seed 1 is parked at its gate, mid-job; seeds 2-4 queue behind it, gated
+    too, so none of them can finish unless run-all lets its queue run on. SIGINT to the
+    whole group (as Ctrl+C): run-all exits 130 at once and no gated job finished."""
     import signal
 
-    proc = _run_all_until_first_job(tmp_path, n_seeds=12, jobs=1)
-    t0 = time.monotonic()
-    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl+C: the whole process group
-    proc.communicate(timeout=120)
-    assert proc.returncode == 130
-    assert time.monotonic() - t0 < 60
-    runs = (tmp_path / "store" / "runs").iterdir()
-    finished = [d for d in runs if (d / "record.json").exists()]
-    assert len(finished) <= 3, finished  # the queued jobs did not run on after the interrupt
+    profile, jobs = _hover_jobs(tmp_path, 5)
+    root = tmp_path / "store"
+    held = [gates(job, root) for job in jobs[1:]]
+    with launch(_run_all_args(profile, root, jobs=1), tmp_path) as run:
+        run.until(f"{jobs[0].key} finished", lambda: _ok(root, jobs[0]))
+        run.parked(held[0])
+        os.killpg(run.pid, signal.SIGINT)
+        took = run.wait(timeout=60)
+        assert run.proc.returncode == 130, (
+            f"run-all exited {run.proc.returncode} after Ctrl+C, not 130:\n{run.output()}"
+        )
+    finished = [job.key for job in jobs[1:] if _ok(root, job)]
+    assert finished == [], f"gated jobs finished after Ctrl+C: {finished}"
+    assert took < 60, f"run-all took {took:.1f} s to stop after Ctrl+C"
 
 
-def test_workers_die_with_a_killed_run_all(tmp_path):
+def test_workers_die_with_a_killed_run_all(tmp_path, gates):
     """A SIGKILLed run-all frees its lock at once; its workers used to run on, writing
-    into the store a second run-all then held."""
+    into the store a second run-all then held. Both workers are parked mid-job at gates
+    (they cannot finish) when run-all is killed; both die."""
     import signal
 
-    proc = _run_all_until_first_job(tmp_path, n_seeds=8, jobs=2)
-    workers = _workers(proc.pid)
-    assert len(workers) == 2
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
-    deadline = time.monotonic() + 30
-    while any(Path(f"/proc/{w}").exists() for w in workers) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    alive = [w for w in workers if Path(f"/proc/{w}").exists()]
-    for w in alive:  # (reaped zombies are gone; a live orphan would fail the test)
-        state = Path(f"/proc/{w}/stat").read_text().split()[2]
-        assert state == "Z", f"worker {w} still running after its run-all was killed"
+    profile, jobs = _hover_jobs(tmp_path, 3)
+    root = tmp_path / "store"
+    held = [gates(job, root) for job in jobs[1:]]
+    with launch(_run_all_args(profile, root, jobs=2), tmp_path) as run:
+        parked = {run.parked(gate) for gate in held}
+        pool = set(workers(run.pid))
+        assert len(parked) == 2 and parked == pool, (
+            f"expected both of the 2 workers {sorted(pool)} parked, got {sorted(parked)}"
+        )
+        os.kill(run.pid, signal.SIGKILL)
+        run.wait(timeout=60)
+        deadline = time.monotonic() + 60  # (the kernel's SIGTERM; this bounds a hang)
+        while any(running(w) for w in parked) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        alive = [w for w in parked if running(w)]
+        assert alive == [], f"workers {alive} still running 60 s after their run-all died"
 
 
 def test_a_finished_record_is_never_overwritten_as_crashed(pristine):
@@ -450,15 +535,26 @@ def test_a_finished_record_is_never_overwritten_as_crashed(pristine):
     assert _finished_summary(missing, root) is None
 
 
-def test_a_killed_worker_does_not_end_the_run(tmp_path):
+def test_a_killed_worker_does_not_end_the_run(tmp_path, gates):
     """A worker that dies (OOM, kill -9) breaks its pool: every job not yet done used to be
     recorded as crashed and run-all ended. The jobs go on in a fresh pool, the one that was
-    running included (it crashed once), and every job finishes."""
+    running included (it crashed once), and every job finishes. The killed worker is the
+    one parked at seed 1's gate, so it dies mid-job; the re-run is seen parked at the
+    gate again (by a live worker of the new pool) before the gate opens."""
     import signal
 
-    proc = _run_all_until_first_job(tmp_path, n_seeds=8, jobs=2)
-    os.kill(_workers(proc.pid)[0], signal.SIGKILL)
-    out = proc.communicate(timeout=300)[0].decode()
-    assert proc.returncode == 0, out
-    records = [store.read_record(d) for d in (tmp_path / "store" / "runs").iterdir()]
-    assert len(records) == 8 and all(r.ok for r in records), out
+    profile, jobs = _hover_jobs(tmp_path, 6)
+    root = tmp_path / "store"
+    gate = gates(jobs[1], root)
+    with launch(_run_all_args(profile, root, jobs=2), tmp_path) as run:
+        victim = run.parked(gate)
+        os.kill(victim, signal.SIGKILL)
+        run.until(f"killed worker {victim} gone", lambda: not running(victim))
+        run.parked(gate)  # the job again, in the fresh pool (the victim closed its files)
+        gate.release()
+        run.wait(timeout=300)
+        out = run.output()
+        assert run.proc.returncode == 0, f"exit {run.proc.returncode}:\n{out}"
+    records = {d.name: store.read_record(d) for d in (root / "runs").iterdir()}
+    bad = sorted(name for name, rec in records.items() if not (rec and rec.ok))
+    assert len(records) == 6 and not bad, f"{len(records)} records of 6, not ok: {bad}\n{out}"

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 
 import numpy as np
 import pytest
@@ -178,6 +180,41 @@ def test_replay_buffer_ring_and_state():
         torch.testing.assert_close(x, y)
 
 
+def test_replay_buffer_rows_that_wrap_the_ring():
+    """Batches of 3 into a ring of 5: contiguous writes until a batch wraps, then modulo."""
+    buf = ReplayBuffer(5, 1, 1, 1)
+    for start in (0, 3, 6):
+        x = np.arange(start, start + 3, dtype=np.float64)
+        buf.add(x[:, None, None], x[:, None, None], x, x[:, None, None], np.zeros(3))
+    # rows 0-2 <- 0, 1, 2; rows 3, 4, 0 <- 3, 4, 5; rows 1, 2, 3 <- 6, 7, 8
+    assert buf.rewards.tolist() == [5.0, 6.0, 7.0, 8.0, 4.0]
+    assert buf.obs[:, 0, 0].tolist() == buf.next_obs[:, 0, 0].tolist() == buf.rewards.tolist()
+    assert buf.rewards.dtype == torch.float32 and (buf.pos, len(buf)) == (4, 5)
+
+
+def test_direct_adam_step_is_torch_adam():
+    """matd3's ``_adam_step`` (fused Adam's kernels called directly) leaves the weights and
+    the Adam state bit for bit where ``torch.optim.Adam.step`` does."""
+    from uavbench.learners.matd3 import _adam_step
+
+    cfg = MATD3Config(actor_hidden=(8,), critic_hidden=(8, 8), critic_lr=1e-2)
+    a, b = (MATD3Agent(cfg, n_agents=2, obs_dim=2, seed=0) for _ in range(2))
+    x = torch.rand(2, 16, 10, generator=torch.Generator().manual_seed(0))
+    for step in range(4):
+        for agent, direct in ((a, False), (b, True)):
+            for p in agent.critic_params:
+                p.grad = None
+            (agent.critic(x) ** 2 * (step + 1)).mean().backward()
+            if direct:
+                _adam_step(agent.critic_opt, agent.critic_params)
+            else:
+                agent.critic_opt.step()
+    for p, q in zip(a.critic_params, b.critic_params, strict=True):
+        assert torch.equal(p, q)
+        for key in ("step", "exp_avg", "exp_avg_sq"):
+            assert torch.equal(a.critic_opt.state[p][key], b.critic_opt.state[q][key])
+
+
 # --------------------------------------------------------------------------- training
 
 
@@ -250,6 +287,69 @@ def test_resume_reproduces_the_uninterrupted_run(tiny, tmp_path, preset):
     p2 = train.rollout(resumed.agent, tiny, cfg, seed=5)[0][0]
     np.testing.assert_array_equal(p1.positions, p2.positions)
     assert not list(tmp_path.glob("*.tmp")), "a temp checkpoint was left behind"
+
+
+# --------------------------------------------------------------------------- pinned numerics
+
+PINNED_CONFIGS = {
+    "matd3": SMALL,
+    "maddpg": {**SMALL, **MADDPG_PRESET},
+    "matd3-strong": {**specs.STRONG_QUICK, **SMALL, "episodes": 3},
+    "mean-field": {
+        **SMALL,
+        "episodes": 3,
+        "critic": "mean_field",
+        "share_actor": True,
+        "random_warmup": True,
+    },
+}
+"""Tiny trainings (on ``tiny``, seed 2) that between them take every branch of the
+update: twin and single critics, per-agent and shared critics, policy delay 1 and 2,
+target smoothing, the shared actor, residual actions and their penalty, reward scaling,
+the terminal time limit, extra layouts (B = 4), the mean-field critic, random warm-up."""
+PINNED_PLATFORM = ("2.13.0+cpu", "AVX2")
+"""(torch version, CPU capability) the pinned values were computed on; elsewhere matmul
+kernels may round differently, and the test is skipped."""
+PINNED = {
+    "matd3": ("16cb1cde7a54330d", 8511165.778406287),
+    "maddpg": ("cc3f6cb2237d04a1", 8512499.074988853),
+    "matd3-strong": ("e2fe4f5bdc5fb618", 8726505.975308685),
+    "mean-field": ("17656657c5997692", 8623267.327417964),
+}
+"""(digest of the trained agent, curves and plan; the plan's EE in bit/J) of each of
+:data:`PINNED_CONFIGS`, computed with the learners' code before their speed-ups (issue 30).
+A change that alters a training's numbers changes these; a speed-up must not."""
+
+
+def _digest(result: train.TrainResult, plan) -> str:
+    """16 hex digits over every tensor of the agent's state (networks, targets, Adam
+    moments and step counts, generator), the curves but ``sps`` and the plan's arrays."""
+    h = hashlib.sha256()
+    state = result.agent.state_dict()
+    for name in ("actor", "critic", "actor_target", "critic_target"):
+        for key, t in state[name].items():
+            h.update(key.encode() + t.numpy().tobytes())
+    for name in ("actor_opt", "critic_opt"):
+        for _, moments in sorted(state[name]["state"].items()):
+            for key in sorted(moments):
+                h.update(key.encode() + moments[key].numpy().tobytes())
+    h.update(state["generator"].numpy().tobytes())
+    h.update(json.dumps(_without_sps(result.curves), sort_keys=True).encode())
+    h.update(plan.positions.tobytes() + plan.tx_power_w.tobytes())
+    return h.hexdigest()[:16]
+
+
+@pytest.mark.parametrize("name", sorted(PINNED_CONFIGS))
+def test_training_is_bit_for_bit_the_pinned_one(tiny, name):
+    """A change that only makes training faster keeps every bit of its result."""
+    platform = (torch.__version__, torch.backends.cpu.get_cpu_capability())
+    if platform != PINNED_PLATFORM:
+        pytest.skip(f"pinned on torch {PINNED_PLATFORM}, this is {platform}")
+    cfg = MATD3Config(**{**PINNED_CONFIGS[name], "progress": False, "device": "cpu"})
+    result = train.train(tiny, cfg, seed=2)
+    plan = train.rollout(result.agent, tiny, cfg, seed=2)[0][0]
+    got = (_digest(result, plan), ub.evaluate(tiny, plan).ee)
+    assert got == PINNED[name], f"{name}: {got!r} (digest, EE), pinned {PINNED[name]!r}"
 
 
 # --------------------------------------------------------------------------- methods

@@ -98,10 +98,11 @@ def test_bad_merges_are_one_line_errors(stores, tmp_path, capsys):
         [
             sys.executable,
             "-c",
-            "import time; from pathlib import Path; from uavbench import store\n"
+            "import sys; from pathlib import Path; from uavbench import store\n"
             f"with store.locked(Path({str(busy)!r})):\n"
-            "    print('held', flush=True); time.sleep(60)",
+            "    print('held', flush=True); sys.stdin.readline()",  # held until told
         ],
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
     )

@@ -9,7 +9,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from uavbench.runner import (
     record_fingerprint,
     run_job,
     run_jobs,
+    seed_rounds,
 )
 
 DATA = Path(__file__).parent / "data"
@@ -181,9 +181,15 @@ def test_a_record_names_the_code_its_process_started_with(tmp_path, monkeypatch)
 def test_rerun_skips_finished_jobs(tmp_path):
     jobs, _ = expand_jobs(load_profile(TINY_PROFILE))
     first = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)
-    assert first == {"done": len(jobs), "failed": 0, "skipped": 0, "bounds": 0}
+    assert first == {"done": len(jobs), "failed": 0, "skipped": 0, "bounds": 0, "bounds_shipped": 0}
     second = run_jobs(jobs, tmp_path, n_workers=1, progress=False, log=lambda *_: None)
-    assert second == {"done": 0, "failed": 0, "skipped": len(jobs), "bounds": 0}
+    assert second == {
+        "done": 0,
+        "failed": 0,
+        "skipped": len(jobs),
+        "bounds": 0,
+        "bounds_shipped": 0,
+    }
 
 
 def test_bounds_are_computed_once_per_problem_and_cached(tmp_path):
@@ -235,46 +241,40 @@ def test_store_keeps_each_scenarios_deployments(tmp_path):
 
 
 def test_killed_run_resumes_without_corrupt_records(tmp_path):
+    """SIGKILL a run-all mid-job; the same command again keeps the finished records and
+    runs the rest. The kill lands at a known state: with one worker, the third job
+    (hover seed 1) is parked at its gate (:mod:`jobgate`), mid-job, after exactly the
+    first two (hover and loiter seed 0) finished."""
+    from jobgate import Gate, launch
+
     profile = tmp_path / "many.yaml"
     profile.write_text(
         "name: many\nbudget: quick\nseeds: [0, 1, 2, 3, 4, 5, 6, 7]\n"
         "experiments: [{name: main, methods: [hover, loiter], scenarios: [paper]}]\n"
     )
     out = tmp_path / "store"
-    cmd = [
-        sys.executable,
-        "-m",
-        "uavbench",
-        "run-all",
-        "--profile",
-        str(profile),
-        "--out",
-        str(out),
-        "--jobs",
-        "1",
-        "--no-report",
-        "--no-progress",
-    ]
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True
-    )
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if len(list(out.glob("runs/*/record.json"))) >= 2:
-            break
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    finished = list(out.glob("runs/*/record.json"))
-    assert 2 <= len(finished) < 16, "the kill should land mid-way"
+    args = ["--profile", str(profile), "--out", str(out), "--jobs", "1", "--no-progress"]
+    jobs = seed_rounds(expand_jobs(load_profile(profile))[0])
+    assert [(j.method, j.seed) for j in jobs[:3]] == [("hover", 0), ("loiter", 0), ("hover", 1)]
+    gate = Gate(jobs[2], out)
+    try:
+        with launch([*args, "--no-report"], tmp_path) as run:
+            run.parked(gate)
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait(timeout=60)
+    finally:
+        gate.remove()  # the resumed run solves that job as usual
+    finished = sorted(out.glob("runs/*/record.json"))
+    assert len(finished) == 2, f"{len(finished)} records at the kill, not 2: {finished}"
     for path in finished:
-        assert json.loads(path.read_text())["status"] == "ok"
-    resume = [c for c in cmd if c != "--no-report"]  # the resumed run also writes the report
-    done = subprocess.run(resume, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-    assert f"{len(finished)} finished job(s) found" in done.stdout
-    assert f"{16 - len(finished)} done, 0 failed, {len(finished)} skipped" in done.stdout
-    assert len(list(out.glob("runs/*/record.json"))) == 16
+        assert json.loads(path.read_text())["status"] == "ok", path
+    resume = [sys.executable, "-m", "uavbench", "run-all", *args]  # writes the report too
+    done = subprocess.run(resume, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "2 finished job(s) found" in done.stdout, done.stdout
+    assert "14 done, 0 failed, 2 skipped" in done.stdout, done.stdout
+    records = list(out.glob("runs/*/record.json"))
+    assert len(records) == 16, f"{len(records)} records after the resume, not 16"
     assert not list(out.glob("runs/*/.*.tmp"))
     report = (out / "REPORT.md").read_text()
     assert re.search(r"\| main \| loiter \| paper \| [^|]*\(n=8\) \|", report)

@@ -200,10 +200,10 @@ def test_memory_estimate_admits_the_decomposition_at_city_scale(method):
     check_memory(spec, dims, available=24 * 2**30, settings=spec.resolve_budget({"block_uavs": 8}))
 
 
-def test_cli_refuses_nlp_on_city_20k(capsys):
+def test_cli_refuses_nlp_on_city_20k(tmp_path, capsys):
     from uavbench.cli import main
 
-    code = main(["run", "nlp", "--scenario", "city-20k", "--n-uavs", "8", "--out", "/tmp/ub-scale"])
+    code = main(["run", "nlp", "--scenario", "city-20k", "--n-uavs", "8", "--out", str(tmp_path)])
     err = capsys.readouterr()
     assert code != 0
     text = err.err + err.out

@@ -651,6 +651,9 @@ def summary_line(s: dict) -> str:
 
 
 def _worker_init() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C is run-all's: it stops the pool
     _die_with_parent()
     store.code_commit()  # the code this worker imports now, before any later edit
     os.environ["UAVBENCH_PROGRESS"] = "0"  # the runner's bar counts the jobs
