@@ -12,6 +12,8 @@ import worktree
 
 import uavbench as ub
 
+IN_CI = os.environ.get("CI") == "true"
+"""CI runs in a fresh clone nobody edits: there every new untracked file counts."""
 TREE_BEFORE = pytest.StashKey[tuple]()
 """(work tree root, its entries at session start), or (None, None) outside a checkout."""
 
@@ -19,7 +21,8 @@ TREE_BEFORE = pytest.StashKey[tuple]()
 def pytest_sessionstart(session):
     """The work tree's entries before anything is collected or run."""
     root = worktree.git_root(Path(__file__).resolve().parent)
-    session.config.stash[TREE_BEFORE] = (root, worktree.tree_state(root) if root else None)
+    state = worktree.tree_state(root, authored_ok=not IN_CI) if root else None
+    session.config.stash[TREE_BEFORE] = (root, state)
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -31,7 +34,7 @@ def clean_work_tree(request):
     root, before = request.config.stash[TREE_BEFORE]
     if root is None or os.environ.get("UAVBENCH_TREE_CHECK") == "0":
         return
-    left = worktree.new_entries(before, worktree.tree_state(root))
+    left = worktree.new_entries(before, worktree.tree_state(root, authored_ok=not IN_CI))
     if left:
         listing = "\n".join(f"  {entry}" for entry in left)
         pytest.fail(

@@ -95,3 +95,14 @@ def test_the_session_check_is_armed_in_this_checkout(request):
     root, before = request.config.stash[TREE_BEFORE]
     assert root == worktree.git_root(REPO), f"the check watches {root}, not {REPO}"
     assert isinstance(before, set), f"no work-tree state recorded at session start: {before}"
+
+
+@needs_git
+def test_in_ci_an_untracked_source_counts_too(repo):
+    """CI's clone is edited by nobody: a test that writes a YAML or a script into it is
+    caught there, where a developer's checkout lets new sources pass."""
+    before = worktree.tree_state(repo, authored_ok=False)
+    (repo / "written.yaml").write_text("x: 1\n")
+    assert worktree.new_entries(before, worktree.tree_state(repo)) == []
+    found = worktree.new_entries(before, worktree.tree_state(repo, authored_ok=False))
+    assert found == ["?? written.yaml"], f"new entries: {found}"

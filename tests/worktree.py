@@ -11,8 +11,9 @@ The checkout may be a developer's, edited while the suite runs, so what a person
 meanwhile is left out: edits of tracked files, and new untracked files of the kinds a
 person writes (:data:`AUTHORED`: sources, docs, configs). Every new ignored path counts
 (stores, logs, figures and ``.npz`` files are ignored or untracked outputs, never
-sources), and every new untracked file of another kind. ``UAVBENCH_TREE_CHECK=0`` turns
-the session check off (conftest.py).
+sources), and every new untracked file of another kind. In CI (``CI=true``: a fresh clone
+nobody edits) every new untracked file counts. ``UAVBENCH_TREE_CHECK=0`` turns the
+session check off (conftest.py).
 """
 
 from __future__ import annotations
@@ -57,10 +58,11 @@ def expected(path: str) -> bool:
     return any(fnmatch.fnmatch(part, pat) for part in path.split("/") for pat in EXPECTED)
 
 
-def tree_state(root: str | Path) -> set[str]:
+def tree_state(root: str | Path, authored_ok: bool = True) -> set[str]:
     """The untracked and ignored files as ``git status --porcelain`` entries (``'?? path'``,
-    ``'!! path'``), less the expected caches and the untracked sources a person writes.
-    Raises when git fails (a check that cannot look must not pass)."""
+    ``'!! path'``), less the expected caches and (with ``authored_ok``: a developer's
+    checkout) the untracked sources a person writes. Raises when git fails (a check that
+    cannot look must not pass)."""
     out = subprocess.run(
         [
             "git",
@@ -85,7 +87,7 @@ def tree_state(root: str | Path) -> set[str]:
             continue
         status, path = field[:2], field[3:]
         skip = "R" in status or "C" in status
-        authored = status == "??" and path.endswith(AUTHORED)
+        authored = authored_ok and status == "??" and path.endswith(AUTHORED)
         if status in ("??", "!!") and not authored and not expected(path.rstrip("/")):
             entries.add(f"{status} {path}")
     return entries
