@@ -12,7 +12,12 @@ Prints, for the paper networks (actor and critic 3 x 256, batch as in the
   estimated from a few episodes of the real loop, or measured with ``--full``
   (run it once: it takes minutes). Targets: MATD3 < 8 min, MADDPG < 12 min.
 
+With ``--quick-budget`` it prints instead the wall and CPU time of whole ``quick``-budget
+trainings (30 episodes x 100 slots, 2 x 64 networks, one torch thread: the learner job of
+``python -m uavbench run-all``) of matd3, maddpg and matd3-strong, medians of ``--repeat``.
+
     nice python benchmarks/bench_learners.py [--threads 2] [--episodes 3] [--full] [--quick]
+    nice python benchmarks/bench_learners.py --quick-budget [--repeat 3]
 
 The machine is shared: torch's threads spin at barriers, so with more threads
 than free cores the numbers collapse. Compare ``--threads 1`` and ``2``.
@@ -136,6 +141,33 @@ def estimate_training_min(
     return total / 60.0, per_step
 
 
+def quick_budget_training(sc, algo: str) -> tuple[float, float, int]:
+    """(wall s, CPU s, updates) of one ``quick``-budget training of ``algo`` on ``sc``, as
+    run-all trains it (no checkpoints, no rollout)."""
+    spec = {"matd3": specs.MATD3, "maddpg": specs.MADDPG, "matd3-strong": specs.MATD3_STRONG}
+    cfg = spec[algo].resolve_budget("quick", {"progress": False})
+    learner = "maddpg" if algo == "maddpg" else "matd3"
+    c0, w0 = time.process_time(), time.perf_counter()
+    result = train.train(sc, cfg, seed=0, algo=learner)
+    return time.perf_counter() - w0, time.process_time() - c0, result.stats["updates"]
+
+
+def print_quick_budget(sc, repeat: int) -> None:
+    """The ``--quick-budget`` table: medians over ``repeat`` trainings per learner."""
+    torch.optim.Adam([torch.zeros(1, requires_grad=True)])  # its one-off torch._dynamo import
+    print(
+        f"\nquick-budget training (30 episodes x {sc.params.n_slots} slots, 2 x 64 networks, "
+        f"1 torch thread), median of {repeat}"
+    )
+    for algo in ("matd3", "maddpg", "matd3-strong"):
+        runs = [quick_budget_training(sc, algo) for _ in range(repeat)]
+        wall, cpu = (float(np.median([r[i] for r in runs])) for i in (0, 1))
+        print(
+            f"  {algo:12s}: {wall:6.2f} s wall, {cpu:6.2f} s CPU, {runs[0][2]} updates, "
+            f"{wall / (30 * sc.params.n_slots) * 1e3:.2f} ms per step"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
@@ -155,6 +187,12 @@ def main() -> None:
         help="run one whole paper-budget training of the first --algo",
     )
     ap.add_argument("--quick", action="store_true", help="a tenth of the repeats (noisier)")
+    ap.add_argument(
+        "--quick-budget",
+        action="store_true",
+        help="only time whole quick-budget trainings of matd3, maddpg and matd3-strong",
+    )
+    ap.add_argument("--repeat", type=int, default=3, help="trainings per learner (--quick-budget)")
     args = ap.parse_args()
     share = 10 if args.quick else 1
 
@@ -165,6 +203,9 @@ def main() -> None:
         f"paper scenario: M = {m}, K = {sc.n_users}, T = {sc.params.n_slots}; "
         f"torch {torch.__version__}, {args.threads} thread(s)"
     )
+    if args.quick_budget:
+        print_quick_budget(sc, args.repeat)
+        return
 
     print("\nenvironment (random actions)")
     for n_envs, obs, n in ((1, "own", 3000), (1, "rich", 3000), (64, "own", 100)):

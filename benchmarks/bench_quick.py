@@ -8,6 +8,7 @@ The README's Quick start states what this prints on an idle 2-core machine; the 
     python benchmarks/bench_quick.py                      # the quick profile, all cores
     python benchmarks/bench_quick.py --keep /tmp/quick    # keep the store (to compare)
     python benchmarks/bench_quick.py --profile ../tests/data/tiny-profile.yaml --jobs 1
+    python benchmarks/bench_quick.py --compare /tmp/quick  # the same numbers as that store?
 
 The store is a temporary folder (deleted at the end unless ``--keep``); the run writes no
 report (``--no-report``: the report's own time is printed separately with ``--report``).
@@ -59,12 +60,42 @@ def cpu_split(out: Path) -> dict[str, float]:
     return dict(by_label)
 
 
+def compare(out: Path, other: Path) -> list[str]:
+    """Every record of ``out`` against the same job's record in ``other``: the metrics,
+    per-slot arrays, final rates and the plan arrays must be identical (timings aside).
+    Returns one line per difference (empty: bit for bit the same)."""
+    from uavbench.runner import plan_digest, record_fingerprint
+
+    theirs = {r.key: r for r in store.load_records(other)}
+    problems = []
+    for rec in store.load_records(out):
+        old = theirs.pop(rec.key, None)
+        if old is None:
+            problems.append(f"{rec.key}: not in {other}")
+        elif record_fingerprint(rec) != record_fingerprint(old):
+            changed = [
+                k for k, v in record_fingerprint(rec).items() if v != record_fingerprint(old)[k]
+            ]
+            problems.append(f"{rec.key}: {', '.join(changed)} differ")
+        elif plan_digest(rec.path) != plan_digest(old.path):
+            problems.append(f"{rec.key}: the plan differs")
+    problems += [f"{key}: only in {other}" for key in sorted(theirs)]
+    return problems
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--profile", default="quick", help="profile name or YAML (default quick)")
     ap.add_argument("--jobs", type=int, help="parallel jobs (default: run-all's, the cores)")
     ap.add_argument("--keep", type=Path, help="keep the store in this (new) folder")
     ap.add_argument("--report", action="store_true", help="then time the report too")
+    ap.add_argument(
+        "--compare",
+        type=Path,
+        metavar="STORE",
+        help="then check every record against the same job's in STORE (an earlier run, "
+        "another commit): results and plans bit for bit, timings aside",
+    )
     args = ap.parse_args()
     if args.keep is not None and args.keep.exists():
         ap.error(f"--keep {args.keep}: exists; give a new folder")
@@ -90,6 +121,12 @@ def main() -> int:
             t0 = time.perf_counter()
             build_report(out)
             print(f"report: {time.perf_counter() - t0:.1f} s")
+        if args.compare is not None:
+            problems = compare(out, args.compare)
+            print(f"against {args.compare}: {len(problems)} difference(s)")
+            for line in problems[:20]:
+                print(f"  {line}")
+            found["rc"] = found["rc"] or (1 if problems else 0)
         if args.keep is not None:
             shutil.copytree(out, args.keep)
             print(f"store kept in {args.keep}")

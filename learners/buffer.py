@@ -53,18 +53,21 @@ class ReplayBuffer:
     def add(self, obs, actions, rewards, next_obs, terminations) -> None:
         """Store n transitions: obs (n, M, D), actions (n, M, A), rewards (n,), next_obs
         (n, M, D), terminations (n,); numpy arrays or tensors."""
-
-        def put(x):
-            return torch.as_tensor(x, dtype=torch.float32, device=self.device)
-
-        obs = put(obs)
-        n = obs.shape[0]
-        idx = (self.pos + torch.arange(n, device=self.device)) % self.capacity
-        self.obs[idx] = obs
-        self.actions[idx] = put(actions)
-        self.rewards[idx] = put(rewards)
-        self.next_obs[idx] = put(next_obs)
-        self.terminations[idx] = put(terminations)
+        n = len(obs)
+        columns = (
+            (self.obs, obs),
+            (self.actions, actions),
+            (self.rewards, rewards),
+            (self.next_obs, next_obs),
+            (self.terminations, terminations),
+        )
+        if self.pos + n <= self.capacity:  # contiguous rows; copy_ converts to float32
+            for store, x in columns:
+                store[self.pos : self.pos + n].copy_(torch.as_tensor(x, device=self.device))
+        else:  # the ring wraps
+            idx = (self.pos + torch.arange(n, device=self.device)) % self.capacity
+            for store, x in columns:
+                store[idx] = torch.as_tensor(x, dtype=torch.float32, device=self.device)
         self.pos = (self.pos + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
@@ -72,11 +75,11 @@ class ReplayBuffer:
         """``batch_size`` transitions drawn uniformly with replacement."""
         idx = torch.randint(0, self.size, (batch_size,), generator=generator, device=self.device)
         return Batch(
-            self.obs[idx],
-            self.actions[idx],
-            self.rewards[idx],
-            self.next_obs[idx],
-            self.terminations[idx],
+            self.obs.index_select(0, idx),
+            self.actions.index_select(0, idx),
+            self.rewards.index_select(0, idx),
+            self.next_obs.index_select(0, idx),
+            self.terminations.index_select(0, idx),
         )
 
     def state_dict(self) -> dict:

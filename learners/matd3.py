@@ -369,10 +369,13 @@ class StackedMLP(nn.Module):
             b = torch.empty(n, 1, fan_out, device=dev).uniform_(-bound, bound, generator=generator)
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(b))
+        # The (w, b) pairs as a plain list: indexing the ParameterLists took a third of a
+        # 2 x 64 network's forward. The same Parameters (deepcopy maps them to the copy's).
+        self.layers = list(zip(self.weights, self.biases, strict=True))
 
     def forward(self, x: torch.Tensor, rows: slice | None = None) -> torch.Tensor:
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+        last = len(self.layers) - 1
+        for k, (w, b) in enumerate(self.layers):
             if rows is not None:
                 w, b = w[rows], b[rows]
             x = torch.baddbmm(b, x, w)
@@ -400,6 +403,51 @@ def _fused_adam(device: torch.device) -> bool:
     arrived; older torch (>= 2.2 is supported) runs the default Adam on the CPU, the same
     algorithm with other rounding."""
     return device.type == "cuda" or torch.__version__ >= "2.4"
+
+
+def _adam_step(opt: torch.optim.Adam, params: list[nn.Parameter]) -> None:
+    """``opt.step()`` for an Adam over ``params`` (its one parameter group), with the
+    gradients in place.
+
+    A fused Adam whose state exists (from the second step on) calls its two kernels
+    directly, ``_foreach_add_`` on the step counts and ``_fused_adam_``: the calls and
+    arguments of ``opt.step()``, so the same numbers (tests/test_learners.py), without its
+    per-call Python (step hooks, which the agent never registers, profiling, state checks,
+    regrouping by device): about two thirds of the step's time at 2 x 64 networks. Any
+    other case (first step, unfused Adam) is ``opt.step()``.
+    """
+    group = opt.param_groups[0]
+    states = [opt.state[p] for p in params]
+    if (
+        not group["fused"]
+        or group["amsgrad"]
+        or group.get("decoupled_weight_decay")
+        or not all(states)
+        or any(p.grad is None for p in params)
+    ):
+        opt.step()
+        return
+    steps = [st["step"] for st in states]
+    beta1, beta2 = group["betas"]
+    with torch.no_grad():
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(
+            params,
+            [p.grad for p in params],
+            [st["exp_avg"] for st in states],
+            [st["exp_avg_sq"] for st in states],
+            [],
+            steps,
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=group["weight_decay"],
+            eps=group["eps"],
+            maximize=group["maximize"],
+            grad_scale=None,
+            found_inf=None,
+        )
 
 
 class MATD3Agent:
@@ -449,6 +497,12 @@ class MATD3Agent:
             slice(0, None, self.n_heads) if cfg.critic_per_agent else slice(0, 1)
         )
         self.own_action = torch.eye(n_agents, device=self.device)[:, None, :, None]  # (M,1,M,1)
+        self.actor_params = list(self.actor.parameters())
+        self.critic_params = list(self.critic.parameters())
+        self.target_pairs = [  # (target, online) of every soft update (detail 5)
+            *zip(self.actor_target.parameters(), self.actor_params, strict=True),
+            *zip(self.critic_target.parameters(), self.critic_params, strict=True),
+        ]
         self.n_updates = 0
 
     def policy(self, net: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
@@ -531,24 +585,26 @@ class MATD3Agent:
         return (next_a + eps.clamp(-cfg.noise_clip, cfg.noise_clip)).clamp(0.0, 1.0)
 
     def _critic_step(self, critic_loss: torch.Tensor) -> None:
-        self.critic_opt.zero_grad(set_to_none=True)
+        for p in self.critic_params:  # zero_grad(set_to_none=True)
+            p.grad = None
         critic_loss.backward()
-        self.critic_opt.step()
+        _adam_step(self.critic_opt, self.critic_params)
         self.n_updates += 1
 
     def _actor_step(self, loss: torch.Tensor, mu: torch.Tensor) -> None:
         if self.cfg.residual_penalty > 0:  # the action prior, summed over agents like -Q
             loss = loss + self.cfg.residual_penalty * self.n_agents * ((mu - 0.5) ** 2).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
-        loss.backward(inputs=list(self.actor.parameters()))
-        self.actor_opt.step()
+        for p in self.actor_params:
+            p.grad = None
+        loss.backward(inputs=self.actor_params)
+        _adam_step(self.actor_opt, self.actor_params)
 
     def _soft_update(self) -> None:
         """Soft target updates (detail 5)."""
+        tau = self.cfg.tau
         with torch.no_grad():
-            for net, target in ((self.actor, self.actor_target), (self.critic, self.critic_target)):
-                for p, p_t in zip(net.parameters(), target.parameters(), strict=True):
-                    p_t.lerp_(p, self.cfg.tau)
+            for p_t, p in self.target_pairs:
+                p_t.lerp_(p, tau)
 
     @staticmethod
     def _mean_field_input(obs: torch.Tensor, own_a: torch.Tensor, mean_a: torch.Tensor):

@@ -446,7 +446,14 @@ def rollout(
 
 def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
     """FLOPs (``torch.utils.flop_counter``) of one fleet decision and of one update, and the
-    network sizes."""
+    network sizes. Counted with the run's ``torch_threads`` (the counts depend on shapes
+    alone; at the process's default threads, the counting mode's ops are several times
+    slower on a busy machine)."""
+    with _Threads(cfg.torch_threads):
+        return _op_counts(agent, cfg)
+
+
+def _op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
     m, d, a = agent.n_agents, agent.obs_dim, agent.act_dim
     with FlopCounterMode(display=False) as counter:
         agent.act(torch.zeros(1, m, d, device=agent.device))
