@@ -191,7 +191,7 @@ def cmd_evaluate(args) -> int:
     ``--world-seed``. The text gives EE in Mbit/J in ``run``'s words (the headline of
     :func:`uavbench.console.result_words`), then every metric with its unit; ``--json``
     keeps SI units (bit/J)."""
-    from .console import pct_text, result_words
+    from .console import metric_texts, result_words
     from .plan import identity_mismatch, read_plan_identity
     from .sim import make_world, seeded_disturbances
 
@@ -233,24 +233,7 @@ def cmd_evaluate(args) -> int:
     if args.json:
         _print_json({"scenario": sc.name, "plan": str(args.plan), "world_seed": seed, **metrics})
         return 0
-    units = {
-        "ee": lambda v: f"{v / 1e6:.6g} Mbit/J",
-        "coverage": pct_text,
-        "safety_violation_pct": lambda v: pct_text(v / 100),
-        "rate_violation_pct": lambda v: pct_text(v / 100),
-        "worst_rate_bps": lambda v: f"{v:.6g} bit/s",
-        "max_accel_mps2": lambda v: f"{v:.6g} m/s^2",
-        "max_heading_change_deg": lambda v: f"{v:.6g} deg",
-    }
-    per_uav = ("speed_violations", "power_violations", "accel_violations", "dynamics_violations")
-    counted = {"rate_violations": "user-slots", **dict.fromkeys(per_uav, "UAV-slots")}
-    shown = {"world": words}
-    for key, value in metrics.items():
-        if key in units:
-            value = units[key](value)
-        elif key in counted or key.endswith("_slots"):
-            value = f"{value} {counted.get(key, 'slots')}"
-        shown[key] = value
+    shown = {"world": words, **metric_texts(metrics)}
     print(result_words(metrics))
     _print_rows(shown)
     return 0
@@ -285,25 +268,10 @@ def _parse_config(pairs: list[str]) -> dict:
 
 
 def _resolve_label(args) -> tuple[str, dict, str, str | None]:
-    """``run``'s method, settings, budget and controller: a registered method as given, or
-    a profile label (:mod:`uavbench.labels`) with the command line's settings on top of
-    the label's; a --controller other than the label's is refused."""
-    from .labels import profile_labels
-    from .registry import METHODS
+    """``run``'s method, settings, budget and controller (:func:`uavbench.labels.resolve`)."""
+    from .labels import resolve
 
-    config = _parse_config(args.config)
-    if args.method in METHODS:
-        return args.method, config, args.budget or "quick", args.controller
-    label = profile_labels().get(args.method)
-    if label is None:
-        return args.method, config, args.budget or "quick", args.controller  # refused later
-    if args.controller and label.controller and args.controller != label.controller:
-        raise ValueError(
-            f"{args.method} is {label.method} with controller {label.controller}; "
-            f"--controller {args.controller} contradicts it (run {label.method} instead)"
-        )
-    budget = args.budget or label.budget or "quick"
-    return label.method, {**label.config, **config}, budget, args.controller or label.controller
+    return resolve(args.method, _parse_config(args.config), args.budget, args.controller)
 
 
 def cmd_run(args) -> int:

@@ -52,3 +52,29 @@ def _infeasible_why(m: dict) -> str:
         if n:
             parts.append(f"{n} {noun}{'' if n == 1 else 's'}")
     return ", ".join(parts)
+
+
+_UNITS = {
+    "ee": lambda v: f"{v / 1e6:.6g} Mbit/J",
+    "coverage": pct_text,
+    "safety_violation_pct": lambda v: pct_text(v / 100),
+    "rate_violation_pct": lambda v: pct_text(v / 100),
+    "worst_rate_bps": lambda v: f"{v:.6g} bit/s",
+    "max_accel_mps2": lambda v: f"{v:.6g} m/s^2",
+    "max_heading_change_deg": lambda v: f"{v:.6g} deg",
+}
+_PER_UAV = ("speed_violations", "power_violations", "accel_violations", "dynamics_violations")
+_COUNTED = {"rate_violations": "user-slots", **dict.fromkeys(_PER_UAV, "UAV-slots")}
+
+
+def metric_texts(metrics: dict) -> dict:
+    """Every summary metric with its unit, as ``evaluate`` prints them: EE in Mbit/J,
+    shares by :func:`pct_text`, counts in slots, user-slots or UAV-slots."""
+    shown = {}
+    for key, value in metrics.items():
+        if key in _UNITS:
+            value = _UNITS[key](value)
+        elif key in _COUNTED or key.endswith("_slots"):
+            value = f"{value} {_COUNTED.get(key, 'slots')}"
+        shown[key] = value
+    return shown

@@ -88,3 +88,25 @@ def profile_labels() -> dict[str, Label]:
         controller = next(iter(loops)) if len(loops) == 1 else None
         out[label] = Label(label, method, config, budget, controller, tuple(slot["profiles"]))
     return out
+
+
+def resolve(
+    name: str, config: dict, budget: str | None, controller: str | None
+) -> tuple[str, dict, str, str | None]:
+    """What ``run NAME`` runs: (method, settings, budget, controller). A registered method
+    as given; a profile label as its method, with the given settings on top of the
+    label's, the given budget else the label's else ``quick``, and its controller (a
+    different one given is refused). An unknown name is passed on, to be refused with
+    the list of methods by the job's validation."""
+    from .registry import METHODS
+
+    label = None if name in METHODS else profile_labels().get(name)
+    if label is None:
+        return name, config, budget or "quick", controller
+    if controller and label.controller and controller != label.controller:
+        raise ValueError(
+            f"{name} is {label.method} with controller {label.controller}; "
+            f"--controller {controller} contradicts it (run {label.method} instead)"
+        )
+    chosen = budget or label.budget or "quick"
+    return label.method, {**label.config, **config}, chosen, controller or label.controller
