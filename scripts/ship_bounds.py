@@ -29,14 +29,9 @@ from pathlib import Path
 
 from uavbench import store
 from uavbench.atomic import atomic_write_text
+from uavbench.jobs import bound_experiments, expand_jobs, load_profile
 from uavbench.references import SHIPPED_DIR, shipped_references
-from uavbench.runner import (
-    bound_experiments,
-    expand_jobs,
-    load_profile,
-    record_scenarios,
-    run_bound_task,
-)
+from uavbench.runner import record_scenarios, run_bound_task
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "uavbench" / SHIPPED_DIR

@@ -24,7 +24,7 @@ import sys
 import time
 from pathlib import Path
 
-from uavbench.runner import Job
+from uavbench.jobs import Job
 
 WAIT_S = 240.0
 """How long a test waits for a state it expects (a worker's start-up under load)."""

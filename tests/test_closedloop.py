@@ -574,7 +574,7 @@ WIND = {"disturbances": {"wind": {"mean_mps": [3, 0]}}}
     ],
 )
 def test_profile_errors(tmp_path, experiment, match):
-    from uavbench.runner import ProfileError, expand_jobs, load_profile, validate_jobs
+    from uavbench.jobs import ProfileError, expand_jobs, load_profile, validate_jobs
 
     with pytest.raises(ProfileError, match=match):
         jobs, _ = expand_jobs(load_profile(_profile(tmp_path, [experiment])))
@@ -582,7 +582,7 @@ def test_profile_errors(tmp_path, experiment, match):
 
 
 def test_open_loop_job_hashes_are_unchanged():
-    from uavbench.runner import Job
+    from uavbench.jobs import Job
 
     job = Job(
         experiment="main", method="loiter", label="loiter", scenario="paper", scenario_label="paper"
@@ -654,7 +654,8 @@ def test_closed_loop_runner_and_report(tmp_path, monkeypatch):
         return ctrl
 
     monkeypatch.setattr(closedloop, "make_controller", broken)
-    from uavbench.runner import Job, run_job
+    from uavbench.jobs import Job
+    from uavbench.runner import run_job
 
     job = Job(
         experiment="x",
@@ -677,7 +678,8 @@ def test_evaluate_cli_scores_a_closed_loop_plan_in_its_world(tmp_path, capsys):
     there unasked; a disagreeing --world-seed, or a plan without a seed and no flag, is a
     one-line error (exit 2)."""
     from uavbench.cli import main
-    from uavbench.runner import Job, run_job
+    from uavbench.jobs import Job
+    from uavbench.runner import run_job
 
     job = Job(
         experiment="x",

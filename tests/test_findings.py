@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 
 from uavbench import store
+from uavbench.jobs import expand_jobs, load_profile
 from uavbench.report import comparisons, findings, tables
 from uavbench.report.build import build_report
-from uavbench.runner import expand_jobs, load_profile, run_jobs
+from uavbench.runner import run_jobs
 
 METHODS = {"sca-mpc": "sca", "loiter-replay": "loiter", "loiter-track": "loiter"}
 

@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from uavbench import store
 from uavbench.console import pct_text, result_words
-from uavbench.runner import BoundTask, Job, beside, run_job, summary_line
+from uavbench.jobs import Job
+from uavbench.runner import BoundTask, beside, run_job, summary_line
 
 REPO = Path(__file__).parents[1]
 

@@ -21,9 +21,10 @@ import uavbench as ub
 from uavbench import store
 from uavbench.atomic import commit_texts
 from uavbench.cli import main
+from uavbench.jobs import expand_jobs, load_profile, seed_rounds
 from uavbench.plan import PlanError
 from uavbench.report.build import build_report
-from uavbench.runner import expand_jobs, load_profile, run_job, run_jobs, seed_rounds
+from uavbench.runner import run_job, run_jobs
 
 TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
 
@@ -367,7 +368,8 @@ def test_a_scenario_edited_after_the_run_is_redone_with_its_facts(tmp_path):
     now redoes the job and rewrites the facts. A YAML path as a label stays in the store."""
     from importlib import resources
 
-    from uavbench.runner import Job, finished_or_why
+    from uavbench.freshness import finished_or_why
+    from uavbench.jobs import Job
 
     text = resources.files("uavbench.scenarios").joinpath("tiny.yaml").read_text()
     path = tmp_path / "mine.yaml"

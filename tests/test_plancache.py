@@ -10,10 +10,11 @@ import pytest
 
 import uavbench as ub
 from uavbench.closedloop import run_closed_loop
+from uavbench.jobs import Job
 from uavbench.methods import make_problem
 from uavbench.plancache import PLANS, cache_key, entry_paths, solve_once
 from uavbench.registry import get_method
-from uavbench.runner import Job, run_job
+from uavbench.runner import run_job
 from uavbench.scenario import with_disturbances, without_disturbances
 from uavbench.store import file_sha256, load_records
 

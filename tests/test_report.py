@@ -10,9 +10,10 @@ import pytest
 
 import uavbench as ub
 from uavbench import store
+from uavbench.jobs import bound_experiments, expand_jobs, load_profile
 from uavbench.report import tables
 from uavbench.report.build import build_report
-from uavbench.runner import bound_experiments, expand_jobs, load_profile, run_jobs
+from uavbench.runner import run_jobs
 
 TINY_PROFILE = Path(__file__).parent / "data" / "tiny-profile.yaml"
 

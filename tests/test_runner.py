@@ -16,19 +16,15 @@ import pytest
 
 import uavbench as ub
 from uavbench import store
-from uavbench.runner import (
+from uavbench.jobs import (
     Job,
     ProfileError,
     bound_experiments,
     expand_jobs,
     load_profile,
-    plan_digest,
-    progress_rows,
-    record_fingerprint,
-    run_job,
-    run_jobs,
     seed_rounds,
 )
+from uavbench.runner import plan_digest, progress_rows, record_fingerprint, run_job, run_jobs
 
 DATA = Path(__file__).parent / "data"
 TINY_PROFILE = DATA / "tiny-profile.yaml"
@@ -336,8 +332,8 @@ def test_run_all_exit_code_reports_failures(tmp_path):
 def test_a_changed_named_budget_reruns_its_jobs(tmp_path, monkeypatch):
     """The job hash names the budget, not its values: a finished job whose budget now
     resolves to other settings (a spec edited in code) is stale and runs again."""
+    from uavbench.freshness import finished_or_why
     from uavbench.registry import get_method
-    from uavbench.runner import finished_or_why
 
     job = Job(
         experiment="main", method="gpso", label="gpso", scenario="tiny", scenario_label="tiny"
@@ -358,7 +354,7 @@ def test_a_changed_named_budget_reruns_its_jobs(tmp_path, monkeypatch):
 
 def test_a_setting_added_later_at_its_default_is_not_a_change(tmp_path):
     """Records written before a setting existed stay valid while it is at its default."""
-    from uavbench.runner import finished_or_why
+    from uavbench.freshness import finished_or_why
 
     job = Job(
         experiment="main", method="gpso", label="gpso", scenario="tiny", scenario_label="tiny"
@@ -412,7 +408,7 @@ def test_dry_run_counts_what_is_left_and_writes_nothing(tmp_path, capsys):
 def test_jobs_run_in_seed_rounds():
     """Every method's first seed, then every method's second: a run stopped anywhere
     leaves the methods with about as many seeds each."""
-    from uavbench.runner import seed_rounds
+    from uavbench.jobs import seed_rounds
 
     def job(label, seed, scenario="paper"):
         return Job(

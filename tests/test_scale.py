@@ -291,7 +291,8 @@ def test_city_jobs_spread_over_ray_like_the_local_pool(tmp_path):
     workers and on a local Ray instance with 2 workers."""
     pytest.importorskip("ray")
     from uavbench import store
-    from uavbench.runner import Job, plan_digest, record_fingerprint, run_jobs
+    from uavbench.jobs import Job
+    from uavbench.runner import plan_digest, record_fingerprint, run_jobs
 
     common = {"scenario": "city-20k", "scenario_label": "city-20k", "n_uavs": 8}
     jobs = [

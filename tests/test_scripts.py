@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from uavbench.jobs import load_profile
 from uavbench.registry import METHODS
-from uavbench.runner import load_profile
 
 SCRIPTS = sorted((Path(__file__).parents[1] / "scripts").glob("*.sh"))
 

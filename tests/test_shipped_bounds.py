@@ -12,15 +12,9 @@ import pytest
 from uavbench import store
 from uavbench.bounds import BOUND_VERSION, BoundSettings, _geometry, group_regions, slot_bound
 from uavbench.deploy import DEPLOY_SEED, deploy
+from uavbench.jobs import Job, bound_experiments, expand_jobs, load_profile
 from uavbench.references import bound_key, power_sweep, shipped_references
-from uavbench.runner import (
-    Job,
-    bound_experiments,
-    expand_jobs,
-    load_profile,
-    record_scenarios,
-    run_jobs,
-)
+from uavbench.runner import record_scenarios, run_jobs
 
 RERUN = "run `python scripts/ship_bounds.py` to ship the bounds of the current code"
 

@@ -12,8 +12,8 @@ import pytest
 
 from uavbench import tuning
 from uavbench.cli import main
+from uavbench.jobs import Job
 from uavbench.registry import get_method
-from uavbench.runner import Job
 from uavbench.tuning import Choice, LogUniform, Protocol, TuneError
 
 
@@ -194,7 +194,7 @@ experiments:
 
 
 def test_profile_tuning_refuses_a_scored_layout(tmp_path):
-    from uavbench.runner import expand_jobs, load_profile
+    from uavbench.jobs import expand_jobs, load_profile
 
     profile = load_profile(_profile(tmp_path, "[2, 4]"))
     jobs, _ = expand_jobs(profile)

@@ -57,8 +57,8 @@ def _print_rows(info: dict) -> None:
 
 
 def cmd_list(args) -> int:
+    from .jobs import available_profiles
     from .labels import profile_labels
-    from .runner import available_profiles
 
     info = {
         "methods": methods(),
@@ -275,7 +275,8 @@ def _resolve_label(args) -> tuple[str, dict, str, str | None]:
 
 
 def cmd_run(args) -> int:
-    from .runner import Job, run_job, summary_line
+    from .jobs import Job
+    from .runner import run_job, summary_line
 
     method, config, budget, controller = _resolve_label(args)
     job = Job(
@@ -294,7 +295,7 @@ def cmd_run(args) -> int:
         controller=controller,
     )
     from . import store
-    from .runner import validate_jobs
+    from .jobs import validate_jobs
     from .tuning import resolve_tuned_jobs
 
     (job,) = resolve_tuned_jobs([job], args.out)  # --budget tuned: the store's tuned file
@@ -362,8 +363,9 @@ def cmd_tune(args) -> int:
 def cmd_run_all(args) -> int:
     import time
 
+    from .jobs import bound_experiments, expand_jobs, load_profile, validate_jobs
     from .report.build import build_report
-    from .runner import bound_experiments, expand_jobs, load_profile, run_jobs, validate_jobs
+    from .runner import run_jobs
     from .tuning import resolve_tuned_jobs, run_profile_tuning
 
     profile = load_profile(args.profile)
@@ -441,7 +443,8 @@ def _dry_run(name: str, jobs, out: Path, n_workers: int | None) -> int:
     """``run-all --dry-run``: what the store has left, and nothing else."""
     import os
 
-    from .runner import progress_rows, progress_text, validate_jobs
+    from .jobs import validate_jobs
+    from .runner import progress_rows, progress_text
     from .tuning import TuneError, resolve_tuned_jobs
 
     try:
@@ -704,7 +707,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 SEED_OPTIONS = ("seed", "user_seed", "world_seed", "search_seed")
-"""The integer seed flags: 0 to runner.MAX_SEED, the range numpy and torch both take."""
+"""The integer seed flags: 0 to jobs.MAX_SEED, the range numpy and torch both take."""
 
 
 def _check_seeds(args) -> None:
@@ -713,7 +716,7 @@ def _check_seeds(args) -> None:
     seeds = {name: getattr(args, name, None) for name in SEED_OPTIONS}
     if all(value is None for value in seeds.values()):
         return
-    from .runner import MAX_SEED, SEED_LIMIT_TEXT
+    from .jobs import MAX_SEED, SEED_LIMIT_TEXT
 
     for name, value in seeds.items():
         if value is not None and not 0 <= value <= MAX_SEED:

@@ -44,8 +44,8 @@ class Label:
 def _entries():
     """(profile, label, method, config, budget, controller) of every labelled method entry
     of the shipped profiles; the controller resolved, None in a static experiment."""
+    from .jobs import available_profiles, load_profile
     from .registry import METHODS, get_method
-    from .runner import available_profiles, load_profile
 
     for name in available_profiles():
         for exp in load_profile(name)["experiments"]:

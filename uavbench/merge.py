@@ -33,7 +33,7 @@ from pathlib import Path
 
 from . import store
 from .atomic import TMP_SUFFIX, atomic_open
-from .runner import finished_or_why
+from .freshness import finished_or_why
 
 TUNED = "tuned"
 """The tuned budget files' folder (:data:`uavbench.tuning.TUNED_DIR`)."""

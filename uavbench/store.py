@@ -73,7 +73,7 @@ class Record:
     """
 
     job: dict
-    """The :class:`~uavbench.runner.Job` as a dict (method, label, config, budget, scenario,
+    """The :class:`~uavbench.jobs.Job` as a dict (method, label, config, budget, scenario,
     scenario_label, user_seed, overrides, n_uavs, seed, experiment)."""
     key: str
     """experiment/label/scenario_label/seed."""

@@ -283,9 +283,9 @@ def base_settings(protocol: Protocol):
 def _check_before_ray(protocol: Protocol, root: Path, jobs) -> None:
     """What would otherwise fail inside Ray, or only after every trial: the worker count,
     every training run (scenario and layout, fleet size, settings: the runner's
-    :func:`~uavbench.runner.validate_jobs` on the runs :func:`objective` makes), and an
+    :func:`~uavbench.jobs.validate_jobs` on the runs :func:`objective` makes), and an
     output folder that can be written."""
-    from .runner import Job, validate_jobs
+    from .jobs import Job, validate_jobs
 
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise TuneError(f"--jobs must be an integer >= 1, got {jobs!r}")
@@ -693,7 +693,7 @@ def up_to_date(root: str | Path, protocol: Protocol) -> bool:
     budget plus the file's best parameters resolve to. A budget or a settings field that
     changed since (a new field's default, say) makes the tuned settings another algorithm
     than the default budget it is compared with, so the method is tuned again. As for
-    finished records (:func:`uavbench.runner.stale_settings`), a field added since the file
+    finished records (:func:`uavbench.freshness.stale_settings`), a field added since the file
     was written counts as unchanged at its default."""
     from .registry import get_method
 

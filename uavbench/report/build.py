@@ -399,7 +399,7 @@ def _provenance_line(root: Path, records, superseded: int = 0) -> str:
 def _stale_note(records) -> str:
     """Records that ran with settings their job no longer resolves to in this code (a
     budget changed since; ``run-all`` redoes them): counted and one named, or nothing."""
-    from ..runner import stale_record
+    from ..freshness import stale_record
 
     stale = [(r.key, why) for r in records if (why := stale_record(r)) is not None]
     if not stale:

@@ -61,8 +61,8 @@ def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
 
 def is_current(record, side: str, info: dict | None) -> bool:
     """Whether a record belongs to the comparison today (module docstring)."""
+    from ..freshness import stale_record
     from ..registry import get_method
-    from ..runner import stale_record
     from ..settings import as_dict, changed_fields
 
     if side == "default":
