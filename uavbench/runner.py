@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import store
+from .executors import TaskHooks, require_ray, run_local, run_ray
 from .freshness import current_scenario_hash, finished_or_why
 from .jobs import Job, load_spec, resolved_controller, scenario_spec, seed_rounds
 
@@ -188,103 +189,7 @@ def summary_line(s: dict) -> str:
     return f"FAILED {s['key']}: {s['error']}"
 
 
-# --------------------------------------------------------------------------- executors
-
-
-def _worker_init() -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C is run-all's: it stops the pool
-    _die_with_parent()
-    store.code_commit()  # the code this worker imports now, before any later edit
-    os.environ["UAVBENCH_PROGRESS"] = "0"  # the runner's bar counts the jobs
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("MKL_NUM_THREADS", "1")
-
-
-def _die_with_parent() -> None:
-    """Linux: have the kernel send this worker SIGTERM when the run-all that started it
-    dies (``PR_SET_PDEATHSIG``), so a killed run-all leaves no worker writing into the store
-    after its lock is free; elsewhere nothing."""
-    import ctypes
-    import signal
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        pr_set_pdeathsig = 1
-        libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
-    except (OSError, AttributeError):
-        return
-    import multiprocessing as mp
-
-    parent = mp.parent_process()  # (not "ppid == 1": run-all may be PID 1 in a container)
-    if parent is not None and os.getppid() != parent.pid:  # it died before prctl took effect
-        os._exit(1)
-
-
-def _run_local(jobs: list[Job], root: Path, n_workers: int, on_done) -> None:
-    """Run the tasks in a pool of spawned workers. Ctrl+C (or any exception here) cancels
-    the tasks not started and stops the workers instead of running every queued task to
-    the end. A worker that dies (killed, out of memory) breaks the pool; the tasks not
-    done go on in a fresh pool, and a task that was running when a pool broke
-    :data:`MAX_CRASHES` times is recorded as crashed (a re-run redoes it). A task whose
-    record was written and verifies counts as done, whatever its worker did after."""
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")
-    crashes: dict[str, int] = {}
-    todo = list(jobs)
-    while todo:
-        todo = _run_pool(todo, root, n_workers, on_done, ctx, crashes)
-
-
-MAX_CRASHES = 2
-"""How many broken pools a task may be running in before it is recorded as crashed."""
-
-
-def _run_pool(tasks, root: Path, n_workers: int, on_done, ctx, crashes: dict) -> list:
-    """One pool's run of ``tasks``; returns those to run again after the pool broke."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
-    started = time.time()
-    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init)
-    again, charged = [], False
-    try:
-        futures = {pool.submit(run_task, task, root): task for task in tasks}
-        for fut in as_completed(futures):
-            task = futures[fut]
-            try:
-                result = fut.result()
-            except BrokenProcessPool as exc:  # a worker died: this pool runs nothing more
-                result = _finished_summary(task, root)
-                if result is None and _was_running(task, root, started):
-                    charged = True
-                    name = _task_name(task)
-                    crashes[name] = crashes.get(name, 0) + 1
-                    if crashes[name] >= MAX_CRASHES:
-                        result = _record_crash(task, root, exc)
-                if result is None:
-                    again.append(task)
-                    continue
-            except Exception as exc:  # the task raised in its worker
-                result = _finished_summary(task, root) or _record_crash(task, root, exc)
-            on_done(result)
-    except BaseException:
-        _stop_pool(pool)
-        raise
-    pool.shutdown(wait=True)
-    if again and not charged:  # broke with no task running (at start-up, say): count it
-        for task in again:  # against every task, so a pool that never runs ends
-            crashes[_task_name(task)] = crashes.get(_task_name(task), 0) + 1
-        done = [t for t in again if crashes[_task_name(t)] >= MAX_CRASHES]
-        for task in done:
-            on_done(_record_crash(task, root, RuntimeError("the worker pool broke at start")))
-        again = [t for t in again if t not in done]
-    return again
+# --------------------------------------------------------------------------- tasks
 
 
 def _task_name(task) -> str:
@@ -306,48 +211,6 @@ def _finished_summary(job, root: Path) -> dict | None:
     if isinstance(job, BoundTask) or finished_or_why(root / "runs" / job.dirname, job):
         return None
     return _summary(store.read_record(root / "runs" / job.dirname))
-
-
-def _stop_pool(pool) -> None:
-    """Cancel the tasks not started and terminate the workers now (the executor has no
-    public way to stop a running task; its worker processes are ``pool._processes``)."""
-    workers = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in workers:
-        proc.terminate()
-    for proc in workers:
-        proc.join(timeout=10)
-
-
-def _require_ray():
-    try:
-        import ray
-    except ImportError:
-        raise ValueError("--executor ray needs ray: pip install 'uavbench[ray]'") from None
-    return ray
-
-
-def _run_ray(jobs: list[Job], root: Path, n_workers: int, address: str | None, on_done) -> None:
-    ray = _require_ray()
-    started = False
-    if not ray.is_initialized():
-        kwargs = {"address": address} if address else {"num_cpus": n_workers}
-        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(run_task)
-        pending = {remote.remote(job, str(root)): job for job in jobs}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            job = pending.pop(done[0])
-            try:
-                result = ray.get(done[0])
-            except Exception as exc:
-                result = _finished_summary(job, root) or _record_crash(job, root, exc)
-            on_done(result)
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _record_crash(job, root: Path, exc: BaseException) -> dict:
@@ -505,6 +368,16 @@ def run_task(task, root: str | Path) -> dict:
     return run_job(task, root)
 
 
+HOOKS = TaskHooks(
+    run=run_task,
+    name=_task_name,
+    started_since=_was_running,
+    finished=_finished_summary,
+    crashed=_record_crash,
+)
+"""The runner's answers to the executors' questions about its jobs and bound tasks."""
+
+
 def run_jobs(
     jobs: list[Job],
     root: str | Path,
@@ -529,7 +402,7 @@ def run_jobs(
     if executor not in ("local", "ray"):
         raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
     if executor == "ray":
-        _require_ray()
+        require_ray()
     with store.locked(Path(root), wait=wait):
         return _run_jobs(
             jobs, Path(root), executor, n_workers, address, progress, log, bound_experiments
@@ -575,9 +448,9 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
 
     try:
         if executor == "local":
-            _run_local(todo, root, n_workers, on_done)
+            run_local(todo, root, n_workers, on_done, HOOKS)
         else:  # "ray": checked by run_jobs
-            _run_ray(todo, root, n_workers, address, on_done)
+            run_ray(todo, root, n_workers, address, on_done, HOOKS)
     finally:
         bar.close()
     return counts
