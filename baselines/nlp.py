@@ -30,7 +30,6 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from uavbench.baselines.heuristics import WARM_STARTS, warm_plan
 from uavbench.channel import gain_from_sq_distance, rate_bps
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import propulsion_power_w
@@ -55,6 +54,7 @@ from uavbench.settings import (
     check_numbers,
 )
 from uavbench.subproblems import EXECUTORS
+from uavbench.trajectories import WARM_STARTS, warm_plan
 
 POS_SCALE_M = 1000.0
 """Unit of the position variables (km), m."""

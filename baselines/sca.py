@@ -34,7 +34,6 @@ import numpy as np
 import scipy.sparse as sp
 
 import uavbench as ub
-from uavbench.baselines.heuristics import WARM_STARTS, warm_plan
 from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_bps
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import blade_power_w, induced_root, parasite_coefficient, propulsion_power_w
@@ -50,6 +49,7 @@ from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, SettingsError, check_choice, check_ints, check_numbers
 from uavbench.subproblems import EXECUTORS
+from uavbench.trajectories import WARM_STARTS, warm_plan
 
 RATE_SCALE = 1e-6
 """Rates enter the subproblem in Mbit/s (so the objective is in Mbit/J), for conditioning."""

@@ -113,17 +113,17 @@ def test_loiter_repair_skipped_when_hover_misses_too(tiny):
 def test_loiter_repair_that_fails_returns_the_plain_circles(tiny, monkeypatch):
     """When no UAV to blame can move (here: no later circle is ever separated), the
     repair gives up and returns the plain plan, not a half-repaired one."""
-    from uavbench.baselines import heuristics
+    from uavbench import trajectories
 
     sc, problem = _tight(tiny, 0.999)
-    plain = heuristics.loiter_plan(ub.make_problem(tiny))[0]
-    real = heuristics._first_separated
+    plain = trajectories.loiter_plan(ub.make_problem(tiny))[0]
+    real = trajectories._first_separated
     monkeypatch.setattr(
-        heuristics,
+        trajectories,
         "_first_separated",
         lambda options, start, others, d: real(options, 0, others, d) if start == 0 else None,
     )
-    plan, stats = heuristics.loiter_plan(problem)
+    plan, stats = trajectories.loiter_plan(problem)
     assert stats["repair"] == "failed" and stats["rate_misses"] > 0, stats
     np.testing.assert_array_equal(plan.positions, plain.positions)
 

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import pytest
 
-from uavbench import tuning
+from uavbench import tuned, tuning
 from uavbench.cli import main
 from uavbench.jobs import Job
 from uavbench.registry import get_method
@@ -133,25 +133,25 @@ def _fake_tuned(root, method="gpso", **settings):
     full = spec.resolve_budget("quick", settings)
     from uavbench.settings import as_dict
 
-    tuning.write_tuned(
+    tuned.write_tuned(
         root,
         method,
-        {"version": tuning.TUNED_VERSION, "method": method, "settings": as_dict(full)},
+        {"version": tuned.TUNED_VERSION, "method": method, "settings": as_dict(full)},
     )
 
 
 def test_tuned_jobs_take_the_complete_settings_and_change_their_hash(tmp_path):
     _fake_tuned(tmp_path, w=0.5, n_particles=7)
     job = Job("e", "gpso", "gpso", budget="tuned", scenario="tiny", scenario_label="tiny")
-    (resolved,) = tuning.resolve_tuned_jobs([job], tmp_path)
+    (resolved,) = tuned.resolve_tuned_jobs([job], tmp_path)
     settings = get_method("gpso").resolve_budget(resolved.budget, resolved.config)
     assert settings.w == 0.5 and settings.n_particles == 7 and settings.iterations == 15
     assert resolved.config_hash != job.config_hash
     _fake_tuned(tmp_path, w=0.6, n_particles=7)
-    (again,) = tuning.resolve_tuned_jobs([job], tmp_path)
+    (again,) = tuned.resolve_tuned_jobs([job], tmp_path)
     assert again.config_hash != resolved.config_hash  # a re-tune re-runs the job
     other = replace(job, budget="quick")
-    assert tuning.resolve_tuned_jobs([other], tmp_path) == [other]
+    assert tuned.resolve_tuned_jobs([other], tmp_path) == [other]
 
 
 def test_missing_tuned_budget_is_one_line_and_exit_2(tmp_path, capsys):
@@ -218,15 +218,15 @@ def test_tune_end_to_end_on_local_ray(tmp_path, capsys):
     args = ["tune", "gpso", "--scenario", "tiny", "--trials", "2", "--layouts", "2"]
     args += ["--seeds", "100", "--out", str(out)]
     assert main(args) == 0
-    content = tuning.read_tuned(out, "gpso")
+    content = tuned.read_tuned(out, "gpso")
     (experiment,) = (out / "tune").iterdir()
     assert experiment.name.startswith("gpso-") and not content["resumed"]
-    tuning.tuned_path(out, "gpso").unlink()  # as if the run died before writing its file
+    tuned.tuned_path(out, "gpso").unlink()  # as if the run died before writing its file
     capsys.readouterr()
     assert main(args) == 0
     log = capsys.readouterr().out
     assert f"resuming {experiment}" in log and "trial 1/2" not in log  # nothing ran again
-    again = tuning.read_tuned(out, "gpso")
+    again = tuned.read_tuned(out, "gpso")
     assert [t["params"] for t in again["trials"]] == [t["params"] for t in content["trials"]]
     assert [t["score"] for t in again["trials"]] == [t["score"] for t in content["trials"]]
     assert again["crashed"] == [] and again["resumed"]
@@ -249,9 +249,9 @@ def test_tune_end_to_end_on_local_ray(tmp_path, capsys):
         "--no-report",
     ]
     assert main(args) == 0
-    first = tuning.read_tuned(tmp_path / "p", "gpso")
+    first = tuned.read_tuned(tmp_path / "p", "gpso")
     assert main(args) == 0
-    assert tuning.read_tuned(tmp_path / "p", "gpso") == first
+    assert tuned.read_tuned(tmp_path / "p", "gpso") == first
 
 
 def test_the_experiment_name_follows_what_makes_the_tuning():
@@ -318,7 +318,7 @@ def test_a_crashed_trial_is_listed_and_left_out_of_the_best(tmp_path):
             "error": "ZeroDivisionError: float division by zero",
         }
     ]
-    assert tuning.read_tuned(tmp_path, "gpso")["crashed"] == content["crashed"]
+    assert tuned.read_tuned(tmp_path, "gpso")["crashed"] == content["crashed"]
     budgeted = replace(protocol, time_budget_s=60.0)  # the budget ended after one trial
     with pytest.raises(TuneError, match="1 crashed, first: ZeroDivisionError: float division"):
         tuning._finish(spec, budgeted, space, base, None, _Grid(grid[:1]), tmp_path, 9.0)
@@ -359,11 +359,11 @@ def test_a_killed_tuning_resumes_with_its_finished_trials(tmp_path):
     proc.send_signal(signal.SIGINT)
     rest = proc.communicate(timeout=120)[0].decode()
     assert proc.returncode != 0 and "tuning interrupted after" in rest, rest
-    assert first_line is not None and not tuning.tuned_path(out, "gpso").exists()
+    assert first_line is not None and not tuned.tuned_path(out, "gpso").exists()
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "resuming" in done.stdout
-    content = tuning.read_tuned(out, "gpso")
+    content = tuned.read_tuned(out, "gpso")
     assert len(content["trials"]) == 4
     first_score = float(first_line.split("score ")[1].split()[0])
     assert any(abs(t["score"] - first_score) < 1e-4 for t in content["trials"])
@@ -376,7 +376,7 @@ def _tuned_file(root, protocol: Protocol, **best):
     space = tuning.space_of(spec, base)
     trial = {"params": best, "score": 1.0, "runs": [], "error": None, "wall_s": 1.0}
     content = tuning._tuned_content(spec, protocol, space, base, None, [trial], 1.0)
-    tuning.write_tuned(root, protocol.method, content)
+    tuned.write_tuned(root, protocol.method, content)
     return content
 
 
@@ -389,14 +389,14 @@ def test_a_tuning_is_up_to_date_only_while_this_code_makes_the_same_settings(tmp
     assert tuning.up_to_date(tmp_path, protocol)
     assert not tuning.up_to_date(tmp_path, replace(protocol, trials=3))  # another protocol
     changed = {**content, "settings": {**content["settings"], "iterations": 99}}
-    tuning.write_tuned(tmp_path, "gpso", changed)
+    tuned.write_tuned(tmp_path, "gpso", changed)
     assert not tuning.up_to_date(tmp_path, protocol)  # the quick budget resolves otherwise
     older = {**content, "settings": dict(content["settings"])}
     del older["settings"]["max_link_evals"]  # written before the field existed: its default
-    tuning.write_tuned(tmp_path, "gpso", older)
+    tuned.write_tuned(tmp_path, "gpso", older)
     assert tuning.up_to_date(tmp_path, protocol)
     other_space = {**content, "space": {}}
-    tuning.write_tuned(tmp_path, "gpso", other_space)
+    tuned.write_tuned(tmp_path, "gpso", other_space)
     assert not tuning.up_to_date(tmp_path, protocol)
 
 

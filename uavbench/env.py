@@ -46,7 +46,7 @@ Actions (``action``):
 
 * ``"direct"`` (paper): the fractions above, applied as they are.
 * ``"residual"`` (``matd3-strong``): a correction around the ``loiter`` heuristic
-  (:func:`uavbench.baselines.heuristics.loiter_plan` on the episode's deployment).
+  (:func:`uavbench.trajectories.loiter_plan` on the episode's deployment).
   The move is ``b_t + residual_scale * max_step * (2 a_xy - 1)``, where ``b_t`` is the
   loiter circle's chord for slot t and ``a_xy`` are the first two components. A move
   longer than ``max_step`` is shortened to ``max_step``. The power is ``P_max (1 -
@@ -445,8 +445,8 @@ class BatchedUAVEnv:
 
     def _base_moves(self) -> np.ndarray:
         """(T, B or 1, M, 2) the loiter circle's chord of each slot, m (residual actions)."""
-        from uavbench.baselines.heuristics import loiter_plan  # the loiter heuristic's path
         from uavbench.methods import Problem
+        from uavbench.trajectories import loiter_plan  # the loiter heuristic's path
 
         scenarios = self.layouts or [self.scenario]
         moves = [

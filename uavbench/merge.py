@@ -36,7 +36,7 @@ from .atomic import TMP_SUFFIX, atomic_open
 from .freshness import finished_or_why
 
 TUNED = "tuned"
-"""The tuned budget files' folder (:data:`uavbench.tuning.TUNED_DIR`)."""
+"""The tuned budget files' folder (:data:`uavbench.tuned.TUNED_DIR`)."""
 STAGING = ".merge-tmp"
 """Folder of the destination where a job directory is assembled before its rename."""
 CACHE = "policies"
@@ -89,7 +89,7 @@ def merge_stores(dest: str | Path, sources: list[str | Path], wait: bool = False
 
 def _check_tuned_agree(dest: Path, sources) -> None:
     """Refuse a merge where two of the stores hold other tuned settings for one method."""
-    from .tuning import read_all_tuned
+    from .tuned import read_all_tuned
 
     seen: dict[str, tuple[Path, dict]] = {}
     for root in [dest, *map(Path, sources)]:

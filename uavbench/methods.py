@@ -168,7 +168,7 @@ class MethodSpec:
     def resolve_budget(self, budget: str | dict = "quick", config: dict | None = None):
         """The settings of one run: a named budget, a dict merged over ``quick``, or
         ``{"tuned": settings}`` (complete settings that ``python -m uavbench tune`` found,
-        :func:`uavbench.tuning.resolve_tuned_jobs`), with ``config`` on top; a
+        :func:`uavbench.tuned.resolve_tuned_jobs`), with ``config`` on top; a
         ``settings_type`` instance."""
         if isinstance(budget, dict) and set(budget) == {"tuned"}:
             if not isinstance(budget["tuned"], dict):

@@ -48,8 +48,8 @@ def bound_key(scenario, deployment, settings: BoundSettings) -> str:
 def power_sweep(scenario, problem, fractions=POWER_FRACTIONS) -> dict:
     """EE and coverage of the loiter plan with every power at ``fraction x P_max``: the
     measured dEE/dP behind the OPSO-vs-GPSO finding (docs/model.md)."""
-    from .baselines.heuristics import loiter_plan
     from .evaluator import evaluate_batch
+    from .trajectories import loiter_plan
 
     plan, _ = loiter_plan(problem)
     frac = np.asarray(fractions, dtype=np.float64)

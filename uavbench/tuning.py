@@ -20,7 +20,7 @@ The protocol (docs/architecture.md, "Tuning"):
   ``TuneConfig.time_budget_s``) come from one place (the CLI or the profile's block);
 * the best settings, complete (every field), go to ``<store>/tuned/<method>.json`` with
   the trial table and the protocol; ``run --budget tuned`` and a profile's ``budget:
-  tuned`` read them (:func:`resolve_tuned_jobs`). A job's hash then covers the tuned
+  tuned`` read them (:func:`~uavbench.tuned.resolve_tuned_jobs`). A job's hash then covers the tuned
   values, so a re-tune re-runs its jobs.
 
 With ``jobs = 1`` the trials run one after another and the search is reproducible
@@ -43,21 +43,19 @@ import hashlib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .atomic import atomic_open
 from .settings import as_dict, changed_fields, json_form
+from .tuned import (
+    TUNED_VERSION,
+    TuneError,
+    read_tuned,
+    write_tuned,
+)
 
-TUNED_DIR = "tuned"
 REFUSED_SCORE = -1e9
 """The score of a trial whose settings the method refuses (a ValueError): below any run."""
-TUNED_VERSION = 1
-
-
-class TuneError(ValueError):
-    """Bad tuning input (unknown method, empty space, missing tuned budget, overlap of
-    tuning and scoring layouts)."""
 
 
 # --------------------------------------------------------------------------- spaces
@@ -559,70 +557,6 @@ def _describe(dist) -> dict:
 # --------------------------------------------------------------------------- the store
 
 
-def tuned_path(root: str | Path, method: str) -> Path:
-    """``<store>/tuned/<method>.json``."""
-    return Path(root) / TUNED_DIR / f"{method}.json"
-
-
-def write_tuned(root: str | Path, method: str, content: dict) -> None:
-    """Write a tuned budget file atomically."""
-    path = tuned_path(root, method)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_open(path, "w") as fh:
-        json.dump(content, fh, indent=1, sort_keys=True, default=str)
-
-
-def read_tuned(root: str | Path, method: str) -> dict:
-    """The tuned budget file of ``method``; :class:`TuneError` when there is none."""
-    path = tuned_path(root, method)
-    if not path.is_file():
-        raise TuneError(
-            f"no tuned budget for {method} in {Path(root)} (expected {path}); run "
-            f"`python -m uavbench tune {method} --out {Path(root)}` first"
-        )
-    return _tuned_file(path)
-
-
-def _tuned_file(path: Path) -> dict:
-    """A tuned budget file's content; :class:`TuneError` naming the file when it is not
-    one (not JSON, not an object, another version, no settings mapping)."""
-    try:
-        content = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise TuneError(f"{path}: not valid JSON ({exc})") from None
-    if (
-        not isinstance(content, dict)
-        or content.get("version") != TUNED_VERSION
-        or not isinstance(content.get("settings"), dict)
-        or not isinstance(content.get("best", {}), dict)
-    ):
-        raise TuneError(f"{path}: not a tuned budget file of version {TUNED_VERSION}")
-    return content
-
-
-def read_all_tuned(root: str | Path) -> list[dict]:
-    """Every tuned budget file of a store, by method name."""
-    folder = Path(root) / TUNED_DIR
-    if not folder.is_dir():
-        return []
-    return [_tuned_file(p) for p in sorted(folder.glob("*.json"))]
-
-
-def resolve_tuned_jobs(jobs: list, root: str | Path) -> list:
-    """Jobs with ``budget: tuned`` get the complete tuned settings of their method from
-    the store, as the budget ``{"tuned": settings}`` (so the job hash covers them and the
-    record says the budget was tuned)."""
-    cache: dict[str, dict] = {}
-    out = []
-    for job in jobs:
-        if job.budget == "tuned":
-            if job.method not in cache:
-                cache[job.method] = read_tuned(root, job.method)["settings"]
-            job = replace(job, budget={"tuned": dict(cache[job.method])})
-        out.append(job)
-    return out
-
-
 def check_held_out(protocol: Protocol, user_seeds: set, seeds: set, where: str) -> None:
     """:class:`TuneError` when a tuning layout or seed is also scored."""
     shared_layouts = sorted(set(protocol.layouts) & user_seeds)
@@ -725,8 +659,3 @@ def run_profile_tuning(
     for protocol in todo:
         tune(protocol, root, jobs=n_jobs, address=address)
     return len(todo)
-
-
-def is_tuned(budget) -> bool:
-    """True for a job budget that :func:`resolve_tuned_jobs` resolved."""
-    return isinstance(budget, dict) and set(budget) == {"tuned"}

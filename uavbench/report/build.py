@@ -19,7 +19,7 @@ import numpy as np
 from .. import store
 from ..atomic import commit_texts
 from ..plan import Plan
-from ..tuning import is_tuned, read_all_tuned
+from ..tuned import is_tuned, read_all_tuned
 from . import comparisons, figures, findings, robustness, tables
 from . import html as html_page
 from . import tuning as tuning_report

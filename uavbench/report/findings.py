@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..store import problem_key
-from ..tuning import is_tuned
+from ..tuned import is_tuned
 from . import robustness
 from .comparisons import family
 from .rlstats import probability_of_improvement

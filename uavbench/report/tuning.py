@@ -19,7 +19,7 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
-from ..tuning import is_tuned
+from ..tuned import is_tuned
 from .tables import _fmt, mean_ci, ok_records
 
 TEXT = (
