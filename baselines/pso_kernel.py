@@ -39,8 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from uavbench.channel import gain_from_sq_distance, rate_bps
-from uavbench.energy import propulsion_power_w
-from uavbench.evaluator import _safety_flags, reward_eq22, score_slots
+from uavbench.evaluator import score_from_rates, score_slots
 from uavbench.sim import SlotWorld
 
 GAIN_MARGIN = 1e-9
@@ -207,25 +206,8 @@ def swarm_rewards(
     world = SlotWorld() if world is None else world
     if not _shared_users(world.users_m):
         return score_slots(scenario, pos, prev, pw, world).reward
-    p = scenario.params
-    rates, _, counts, _ = swarm_rates(scenario, pos, pw, world, prev[0])
-    k = rates.shape[1]
-    if world.wind_mps is None:
-        speeds = np.linalg.norm(pos - prev, axis=-1) / p.slot_s
-    else:
-        speeds = np.linalg.norm((pos - prev) / p.slot_s - world.wind_mps[:, None, :], axis=-1)
-    propulsion = propulsion_power_w(speeds, p)
-    comm = np.where(counts > 0, pw, 0.0)
-    total = (propulsion + comm).sum(axis=1)
-    ee = rates.sum(axis=1) / total
-    if world.active is None:
-        coverage = (rates >= p.r_min_bps).sum(axis=1) / k
-    else:
-        n_covered = ((rates >= p.r_min_bps) & world.active).sum(axis=1)
-        n_active = world.active.sum(axis=1)
-        coverage = np.where(n_active > 0, n_covered / np.maximum(n_active, 1), 1.0)
-    collision, threat, bounds = _safety_flags(scenario, pos, world)
-    return reward_eq22(ee, coverage, collision | threat | bounds, p)
+    rates, assoc, counts, _ = swarm_rates(scenario, pos, pw, world, prev[0])
+    return score_from_rates(scenario, pos, prev, pw, world, rates, assoc, counts).reward
 
 
 def _shared_users(users_m: np.ndarray | None) -> bool:

@@ -128,10 +128,28 @@ def score_slots(
     active) and R_min. With wind, ``speeds_mps`` is the airspeed |(q_t - q_(t-1)) / dt -
     w_t|: propulsion and the speed limit use it (SPEC 10).
     """
-    p = scenario.params
-    n, m, _ = pos.shape
     w = world if world is not None else _STATIC
     rates, assoc, counts = _rates(scenario, pos, pw, w.users_m, w.active)
+    return score_from_rates(scenario, pos, prev, pw, w, rates, assoc, counts)
+
+
+def score_from_rates(
+    scenario,
+    pos: np.ndarray,
+    prev: np.ndarray,
+    pw: np.ndarray,
+    w: SlotWorld,
+    rates: np.ndarray,
+    assoc: np.ndarray,
+    counts: np.ndarray,
+) -> SlotMetrics:
+    """The rest of :func:`score_slots` once the rates are known (SPEC 4, 6, 7): power, EE,
+    coverage, violations and the eq. 22 reward of N slots. rates (N, K) bit/s, assoc
+    (N, K), counts (N, M) as ``_rates`` gives them; ``w`` the slots' world (never None).
+    The PSO's fast kernel (``baselines/pso_kernel.py``) computes the rates its own,
+    exact, way and scores them here."""
+    p = scenario.params
+    n = pos.shape[0]
     k = rates.shape[1]
     if w.wind_mps is None:
         speeds = np.linalg.norm(pos - prev, axis=-1) / p.slot_s
