@@ -250,6 +250,7 @@ def record_scenarios(
     bound_experiments: frozenset[str] | set[str] = frozenset(),
     hashes: dict | None = None,
     use_shipped: bool = True,
+    on_shipped=None,
 ) -> list[BoundTask]:
     """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
     once, for the report's maps and clustering facts; returns the bound tasks still to
@@ -260,7 +261,8 @@ def record_scenarios(
     deployed is skipped here; its jobs record the error. ``hashes``: the scenario-hash
     cache of :func:`current_scenario_hash`, shared with the caller's checks. A bound that
     ships with the package (:func:`~uavbench.references.shipped_references`, same key) is
-    copied into the store instead of computed, unless ``use_shipped`` is False."""
+    copied into the store instead of computed, unless ``use_shipped`` is False;
+    ``on_shipped(bound_key)`` is called for each one copied."""
     from .bounds import BOUND_VERSION
     from .references import shipped_references
 
@@ -296,6 +298,8 @@ def record_scenarios(
         if key in wants_bound and bkey in shipped and bkey not in stored_bounds:
             store.write_references(root, {**shipped[bkey], "shipped": True})  # computed once
             stored_bounds.add(bkey)
+            if on_shipped is not None:
+                on_shipped(bkey)
         if key in wants_bound and facts["bound_key"] not in stored_bounds:
             tasks.setdefault(
                 facts["bound_key"], BoundTask(spec, job.scenario_label, facts["bound_key"])
@@ -426,9 +430,9 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
     counts = {"done": 0, "failed": 0, "skipped": skipped, "bounds": 0, "bounds_shipped": 0}
     if skipped:
         log(f"{skipped} finished job(s) found in {root}, skipped")
-    stored = set(store.read_references(root))
-    bound_tasks = record_scenarios(jobs, root, bound_experiments, hashes)
-    counts["bounds_shipped"] = len(set(store.read_references(root)) - stored)
+    copied: list[str] = []
+    bound_tasks = record_scenarios(jobs, root, bound_experiments, hashes, on_shipped=copied.append)
+    counts["bounds_shipped"] = len(copied)
     if counts["bounds_shipped"]:
         log(f"{counts['bounds_shipped']} certified bound(s) taken from the package's shipped files")
     n_workers = max(1, min(n_workers or os.cpu_count() or 1, len(todo) + len(bound_tasks)))
