@@ -23,8 +23,9 @@ class Label:
     budget: str | None = None
     """The label's own budget (``tuned`` for a ``-tuned`` label), None: the run's."""
     controller: str | None = None
-    """The closed-loop controller, resolved (``replan``, ``track``, ``replay``), when every
-    experiment that uses the label flies it in the closed loop with that controller; None
+    """The closed-loop controller (``replan``, ``track``, ``replay``, or ``auto``: replan
+    where the method has a feedback form, as the job resolves it) when every experiment
+    that uses the label flies it in the closed loop with that controller; None
     when it is (also) part of the static benchmark."""
     profiles: tuple[str, ...] = ()
     """The shipped profiles that use it."""
@@ -43,9 +44,10 @@ class Label:
 
 def _entries():
     """(profile, label, method, config, budget, controller) of every labelled method entry
-    of the shipped profiles; the controller resolved, None in a static experiment."""
+    of the shipped profiles; the controller as the profile gives it (``auto`` when it
+    names none), None in a static experiment."""
     from .jobs import available_profiles, load_profile
-    from .registry import METHODS, get_method
+    from .registry import METHODS
 
     for name in available_profiles():
         for exp in load_profile(name)["experiments"]:
@@ -57,13 +59,28 @@ def _entries():
                 config = {
                     k: v for k, v in entry.get("config", {}).items() if k not in EXPERIMENT_SETTINGS
                 }
-                controller = None
-                if exp.get("closed_loop"):
-                    controller = entry.get("controller", "auto")
-                    if controller == "auto":
-                        has_feedback = get_method(entry["method"]).controller is not None
-                        controller = "replan" if has_feedback else "replay"
+                controller = entry.get("controller", "auto") if exp.get("closed_loop") else None
                 yield name, entry["label"], entry["method"], config, entry.get("budget"), controller
+
+
+def _one_controller(method: str, controllers: set) -> str | None:
+    """The label's controller when every use flies it with one: ``auto`` where every use
+    leaves it to the method (the job resolves it), else the one named, ``auto`` counting
+    as that one only where the method resolves it so (the spec is imported only then);
+    None when a use is static (None in the set) or two differ."""
+    named = controllers - {"auto"}
+    if not named:
+        return "auto" if controllers else None
+    if len(named) > 1 or None in named:
+        return None
+    (only,) = named
+    if "auto" in controllers:
+        from .registry import get_method
+
+        resolved = "replan" if get_method(method).controller is not None else "replay"
+        if resolved != only:
+            return None
+    return only
 
 
 def profile_labels() -> dict[str, Label]:
@@ -84,8 +101,7 @@ def profile_labels() -> dict[str, Label]:
         if slot.get("clash"):
             continue
         method, config, budget = slot["what"]
-        loops = slot["controllers"]
-        controller = next(iter(loops)) if len(loops) == 1 else None
+        controller = _one_controller(method, slot["controllers"])
         out[label] = Label(label, method, config, budget, controller, tuple(slot["profiles"]))
     return out
 
@@ -103,7 +119,7 @@ def resolve(
     label = None if name in METHODS else profile_labels().get(name)
     if label is None:
         return name, config, budget or "quick", controller
-    if controller and label.controller and controller != label.controller:
+    if controller and label.controller not in (None, "auto") and controller != label.controller:
         raise ValueError(
             f"{name} is {label.method} with controller {label.controller}; "
             f"--controller {controller} contradicts it (run {label.method} instead)"
