@@ -72,10 +72,10 @@ def compare(out: Path, other: Path) -> list[str]:
         old = theirs.pop(rec.key, None)
         if old is None:
             problems.append(f"{rec.key}: not in {other}")
-        elif record_fingerprint(rec) != record_fingerprint(old):
-            changed = [
-                k for k, v in record_fingerprint(rec).items() if v != record_fingerprint(old)[k]
-            ]
+            continue
+        mine, was = record_fingerprint(rec), record_fingerprint(old)
+        changed = [k for k, v in mine.items() if v != was[k]]
+        if changed:
             problems.append(f"{rec.key}: {', '.join(changed)} differ")
         elif plan_digest(rec.path) != plan_digest(old.path):
             problems.append(f"{rec.key}: the plan differs")
