@@ -45,8 +45,11 @@ def test_every_shipped_method_is_installed_here():
     assert set(INSTALLED) == set(METHODS)
     for name in METHODS:
         assert get_method(name).name == name
+    from uavbench.baselines.pso import pyswarms_logging_off
+
     for library in ("casadi", "cvxpy", "clarabel", "pyswarms", "torch", "pettingzoo", "ray"):
-        importlib.import_module(library)
+        with pyswarms_logging_off():  # pyswarms' import would open report.log in the cwd
+            importlib.import_module(library)
 
 
 @pytest.mark.parametrize("name", INSTALLED)
