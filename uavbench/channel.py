@@ -109,3 +109,22 @@ def path_loss_derivatives(sq_m2, p: SystemParams):
         (dloss * w + loss) / c0,
         (d2loss * w + 2.0 * dloss) / c0,
     )
+
+
+def check_rate_target(p: SystemParams) -> None:
+    """Raise ``ValueError`` when R_min is above what any user can ever get
+    (:func:`best_rate_bps`): no plan of any method can serve anyone (checked after the
+    range checks, so an implausible channel is named as such first)."""
+    best_bps = best_rate_bps(p)
+    if p.r_min_bps > best_bps:
+        raise ValueError(
+            f"system.r_min_bps = {p.r_min_bps:g} bit/s is an impossible rate target: no user "
+            f"can get more than {best_bps:.4g} bit/s (alone, directly below a UAV at P_max "
+            "with the whole band)"
+        )
+
+
+def best_rate_bps(p: SystemParams) -> float:
+    """The most any user can get (SPEC 2-3): alone under a UAV (h = 0) at P_max, with the
+    whole band. Every plan's rates are at most this."""
+    return float(rate_bps(channel_gain(0.0, p), p.p_max_w, p.bandwidth_hz, p))

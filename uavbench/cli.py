@@ -245,7 +245,7 @@ def _parse_config(pairs: list[str]) -> dict:
     (``1e-3``) as a number, as scenario files are read. A key given twice is an error."""
     import yaml
 
-    from .scenario import _NUMERIC_STR
+    from .fields import NUMERIC_STR
 
     out = {}
     for pair in pairs or []:
@@ -261,7 +261,7 @@ def _parse_config(pairs: list[str]) -> dict:
         except yaml.YAMLError as exc:
             reason = " ".join(str(exc).split())
             raise ValueError(f"--config {key}: {value!r} is not a YAML value ({reason})") from None
-        if isinstance(parsed, str) and _NUMERIC_STR.match(parsed):
+        if isinstance(parsed, str) and NUMERIC_STR.match(parsed):
             parsed = float(parsed)
         out[key] = parsed
     return out

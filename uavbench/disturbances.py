@@ -41,6 +41,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .fields import SCENARIO as F
+from .fields import ScenarioError
 from .geometry import inside_area
 
 COMPUTE_PRESETS: dict[str, float] = {
@@ -148,11 +150,9 @@ _SECTIONS = {"wind", "gps", "mobility", "activity", "popup_threat", "compute"}
 def parse_disturbances(block, params) -> Disturbances:
     """Validate a ``disturbances:`` mapping against the scenario's ``params``; a
     :class:`~uavbench.scenario.ScenarioError` names the first bad field."""
-    from .scenario import ScenarioError, _keys
-
     if block is None:
         return NO_DISTURBANCES
-    _keys(block, "disturbances", _SECTIONS)
+    F.keys(block, "disturbances", _SECTIONS)
     parts = {}
     for name, value in block.items():
         if value is None:
@@ -199,45 +199,37 @@ def check_plausible_disturbances(d: Disturbances) -> None:
 
 
 def _wind(block, where, params) -> Wind:
-    from .scenario import _keys, _num, _point
-
-    _keys(block, where, {"mean_mps", "gust_sigma_mps", "gust_tau_s"})
+    F.keys(block, where, {"mean_mps", "gust_sigma_mps", "gust_tau_s"})
     d = Wind()
-    mean = _point(block.get("mean_mps", list(d.mean_mps)), f"{where}.mean_mps")
+    mean = F.point(block.get("mean_mps", list(d.mean_mps)), f"{where}.mean_mps")
     return Wind(
         mean_mps=mean,
-        gust_sigma_mps=_num(block.get("gust_sigma_mps", 0.0), f"{where}.gust_sigma_mps", 0.0),
-        gust_tau_s=_num(block.get("gust_tau_s", d.gust_tau_s), f"{where}.gust_tau_s", 0.0, True),
+        gust_sigma_mps=F.num(block.get("gust_sigma_mps", 0.0), f"{where}.gust_sigma_mps", 0.0),
+        gust_tau_s=F.num(block.get("gust_tau_s", d.gust_tau_s), f"{where}.gust_tau_s", 0.0, True),
     )
 
 
 def _gps(block, where, params) -> Gps:
-    from .scenario import _keys, _num
-
-    _keys(block, where, {"sigma_m"}, required={"sigma_m"})
-    return Gps(sigma_m=_num(block["sigma_m"], f"{where}.sigma_m", 0.0))
+    F.keys(block, where, {"sigma_m"}, required={"sigma_m"})
+    return Gps(sigma_m=F.num(block["sigma_m"], f"{where}.sigma_m", 0.0))
 
 
 def _mobility(block, where, params) -> Mobility:
-    from .scenario import ScenarioError, _keys, _num
-
-    _keys(block, where, {"speed_mps", "memory"})
+    F.keys(block, where, {"speed_mps", "memory"})
     d = Mobility()
-    memory = _num(block.get("memory", d.memory), f"{where}.memory", 0.0)
+    memory = F.num(block.get("memory", d.memory), f"{where}.memory", 0.0)
     if memory >= 1.0:
         raise ScenarioError(f"{where}.memory must be < 1, got {memory:g}")
-    return Mobility(_num(block.get("speed_mps", d.speed_mps), f"{where}.speed_mps", 0.0), memory)
+    return Mobility(F.num(block.get("speed_mps", d.speed_mps), f"{where}.speed_mps", 0.0), memory)
 
 
 def _activity(block, where, params) -> Activity:
-    from .scenario import ScenarioError, _keys, _num
-
-    _keys(block, where, {"off_fraction", "mean_off_slots"})
+    F.keys(block, where, {"off_fraction", "mean_off_slots"})
     d = Activity()
-    off = _num(block.get("off_fraction", d.off_fraction), f"{where}.off_fraction", 0.0)
+    off = F.num(block.get("off_fraction", d.off_fraction), f"{where}.off_fraction", 0.0)
     if off >= 1.0:
         raise ScenarioError(f"{where}.off_fraction must be < 1, got {off:g}")
-    mean_off = _num(block.get("mean_off_slots", d.mean_off_slots), f"{where}.mean_off_slots", 1.0)
+    mean_off = F.num(block.get("mean_off_slots", d.mean_off_slots), f"{where}.mean_off_slots", 1.0)
     most = mean_off / (1.0 + mean_off)  # p = q f / (1 - f) <= 1, q = 1 / mean_off
     if off > most:
         raise ScenarioError(
@@ -249,14 +241,12 @@ def _activity(block, where, params) -> Activity:
 
 
 def _popup(block, where, params) -> PopupThreat:
-    from .scenario import ScenarioError, _int, _keys, _num, _point
-
-    _keys(block, where, {"center", "radius_m", "slot"}, required={"center", "radius_m", "slot"})
-    center = _point(block["center"], f"{where}.center")
+    F.keys(block, where, {"center", "radius_m", "slot"}, required={"center", "radius_m", "slot"})
+    center = F.point(block["center"], f"{where}.center")
     if not inside_area(center, params.area_m):
         raise ScenarioError(f"{where}.center {center} is outside the area {params.area_m}")
-    radius = _num(block["radius_m"], f"{where}.radius_m", 0.0, strict=True)
-    slot = _int(block["slot"], f"{where}.slot", minimum=1)
+    radius = F.num(block["radius_m"], f"{where}.radius_m", 0.0, strict=True)
+    slot = F.integer(block["slot"], f"{where}.slot", minimum=1)
     if slot == 1:
         raise ScenarioError(
             f"{where}.slot must be >= 2: a threat in force from slot 1 is no pop-up; "
@@ -266,19 +256,17 @@ def _popup(block, where, params) -> PopupThreat:
 
 
 def _compute(block, where, params) -> Compute:
-    from .scenario import ScenarioError, _keys, _num, _str
-
-    _keys(block, where, {"preset", "flops_per_s"})
+    F.keys(block, where, {"preset", "flops_per_s"})
     if ("preset" in block) == ("flops_per_s" in block):
         raise ScenarioError(f"{where}: give exactly one of preset, flops_per_s")
     if "preset" in block:
-        name = _str(block["preset"], f"{where}.preset")
+        name = F.string(block["preset"], f"{where}.preset")
         if name not in COMPUTE_PRESETS:
             raise ScenarioError(
                 f"{where}.preset must be one of {sorted(COMPUTE_PRESETS)}, got {name!r}"
             )
         return Compute(COMPUTE_PRESETS[name], name)
-    return Compute(_num(block["flops_per_s"], f"{where}.flops_per_s", 0.0, strict=True))
+    return Compute(F.num(block["flops_per_s"], f"{where}.flops_per_s", 0.0, strict=True))
 
 
 _PARSERS = {

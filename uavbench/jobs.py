@@ -49,13 +49,11 @@ import numpy as np
 import yaml
 
 from . import store
+from .fields import PROFILE as F
+from .fields import ProfileError
 from .yamlio import safe_load_unique
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
-
-
-class ProfileError(ValueError):
-    """A profile file that is not a valid profile."""
 
 
 def available_profiles() -> list[str]:
@@ -149,15 +147,15 @@ def load_profile(name_or_path: str | Path) -> dict:
         raise ProfileError(f"{path}: not valid YAML ({exc})") from exc
     except UnicodeDecodeError as exc:
         raise ProfileError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
-    _check_keys(raw, "profile", _PROFILE_KEYS, {"name", "experiments"})
+    F.keys(raw, "profile", _PROFILE_KEYS, {"name", "experiments"})
     if not isinstance(raw["name"], str):
         raise ProfileError(f"profile.name must be a name, got {raw['name']!r}")
     if not isinstance(raw["experiments"], list) or not raw["experiments"]:
         raise ProfileError("profile: experiments must be a non-empty list")
-    _seeds(raw.get("seeds", [0]), "profile.seeds")
+    F.seeds(raw.get("seeds", [0]), "profile.seeds")
     for i, exp in enumerate(raw["experiments"]):
         where = f"experiments[{i}]"
-        _check_keys(exp, where, _EXPERIMENT_KEYS, {"name", "methods", "scenarios"})
+        F.keys(exp, where, _EXPERIMENT_KEYS, {"name", "methods", "scenarios"})
         if not isinstance(exp["name"], str):
             raise ProfileError(f"{where}.name must be a name, got {exp['name']!r}")
         if exp["methods"] != "all":
@@ -168,10 +166,10 @@ def load_profile(name_or_path: str | Path) -> dict:
             raise ProfileError(f"{where}.scenarios must be a non-empty list")
         _check_entries(exp["scenarios"], f"{where}.scenarios", _SCENARIO_KEYS, "scenario")
         if "seeds" in exp:
-            _seeds(exp["seeds"], f"{where}.seeds")
+            F.seeds(exp["seeds"], f"{where}.seeds")
         for j, entry in enumerate(exp["methods"] if exp["methods"] != "all" else []):
             if isinstance(entry, dict) and "seeds" in entry:  # a deterministic method: fewer
-                _seeds(entry["seeds"], f"{where}.methods[{j}].seeds")
+                F.seeds(entry["seeds"], f"{where}.methods[{j}].seeds")
         method_config = exp.get("method_config", {})
         if not isinstance(method_config, dict) or not all(
             isinstance(v, dict) for v in method_config.values()
@@ -181,8 +179,7 @@ def load_profile(name_or_path: str | Path) -> dict:
                 f"got {method_config!r:.60}"
             )
         _check_method_config(method_config, exp["methods"], where)
-        if not isinstance(exp.get("bounds", False), bool):
-            raise ProfileError(f"{where}.bounds must be true or false")
+        F.flag(exp.get("bounds", False), f"{where}.bounds")
         if exp.get("bounds", False) and exp.get("closed_loop", False):
             raise ProfileError(
                 f"{where}: bounds: true needs an open-loop experiment; the certified bounds "
@@ -207,8 +204,7 @@ def _check_closed_loop(exp: dict, where: str) -> None:
     """``closed_loop`` is a bool; ``controller`` (methods) and ``disturbance`` / ``level``
     (scenarios) belong to closed-loop experiments and have the right types."""
     loop = exp.get("closed_loop", False)
-    if not isinstance(loop, bool):
-        raise ProfileError(f"{where}.closed_loop must be true or false")
+    F.flag(loop, f"{where}.closed_loop")
     methods = [] if exp["methods"] == "all" else exp["methods"]
     for j, entry in enumerate(e for e in methods if isinstance(e, dict)):
         if "controller" not in entry:
@@ -232,7 +228,7 @@ def _check_entries(entries: list, where: str, allowed: set, name_key: str) -> No
     for j, entry in enumerate(entries):
         at = f"{where}[{j}]"
         if isinstance(entry, dict):
-            _check_keys(entry, at, allowed, {name_key})
+            F.keys(entry, at, allowed, {name_key})
             if not isinstance(entry[name_key], str):
                 raise ProfileError(f"{at}.{name_key} must be a name")
             if "label" in entry and not isinstance(entry["label"], str):
@@ -248,27 +244,6 @@ def _check_entries(entries: list, where: str, allowed: set, name_key: str) -> No
                     raise ProfileError(f"{at}.{key} must be a non-negative integer")
         elif not isinstance(entry, str):
             raise ProfileError(f"{at} must be a name or a mapping")
-
-
-def _check_keys(block, where, allowed, required) -> None:
-    if not isinstance(block, dict):
-        raise ProfileError(f"{where} must be a mapping")
-    unknown = set(block) - allowed
-    if unknown:
-        raise ProfileError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
-    missing = set(required) - set(block)
-    if missing:
-        raise ProfileError(f"{where}: missing key(s) {sorted(missing)}")
-
-
-def _seeds(value, where) -> list[int]:
-    if (
-        not isinstance(value, list)
-        or not value
-        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
-    ):
-        raise ProfileError(f"{where} must be a non-empty list of non-negative integers")
-    return value
 
 
 def expand_jobs(

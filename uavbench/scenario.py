@@ -33,7 +33,6 @@ import copy
 import hashlib
 import json
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,19 +41,21 @@ import numpy as np
 import yaml
 
 from . import scenarios as _shipped_scenarios
+from .channel import check_rate_target
 from .disturbances import (
     NO_DISTURBANCES,
     Disturbances,
     check_plausible_disturbances,
     parse_disturbances,
 )
+from .fields import SCENARIO as F
+from .fields import ScenarioError
 from .geometry import inside_area, outside_threats, safe_grid, safe_grid_tree
 from .params import (
     OPTIONAL_FIELDS,
     SystemParams,
     check_params,
     check_plausible,
-    check_rate_target,
     field_names,
 )
 from .yamlio import safe_load_unique
@@ -62,11 +63,6 @@ from .yamlio import safe_load_unique
 SCENARIO_DIR = Path(next(iter(_shipped_scenarios.__path__)))
 """The shipped scenario files: the repository's top-level ``scenarios/``, installed as the
 ``uavbench.scenarios`` package."""
-_NUMERIC_STR = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
-
-
-class ScenarioError(ValueError):
-    """A scenario file or override that is not a valid scenario."""
 
 
 @dataclass(frozen=True)
@@ -259,11 +255,11 @@ _TOP_KEYS = {
 
 def build_scenario(raw: dict) -> Scenario:
     """Validate a scenario mapping and generate its users."""
-    _keys(raw, "scenario", _TOP_KEYS, required={"name", "area_m", "users"})
-    name = _str(raw["name"], "name")
-    version = _int(raw.get("version", 1), "version", minimum=1)
-    description = _str(raw.get("description", ""), "description")
-    seed = _int(raw.get("seed", 0), "seed", minimum=0)
+    F.keys(raw, "scenario", _TOP_KEYS, required={"name", "area_m", "users"})
+    name = F.string(raw["name"], "name")
+    version = F.integer(raw.get("version", 1), "version", minimum=1)
+    description = F.string(raw.get("description", ""), "description")
+    seed = F.integer(raw.get("seed", 0), "seed", minimum=0)
     params = _params(raw)
     threats = _threats(raw.get("threats", []))
     deploy = _deploy(raw.get("deploy", {}))
@@ -300,82 +296,33 @@ def build_scenario(raw: dict) -> Scenario:
     )
 
 
-def _keys(block: Any, where: str, allowed: set, required: set = frozenset()) -> None:
-    if not isinstance(block, dict):
-        raise ScenarioError(f"{where} must be a mapping, got {type(block).__name__}")
-    unknown = set(block) - allowed
-    if unknown:
-        raise ScenarioError(
-            f"{where}: unknown key(s) {sorted(map(str, unknown))}; allowed: {sorted(allowed)}"
-        )
-    missing = required - set(block)
-    if missing:
-        raise ScenarioError(f"{where}: missing key(s) {sorted(missing)}")
-
-
-def _num(value: Any, where: str, minimum: float | None = None, strict: bool = False) -> float:
-    if isinstance(value, str) and _NUMERIC_STR.match(value.strip()):
-        value = float(value)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(f"{where} must be finite, got {value}")
-    if minimum is not None and (value <= minimum if strict else value < minimum):
-        op = ">" if strict else ">="
-        raise ScenarioError(f"{where} must be {op} {minimum:g}, got {value:g}")
-    return value
-
-
-def _int(value: Any, where: str, minimum: int | None = None, maximum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(f"{where} must be an integer, got {value!r}")
-    if minimum is not None and value < minimum:
-        raise ScenarioError(f"{where} must be >= {minimum}, got {value}")
-    if maximum is not None and value > maximum:
-        raise ScenarioError(f"{where} must be <= {maximum:.0e}, got {value}")
-    return value
-
-
 MAX_USERS = 10_000_000
 """Most users one ``users:`` entry may draw (100 times ``city-100k``'s): a count beyond it
 would only fail later, allocating its arrays."""
 
 
-def _str(value: Any, where: str) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{where} must be a string, got {value!r}")
-    return value
-
-
-def _point(value: Any, where: str) -> tuple[float, float]:
-    if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ScenarioError(f"{where} must be a pair [x, y], got {value!r}")
-    return (_num(value[0], f"{where}[0]"), _num(value[1], f"{where}[1]"))
-
-
 def _params(raw: dict) -> SystemParams:
     area = raw["area_m"]
-    _keys(area, "area_m", {"x", "y"}, required={"x", "y"})
-    x0, x1 = _point(area["x"], "area_m.x")
-    y0, y1 = _point(area["y"], "area_m.y")
+    F.keys(area, "area_m", {"x", "y"}, required={"x", "y"})
+    x0, x1 = F.point(area["x"], "area_m.x")
+    y0, y1 = F.point(area["y"], "area_m.y")
     if not (x0 < x1 and y0 < y1):
         raise ScenarioError(f"area_m needs min < max, got x={area['x']}, y={area['y']}")
     values: dict[str, Any] = {"area_m": (x0, x1, y0, y1)}
     if "altitude_m" in raw:
-        values["altitude_m"] = _num(raw["altitude_m"], "altitude_m", 0.0, strict=True)
+        values["altitude_m"] = F.num(raw["altitude_m"], "altitude_m", 0.0, strict=True)
     episode = raw.get("episode", {})
-    _keys(episode, "episode", {"slots", "slot_s"})
+    F.keys(episode, "episode", {"slots", "slot_s"})
     if "slots" in episode:
-        values["n_slots"] = _int(episode["slots"], "episode.slots", minimum=1)
+        values["n_slots"] = F.integer(episode["slots"], "episode.slots", minimum=1)
     if "slot_s" in episode:
-        values["slot_s"] = _num(episode["slot_s"], "episode.slot_s", 0.0, strict=True)
+        values["slot_s"] = F.num(episode["slot_s"], "episode.slot_s", 0.0, strict=True)
     system = raw.get("system", {})
     owned = {"area_m", "altitude_m", "n_slots", "slot_s"}
-    _keys(system, "system", set(field_names()) - owned)
+    F.keys(system, "system", set(field_names()) - owned)
     for key, value in system.items():
         none_ok = value is None and key in OPTIONAL_FIELDS
-        values[key] = None if none_ok else _num(value, f"system.{key}")
+        values[key] = None if none_ok else F.num(value, f"system.{key}")
     unphysical = raw.get("allow_unphysical", False)
     if not isinstance(unphysical, bool):
         raise ScenarioError(f"allow_unphysical must be true or false, got {unphysical!r}")
@@ -395,24 +342,24 @@ def _threats(block: Any, where: str = "threats") -> tuple[Threat, ...]:
         raise ScenarioError(f"{where} must be a list, got {type(block).__name__}")
     out = []
     for i, item in enumerate(block):
-        _keys(item, f"{where}[{i}]", {"center", "radius_m"}, required={"center", "radius_m"})
-        center = _point(item["center"], f"{where}[{i}].center")
-        radius = _num(item["radius_m"], f"{where}[{i}].radius_m", 0.0, strict=True)
+        F.keys(item, f"{where}[{i}]", {"center", "radius_m"}, required={"center", "radius_m"})
+        center = F.point(item["center"], f"{where}[{i}].center")
+        radius = F.num(item["radius_m"], f"{where}[{i}].radius_m", 0.0, strict=True)
         out.append(Threat(center=center, radius_m=radius))
     return tuple(out)
 
 
 def _deploy(block: Any) -> DeployConfig:
-    _keys(block, "deploy", {"grid_m", "restarts", "max_iter", "tol_m", "fleet_search"})
+    F.keys(block, "deploy", {"grid_m", "restarts", "max_iter", "tol_m", "fleet_search"})
     d = DeployConfig()
-    search = _str(block.get("fleet_search", d.fleet_search), "deploy.fleet_search")
+    search = F.string(block.get("fleet_search", d.fleet_search), "deploy.fleet_search")
     if search not in ("linear", "bisect"):
         raise ScenarioError(f"deploy.fleet_search must be linear or bisect, got {search!r}")
     return DeployConfig(
-        grid_m=_num(block.get("grid_m", d.grid_m), "deploy.grid_m", 0.0, strict=True),
-        restarts=_int(block.get("restarts", d.restarts), "deploy.restarts", minimum=1),
-        max_iter=_int(block.get("max_iter", d.max_iter), "deploy.max_iter", minimum=1),
-        tol_m=_num(block.get("tol_m", d.tol_m), "deploy.tol_m", 0.0, strict=True),
+        grid_m=F.num(block.get("grid_m", d.grid_m), "deploy.grid_m", 0.0, strict=True),
+        restarts=F.integer(block.get("restarts", d.restarts), "deploy.restarts", minimum=1),
+        max_iter=F.integer(block.get("max_iter", d.max_iter), "deploy.max_iter", minimum=1),
+        tol_m=F.num(block.get("tol_m", d.tol_m), "deploy.tol_m", 0.0, strict=True),
         fleet_search=search,
     )
 
@@ -439,13 +386,15 @@ def _check_safe_space(params: SystemParams, threats, grid_m: float) -> None:
 
 
 def _users(block: Any, params: SystemParams, threats, seed: int) -> np.ndarray:
-    _keys(block, "users", {"hotspots", "trapped", "uniform", "points"})
+    F.keys(block, "users", {"hotspots", "trapped", "uniform", "points"})
     rng = np.random.default_rng(seed)
     parts = [_hotspot_users(block.get("hotspots", []), params, rng)]
     parts.append(_trapped_users(block.get("trapped", {"count": 0}), params, threats, rng))
     uniform = block.get("uniform", {"count": 0})
-    _keys(uniform, "users.uniform", {"count"})
-    n_uniform = _int(uniform.get("count", 0), "users.uniform.count", minimum=0, maximum=MAX_USERS)
+    F.keys(uniform, "users.uniform", {"count"})
+    n_uniform = F.integer(
+        uniform.get("count", 0), "users.uniform.count", minimum=0, maximum=MAX_USERS
+    )
     x0, x1, y0, y1 = params.area_m
     parts.append(rng.uniform((x0, y0), (x1, y1), size=(n_uniform, 2)))
     parts.append(_explicit_users(block.get("points", []), params))
@@ -463,28 +412,28 @@ def _hotspot_users(block: Any, params: SystemParams, rng: np.random.Generator) -
     parts = []
     for i, spot in enumerate(block):
         where = f"users.hotspots[{i}]"
-        _keys(spot, where, {"center", "std_m", "count"}, required={"center", "std_m", "count"})
-        center = np.array(_point(spot["center"], f"{where}.center"))
+        F.keys(spot, where, {"center", "std_m", "count"}, required={"center", "std_m", "count"})
+        center = np.array(F.point(spot["center"], f"{where}.center"))
         if not inside_area(center, params.area_m):
             raise ScenarioError(
                 f"{where}.center ({center[0]:g}, {center[1]:g}) is outside the area"
             )
         std = spot["std_m"]
         if isinstance(std, (list, tuple)):
-            std = np.array(_point(std, f"{where}.std_m"))
+            std = np.array(F.point(std, f"{where}.std_m"))
         else:
-            std = np.full(2, _num(std, f"{where}.std_m"))
+            std = np.full(2, F.num(std, f"{where}.std_m"))
         if (std < 0).any():
             raise ScenarioError(f"{where}.std_m must be >= 0, got {std.tolist()}")
-        count = _int(spot["count"], f"{where}.count", minimum=0, maximum=MAX_USERS)
+        count = F.integer(spot["count"], f"{where}.count", minimum=0, maximum=MAX_USERS)
         parts.append(_truncated(lambda n, c=center, s=std: rng.normal(c, s, (n, 2)), count, params))
     return np.concatenate(parts) if parts else np.zeros((0, 2))
 
 
 def _trapped_users(block: Any, params, threats, rng: np.random.Generator) -> np.ndarray:
     """Uniform users inside discs: the threats, or explicit ``zones`` (same shape as threats)."""
-    _keys(block, "users.trapped", {"count", "zones"})
-    count = _int(block.get("count", 0), "users.trapped.count", minimum=0, maximum=MAX_USERS)
+    F.keys(block, "users.trapped", {"count", "zones"})
+    count = F.integer(block.get("count", 0), "users.trapped.count", minimum=0, maximum=MAX_USERS)
     if count == 0:
         return np.zeros((0, 2))
     zones = _threats(block["zones"], "users.trapped.zones") if "zones" in block else threats
@@ -520,7 +469,7 @@ def _truncated(draw, count: int, params, where: str = "users.hotspots") -> np.nd
 def _explicit_users(block: Any, params) -> np.ndarray:
     if not isinstance(block, list):
         raise ScenarioError("users.points must be a list of [x, y]")
-    pts = [_point(p, f"users.points[{i}]") for i, p in enumerate(block)]
+    pts = [F.point(p, f"users.points[{i}]") for i, p in enumerate(block)]
     for i, p in enumerate(pts):
         if not inside_area(p, params.area_m):
             raise ScenarioError(f"users.points[{i}] {p} is outside the area")
@@ -528,20 +477,20 @@ def _explicit_users(block: Any, params) -> np.ndarray:
 
 
 def _uavs(block: Any, params: SystemParams, n_users: int):
-    _keys(block, "uavs", {"count", "max", "launch"})
+    F.keys(block, "uavs", {"count", "max", "launch"})
     count = block.get("count", "auto")
-    max_uavs = _int(block.get("max", 20), "uavs.max", minimum=1)
+    max_uavs = F.integer(block.get("max", 20), "uavs.max", minimum=1)
     if count == "auto":
         n_uavs = None
     else:
-        n_uavs = _int(count, "uavs.count (an integer or 'auto')", minimum=1)
+        n_uavs = F.integer(count, "uavs.count (an integer or 'auto')", minimum=1)
         if n_uavs > n_users:
             raise ScenarioError(f"uavs.count = {n_uavs} is larger than the K = {n_users} users")
     launch_raw = block.get("launch", [params.area_m[0], params.area_m[2]])
     if isinstance(launch_raw, list) and launch_raw and isinstance(launch_raw[0], (list, tuple)):
-        points = [_point(p, f"uavs.launch[{i}]") for i, p in enumerate(launch_raw)]
+        points = [F.point(p, f"uavs.launch[{i}]") for i, p in enumerate(launch_raw)]
     else:
-        points = [_point(launch_raw, "uavs.launch")]
+        points = [F.point(launch_raw, "uavs.launch")]
     for p in points:
         if not inside_area(p, params.area_m):
             raise ScenarioError(f"uavs.launch point {p} is outside the area")
