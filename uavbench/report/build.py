@@ -56,11 +56,7 @@ seconds, on the machine that ran the job.
 def build_report(root: str | Path, pdf: bool = False) -> dict:
     """Write REPORT.md, tables.tex, tables/*.tex and figures/*.png under ``root``."""
     root = Path(root)
-    every = store.load_records(root)
-    if not every:
-        raise store.StoreError(f"{root}: the store holds no finished jobs")
-    tuned = read_all_tuned(root)
-    every, superseded = _current_tunings(every, tuned)
+    every, tuned, superseded = _gather_records(root)
     records = [r for r in every if not r.job.get("controller")]  # the static benchmark
     loop = [r for r in every if r.job.get("controller")]  # the closed-loop track
     fig_dir = root / "figures"
@@ -69,6 +65,50 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     facts = _deployment_facts(root)
     references, labels = _references(root)
     scores = comparisons.normalised_scores(records, references)
+    named = _named_tables(records, loop, tuned, facts, references, labels, scores)
+    texts = _latex_texts(named, tex_dir)
+    figs, captions = _figures(records, facts, fig_dir, pdf)
+    figs += _power_sweep_figure(references, labels, fig_dir, pdf, captions)
+    figs += _profile_figures(scores, fig_dir, pdf, captions)
+    figs += _robustness_figure(loop, fig_dir, pdf, captions)
+    findings_md = findings.markdown(records, loop, references, scores)
+    md = _markdown(
+        root,
+        every,
+        named,
+        figs,
+        _paper_sweep(references),
+        scores,
+        captions,
+        superseded,
+        findings_md=findings_md,
+    )
+    md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
+    md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
+    page = html_page.render(
+        f"uavbench report: {root.name}",
+        _provenance_line(root, every, superseded),
+        named,
+        figs,
+        captions,
+        findings_md=findings_md,
+    )
+    return _commit_report(root, texts, page, md, figs)
+
+
+def _gather_records(root: Path) -> tuple[list, list[dict], int]:
+    """(the store's records less a superseded tuning's, the tuned files, how many of the
+    records were left out as superseded)."""
+    every = store.load_records(root)
+    if not every:
+        raise store.StoreError(f"{root}: the store holds no finished jobs")
+    tuned = read_all_tuned(root)
+    every, superseded = _current_tunings(every, tuned)
+    return every, tuned, superseded
+
+
+def _named_tables(records, loop, tuned, facts, references, labels, scores) -> dict:
+    """Table name -> (its data frame, its caption), in the report's order."""
     named = {
         "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
         "gap": (
@@ -99,67 +139,71 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
             tuning_report.tuning_table(records, tuned),
             "Equal tuning budgets: default and tuned budgets on held-out layouts and seeds",
         )
-    texts = [  # a table too wide for a two-column page is split into parts (latex.SPLITS)
+    return named
+
+
+def _latex_texts(named: dict, tex_dir: Path) -> list[tuple[Path, str]]:
+    """(tables/<name>.tex, its LaTeX) per named table; a table too wide for a two-column
+    page is split into parts (latex.SPLITS)."""
+    return [
         (tex_dir / f"{name}.tex", tables.latex_tables(name, df, caption))
         for name, (df, caption) in named.items()
     ]
-    figs, captions = _figures(records, facts, fig_dir, pdf)
+
+
+def _power_sweep_figure(references, labels, fig_dir: Path, pdf: bool, captions: dict) -> list:
+    """The loiter plan's power sweep per problem with stored bounds; adds its caption."""
     names = defaultdict(list)  # problems sharing a bound file share one sweep line
     for key, refs in references.items():
         names[refs["key"]].append(labels.get(key, key))
     sweeps = {" = ".join(names[r["key"]]): r["power_sweep"] for r in references.values()}
-    if sweeps:
-        figs += figures.power_sweep(sweeps, fig_dir / "power_sweep.png", pdf)
-        captions["power_sweep"] = (
-            "EE of the loiter plan against its transmit power, per problem with stored "
-            "bounds (one deterministic plan each)."
-        )
+    if not sweeps:
+        return []
+    written = figures.power_sweep(sweeps, fig_dir / "power_sweep.png", pdf)
+    captions["power_sweep"] = (
+        "EE of the loiter plan against its transmit power, per problem with stored "
+        "bounds (one deterministic plan each)."
+    )
+    return written
+
+
+def _profile_figures(scores, fig_dir: Path, pdf: bool, captions: dict) -> list:
+    """One performance-profile figure per compared experiment; adds their captions."""
+    written = []
     for exp, by_method in scores.compared().items():
         tau = comparisons.profile_grid(by_method)
         curves = comparisons.profile_curves(by_method, tau)
         path = fig_dir / f"performance_profiles__{exp}.png"
-        figs += figures.performance_profiles(curves, tau, path, pdf, title=exp)
+        written += figures.performance_profiles(curves, tau, path, pdf, title=exp)
         captions[path.stem] = (
             f"Performance profiles of `{exp}`: the share of runs whose normalised EE exceeds "
             "each threshold, with 95 % stratified-bootstrap bands (runs and tasks in the legend)."
         )
+    return written
+
+
+def _robustness_figure(loop, fig_dir: Path, pdf: bool, captions: dict) -> list:
+    """The closed loop's EE and unsafe slots per disturbance level; adds its caption."""
     loop_curves = robustness.curves(loop)
-    if loop_curves:
-        figs += figures.robustness(
-            loop_curves, fig_dir / "robustness.png", pdf, units=robustness.UNITS
-        )
-        n = sorted({len(r) for r in robustness.cell_runs(loop).values()})
-        captions["robustness"] = (
-            "Closed loop: EE and unsafe slots against each disturbance's level, the mean "
-            f"over {_span(n)} run(s) per point with its 95 % bootstrap band; level 0 is "
-            "the method undisturbed (`calm` on the compute axis, whose processors go from "
-            "the fastest to the slowest), and a hollow marker a level where not every run "
-            "is feasible."
-        )
-    findings_md = findings.markdown(records, loop, references, scores)
-    md = _markdown(
-        root,
-        every,
-        named,
-        figs,
-        _paper_sweep(references),
-        scores,
-        captions,
-        superseded,
-        findings_md=findings_md,
+    if not loop_curves:
+        return []
+    written = figures.robustness(
+        loop_curves, fig_dir / "robustness.png", pdf, units=robustness.UNITS
     )
-    md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
-    md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
-    page = html_page.render(
-        f"uavbench report: {root.name}",
-        _provenance_line(root, every, superseded),
-        named,
-        figs,
-        captions,
-        findings_md=findings_md,
+    n = sorted({len(r) for r in robustness.cell_runs(loop).values()})
+    captions["robustness"] = (
+        "Closed loop: EE and unsafe slots against each disturbance's level, the mean "
+        f"over {_span(n)} run(s) per point with its 95 % bootstrap band; level 0 is "
+        "the method undisturbed (`calm` on the compute axis, whose processors go from "
+        "the fastest to the slowest), and a hollow marker a level where not every run "
+        "is feasible."
     )
-    # tables, the page and the report move into place together, REPORT.md last
-    texts += [
+    return written
+
+
+def _commit_report(root: Path, texts: list, page: str, md: str, figs: list) -> dict:
+    """Move the tables, the page and the report into place together, REPORT.md last."""
+    texts = texts + [
         (root / "tables.tex", "\n".join(t for _, t in texts)),
         (root / "index.html", page),
         (root / "REPORT.md", md),
@@ -471,13 +515,34 @@ def _markdown(
 ) -> str:
     """REPORT.md: the title, the findings (:mod:`uavbench.report.findings`), then the
     provenance line, the tables and the figures."""
-    failed = [r for r in records if not r.ok]
     lines = [
+        *_head_lines(root, records, superseded, findings_md),
+        *_efficiency_lines(named),
+        *_statistics_lines(named, scores),
+        *_violation_lines(named),
+        *_paper_lines(named, paper_sweep),
+        TUNING_MARK,
+        ROBUSTNESS_MARK,
+        *_figure_lines(figs, captions),
+        *_failed_lines(records),
+    ]
+    return "\n".join(lines)
+
+
+def _head_lines(root: Path, records, superseded: int, findings_md: str) -> list[str]:
+    """The title, the findings if any, and the provenance line."""
+    return [
         f"# uavbench report: {root.name}",
         "",
         *([findings_md, ""] if findings_md else []),
         _provenance_line(root, records, superseded),
         "",
+    ]
+
+
+def _efficiency_lines(named) -> list[str]:
+    """The energy-efficiency table with its column key, then the optimality gap."""
+    return [
         "## Energy efficiency",
         "",
         tables.to_markdown(named["ee"][0]),
@@ -487,6 +552,12 @@ def _markdown(
         tables.GAP_TEXT,
         "",
         tables.to_markdown(named["gap"][0]),
+    ]
+
+
+def _statistics_lines(named, scores) -> list[str]:
+    """The RL-standard statistics: IQM and the probabilities of improvement."""
+    return [
         "## RL-standard statistics",
         "",
         "The protocol of Agarwal et al. (NeurIPS 2021) on the normalised EE: each run's EE "
@@ -511,6 +582,12 @@ def _markdown(
         "methods:",
         "",
         tables.to_markdown(named["improvement-families"][0]),
+    ]
+
+
+def _violation_lines(named) -> list[str]:
+    """The violations by kind and the operation counts."""
+    return [
         "## Violations by kind",
         "",
         "Safety kinds are % of slots; rate is % of user-slots; dynamics counts UAV-slots "
@@ -526,6 +603,12 @@ def _markdown(
         "paper's numbers and the counts measured during the run.",
         "",
         tables.to_markdown(named["operations"][0]),
+    ]
+
+
+def _paper_lines(named, paper_sweep) -> list[str]:
+    """The paper against the suite, and the paper's known inconsistencies."""
+    return [
         "## Paper vs. suite",
         "",
         "The paper's user positions are not published; only the calibrated `paper` scenario "
@@ -536,8 +619,12 @@ def _markdown(
         "",
         *[f"- {item}" for item in tables.inconsistencies(paper_sweep)],
         "",
-        TUNING_MARK,
-        ROBUSTNESS_MARK,
+    ]
+
+
+def _figure_lines(figs, captions: dict) -> list[str]:
+    """Each PNG figure with its caption."""
+    return [
         "## Figures",
         "",
         *[
@@ -547,8 +634,11 @@ def _markdown(
             for line in (f"![{p.stem}](figures/{p.name})", "", captions.get(p.stem, p.stem), "")
         ],
     ]
-    if failed:
-        lines += ["## Failed jobs", ""]
-        lines += [f"- `{r.key}`: {r.error}" for r in failed]
-        lines.append("")
-    return "\n".join(lines)
+
+
+def _failed_lines(records) -> list[str]:
+    """The failed jobs with their errors, or nothing."""
+    failed = [r for r in records if not r.ok]
+    if not failed:
+        return []
+    return ["## Failed jobs", "", *[f"- `{r.key}`: {r.error}" for r in failed], ""]
