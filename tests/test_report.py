@@ -156,7 +156,8 @@ def test_report_reads_the_deployment_from_the_records(results, monkeypatch):
     # import every module before patching any: a module first imported while deploy is
     # patched would bind the patch as its own original, and keep it after the test
     modules = [
-        importlib.import_module(m) for m in ("uavbench.deploy", "uavbench.methods", "uavbench.env")
+        importlib.import_module(m)
+        for m in ("uavbench.deploy", "uavbench.methods", "uavbench.env_world")
     ]
     for module in modules:
         monkeypatch.setattr(module, "deploy", no_deploy)

@@ -97,7 +97,7 @@ agent's reset info ``world_seed`` in the PettingZoo adapter) and travel on
 draws the identical world, so ``ub.evaluate(scenario, env.plan())`` scores the episode
 in the world it flew, to the env's own numbers.
 
-Initial positions (``init``):
+Initial positions (``init``; the starts and worlds are built in :mod:`uavbench.env_world`):
 
 * ``takm``: the TAKM deployment (SPEC 8): the ``deployment`` given to the
   environment (a method passes its problem's), else ``ub.deploy(scenario, seed=0)``;
@@ -116,19 +116,32 @@ further ``step`` without ``reset`` is an error.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from .deploy import DEPLOY_SEED, Deployment, deploy
+from .deploy import Deployment
+
+# the starts and INITS live in env_world; the "as" aliases re-export them from here
+from .env_world import INITS as INITS
+from .env_world import (
+    WorldStack,
+    draw_worlds,
+    episode_world,
+    fixed_start,
+    layout_deployments,
+    slot_world,
+)
+from .env_world import default_deployment as default_deployment
+from .env_world import preplace_positions as preplace_positions
+from .env_world import random_safe_positions as random_safe_positions
+from .env_world import start_positions as start_positions
 from .evaluator import score_slots
-from .geometry import decode_actions, safe_step_fraction, separated
+from .geometry import decode_actions, safe_step_fraction
 from .plan import Plan
 from .scenario import Scenario, load_scenario
-from .sim import SlotWorld, World, make_world
+from .sim import SlotWorld, World
 
-INITS = ("takm", "ckm", "preplace", "random")
 OBSERVATIONS = ("own", "rich", "local")
 ACTIONS = ("direct", "residual")
 ACTION_DIM = 3
@@ -149,108 +162,22 @@ INFO_KEYS = (
 """The per-slot info entries the PettingZoo adapter hands every agent."""
 
 
-# --------------------------------------------------------------------------- starts
-
-
-def default_deployment(scenario: Scenario, init: str, n_uavs: int | None = None) -> Deployment:
-    """The shared deployment of ``init`` (seed 0, SPEC 8): CKM for ``ckm``, else TAKM, which
-    for ``preplace`` and ``random`` only fixes the fleet size M (Algorithm 2 or ``n_uavs``)."""
-    return deploy(
-        scenario, seed=DEPLOY_SEED, clustering="ckm" if init == "ckm" else "takm", n_uavs=n_uavs
-    )
-
-
-def preplace_positions(scenario: Scenario, n_uavs: int) -> np.ndarray:
-    """(M, 2) clustering-free pre-placement, m.
-
-    The UAVs take the centres of the cells of a ``cols x rows`` grid over the
-    area (``cols = ceil(sqrt(M))``, ``rows = ceil(M / cols)``), the first M in
-    row-major order from (x_min, y_min). A centre inside a buffered threat is
-    moved to the nearest point of TAKM's safe set S (SPEC 8) that is at least
-    d_min from the UAVs already placed. Independent of the users.
-    """
-    p = scenario.params
-    x0, x1, y0, y1 = p.area_m
-    cols = math.ceil(math.sqrt(n_uavs))
-    rows = math.ceil(n_uavs / cols)
-    cells = [
-        (x0 + (i + 0.5) * (x1 - x0) / cols, y0 + (j + 0.5) * (y1 - y0) / rows)
-        for j in range(rows)
-        for i in range(cols)
-    ][:n_uavs]
-    safe = scenario.safe_grid()
-    tree = scenario.safe_grid_tree()
-    placed: list[np.ndarray] = []
-    for cell in np.array(cells):  # M points, once per environment
-        candidates = [cell] if scenario.outside_threats(cell) else []
-        k = min(len(safe), 64)
-        candidates += list(safe[np.atleast_1d(tree.query(cell, k=k)[1])])
-        for c in candidates:
-            if separated(np.stack([*placed, c]), p.d_min_m):
-                placed.append(np.array(c, dtype=np.float64))
-                break
-        else:
-            raise ValueError(f"preplace: no safe point near {cell} at d_min from the others")
-    return np.stack(placed)
-
-
-def random_safe_positions(
-    scenario: Scenario, n_uavs: int, rng: np.random.Generator, n: int = 1
-) -> np.ndarray:
-    """(n, M, 2) uniform random starts inside the area, outside every buffered threat,
-    at least d_min apart (rejection sampling from ``rng``), m."""
-    p = scenario.params
-    x0, x1, y0, y1 = p.area_m
-    out = np.empty((n, n_uavs, 2))
-    for m in range(n_uavs):  # M is small; each UAV is drawn for all n episodes at once
-        todo = np.arange(n)
-        for _ in range(1000):
-            cand = rng.uniform((x0, y0), (x1, y1), size=(len(todo), 2))
-            ok = scenario.outside_threats(cand)
-            if m:
-                gap = np.linalg.norm(out[todo, :m] - cand[:, None], axis=-1).min(axis=1)
-                ok &= gap >= p.d_min_m
-            out[todo[ok], m] = cand[ok]
-            todo = todo[~ok]
-            if len(todo) == 0:
-                break
-        else:
-            raise ValueError("random init: cannot find a safe start (threats cover the area?)")
-    return out
-
-
-def start_positions(
-    scenario: Scenario,
-    init: str,
-    n_uavs: int,
-    rng: np.random.Generator | None = None,
-    n: int = 1,
-    deployment: Deployment | None = None,
-) -> np.ndarray:
-    """(n, M, 2) start positions of variant ``init`` (see module docstring), m.
-
-    ``takm`` and ``ckm`` start at ``deployment.start`` (default: :func:`default_deployment`).
-    """
-    if init in ("takm", "ckm"):
-        if deployment is None:
-            deployment = default_deployment(scenario, init, n_uavs)
-        if deployment.clustering != init or deployment.n_uavs != n_uavs:
-            raise ValueError(
-                f"init {init!r} with M = {n_uavs} needs a {init} deployment of M = "
-                f"{n_uavs}, got {deployment.clustering} with M = {deployment.n_uavs}"
-            )
-        return np.broadcast_to(deployment.start, (n, n_uavs, 2)).copy()
-    if init == "preplace":
-        start = preplace_positions(scenario, n_uavs)
-        return np.broadcast_to(start, (n,) + start.shape).copy()
-    if init == "random":
-        if rng is None:
-            raise ValueError("random init needs a generator")
-        return random_safe_positions(scenario, n_uavs, rng, n)
-    raise ValueError(f"init must be one of {INITS}, got {init!r}")
-
-
 # --------------------------------------------------------------------------- batched env
+
+
+def _check_options(action: str, init: str, observation: str, n_envs, density_grid) -> None:
+    """``ValueError`` for an unknown ``action``, ``init`` or ``observation``, a residual
+    action without a deployment to loiter around, or n_envs or density_grid below 1."""
+    if action not in ACTIONS:
+        raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
+    if action == "residual" and init not in ("takm", "ckm"):
+        raise ValueError(f"action 'residual' loiters around the deployment: init {init!r}")
+    if init not in INITS:
+        raise ValueError(f"init must be one of {INITS}, got {init!r}")
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    if int(n_envs) < 1 or int(density_grid) < 1:
+        raise ValueError(f"n_envs and density_grid must be >= 1, got {n_envs}, {density_grid}")
 
 
 class BatchedUAVEnv:
@@ -290,16 +217,7 @@ class BatchedUAVEnv:
     ) -> None:
         if isinstance(scenario, str):
             scenario = load_scenario(scenario)
-        if action not in ACTIONS:
-            raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
-        if action == "residual" and init not in ("takm", "ckm"):
-            raise ValueError(f"action 'residual' loiters around the deployment: init {init!r}")
-        if init not in INITS:
-            raise ValueError(f"init must be one of {INITS}, got {init!r}")
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-        if int(n_envs) < 1 or int(density_grid) < 1:
-            raise ValueError(f"n_envs and density_grid must be >= 1, got {n_envs}, {density_grid}")
+        _check_options(action, init, observation, n_envs, density_grid)
         if deployment is None:
             deployment = default_deployment(scenario, init, n_uavs)
         elif n_uavs is not None and n_uavs != deployment.n_uavs:
@@ -309,7 +227,7 @@ class BatchedUAVEnv:
         self.params = p = scenario.params
         self.n_envs = int(n_envs)
         self.n_uavs = deployment.n_uavs
-        self.deployments = self._layout_deployments(layouts, init)
+        self.deployments = layout_deployments(layouts, init, scenario, deployment, self.n_envs)
         self.layouts = list(layouts) if layouts else None
         self.init = init
         self.action = action
@@ -320,14 +238,27 @@ class BatchedUAVEnv:
         self.density_grid = int(density_grid)
         self.n_slots = p.n_slots
         self.rng = np.random.default_rng(seed)
-        self._fixed_start = None
-        if start is not None:
-            fixed = np.broadcast_to(
-                np.asarray(start, dtype=np.float64), (self.n_envs, self.n_uavs, 2)
-            ).copy()
-            if not np.isfinite(fixed).all():
-                raise ValueError("start must be finite")
-            self._fixed_start = fixed
+        self._fixed_start = fixed_start(start, self.n_envs, self.n_uavs)
+        self._init_normalisation()
+        self.disturbed = scenario.disturbances.any
+        if self.layouts and self.disturbed:
+            raise ValueError("user layouts cannot be combined with disturbances")
+        self._centroids = np.stack([d.centroids for d in self.deployments])  # (B or 1, M, 2)
+        self._base = self._base_moves() if action == "residual" else None  # (T, B|1, M, 2)
+        self._last_action = np.full((self.n_envs, self.n_uavs, ACTION_DIM), 0.5)
+        self._worlds: WorldStack | None = None
+        self._world_seeds: tuple[int, ...] | None = None
+        self.obs_dim = len(self.observation_low)
+        self.t = 0
+        self.pos = np.zeros((self.n_envs, self.n_uavs, 2))
+        self._traj = np.zeros((self.n_slots + 1, self.n_envs, self.n_uavs, 2))
+        self._power = np.zeros((self.n_slots, self.n_envs, self.n_uavs))
+        self._started = False
+
+    def _init_normalisation(self) -> None:
+        """The observations' constants: the area's corner and extent (m), the other UAVs'
+        indices, the normalised threats, each layout's users and the user density."""
+        p, scenario = self.params, self.scenario
         x0, x1, y0, y1 = p.area_m
         self._lo = np.array([x0, y0])
         self._extent = np.array([x1 - x0, y1 - y0])
@@ -336,22 +267,9 @@ class BatchedUAVEnv:
         ).reshape(self.n_uavs, self.n_uavs - 1)
         self._threat_c = (scenario.threat_centers_m - self._lo) / self._extent  # (N, 2)
         self._threat_r = (scenario.threat_radii_m + p.d_safe_m) / self._extent.max()
-        self._users = self._layout_users()  # (B, K, 2) with layouts, else None
+        # (B, K, 2) with layouts, else None
+        self._users = np.stack([sc.users for sc in self.layouts]) if self.layouts else None
         self._density = self._user_density()
-        self.disturbed = scenario.disturbances.any
-        if self.layouts and self.disturbed:
-            raise ValueError("user layouts cannot be combined with disturbances")
-        self._centroids = np.stack([d.centroids for d in self.deployments])  # (B or 1, M, 2)
-        self._base = self._base_moves() if action == "residual" else None  # (T, B|1, M, 2)
-        self._last_action = np.full((self.n_envs, self.n_uavs, ACTION_DIM), 0.5)
-        self._worlds = None
-        self._world_seeds: tuple[int, ...] | None = None
-        self.obs_dim = len(self.observation_low)
-        self.t = 0
-        self.pos = np.zeros((self.n_envs, self.n_uavs, 2))
-        self._traj = np.zeros((self.n_slots + 1, self.n_envs, self.n_uavs, 2))
-        self._power = np.zeros((self.n_slots, self.n_envs, self.n_uavs))
-        self._started = False
 
     # ------------------------------------------------------------------ spaces
 
@@ -410,39 +328,6 @@ class BatchedUAVEnv:
             return np.bincount(flat, minlength=g * g) / len(flat)
         return np.stack([np.bincount(f, minlength=g * g) / len(f) for f in flat])
 
-    def _layout_deployments(self, layouts, init: str) -> list[Deployment]:
-        """The deployment of each layout (M fixed), or ``[self.deployment]`` without."""
-        if not layouts:
-            return [self.deployment]
-        if init not in ("takm", "ckm"):
-            raise ValueError(
-                f"layouts start from each layout's deployment; init must be takm or ckm, "
-                f"got {init!r}"
-            )
-        first = layouts[0]
-        if len(layouts) != self.n_envs:
-            raise ValueError(f"{len(layouts)} layouts for n_envs = {self.n_envs}")
-        for sc in layouts[1:]:
-            same = (
-                sc.params == first.params
-                and sc.threats == first.threats
-                and sc.n_users == first.n_users
-            )
-            if not same:
-                raise ValueError(
-                    f"layout {sc.name!r} (user seed {sc.user_seed}) differs from "
-                    f"{first.name!r} in more than its users (area, threats, parameters or K)"
-                )
-        if first is not self.scenario:
-            raise ValueError("with layouts, scenario must be layouts[0]")
-        rest = [default_deployment(sc, init, self.n_uavs) for sc in layouts[1:]]
-        return [self.deployment, *rest]
-
-    def _layout_users(self) -> np.ndarray | None:
-        if not self.layouts:
-            return None
-        return np.stack([sc.users for sc in self.layouts])
-
     def _base_moves(self) -> np.ndarray:
         """(T, B or 1, M, 2) the loiter circle's chord of each slot, m (residual actions)."""
         from uavbench.methods import Problem
@@ -478,30 +363,12 @@ class BatchedUAVEnv:
         self._traj[0] = self.pos
         self._air_move = None
         self._last_action = np.full((self.n_envs, self.n_uavs, ACTION_DIM), 0.5)
-        if self.disturbed:
-            self._draw_worlds()
+        if self.disturbed:  # one world per episode, seeded from the generator
+            self._world_seeds, self._worlds = draw_worlds(
+                self.scenario, self.n_uavs, self.rng, self.n_envs
+            )
         self._started = True
         return self.observe()
-
-    def _draw_worlds(self) -> None:
-        """One world per episode, seeded from the generator; stacked slot-major."""
-        seeds = self.rng.integers(0, 2**32, size=self.n_envs)
-        self._world_seeds = tuple(int(x) for x in seeds)
-        worlds = [make_world(self.scenario, self.n_uavs, x) for x in self._world_seeds]
-        first = worlds[0]
-
-        def stack(name):
-            if getattr(first, name) is None:
-                return None
-            return np.stack([getattr(w, name) for w in worlds], axis=1)  # (T, B, ...)
-
-        self._worlds = {
-            "users_m": stack("users_m"),
-            "active": stack("active"),
-            "wind_mps": stack("wind_mps"),
-            "gps_noise_m": stack("gps_noise_m"),
-            "world": first,
-        }
 
     @property
     def world_seeds(self) -> tuple[int, ...] | None:
@@ -516,22 +383,7 @@ class BatchedUAVEnv:
         without disturbances or before the first ``reset``."""
         if self.world_seeds is None:
             return None
-        w, first = self._worlds, self._worlds["world"]
-
-        def one(name):
-            return None if w[name] is None else w[name][:, i]
-
-        return World(
-            first.n_slots,
-            one("users_m"),
-            one("active"),
-            one("wind_mps"),
-            first.threat_centers_m,
-            first.keep_out_m,
-            first.threat_from_slot,
-            one("gps_noise_m"),
-            self._world_seeds[i],
-        )
+        return episode_world(self._worlds, i, self._world_seeds[i])
 
     def _slot_world(self, t: int) -> SlotWorld | None:
         """The batch's world in slot t + 1 (index t), or None without disturbances (with
@@ -540,18 +392,7 @@ class BatchedUAVEnv:
             return SlotWorld(users_m=self._users)
         if self._worlds is None or not self.disturbed:
             return None
-        w = self._worlds
-        first = w["world"]
-        dynamic = not bool((first.threat_from_slot <= 1).all())
-        live = first.threat_from_slot <= t + 1
-        return SlotWorld(
-            users_m=None if w["users_m"] is None else w["users_m"][t],
-            active=None if w["active"] is None else w["active"][t],
-            wind_mps=None if w["wind_mps"] is None else w["wind_mps"][t],
-            threat_centers_m=first.threat_centers_m if dynamic else None,
-            keep_out_m=first.keep_out_m if dynamic else None,
-            threat_active=np.broadcast_to(live, (self.n_envs, len(live))) if dynamic else None,
-        )
+        return slot_world(self._worlds, t, self.n_envs)
 
     def step(self, actions: np.ndarray):
         """Apply actions (B, M, 3) in [0, 1] to one slot (SPEC 5: move, then score).
