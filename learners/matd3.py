@@ -197,64 +197,11 @@ class MATD3Config:
     method_name: ClassVar[str] = "matd3"
 
     def __post_init__(self) -> None:
-        for name in ("actor_hidden", "critic_hidden"):  # lists from YAML / JSON -> tuples
-            widths = getattr(self, name)
-            if (
-                not isinstance(widths, (list, tuple))
-                or not widths
-                or not all(
-                    isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in widths
-                )
-            ):
-                raise SettingsError(
-                    f"matd3: {name} must be a list of positive integer widths, got {widths!r}"
-                )
-            object.__setattr__(self, name, tuple(widths))
-        check_choice(self, "init", INITS)
-        check_choice(self, "observation", OBSERVATIONS)
-        check_choice(self, "action", ACTIONS)
-        check_numbers(self, "residual_scale", "power_residual", low=0.0, high=1.0)
-        check_numbers(self, "residual_penalty", low=0.0)
-        if self.action == "residual" and self.init not in ("takm", "ckm"):
-            raise SettingsError(
-                f"matd3: action residual loiters around the deployment; init must be takm "
-                f"or ckm, got {self.init!r}"
-            )
-        layouts = self.train_layouts
-        if not isinstance(layouts, (list, tuple)) or not all(
-            isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in layouts
-        ):
-            raise SettingsError(
-                f"matd3: train_layouts must be a list of user seeds (integers >= 0), "
-                f"got {layouts!r}"
-            )
-        object.__setattr__(self, "train_layouts", tuple(layouts))
-        if layouts and self.train_disturbances is not None:
-            raise SettingsError("matd3: train_layouts cannot be combined with train_disturbances")
-        if layouts and self.init not in ("takm", "ckm"):
-            raise SettingsError(
-                "matd3: train_layouts start from each layout's deployment; init must be "
-                f"takm or ckm, got {self.init!r}"
-            )
-        check_choice(self, "critic", CRITICS)
-        check_choice(self, "time_limit", TIME_LIMITS)
-        check_bools(self, "share_actor")
-        if self.critic == "mean_field" and self.critic_per_agent:
-            raise SettingsError(
-                "matd3: critic mean_field is one shared critic; set critic_per_agent false"
-            )
-        for name in ("train_scenario", "checkpoint_dir"):
-            value = getattr(self, name)
-            if value is not None and (not isinstance(value, str) or not value):
-                raise SettingsError(
-                    f"matd3: {name} must be a non-empty string (a name or a path) or null, "
-                    f"got {value!r}"
-                )
-        if self.train_disturbances is not None and not isinstance(self.train_disturbances, dict):
-            raise SettingsError(
-                "matd3: train_disturbances must be a disturbances mapping or null, got "
-                f"{self.train_disturbances!r}"
-            )
+        _check_hidden_widths(self)
+        _check_env_options(self)
+        _check_train_layouts(self)
+        _check_critic_options(self)
+        _check_train_sources(self)
         check_ints(
             self,
             "episodes",
@@ -337,6 +284,85 @@ MADDPG_PRESET = {
     "target_noise": 0.0,
 }
 """MADDPG = MATD3 with TD3's three tricks off and the original per-agent critics."""
+
+
+# --------------------------------------------------------------------------- config checks
+# Called by MATD3Config.__post_init__ in this order (the first error raised is reported).
+
+
+def _check_hidden_widths(cfg: MATD3Config) -> None:
+    """Actor and critic widths (paper: 3 x 256): positive ints; lists from YAML / JSON -> tuples."""
+    for name in ("actor_hidden", "critic_hidden"):
+        widths = getattr(cfg, name)
+        if (
+            not isinstance(widths, (list, tuple))
+            or not widths
+            or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in widths)
+        ):
+            raise SettingsError(
+                f"matd3: {name} must be a list of positive integer widths, got {widths!r}"
+            )
+        object.__setattr__(cfg, name, tuple(widths))
+
+
+def _check_env_options(cfg: MATD3Config) -> None:
+    """Start, observation and action of :mod:`uavbench.env`; residual actions need a deployment."""
+    check_choice(cfg, "init", INITS)
+    check_choice(cfg, "observation", OBSERVATIONS)
+    check_choice(cfg, "action", ACTIONS)
+    check_numbers(cfg, "residual_scale", "power_residual", low=0.0, high=1.0)
+    check_numbers(cfg, "residual_penalty", low=0.0)
+    if cfg.action == "residual" and cfg.init not in ("takm", "ckm"):
+        raise SettingsError(
+            f"matd3: action residual loiters around the deployment; init must be takm "
+            f"or ckm, got {cfg.init!r}"
+        )
+
+
+def _check_train_layouts(cfg: MATD3Config) -> None:
+    """User seeds >= 0 (list -> tuple), each layout starting from its own deployment."""
+    layouts = cfg.train_layouts
+    if not isinstance(layouts, (list, tuple)) or not all(
+        isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in layouts
+    ):
+        raise SettingsError(
+            f"matd3: train_layouts must be a list of user seeds (integers >= 0), got {layouts!r}"
+        )
+    object.__setattr__(cfg, "train_layouts", tuple(layouts))
+    if layouts and cfg.train_disturbances is not None:
+        raise SettingsError("matd3: train_layouts cannot be combined with train_disturbances")
+    if layouts and cfg.init not in ("takm", "ckm"):
+        raise SettingsError(
+            "matd3: train_layouts start from each layout's deployment; init must be "
+            f"takm or ckm, got {cfg.init!r}"
+        )
+
+
+def _check_critic_options(cfg: MATD3Config) -> None:
+    """Critic input, last-slot TD target and actor sharing; mean_field is one shared critic."""
+    check_choice(cfg, "critic", CRITICS)
+    check_choice(cfg, "time_limit", TIME_LIMITS)
+    check_bools(cfg, "share_actor")
+    if cfg.critic == "mean_field" and cfg.critic_per_agent:
+        raise SettingsError(
+            "matd3: critic mean_field is one shared critic; set critic_per_agent false"
+        )
+
+
+def _check_train_sources(cfg: MATD3Config) -> None:
+    """Train scenario and checkpoint folder (non-empty strings or None), disturbances mapping."""
+    for name in ("train_scenario", "checkpoint_dir"):
+        value = getattr(cfg, name)
+        if value is not None and (not isinstance(value, str) or not value):
+            raise SettingsError(
+                f"matd3: {name} must be a non-empty string (a name or a path) or null, "
+                f"got {value!r}"
+            )
+    if cfg.train_disturbances is not None and not isinstance(cfg.train_disturbances, dict):
+        raise SettingsError(
+            "matd3: train_disturbances must be a disturbances mapping or null, got "
+            f"{cfg.train_disturbances!r}"
+        )
 
 
 # --------------------------------------------------------------------------- networks
