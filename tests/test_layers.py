@@ -177,3 +177,183 @@ def test_checker_catches_planted_violations(tmp_path):
     left = layer_violations(root, "fakepkg", allowed)
     assert not any("lazy.py" in v or "top.py" in v for v in left), left
     assert len(left) == 4, left
+
+
+# --------------------------------------------------------------------------- layer order
+
+LAYERS: dict[str, tuple[str, ...]] = {
+    "base": (
+        "atomic", "console", "fields", "jsonable", "mathops", "progress", "registry",
+        "settings", "version", "yamlio",
+    ),
+    "physics": (
+        "channel", "deploy", "disturbances", "energy", "geometry", "params", "plan",
+        "reference", "scenario", "sim", "subproblems",
+    ),
+    "evaluator": (
+        "bounds", "env", "env_world", "evaluator", "problem", "references",
+        "slot_relaxation", "trajectories",
+    ),
+    "methods": ("closedloop", "methods", "plancache"),
+    "store": ("freshness", "jobs", "labels", "store", "tuned"),
+    "runner": ("executors", "merge", "runner", "tuning"),
+    "report": ("report",),
+    "cli": ("__init__", "__main__", "cli", "cli_parser", "pettingzoo_env"),
+}  # fmt: skip
+"""The declared floors of the core, lowest first (docs/architecture.md): a module imports
+only modules of its own floor or below. ``report`` is the whole ``uavbench/report/``
+package; ``__init__`` is the package facade (``import uavbench``), at the top with the
+command line and the PettingZoo adapter. A new module gets a floor here, or the test
+fails."""
+
+UPWARD_ALLOWED: dict[tuple[str, str], str] = {}
+"""(importer, imported) pairs allowed to run up a floor, with the reason. None today."""
+
+DATA_PACKAGES = ("scenarios", "profiles", "data")
+"""Folders of data (shipped scenario and profile YAML, bound files), not code."""
+
+
+def module_name(path: Path, root: Path) -> str:
+    """``report/build.py`` -> ``report.build``; ``__init__.py`` -> ``__init__``."""
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    if len(parts) > 1 and parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def floor_of(module: str, layers: dict[str, tuple[str, ...]]) -> int | None:
+    for i, members in enumerate(layers.values()):
+        if module in members or module.split(".")[0] in members and "." in module:
+            return i
+    return None
+
+
+def _local_targets(node: ast.AST, here: str, package: str, modules: set[str]) -> set[str]:
+    """The modules under ``package`` (names relative to it; the facade is ``__init__``)
+    an import node brings in: ``from .report import build`` is ``report.build``, ``from .
+    import scenarios`` a data package (nothing), ``from . import __version__`` the
+    facade, ``from .plan import Plan`` and ``import uavbench.plan`` ``plan``."""
+    names = _imported_names(node, here)
+    if isinstance(node, ast.ImportFrom):  # the base module, then base.alias per alias
+        base, members = names[0], names[1:]
+        subs = [m for m in members if _is_module(_relative(m, package), modules)]
+        names = subs + ([base] if len(subs) < len(members) else [])
+    found = set()
+    for full in names:
+        target = _relative(full, package)
+        while target and target not in modules and target.split(".")[0] not in DATA_PACKAGES:
+            target = target.rpartition(".")[0]
+        if target in modules:
+            found.add(target)
+    return found
+
+
+def _relative(full: str, package: str) -> str:
+    """``uavbench.plan`` -> ``plan``; ``uavbench`` -> ``__init__``; elsewhere ``""``."""
+    if full == package:
+        return "__init__"
+    return full[len(package) + 1 :] if full.startswith(package + ".") else ""
+
+
+def _is_module(name: str, modules: set[str]) -> bool:
+    """A module of the package, or one of its data packages."""
+    return name in modules or name.split(".")[0] in DATA_PACKAGES
+
+
+def import_edges(root: Path, package: str) -> list[tuple[str, str, int]]:
+    """``(importer, imported, line)`` for every import between modules under ``root``,
+    function bodies included."""
+    modules = {
+        module_name(p, root): p
+        for p in core_modules(root)
+        if not any(part in DATA_PACKAGES for part in p.relative_to(root).parts[:-1])
+    }
+    edges = []
+    for name, path in modules.items():
+        here = _module_package(path, root, package)
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for node in ast.walk(tree):
+            targets = _local_targets(node, here, package, set(modules)) - {name}
+            edges += [(name, target, node.lineno) for target in sorted(targets)]
+    return edges
+
+
+def upward_imports(root, package, layers, allowed=None) -> tuple[list[str], list[str]]:
+    """(modules with no floor, ``"a:line imports b"`` for each import up a floor)."""
+    allowed = allowed or {}
+    names = {module_name(p, root) for p in core_modules(root)}
+    names = {n for n in names if n.split(".")[0] not in DATA_PACKAGES}
+    unplaced = sorted(n for n in names if floor_of(n, layers) is None)
+    up = []
+    for src, dst, line in import_edges(root, package):
+        a, b = floor_of(src, layers), floor_of(dst, layers)
+        if a is not None and b is not None and b > a and (src, dst) not in allowed:
+            up.append(f"{src}:{line} imports {dst}")
+    return unplaced, up
+
+
+def import_circles(root: Path, package: str) -> list[list[str]]:
+    """The groups of modules that import each other in a loop (strongly connected
+    components of more than one module, function-body imports included)."""
+    graph: dict[str, set[str]] = {}
+    for src, dst, _ in import_edges(root, package):
+        graph.setdefault(src, set()).add(dst)
+        graph.setdefault(dst, set())
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while not group or group[-1] != v:
+                group.append(stack.pop())
+            if len(group) > 1:
+                circles.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_every_import_keeps_the_layer_order():
+    unplaced, up = upward_imports(CORE, "uavbench", LAYERS, UPWARD_ALLOWED)
+    assert not unplaced, f"give these modules a floor in LAYERS: {unplaced}"
+    assert not up, "imports that run up a floor:\n  " + "\n  ".join(up)
+    assert len(UPWARD_ALLOWED) <= 3, "at most 3 upward imports, each with its reason"
+
+
+def test_no_import_circles():
+    circles = import_circles(CORE, "uavbench")
+    assert not circles, f"modules importing each other in a loop: {circles}"
+
+
+def test_layer_checker_catches_planted_violations(tmp_path):
+    root = tmp_path / "fakepkg"
+    _write(root, "__init__.py", "from .low import x\n")
+    _write(root, "low.py", "def f():\n    from .high import y\n")  # up: a circle of 3
+    _write(root, "high.py", "from fakepkg.low import x\nfrom . import mid\n")
+    _write(root, "mid.py", "import fakepkg.low\nfrom . import scenarios\n")
+    _write(root, "facade.py", "from fakepkg import x\n")  # up: the facade is on top
+    _write(root, "new.py", "")
+    _write(root, "scenarios/paper.py", "")
+    _write(root, "scenarios/__init__.py", "")  # data: not a module to place
+    _write(root, "sub/__init__.py", "")
+    _write(root, "sub/deep.py", "from ..high import y\n")
+    layers = {"a": ("low", "facade"), "b": ("mid", "sub"), "c": ("high", "__init__")}
+    unplaced, up = upward_imports(root, "fakepkg", layers)
+    assert unplaced == ["new"], unplaced
+    assert up == ["facade:1 imports __init__", "low:2 imports high", "sub.deep:1 imports high"]
+    assert import_circles(root, "fakepkg") == [["high", "low", "mid"]]
+    _, up = upward_imports(root, "fakepkg", layers, {("low", "high"): "test"})
+    assert up == ["facade:1 imports __init__", "sub.deep:1 imports high"], up

@@ -11,6 +11,7 @@ from .params import SystemParams
 from .plan import Plan, PlanError, identity_mismatch, plan_identity, read_plan_identity
 from .registry import MethodError, methods
 from .scenario import Scenario, ScenarioError, Threat, available_scenarios, load_scenario
+from .version import __version__
 
 
 def parallel_env(scenario, seed: int | None = None, **kwargs):
@@ -19,8 +20,6 @@ def parallel_env(scenario, seed: int | None = None, **kwargs):
 
     return _parallel_env(scenario, seed=seed, **kwargs)
 
-
-__version__ = "0.1.0"
 
 __all__ = [
     "Deployment",

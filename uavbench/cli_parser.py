@@ -8,7 +8,7 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from . import __version__
+from .version import __version__
 
 Command = Callable[[argparse.Namespace], int]
 """A command: parsed arguments in, exit status out."""

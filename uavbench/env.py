@@ -139,8 +139,10 @@ from .env_world import start_positions as start_positions
 from .evaluator import score_slots
 from .geometry import decode_actions, safe_step_fraction
 from .plan import Plan
+from .problem import Problem
 from .scenario import Scenario, load_scenario
 from .sim import SlotWorld, World
+from .trajectories import loiter_plan
 
 OBSERVATIONS = ("own", "rich", "local")
 ACTIONS = ("direct", "residual")
@@ -330,9 +332,6 @@ class BatchedUAVEnv:
 
     def _base_moves(self) -> np.ndarray:
         """(T, B or 1, M, 2) the loiter circle's chord of each slot, m (residual actions)."""
-        from uavbench.methods import Problem
-        from uavbench.trajectories import loiter_plan  # the loiter heuristic's path
-
         scenarios = self.layouts or [self.scenario]
         moves = [
             np.diff(loiter_plan(Problem(sc, dep))[0].positions, axis=0)

@@ -48,9 +48,10 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_write_text
+from .jsonable import file_sha256, to_jsonable
 from .plan import Plan, PlanError, identity_mismatch, plan_identity, read_plan_identity
+from .problem import Solution
 from .settings import as_dict
-from .store import file_sha256, to_jsonable
 
 PLANS = "plans"
 """Sub-folder of a problem's ``work_dir`` that holds the cache."""
@@ -98,8 +99,6 @@ def solve_once(spec, problem, settings, seed: int):
     """``spec.solve(problem, settings, seed)`` through the cache; returns
     ``(solution, solve_wall_s)``. Without a ``work_dir``, or with a ``warm_start``, it
     simply solves."""
-    from .methods import Solution
-
     cacheable = problem.work_dir is not None and problem.warm_start is None
     key = cache_key(spec, problem, settings, seed) if cacheable else None
     if key is not None:
@@ -135,8 +134,6 @@ def _store(problem, key: dict, solution, wall_s: float) -> None:
 def _load(problem, key: dict):
     """The stored ``(solution, solve_wall_s)`` for ``key``, or None when there is none or
     it cannot be trusted (the module doc's integrity rules)."""
-    from .methods import Solution
-
     plan_path, meta_path = entry_paths(problem.work_dir, key)
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))

@@ -26,7 +26,6 @@ import csv
 import functools
 import hashlib
 import json
-import math
 import os
 import platform
 import subprocess
@@ -36,9 +35,9 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, ClassVar
 
-import numpy as np
-
 from .atomic import TMP_SUFFIX, atomic_open, atomic_write_text
+from .jsonable import file_sha256, from_jsonable, to_jsonable
+from .version import __version__
 
 SCENARIOS = "scenarios"
 BOUNDS = "bounds"
@@ -201,39 +200,6 @@ def _wrong_types(data: dict) -> list[str]:
     return wrong
 
 
-def to_jsonable(value: Any) -> Any:
-    """numpy scalars and arrays -> Python numbers and lists, recursively; a non-finite
-    float (numpy's or Python's, in an array or not) -> ``None`` for NaN and ``"inf"`` /
-    ``"-inf"``, so the output is strict JSON and ``to_jsonable`` of what it returned, or of
-    that read back from JSON, is the same (the records' results seal relies on it)."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else str(value)
-    return value
-
-
-def from_jsonable(value: Any) -> Any:
-    """The numbers :func:`to_jsonable` wrote: ``"inf"`` / ``"-inf"`` -> float infinities and
-    ``None`` -> NaN, recursively (for the results fields of a record, whose numbers are
-    all floats; ``to_jsonable`` of the output is the input, so the results seal holds)."""
-    if isinstance(value, dict):
-        return {k: from_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [from_jsonable(v) for v in value]
-    if value is None:
-        return math.nan
-    if value in ("inf", "-inf"):
-        return float(value)
-    return value
-
-
 def write_curves(path: Path, curves: dict[str, list]) -> None:
     """Per-episode curves (equal-length columns) as CSV, atomically."""
     names = list(curves)
@@ -273,15 +239,6 @@ def save_plan(path: Path, plan, identity: dict | None = None) -> None:
     """The plan as ``.npz`` with its identity, atomically (Plan.save writes through a temp
     file)."""
     plan.save(path, identity)
-
-
-def file_sha256(path: Path) -> str:
-    """sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 RESULT_FIELDS = ("metrics", "per_slot", "final_rates_bps", "users_per_uav_final", "plan_facts")
@@ -577,8 +534,6 @@ def provenance(scenario) -> dict:
     when the job starts and again when it ends): modules imported late may then come
     from the newer code, and the report counts such records. Restart a long run after
     changing its code, or run it from a clone of its own (README)."""
-    from . import __version__
-
     libs = {}
     for name in TRACKED_LIBRARIES:
         try:

@@ -35,18 +35,14 @@ EE is higher, and ``stats["repair"]`` says why. Where the first circles miss not
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .energy import min_power_speed_mps
 from .evaluator import DIST_TOL_M, evaluate
 from .geometry import inside_area, separated
 from .plan import Plan
+from .problem import Problem
 from .sim import static_world
-
-if TYPE_CHECKING:
-    from .methods import Problem
 
 N_DIRECTIONS = 16
 
