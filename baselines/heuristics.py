@@ -58,12 +58,17 @@ HOVER = MethodSpec(
     solve=_solve_hover,
     settings_type=NoSettings,
     budgets={"quick": {}, "paper": {}},
-    description="UAVs hover at the TAKM deployment at P_max",
+    family="heuristic",
+    description="every UAV holds its TAKM deployment point at P_max; no optimisation, the floor",
 )
 LOITER = MethodSpec(
     name="loiter",
     solve=_solve_loiter,
     settings_type=NoSettings,
     budgets={"quick": {}, "paper": {}},
-    description="UAVs circle their TAKM point at the minimum-power speed, P_max",
+    family="heuristic",
+    description=(
+        "every UAV flies one closed circle per episode through its TAKM point at the "
+        "minimum-power speed v*, at P_max; a closed-form heuristic, no optimisation"
+    ),
 )

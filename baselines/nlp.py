@@ -53,6 +53,7 @@ from uavbench.settings import (
     check_ints,
     check_numbers,
 )
+from uavbench.spaces import Choice, LogUniform
 from uavbench.subproblems import EXECUTORS
 from uavbench.trajectories import WARM_STARTS, warm_plan
 
@@ -600,8 +601,6 @@ def _mpc(problem: Problem, settings: NLPSettings, seed: int) -> MpcController:
 
 def nlp_space(base: NLPSettings) -> dict:
     """Tunable NLP settings: IPOPT's tolerance and the multi-start count."""
-    from uavbench.tuning import Choice, LogUniform
-
     return {"tol": LogUniform(1e-8, 1e-4), "n_starts": Choice((1, 2, 3))}
 
 
@@ -610,8 +609,11 @@ NLP = MethodSpec(
     solve=_solve,
     settings_type=NLPSettings,
     budgets={"quick": {"max_iter": 40, "outer_rounds": 1, "max_wall_s": 120.0}, "paper": {}},
-    description="Whole-horizon NLP (CasADi Opti + IPOPT) under a fixed association, "
-    "loiter warm start; block_uavs > 0: decomposed into parallel blocks for city fleets",
+    family="whole-horizon solver",
+    description=(
+        "the whole episode as one smooth NLP maximising the plan EE under a fixed "
+        "association (CasADi + IPOPT), warm-started from loiter"
+    ),
     bytes_per_link=2000.0,  # measured ~1.2 kB (benchmarks/bench_scale_costs.py)
     memory_bytes=decomposable_memory_bytes(BLOCK_BYTES_PER_USER_SLOT),
     memory_hint=", nlp's block_uavs (the decomposition),",

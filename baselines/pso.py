@@ -87,6 +87,7 @@ from uavbench.plan import Plan
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, check_choice, check_ints, check_numbers
 from uavbench.sim import SlotWorld
+from uavbench.spaces import Choice, Uniform
 
 BOUNDARY_STRATEGY = "nearest"
 MAX_PART_LINKS = 1 << 18
@@ -536,8 +537,6 @@ BUDGETS = {"quick": {"n_particles": 20, "iterations": 15, "threads": 1}, "paper"
 def pso_space(base: PSOSettings) -> dict:
     """Tunable PSO settings: w, c1, c2 around the paper's values, and the swarm's shape
     (particles vs. iterations) at the base budget's evaluation count N_p x I."""
-    from uavbench.tuning import Choice, Uniform
-
     evals = base.n_particles * base.iterations
     shapes = []
     for factor in (0.5, 1.0, 2.0, 4.0):
@@ -559,7 +558,11 @@ GPSO = MethodSpec(
     settings_type=PSOSettings,
     budgets=BUDGETS,
     search_space=pso_space,
-    description="per-slot PSO over UAV moves at P_max (paper's GPSO benchmark)",
+    family="PSO",
+    description=(
+        "the paper's particle swarm, a fresh swarm every slot (receding horizon) over "
+        "each UAV's speed and heading, power at P_max, cost the eq. 22 reward"
+    ),
     op_formula=pso_formula,
     paper_ops_key="pso",
     controller=_replan(optimise_power=False),
@@ -570,7 +573,8 @@ OPSO = MethodSpec(
     settings_type=PSOSettings,
     budgets=BUDGETS,
     search_space=pso_space,
-    description="per-slot PSO over UAV moves and transmit powers (paper's OPSO benchmark)",
+    family="PSO",
+    description="GPSO with each UAV's transmit power in the swarm's decision as well",
     op_formula=pso_formula,
     paper_ops_key="pso",
     controller=_replan(optimise_power=True),

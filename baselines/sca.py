@@ -60,6 +60,7 @@ from uavbench.methods import (
 from uavbench.params import SystemParams
 from uavbench.progress import progress_bar
 from uavbench.settings import CLUSTERINGS, SettingsError, check_choice, check_ints, check_numbers
+from uavbench.spaces import Choice, LogUniform
 from uavbench.subproblems import EXECUTORS
 from uavbench.trajectories import WARM_STARTS, warm_plan
 
@@ -590,8 +591,6 @@ def _mpc(problem: Problem, settings: SCASettings, seed: int) -> MpcController:
 def sca_space(base: SCASettings) -> dict:
     """Tunable SCA settings: the trust region and the SCA iterations (half, the same, twice
     the base budget's)."""
-    from uavbench.tuning import Choice, LogUniform
-
     iters = tuple(sorted({max(1, base.max_iters // 2), base.max_iters, 2 * base.max_iters}))
     return {"trust_region_m": LogUniform(5.0, 80.0), "max_iters": Choice(iters)}
 
@@ -602,9 +601,11 @@ SCA = MethodSpec(
     settings_type=SCASettings,
     budgets={"quick": {"max_iters": 3, "tol": 1e-4}, "paper": {}},
     search_space=sca_space,
-    description="SCA (Wu 2018 rate bound, Zeng 2019 propulsion slack) + Dinkelbach power, "
-    "cvxpy/Clarabel, fixed TAKM association, loiter warm start; block_uavs > 0: "
-    "decomposed into parallel blocks for city fleets",
+    family="whole-horizon solver",
+    description=(
+        "successive convex approximation of the whole-episode EE problem (cvxpy + "
+        "Clarabel), warm-started from loiter; every accepted iterate is feasible"
+    ),
     bytes_per_link=4000.0,  # measured ~2.4 kB (benchmarks/bench_scale_costs.py)
     memory_bytes=decomposable_memory_bytes(BLOCK_BYTES_PER_USER_SLOT),
     memory_hint=", sca's block_uavs (the decomposition),",

@@ -17,6 +17,7 @@ from __future__ import annotations
 from uavbench.learners.matd3 import MADDPG_PRESET, MATD3Config
 from uavbench.learners.train import policy_controller, solve_problem
 from uavbench.methods import Dims, MethodSpec, deployment_ops
+from uavbench.spaces import Choice, LogUniform, Uniform
 
 PAPER: dict = {}
 """The paper's settings: :class:`MATD3Config` defaults."""
@@ -62,8 +63,6 @@ def _controller(algo: str):
 def learner_space(base: MATD3Config) -> dict:
     """Tunable learner settings: learning rates, batch, exploration noise and its decay,
     network widths (actor and critic alike), warm-up."""
-    from uavbench.tuning import Choice, LogUniform, Uniform
-
     widths = [list(base.actor_hidden), [64, 64], [128, 128], [256, 256], [256, 256, 256]]
     shapes = []
     for w in widths:
@@ -115,7 +114,11 @@ MATD3 = MethodSpec(
     solve=_solve("matd3"),
     settings_type=MATD3Config,
     budgets={"quick": QUICK, "paper": PAPER, "handtuned": HANDTUNED},
-    description="MATD3 (paper Alg. 3): decentralised actors, shared twin centralised critics",
+    family="MARL",
+    description=(
+        "the paper's MATD3 (Alg. 3): decentralised actors on each UAV's own position, "
+        "twin centralised critics, direct speed / heading / power actions"
+    ),
     op_formula=learner_formula(4),
     paper_ops_key="matd3",
     controller=_controller("matd3"),
@@ -181,9 +184,13 @@ MATD3_STRONG = MethodSpec(
     solve=_solve("matd3"),
     settings_type=MATD3Config,
     budgets={"quick": STRONG_QUICK, "paper": STRONG_PAPER},
+    family="MARL",
     description=(
-        "MATD3 as a practitioner builds it: local observation, residual around loiter, "
-        "one shared actor, several training layouts"
+        "MATD3 as a practitioner builds it: a residual policy around the loiter heuristic "
+        "(a zero-initialised actor flies the loiter circle exactly and learns a small "
+        "correction), a safety shield that shortens any move into a keep-out zone or out "
+        "of the area, a local observation, one actor shared by the UAVs, several training "
+        "user layouts"
     ),
     op_formula=learner_formula(4),
     paper_ops_key=None,
@@ -195,6 +202,7 @@ MADDPG = MethodSpec(
     solve=_solve("maddpg"),
     settings_type=MATD3Config,
     budgets={name: {**b, **MADDPG_PRESET} for name, b in MATD3.budgets.items()},
+    family="MARL",
     description="MADDPG: MATD3 without twin critics, policy delay and target smoothing",
     op_formula=learner_formula(2),
     paper_ops_key="maddpg",

@@ -240,10 +240,15 @@ def test_solver_warnings_are_counted_per_method_or_said_to_be_none():
 
 
 def test_every_method_is_described_and_unknown_ones_get_a_generic_line():
+    from uavbench.registry import METHODS, get_method
+
+    for name in METHODS:  # the report's line of a method is its spec's
+        assert findings.describe(name) == get_method(name).description
+        assert comparisons.family(name) == get_method(name).family
     assert "residual policy around the loiter heuristic" in findings.describe("matd3-strong")
     assert "safety shield" in findings.describe("matd3-strong")
     variant = findings.describe("matd3-ckm", {"method": "matd3", "config": {"init": "ckm"}})
-    assert variant.startswith(findings.DESCRIPTIONS["matd3"]) and "CKM" in variant
+    assert variant.startswith(get_method("matd3").description) and "CKM" in variant
     mine = findings.describe("mine", {"method": "mine", "controller": "track"})
     assert mine.startswith("a method without a description here (registered as `mine`)")
     assert "tracked" in mine

@@ -183,7 +183,7 @@ def test_checker_catches_planted_violations(tmp_path):
 
 LAYERS: dict[str, tuple[str, ...]] = {
     "base": (
-        "atomic", "console", "fields", "jsonable", "mathops", "progress", "registry",
+        "atomic", "console", "fields", "jsonable", "mathops", "progress", "registry", "spaces",
         "settings", "version", "yamlio",
     ),
     "physics": (
@@ -191,7 +191,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "reference", "scenario", "sim", "subproblems",
     ),
     "evaluator": (
-        "bounds", "env", "env_world", "evaluator", "problem", "references",
+        "bounds", "env", "env_world", "evaluator", "problems", "references",
         "slot_relaxation", "trajectories",
     ),
     "methods": ("closedloop", "methods", "plancache"),

@@ -139,7 +139,7 @@ from .env_world import start_positions as start_positions
 from .evaluator import score_slots
 from .geometry import decode_actions, safe_step_fraction
 from .plan import Plan
-from .problem import Problem
+from .problems import Problem
 from .scenario import Scenario, load_scenario
 from .sim import SlotWorld, World
 from .trajectories import loiter_plan

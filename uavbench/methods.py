@@ -30,7 +30,7 @@ from .deploy import DEPLOY_SEED, Deployment, deploy
 from .evaluator import Metrics, evaluate
 from .plan import Plan
 from .plancache import solve_once
-from .problem import Dims, Problem, Solution
+from .problems import Dims, Problem, Solution
 from .registry import get_method
 from .settings import CLUSTERINGS, SettingsError, as_dict, check_choice, field_names
 
@@ -53,6 +53,10 @@ class Result:
     dims: Dims | None = None
 
 
+FAMILIES = ("heuristic", "PSO", "whole-horizon solver", "MARL")
+"""The families of the registered methods; a new method may name another."""
+
+
 @dataclass(frozen=True)
 class MethodSpec:
     """A registered method (see :mod:`uavbench.registry`)."""
@@ -64,7 +68,11 @@ class MethodSpec:
     ``clustering`` attribute (takm | ckm) naming the deployment the method starts from."""
     budgets: dict[str, dict]
     """Named budgets: field values of ``settings_type`` (missing fields take its defaults)."""
-    description: str = ""
+    family: str
+    """What kind of method it is (:data:`FAMILIES`, or a new name): the report pools a
+    family's methods (P(MARL > family)) and names the leader's family."""
+    description: str
+    """What the method is, in one line: the report's methods table prints it."""
     op_formula: Callable[[dict, Dims], dict] | None = None
     """The paper's complexity formula evaluated for one run: (op_counts, dims) ->
     {"offline": ops, "online": ops}."""
@@ -89,6 +97,12 @@ class MethodSpec:
     """settings -> whether the offline plan depends on the seed; None: it does. The plan
     cache (:mod:`uavbench.plancache`) keys a seed-free plan without the seed, so the
     seeds of an experiment share one solve."""
+
+    def __post_init__(self) -> None:
+        for name in ("family", "description"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value.strip():
+                raise ValueError(f"method {self.name!r}: {name} must be a non-empty string")
 
     def plan_depends_on_seed(self, settings) -> bool:
         """Whether ``solve(problem, settings, seed)`` can give another plan for another

@@ -50,7 +50,7 @@ import numpy as np
 from .atomic import atomic_write_text
 from .jsonable import file_sha256, to_jsonable
 from .plan import Plan, PlanError, identity_mismatch, plan_identity, read_plan_identity
-from .problem import Solution
+from .problems import Solution
 from .settings import as_dict
 
 PLANS = "plans"

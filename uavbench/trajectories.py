@@ -41,7 +41,7 @@ from .energy import min_power_speed_mps
 from .evaluator import DIST_TOL_M, evaluate
 from .geometry import inside_area, separated
 from .plan import Plan
-from .problem import Problem
+from .problems import Problem
 from .sim import static_world
 
 N_DIRECTIONS = 16

@@ -47,6 +47,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .settings import as_dict, changed_fields, json_form
+from .spaces import Choice, LogUniform, Uniform
 from .tuned import (
     TUNED_VERSION,
     TuneError,
@@ -59,29 +60,6 @@ REFUSED_SCORE = -1e9
 
 
 # --------------------------------------------------------------------------- spaces
-
-
-@dataclass(frozen=True)
-class LogUniform:
-    """A positive number drawn log-uniformly from [low, high]."""
-
-    low: float
-    high: float
-
-
-@dataclass(frozen=True)
-class Uniform:
-    """A number drawn uniformly from [low, high]."""
-
-    low: float
-    high: float
-
-
-@dataclass(frozen=True)
-class Choice:
-    """One of ``options``: values of the field, or dicts of fields set together."""
-
-    options: tuple
 
 
 def space_of(spec, base_settings) -> dict:

@@ -24,6 +24,7 @@ out and named (:attr:`Scores.dropped`).
 
 from __future__ import annotations
 
+import functools
 from collections import defaultdict
 from dataclasses import dataclass, field
 from itertools import combinations
@@ -31,25 +32,19 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
+from ..registry import MethodError, get_method
 from ..store import Record, problem_key
 from .tables import _bound_of, best_known, ok_records
 
-FAMILIES = {
-    "hover": "heuristic",
-    "loiter": "heuristic",
-    "gpso": "PSO",
-    "opso": "PSO",
-    "nlp": "whole-horizon solver",
-    "sca": "whole-horizon solver",
-    "matd3": "MARL",
-    "maddpg": "MARL",
-    "matd3-strong": "MARL",
-}
-"""Method families (any other method is its own family)."""
 
-
+@functools.cache
 def family(method: str) -> str:
-    return FAMILIES.get(method, method)
+    """The family the method's spec names (``MethodSpec.family``); a method this
+    installation does not have is a family of its own."""
+    try:
+        return get_method(method).family
+    except MethodError:
+        return method
 
 
 @dataclass

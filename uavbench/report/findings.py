@@ -17,7 +17,7 @@ Every number is read from the records, the stored bounds and the normalised scor
 * per closed-loop disturbance, at its strongest level: the leading controller, the EE
   kept by the replayed plans, the best learner and the methods not feasible in every run;
 * the solver warnings the records carry (``Record.warnings``, where present);
-* one line per method of the store on what it is (:data:`DESCRIPTIONS`, with a composed
+* one line per method of the store on what it is (the spec's ``description``, with a composed
   line for a variant of a described method and a generic one for an unknown method).
 """
 
@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..registry import MethodError, get_method
 from ..store import problem_key
 from ..tuned import is_tuned
 from . import robustness
@@ -42,25 +43,7 @@ LEVEL = 1e-4
 MANY_SCENARIOS = 3
 """An experiment with more scenarios than this opens with a one-line summary."""
 
-DESCRIPTIONS: dict[str, str] = {
-    "hover": "every UAV holds its TAKM deployment point at P_max; no optimisation, the floor",
-    "loiter": (
-        "every UAV flies one closed circle per episode through its TAKM point at the "
-        "minimum-power speed v*, at P_max; a closed-form heuristic, no optimisation"
-    ),
-    "gpso": (
-        "the paper's particle swarm, a fresh swarm every slot (receding horizon) over each "
-        "UAV's speed and heading, power at P_max, cost the eq. 22 reward"
-    ),
-    "opso": "GPSO with each UAV's transmit power in the swarm's decision as well",
-    "nlp": (
-        "the whole episode as one smooth NLP maximising the plan EE under a fixed "
-        "association (CasADi + IPOPT), warm-started from loiter"
-    ),
-    "sca": (
-        "successive convex approximation of the whole-episode EE problem (cvxpy + "
-        "Clarabel), warm-started from loiter; every accepted iterate is feasible"
-    ),
+LABEL_DESCRIPTIONS: dict[str, str] = {
     "sca-mpc": (
         "the SCA as a closed-loop controller: re-solves a receding horizon from the "
         "measured positions every few slots and when a threat appears"
@@ -86,7 +69,8 @@ DESCRIPTIONS: dict[str, str] = {
         "the loiter plan's waypoints tracked with feedback on the measured (GPS) position"
     ),
 }
-"""What each method (by label, else by registered method) is, in one line."""
+"""What each shipped label that is more than its method is, in one line; a method's own
+line is its spec's ``description``."""
 
 INITS = {
     "takm": "starts from the TAKM deployment",
@@ -101,11 +85,19 @@ CONTROLLERS = {
 }
 
 
+def _spec(method: str):
+    try:
+        return get_method(method)
+    except MethodError:
+        return None
+
+
 def describe(label: str, job: dict | None = None) -> str:
-    """One line on what the method labelled ``label`` is: :data:`DESCRIPTIONS` by label,
-    else its registered method's line with the variant's settings, else a generic line."""
-    if label in DESCRIPTIONS:
-        return DESCRIPTIONS[label]
+    """One line on what the method labelled ``label`` is: :data:`LABEL_DESCRIPTIONS` by
+    label, else its method's spec's ``description`` with the variant's settings, else (a
+    method this installation does not have) a generic line."""
+    if label in LABEL_DESCRIPTIONS:
+        return LABEL_DESCRIPTIONS[label]
     job = job or {}
     method = job.get("method", label)
     config = job.get("config") or {}
@@ -118,8 +110,9 @@ def describe(label: str, job: dict | None = None) -> str:
         extras.append(CONTROLLERS[job["controller"]])
     if is_tuned(job.get("budget")):
         extras.append("with the settings `tune` found (equal tuning budgets)")
-    if method in DESCRIPTIONS:
-        return "; ".join([DESCRIPTIONS[method], *extras])
+    spec = _spec(method)
+    if spec is not None:
+        return "; ".join([spec.description, *extras])
     return "; ".join([f"a method without a description here (registered as `{method}`)", *extras])
 
 

@@ -1,8 +1,9 @@
 """What a method is given and what it returns (docs/architecture.md, "Methods"): the
 :class:`Problem` (a scenario and its deployment), its sizes :class:`Dims` (the variables
 of the paper's complexity formulas) and the :class:`Solution` a method's ``solve``
-returns. Below both :mod:`uavbench.methods` (the contract and ``run_method``) and
-:mod:`uavbench.plancache` (solves made once), which both use them.
+returns. Below both :mod:`uavbench.methods` (the contract and
+:func:`~uavbench.methods.run_method`) and :mod:`uavbench.plancache` (solves made once),
+which both use them.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ class Solution:
 
     plan: the episode's plan; offline_s: training or compilation time, s;
     online_s: time to decide the plan, s (None: the rest of ``solve``'s wall
-    time, as :func:`run_method` measures it); op_counts: measured operation
+    time, as :func:`~uavbench.methods.run_method` measures it); op_counts: measured operation
     counts (numbers, named by what they count); stats: JSON-ready
     method-specific facts (status, iterations, ...); curves: optional
     per-episode or per-iteration columns of equal length.
