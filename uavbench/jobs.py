@@ -51,6 +51,9 @@ import yaml
 from . import store
 from .fields import PROFILE as F
 from .fields import ProfileError
+from .registry import METHODS, get_method
+from .registry import methods as installed_methods
+from .scenario import load_scenario, with_disturbances, without_disturbances
 from .yamlio import safe_load_unique
 
 PROFILE_DIR = Path(__file__).parent / "profiles"
@@ -254,9 +257,6 @@ def expand_jobs(
     experiments: list[str] | None = None,
 ) -> tuple[list[Job], list[str]]:
     """The profile's jobs, narrowed; returns (jobs, notes about skipped methods)."""
-    from .registry import METHODS
-    from .registry import methods as installed_methods
-
     installed = set(installed_methods())
     jobs, notes = [], []
     seen = {"methods": set(), "scenarios": set(), "seeds": set()}  # in the experiments kept
@@ -270,13 +270,11 @@ def expand_jobs(
     for exp in profile["experiments"]:
         if experiments and exp["name"] not in experiments:
             continue
-        budget = exp.get("budget", profile.get("budget", "quick"))
         exp_seeds = exp.get("seeds", profile.get("seeds", [0]))
         entries = installed_methods() if exp["methods"] == "all" else exp["methods"]
         for entry in entries:
             m = {"method": entry} if isinstance(entry, str) else entry
-            name = m["method"]
-            label = m.get("label", name)
+            name, label = m["method"], m.get("label", m["method"])
             if name not in METHODS:
                 raise ProfileError(f"experiment {exp['name']}: unknown method {name!r}")
             seen["methods"] |= {name, label}
@@ -284,40 +282,8 @@ def expand_jobs(
             seen["scenarios"] |= {n for s in exp["scenarios"] for n in _scenario_names(s)}
             if name not in installed:
                 notes.append(f"skipped {label}: method {name!r} is not installed")
-                continue
-            if methods and name not in methods and label not in methods:
-                continue
-            for s in exp["scenarios"]:
-                sc = {"scenario": s} if isinstance(s, str) else s
-                sc_label = sc.get("label", sc["scenario"])
-                if scenarios and sc_label not in scenarios and sc["scenario"] not in scenarios:
-                    continue
-                for seed in m.get("seeds", exp_seeds):
-                    if seeds is not None and seed not in seeds:
-                        continue
-                    jobs.append(
-                        Job(
-                            experiment=exp["name"],
-                            method=name,
-                            label=label,
-                            config={
-                                **exp.get("method_config", {}).get(name, {}),
-                                **m.get("config", {}),
-                            },
-                            budget=m.get("budget", budget),
-                            scenario=sc["scenario"],
-                            scenario_label=sc_label,
-                            user_seed=sc.get("user_seed"),
-                            overrides=sc.get("overrides"),
-                            n_uavs=sc.get("n_uavs"),
-                            seed=seed,
-                            controller=m.get("controller", "auto")
-                            if exp.get("closed_loop", False)
-                            else None,
-                            disturbance=sc.get("disturbance"),
-                            level=None if sc.get("level") is None else _level(sc["level"]),
-                        )
-                    )
+            elif not methods or name in methods or label in methods:
+                jobs += _entry_jobs(profile, exp, m, scenarios, seeds)
     for option, wanted in (("methods", methods), ("scenarios", scenarios), ("seeds", seeds)):
         missing = [w for w in wanted or [] if w not in seen[option]]
         if missing:
@@ -331,6 +297,43 @@ def expand_jobs(
     if dupes:
         raise ProfileError(f"profile has duplicate jobs (give them labels): {sorted(dupes)[:3]}")
     return jobs, sorted(set(notes))
+
+
+def _entry_jobs(profile: dict, exp: dict, m: dict, scenarios, seeds) -> list[Job]:
+    """The jobs of one method entry ``m`` of experiment ``exp``: its scenarios x seeds,
+    narrowed by the ``scenarios`` and ``seeds`` filters."""
+    name = m["method"]
+    budget = m.get("budget", exp.get("budget", profile.get("budget", "quick")))
+    config = {**exp.get("method_config", {}).get(name, {}), **m.get("config", {})}
+    controller = m.get("controller", "auto") if exp.get("closed_loop", False) else None
+    jobs = []
+    for s in exp["scenarios"]:
+        sc = {"scenario": s} if isinstance(s, str) else s
+        sc_label = sc.get("label", sc["scenario"])
+        if scenarios and sc_label not in scenarios and sc["scenario"] not in scenarios:
+            continue
+        for seed in m.get("seeds", exp.get("seeds", profile.get("seeds", [0]))):
+            if seeds is not None and seed not in seeds:
+                continue
+            jobs.append(
+                Job(
+                    experiment=exp["name"],
+                    method=name,
+                    label=m.get("label", name),
+                    config=dict(config),
+                    budget=budget,
+                    scenario=sc["scenario"],
+                    scenario_label=sc_label,
+                    user_seed=sc.get("user_seed"),
+                    overrides=sc.get("overrides"),
+                    n_uavs=sc.get("n_uavs"),
+                    seed=seed,
+                    controller=controller,
+                    disturbance=sc.get("disturbance"),
+                    level=None if sc.get("level") is None else _level(sc["level"]),
+                )
+            )
+    return jobs
 
 
 def _scenario_names(entry) -> set[str]:
@@ -350,9 +353,6 @@ def validate_jobs(jobs: list[Job]) -> None:
     seeds, each method's budget and settings, every scenario (with its user seed and
     overrides), the fleet size against K, and a learner's training scenario. Raises
     :class:`ProfileError` (a ValueError: one line and exit 2 on the command line)."""
-    from .registry import get_method
-    from .scenario import load_scenario
-
     scenarios: dict[str, Any] = {}
     for job in jobs:
         where = f"{job.key}"
@@ -394,8 +394,6 @@ def validate_jobs(jobs: list[Job]) -> None:
 def _check_method_config(method_config: dict, entries, where: str) -> None:
     """Every ``method_config`` key is a registered method the experiment runs (a config for
     a method it does not run, or a misspelt name, would be dropped without a word)."""
-    from .registry import METHODS
-
     if entries == "all":
         runs = set(METHODS)
     else:
@@ -417,8 +415,6 @@ SEED_LIMIT_TEXT = "2**63 - 1"
 
 def _check_train_disturbances(settings, scenario, where: str) -> None:
     """A learner's ``train_disturbances`` must be a valid disturbances section."""
-    from .scenario import with_disturbances, without_disturbances
-
     extra = getattr(settings, "train_disturbances", None)
     if extra is None:
         return
@@ -431,8 +427,6 @@ def _check_train_disturbances(settings, scenario, where: str) -> None:
 def _check_job_loop(job: Job, scenario, where: str) -> None:
     """A disturbed scenario needs the closed-loop track, and ``replan`` a method with a
     feedback form."""
-    from .registry import get_method
-
     if job.controller is None and scenario.disturbances.any:
         raise ProfileError(
             f"{where}: scenario {job.scenario_label!r} has disturbances; put it in an "
@@ -446,8 +440,6 @@ def _check_job_loop(job: Job, scenario, where: str) -> None:
 
 def resolved_controller(job: Job) -> str:
     """The job's controller with ``auto`` resolved (replan where the method has one)."""
-    from .registry import get_method
-
     if job.controller != "auto":
         return job.controller
     return "replan" if get_method(job.method).controller is not None else "replay"
@@ -486,6 +478,4 @@ def scenario_spec(job: Job) -> dict:
 
 def load_spec(spec: dict):
     """The scenario of a :func:`scenario_spec`."""
-    from .scenario import load_scenario
-
     return load_scenario(spec["scenario"], user_seed=spec["user_seed"], overrides=spec["overrides"])
