@@ -545,8 +545,6 @@ def test_opso_finding_quotes_the_papers_numbers_the_right_way_round():
 def test_the_gap_compares_the_bound_with_covered_runs_only():
     """A run from another start (a learner's pre-placement, say) or below the power floor
     may beat the bound without contradicting it; the gap uses the best covered run."""
-    from types import SimpleNamespace
-
     from uavbench.store import problem_key
 
     job = {"experiment": "main", "scenario": "tiny", "scenario_label": "tiny", "seed": 0}
@@ -559,9 +557,11 @@ def test_the_gap_compares_the_bound_with_covered_runs_only():
 
     def rec(label, ee, start, power):
         facts = {"start_m": [start], "min_tx_power_w": power}
-        return SimpleNamespace(
-            ok=True,
+        return store.Record(
             job={**job, "label": label},
+            key=label,
+            config_hash="",
+            status="ok",
             plan_facts=facts,
             metrics={"ee": ee, "feasible": True},
         )
@@ -606,7 +606,6 @@ def test_provenance_counts_records_whose_settings_this_code_resolves_differently
 def test_runs_of_an_earlier_tuning_are_left_out_and_counted():
     """A re-tune runs its jobs under a new hash; the old tuned runs stay in runs/ and
     would otherwise join the new ones in every table."""
-    from types import SimpleNamespace
 
     from uavbench.registry import get_method
     from uavbench.report.build import _current_tunings
@@ -617,7 +616,9 @@ def test_runs_of_an_earlier_tuning_are_left_out_and_counted():
 
     def rec(budget, settings):
         job = {"method": "gpso", "budget": budget, "config": None}
-        return SimpleNamespace(ok=True, job=job, stats={"settings": settings})
+        return store.Record(
+            job=job, key=str(budget), config_hash="", status="ok", stats={"settings": settings}
+        )
 
     default, new, old = (
         rec("quick", quick),

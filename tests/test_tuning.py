@@ -14,6 +14,7 @@ from uavbench import tuned, tuning
 from uavbench.cli import main
 from uavbench.jobs import Job
 from uavbench.registry import get_method
+from uavbench.store import Record
 from uavbench.tuning import Choice, LogUniform, Protocol, TuneError
 
 
@@ -403,7 +404,6 @@ def test_a_tuning_is_up_to_date_only_while_this_code_makes_the_same_settings(tmp
 def test_the_tuning_table_pairs_current_runs_by_scenario_and_seed():
     """Default and tuned runs meet on the same scenario and seed; a tuned run of an older
     tuning (other settings) and a default run of a changed budget are left out."""
-    from types import SimpleNamespace
 
     from uavbench.report.tuning import tuning_table
     from uavbench.settings import as_dict
@@ -421,8 +421,13 @@ def test_the_tuning_table_pairs_current_runs_by_scenario_and_seed():
             "scenario_label": label,
             "seed": seed,
         }
-        return SimpleNamespace(
-            ok=True, job=job, stats={"settings": settings}, metrics={"ee": ee, "feasible": True}
+        return Record(
+            job=job,
+            key=f"{label}/{seed}",
+            config_hash="",
+            status="ok",
+            stats={"settings": settings},
+            metrics={"ee": ee, "feasible": True},
         )
 
     records = [

@@ -132,6 +132,50 @@ class Record:
         """True for a finished, successful job."""
         return self.status == "ok"
 
+    # typed views of what the report reads; the fields stay the JSON that was written
+
+    @property
+    def ee_bit_per_j(self) -> float:
+        """The plan's energy efficiency, bit/J (SPEC 7)."""
+        return float(self.metrics["ee"])
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the plan met every constraint (False for a failed job)."""
+        return bool(self.metrics.get("feasible", False))
+
+    @property
+    def safety_violation_pct(self) -> float:
+        """Share of (slot, UAV) pairs inside a keep-out zone, %."""
+        return float(self.metrics["safety_violation_pct"])
+
+    @property
+    def method(self) -> str:
+        """The registered method."""
+        return self.job["method"]
+
+    @property
+    def label(self) -> str:
+        """The method's label in its profile (the method's name unless it set one)."""
+        return self.job["label"]
+
+    @property
+    def experiment(self) -> str:
+        return self.job["experiment"]
+
+    @property
+    def scenario_label(self) -> str:
+        return self.job["scenario_label"]
+
+    @property
+    def seed(self) -> int:
+        return self.job["seed"]
+
+    @property
+    def controller(self) -> str | None:
+        """The closed-loop controller (None: an open-loop job)."""
+        return self.job.get("controller")
+
     def to_json(self) -> dict:
         """The record as written to ``record.json``."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "path"}

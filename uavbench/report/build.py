@@ -57,8 +57,8 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     """Write REPORT.md, tables.tex, tables/*.tex and figures/*.png under ``root``."""
     root = Path(root)
     every, tuned, superseded = _gather_records(root)
-    records = [r for r in every if not r.job.get("controller")]  # the static benchmark
-    loop = [r for r in every if r.job.get("controller")]  # the closed-loop track
+    records = [r for r in every if not r.controller]  # the static benchmark
+    loop = [r for r in every if r.controller]  # the closed-loop track
     fig_dir = root / "figures"
     tex_dir = root / "tables"
     tex_dir.mkdir(parents=True, exist_ok=True)
@@ -302,13 +302,13 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[lis
         captions["deployment"] = "Users, threat zones with their margins, CKM and TAKM centroids."
     by_scen = defaultdict(list)
     for r in ok:
-        by_scen[(r.job["experiment"], r.job["scenario_label"])].append(r)
+        by_scen[(r.experiment, r.scenario_label)].append(r)
     for (exp, scen), recs in by_scen.items():
         stem = f"{exp}__{scen}"
         first = {}
-        for r in sorted(recs, key=lambda r: r.job["seed"]):
-            first.setdefault(r.job["label"], r)
-        seeds = _per_method({lab: r.job["seed"] for lab, r in first.items()})
+        for r in sorted(recs, key=lambda r: r.seed):
+            first.setdefault(r.label, r)
+        seeds = _per_method({lab: r.seed for lab, r in first.items()})
         where = f"`{exp}` on `{scen}`"
         captions[f"trajectories__{stem}"] = f"Trajectories, {where}: one run, {seeds}."
         captions[f"rates__{stem}"] = f"Final user rates against R_min, {where}: one run, {seeds}."
@@ -324,7 +324,7 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[lis
         written += figures.rate_distribution(rates, r_min, fig_dir / f"rates__{stem}.png", pdf)
         series = defaultdict(list)
         for r in recs:
-            series[r.job["label"]].append(r.per_slot["ee"])
+            series[r.label].append(r.per_slot["ee"])
         mean_series = {lab: np.mean(v, axis=0) for lab, v in series.items()}
         written += figures.ee_per_slot(mean_series, fig_dir / f"ee_per_slot__{stem}.png", pdf)
         counts = _per_method({lab: len(v) for lab, v in series.items()}, "runs")
@@ -349,9 +349,9 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[lis
         ("reward-ablation", "reward weights"),
     ):
         pts = defaultdict(list)
-        groups = tables.group_records([r for r in ok if r.job["experiment"] == exp])
+        groups = tables.group_records([r for r in ok if r.experiment == exp])
         for (_, label, scen), recs in groups.items():
-            pts[label].append((scen, float(np.mean([r.metrics["ee"] for r in recs]))))
+            pts[label].append((scen, float(np.mean([r.ee_bit_per_j for r in recs]))))
         if pts:
             written += figures.sweep(pts, xlabel, fig_dir / f"sweep__{exp}.png", pdf)
             n = sorted({len(recs) for recs in groups.values()})
@@ -401,7 +401,7 @@ def curve_sets(records) -> tuple[dict, dict]:
             continue
         drawn.add(digest)
         c = store.read_curves(path)
-        trained_on = r.stats.get("settings", {}).get("train_scenario") or r.job["scenario_label"]
+        trained_on = r.stats.get("settings", {}).get("train_scenario") or r.scenario_label
         name = f"{r.job['label']}/{trained_on}/s{r.job['seed']}"
         (learning if "episode" in c else iterative)[name] = c
     return learning, iterative
@@ -415,8 +415,8 @@ def _current_tunings(records, tuned: list[dict]) -> tuple[list, int]:
     kept = [
         r
         for r in records
-        if not (r.ok and is_tuned(r.job.get("budget")) and r.job["method"] in files)
-        or tuning_report.is_current(r, "tuned", files[r.job["method"]])
+        if not (r.ok and is_tuned(r.job.get("budget")) and r.method in files)
+        or tuning_report.is_current(r, "tuned", files[r.method])
     ]
     return kept, len(records) - len(kept)
 

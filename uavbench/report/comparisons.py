@@ -87,8 +87,8 @@ def normalised_scores(records: list[Record], references: dict[str, dict]) -> Sco
             continue
         out.how[task] = "bound" if bound else "best known"
         out.methods[job["label"]] = job["method"]
-        feasible = bool(r.metrics.get("feasible"))
-        score = float(r.metrics["ee"]) / ref if feasible else 0.0
+        feasible = bool(r.feasible)
+        score = r.ee_bit_per_j / ref if feasible else 0.0
         runs[job["experiment"]][job["label"]][task].append(score)
     out.runs = {
         exp: {

@@ -177,10 +177,10 @@ def cells_of(records) -> list[Cell]:
     """One :class:`Cell` per method label of ``records`` (one experiment and scenario)."""
     by_label = defaultdict(list)
     for r in records:
-        by_label[r.job["label"]].append(r)
+        by_label[r.label].append(r)
     out = []
     for label, recs in by_label.items():
-        ees = [float(r.metrics["ee"]) for r in recs if r.metrics.get("feasible")]
+        ees = [r.ee_bit_per_j for r in recs if r.feasible]
         mean, low, high = mean_ci(ees) if ees else (math.nan, math.nan, math.nan)
         fam = family(recs[0].job.get("method", label))
         out.append(Cell(label, fam, len(recs), len(ees), mean, low, high))
@@ -338,10 +338,10 @@ def experiment_lines(exp: str, records, references: dict, scores=None) -> list[s
     there are many), then the learners against the other families."""
     by_scen = defaultdict(list)
     for r in records:
-        by_scen[r.job["scenario_label"]].append(r)
+        by_scen[r.scenario_label].append(r)
     seeds = sorted({len(c) for c in _seed_counts(records).values()})
     n_seeds = str(seeds[0]) if len(seeds) == 1 else f"{seeds[0]} to {seeds[-1]}"
-    methods = sorted({r.job["label"] for r in records})
+    methods = sorted({r.label for r in records})
     bounds = [_bound_value(references, recs[0].job) for recs in by_scen.values()]
     stored = sum(b is not None for b in bounds)
     bound_note = (
@@ -372,7 +372,7 @@ def experiment_lines(exp: str, records, references: dict, scores=None) -> list[s
 def _seed_counts(records) -> dict[tuple, list]:
     cells = defaultdict(list)
     for r in records:
-        cells[(r.job["label"], r.job["scenario_label"])].append(r)
+        cells[(r.label, r.scenario_label)].append(r)
     return cells
 
 
@@ -484,12 +484,12 @@ class LoopCell:
 
 
 def _loop_cell(label: str, recs, calm, crashed: int) -> LoopCell:
-    feasible = [r for r in recs if r.metrics.get("feasible")]
+    feasible = [r for r in recs if r.feasible]
     shown = feasible or recs
-    mean, low, high = mean_ci([float(r.metrics["ee"]) for r in shown])
+    mean, low, high = mean_ci([r.ee_bit_per_j for r in shown])
     retained, pairs = robustness._retained(recs, calm)
     first = recs[0]
-    controller = (first.stats or {}).get("controller") or first.job.get("controller") or ""
+    controller = (first.stats or {}).get("controller") or first.controller or ""
     return LoopCell(
         label,
         controller,
@@ -501,7 +501,7 @@ def _loop_cell(label: str, recs, calm, crashed: int) -> LoopCell:
         high,
         retained,
         pairs,
-        float(np.mean([r.metrics["safety_violation_pct"] for r in recs])),
+        float(np.mean([r.safety_violation_pct for r in recs])),
     )
 
 
@@ -509,7 +509,7 @@ def loop_lines(loop) -> list[str]:
     """Per closed-loop experiment and disturbance, one bullet at its strongest level."""
     cells = robustness.cell_runs(loop)
     failed = Counter(
-        (r.job["experiment"], r.job["label"], r.job.get("disturbance"), r.job.get("level"))
+        (r.experiment, r.label, r.job.get("disturbance"), r.job.get("level"))
         for r in loop
         if not r.ok and r.job.get("disturbance")
     )
@@ -623,11 +623,11 @@ def warning_lines(records) -> list[str]:
     """The warnings the records carry (``Record.warnings``, where the records have the
     field; raised by a job's solver or libraries), counted per experiment and label."""
     jobs: dict[tuple, list] = defaultdict(list)
-    totals = Counter((r.job["experiment"], r.job["label"]) for r in records)
+    totals = Counter((r.experiment, r.label) for r in records)
     for r in records:
         found = getattr(r, "warnings", None) or []
         if found:
-            jobs[(r.job["experiment"], r.job["label"])].append(found)
+            jobs[(r.experiment, r.label)].append(found)
     if not jobs:
         return ["**Solver warnings**: no job of this store recorded a solver warning.", ""]
     lines = ["**Solver warnings** (raised by a job's solver; the job still finished):", ""]
@@ -648,12 +648,12 @@ def method_lines(records) -> list[str]:
     """A table: each method label of the store, its family and what it is."""
     first: dict[str, object] = {}
     for r in records:
-        first.setdefault(r.job["label"], r)
+        first.setdefault(r.label, r)
     if not first:
         return []
     lines = ["**Methods**:", "", "| method | family | what it is |", "|---|---|---|"]
     for label, r in sorted(first.items()):
-        fam = robustness.loop_family(r) if r.job.get("controller") else family(r.job["method"])
+        fam = robustness.loop_family(r) if r.controller else family(r.method)
         lines.append(f"| `{label}` | {fam} | {describe(label, r.job)} |")
     return lines + [""]
 
@@ -676,7 +676,7 @@ def markdown(records, loop, references: dict, scores=None) -> str:
     lines = ["## Findings", "", INTRO, ""]
     by_exp = defaultdict(list)
     for r in ok:
-        by_exp[r.job["experiment"]].append(r)
+        by_exp[r.experiment].append(r)
     for exp in sorted(by_exp, key=lambda e: (e != "main", e)):
         lines += experiment_lines(exp, by_exp[exp], references, scores)
     if not ok and not ok_records(loop):

@@ -38,7 +38,7 @@ UNITS = {
 
 def loop_records(records) -> list:
     """The finished closed-loop records that belong to a sweep (they carry a disturbance)."""
-    return [r for r in ok_records(records) if r.job.get("controller") and r.job.get("disturbance")]
+    return [r for r in ok_records(records) if r.controller and r.job.get("disturbance")]
 
 
 def _by_cell(records) -> dict[tuple, list]:
@@ -47,14 +47,12 @@ def _by_cell(records) -> dict[tuple, list]:
     for r in records:
         j = r.job
         cells[(j["experiment"], j["label"], j["disturbance"], j.get("level"))].append(r)
-    return {k: sorted(v, key=lambda r: r.job["seed"]) for k, v in cells.items()}
+    return {k: sorted(v, key=lambda r: r.seed) for k, v in cells.items()}
 
 
 def _failed_cells(records) -> dict[tuple, list]:
     """The failed closed-loop jobs of a sweep, by cell as :func:`_by_cell`."""
-    failed = [
-        r for r in records if not r.ok and r.job.get("controller") and r.job.get("disturbance")
-    ]
+    failed = [r for r in records if not r.ok and r.controller and r.job.get("disturbance")]
     return _by_cell(failed)
 
 
@@ -78,12 +76,8 @@ level is the lowest."""
 def _retained(recs, calm) -> tuple[float, int]:
     """Mean over the seeds with a feasible undisturbed run (of positive EE) of EE(level) /
     EE(calm), and the number of such pairs."""
-    base = {
-        r.job["seed"]: float(r.metrics["ee"])
-        for r in calm
-        if r.metrics.get("feasible") and float(r.metrics["ee"]) > 0
-    }
-    ratios = [float(r.metrics["ee"]) / base[r.job["seed"]] for r in recs if r.job["seed"] in base]
+    base = {r.seed: r.ee_bit_per_j for r in calm if r.feasible and r.ee_bit_per_j > 0}
+    ratios = [r.ee_bit_per_j / base[r.seed] for r in recs if r.seed in base]
     return (float(np.mean(ratios)) if ratios else float("nan")), len(ratios)
 
 
@@ -91,8 +85,8 @@ def loop_family(record) -> str:
     """The method's family, with the NLP's and the SCA's ``replan`` controllers (receding
     horizon MPCs; the controller that flew, ``auto`` resolved) apart from their
     whole-horizon plans."""
-    fam = family(record.job["method"])
-    flown = (record.stats or {}).get("controller") or record.job.get("controller")
+    fam = family(record.method)
+    flown = (record.stats or {}).get("controller") or record.controller
     if fam == "whole-horizon solver" and flown == "replan":
         return "receding-horizon solver"
     return fam
@@ -126,7 +120,7 @@ def _order(item):
 
 
 def _row(label: str, level, recs, reference) -> dict:
-    ee = [float(r.metrics["ee"]) for r in recs]
+    ee = [r.ee_bit_per_j for r in recs]
     mean, low, high = mean_ci(ee)
     ci = "" if np.isnan(low) else f" [{_fmt(low / 1e6, 4)}, {_fmt(high / 1e6, 4)}]"
     retained, pairs = _retained(recs, reference) if reference else (float("nan"), 0)
@@ -137,9 +131,9 @@ def _row(label: str, level, recs, reference) -> dict:
         "level": level if isinstance(level, str) else ("" if level is None else _fmt(level, 4)),
         "EE (Mbit/J)": f"{_fmt(mean / 1e6, 4)}{ci} (n={len(ee)})",
         "coverage (%)": _fmt(100 * np.mean([r.metrics["coverage"] for r in recs]), 4),
-        "unsafe slots (%)": _fmt(np.mean([r.metrics["safety_violation_pct"] for r in recs]), 3),
+        "unsafe slots (%)": _fmt(np.mean([r.safety_violation_pct for r in recs]), 3),
         "rate viol. (%)": _fmt(np.mean([r.metrics["rate_violation_pct"] for r in recs]), 3),
-        "feasible": f"{sum(bool(r.metrics['feasible']) for r in recs)}/{len(recs)}",
+        "feasible": f"{sum(r.feasible for r in recs)}/{len(recs)}",
         "FLOP per decision": _fmt(
             float(np.mean([r.stats.get("decision_flops", 0.0) for r in recs])), 3
         ),
@@ -166,9 +160,9 @@ def curves(records) -> dict[str, dict[str, list[tuple]]]:
 
 
 def _point(level: float, recs) -> tuple:
-    ee = mean_ci([float(r.metrics["ee"]) for r in recs])
-    unsafe = mean_ci([float(r.metrics["safety_violation_pct"]) for r in recs])
-    return (float(level), *ee, *unsafe, all(bool(r.metrics["feasible"]) for r in recs))
+    ee = mean_ci([r.ee_bit_per_j for r in recs])
+    unsafe = mean_ci([float(r.safety_violation_pct) for r in recs])
+    return (float(level), *ee, *unsafe, all(r.feasible for r in recs))
 
 
 def sentences(records) -> list[str]:
@@ -200,14 +194,14 @@ def sentences(records) -> list[str]:
 def _sentence_row(label: str, recs, calm, failed=()) -> dict:
     """A cell's facts for the sentences: finished runs ``recs`` and failed jobs ``failed``
     (a crashed run is not feasible; EE and unsafe slots are those of the finished runs)."""
-    feasible = [r for r in recs if r.metrics["feasible"]]
+    feasible = [r for r in recs if r.feasible]
     shown = feasible if feasible else recs  # the feasible runs' mean, as the main table ranks
     retained, pairs = _retained(recs, calm)
     nan = float("nan")
     return {
         "label": label,
         "family": loop_family((recs or failed)[0]),
-        "ee": float(np.mean([r.metrics["ee"] for r in shown])) if shown else nan,
+        "ee": float(np.mean([r.ee_bit_per_j for r in shown])) if shown else nan,
         "retained": retained,
         "pairs": pairs,
         "feasible": bool(recs) and len(feasible) == len(recs) and not failed,
@@ -215,9 +209,7 @@ def _sentence_row(label: str, recs, calm, failed=()) -> dict:
         "n": len(recs) + len(failed),
         "n_finished": len(recs),
         "crashed": len(failed),
-        "unsafe": float(np.mean([r.metrics["safety_violation_pct"] for r in recs]))
-        if recs
-        else nan,
+        "unsafe": float(np.mean([r.safety_violation_pct for r in recs])) if recs else nan,
     }
 
 

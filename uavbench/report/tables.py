@@ -82,10 +82,10 @@ def best_known(records: list[Record]) -> dict[str, tuple[float, str]]:
     """Per problem: the highest EE of any feasible run in the store, and its method label."""
     best: dict[str, tuple[float, str]] = {}
     for r in ok_records(records):
-        if r.metrics.get("feasible"):
-            key, ee = problem_key(r.job), float(r.metrics["ee"])
+        if r.feasible:
+            key, ee = problem_key(r.job), r.ee_bit_per_j
             if key not in best or ee > best[key][0]:
-                best[key] = (ee, r.job["label"])
+                best[key] = (ee, r.label)
     return best
 
 
@@ -97,7 +97,7 @@ def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
     cells of equal tier and mean share a rank."""
     tiers: dict[tuple, list] = defaultdict(list)
     for cell, recs in groups.items():
-        ees = [float(r.metrics["ee"]) for r in recs if r.metrics.get("feasible")]
+        ees = [r.ee_bit_per_j for r in recs if r.feasible]
         if ees:
             tier = 0 if len(ees) == len(recs) else 1
             tiers[(cell[0], cell[2])].append((tier, -float(np.mean(ees)), cell))
@@ -120,9 +120,7 @@ def _covered(bound: dict | None, recs: list[Record]) -> str:
 
     n = sum(
         bool(r.plan_facts)
-        and covers_facts(
-            bound, r.plan_facts["start_m"], r.plan_facts["min_tx_power_w"], r.metrics["feasible"]
-        )
+        and covers_facts(bound, r.plan_facts["start_m"], r.plan_facts["min_tx_power_w"], r.feasible)
         for r in recs
     )
     return f"{n}/{len(recs)}"
@@ -234,10 +232,10 @@ def best_certified(records: list[Record], references: dict[str, dict]):
         if bound is None or not r.plan_facts:
             continue
         facts = r.plan_facts
-        if covers_facts(bound, facts["start_m"], facts["min_tx_power_w"], r.metrics["feasible"]):
-            ee = float(r.metrics["ee"])
+        if covers_facts(bound, facts["start_m"], facts["min_tx_power_w"], r.feasible):
+            ee = r.ee_bit_per_j
             if key not in best or ee > best[key][0]:
-                best[key] = (ee, r.job["label"])
+                best[key] = (ee, r.label)
     return best
 
 
@@ -407,11 +405,11 @@ def _find(records, exp, method, init, scen):
     hits = [
         r
         for r in records
-        if r.job["method"] == method
-        and r.job["scenario_label"] == scen
+        if r.method == method
+        and r.scenario_label == scen
         and (init is None or r.stats["settings"].get("init") == init)
     ]
-    preferred = [r for r in hits if r.job["experiment"] == exp]
+    preferred = [r for r in hits if r.experiment == exp]
     return preferred or hits
 
 
@@ -494,7 +492,7 @@ def _paper_row(text, paper_value, recs, unit):
             "suite": "not run",
             "ratio": "-",
         }
-    mean = float(np.mean([r.metrics["ee"] for r in recs]))
+    mean = float(np.mean([r.ee_bit_per_j for r in recs]))
     return {
         "quantity": f"{text}: {unit}",
         "paper": f"{paper_value / 1e6:.3f}",

@@ -44,10 +44,10 @@ def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
     cells: dict[tuple, dict[str, dict]] = defaultdict(lambda: {"default": {}, "tuned": {}})
     for r in ok_records(records):
         side = "tuned" if is_tuned(r.job["budget"]) else "default"
-        if not is_current(r, side, files.get(r.job["method"])):
+        if not is_current(r, side, files.get(r.method)):
             continue
-        run = (r.job["scenario_label"], r.job["seed"])
-        cells[(r.job["experiment"], r.job["method"])][side][run] = r
+        run = (r.scenario_label, r.seed)
+        cells[(r.experiment, r.method)][side][run] = r
     rows = []
     for (exp, method), sides in sorted(cells.items()):
         shared = sorted(set(sides["default"]) & set(sides["tuned"]))
@@ -69,7 +69,7 @@ def is_current(record, side: str, info: dict | None) -> bool:
         return stale_record(record) is None
     if not info:
         return False
-    defaults = as_dict(get_method(record.job["method"]).settings_type())
+    defaults = as_dict(get_method(record.method).settings_type())
     ran = (record.stats or {}).get("settings", {})
     return not changed_fields(ran, info["settings"], defaults)
 
@@ -98,7 +98,7 @@ def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
 
 
 def _ee(records) -> list[float]:
-    return [float(r.metrics["ee"]) for r in records]
+    return [r.ee_bit_per_j for r in records]
 
 
 def _cell(values: list[float]) -> str:
@@ -108,7 +108,7 @@ def _cell(values: list[float]) -> str:
 
 
 def _feasible(records) -> str:
-    return f"{sum(bool(r.metrics['feasible']) for r in records)}/{len(records)}"
+    return f"{sum(r.feasible for r in records)}/{len(records)}"
 
 
 def best_settings_lines(tuned: list[dict]) -> list[str]:
