@@ -130,7 +130,7 @@ def model_function(problem: Problem, association: np.ndarray, eps_speed_mps: flo
 
     qx = ca.DM(np.tile(sc.users[:, 0], (t, 1)))
     qy = ca.DM(np.tile(sc.users[:, 1], (t, 1)))
-    rate = _user_rate(served(px), served(py), served(pn), qx, qy, ca.DM(n_user), p)  # (T, K)
+    rate = user_rate(served(px), served(py), served(pn), qx, qy, ca.DM(n_user), p)  # (T, K)
     uav_rate = ca.horzcat(
         *[ca.sum2(rate * ca.sparsify(ca.DM((assoc == j).astype(np.float64)))) for j in range(m)]
     )  # (T, M) bit/s
@@ -160,7 +160,7 @@ def model_function(problem: Problem, association: np.ndarray, eps_speed_mps: flo
     return Model(rates, power, p.bandwidth_hz)
 
 
-def _user_rate(ux, uy, pn, qx, qy, n, p):
+def user_rate(ux, uy, pn, qx, qy, n, p):
     """Rate R = B/N log2(1 + g P / N / sigma^2) of SPEC 2-3, elementwise, bit/s.
 
     ux, uy: serving UAV position, m; pn: its power / P_max; qx, qy: user, m;

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from uavbench.baselines.nlp import ACCEL_MARGIN_M, EE_SCALE_BIT_PER_J, MARGIN_M, _user_rate
+from uavbench.baselines.nlp import ACCEL_MARGIN_M, EE_SCALE_BIT_PER_J, MARGIN_M, user_rate
 from uavbench.baselines.sca import Fleet, Iterate, fixed_association_ee
 from uavbench.baselines.sca_blocks import Decomposition, fleet_rows, solve_decomposed
 from uavbench.energy import propulsion_power_w
@@ -153,7 +153,7 @@ def _objective(spec: NLPBlockSpec, values, px, py, pn):
     n_user = ca.DM(np.broadcast_to(spec.counts[spec.owner], (T, len(spec.owner))).astype(float))
     qx = ca.DM(np.broadcast_to(spec.users[:, 0], (T, len(spec.owner))).copy())
     qy = ca.DM(np.broadcast_to(spec.users[:, 1], (T, len(spec.owner))).copy())
-    rate = _user_rate(px[:, owner], py[:, owner], pn[:, owner], qx, qy, n_user, p)  # (T, K_b)
+    rate = user_rate(px[:, owner], py[:, owner], pn[:, owner], qx, qy, n_user, p)  # (T, K_b)
     weight, lam_w = ca.DM(values["weight"]), ca.DM(values["lam_w"])
     value = ca.dot(weight, ca.sum2(rate)) - ca.dot(lam_w, ca.sum2(comm + prop))
     return values["scale"] * value, rate

@@ -16,6 +16,7 @@ from .version import __version__
 
 def parallel_env(scenario, seed: int | None = None, **kwargs):
     """PettingZoo ParallelEnv on the shared evaluator (imports pettingzoo lazily)."""
+    # lazy: pettingzoo and gymnasium are an optional extra; import uavbench stays light
     from .pettingzoo_env import parallel_env as _parallel_env
 
     return _parallel_env(scenario, seed=seed, **kwargs)

@@ -94,7 +94,9 @@ proof: a plan below the floor is simply not certified.
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -282,9 +284,6 @@ def _map_groups(geom, regions, st, n_workers: int, progress) -> list[tuple[float
             if progress is not None:
                 progress(i + 1, len(regions))
         return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
         futures = {

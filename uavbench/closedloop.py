@@ -51,9 +51,15 @@ from typing import Protocol
 
 import numpy as np
 
+from .channel import gain_from_sq_distance
+from .disturbances import NO_DISTURBANCES
 from .evaluator import Metrics, evaluate
+from .methods import check_memory, make_problem
 from .plan import Plan
+from .plancache import solve_once
 from .progress import progress_bar, quiet
+from .registry import get_method
+from .scenario import Threat, without_disturbances
 from .settings import as_dict
 from .sim import World, fly, make_world
 
@@ -234,10 +240,6 @@ class MpcController:
 def receding_problem(problem, obs: Observation, horizon: int, warm_start: Plan | None):
     """The ``horizon``-slot problem seen from ``obs``: the measured positions as start, the
     active users and the threats in force, association by strongest signal at P_max."""
-    from .channel import gain_from_sq_distance
-    from .disturbances import NO_DISTURBANCES
-    from .scenario import Threat
-
     sc, p = problem.scenario, problem.scenario.params
     users = obs.users_m if obs.active is None else obs.users_m[obs.active]
     if len(users) == 0:
@@ -418,11 +420,6 @@ def run_closed_loop(
     the undisturbed scenario (what an offline planner knows), then fly that plan; with a
     ``work_dir`` that solve goes through the plan cache (:mod:`uavbench.plancache`), so a
     sweep over disturbance levels solves it once."""
-    from .methods import check_memory, make_problem
-    from .plancache import solve_once
-    from .registry import get_method
-    from .scenario import without_disturbances
-
     spec = get_method(name)
     settings = spec.resolve_budget(budget, config)
     if controller not in CONTROLLERS:

@@ -5,9 +5,15 @@ and the few questions it asks of a task (:class:`TaskHooks`) from
 
 from __future__ import annotations
 
+import ctypes
+import multiprocessing as mp
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,8 +41,6 @@ class TaskHooks:
 def worker_init() -> None:
     """A pool worker's start: Ctrl+C ignored (run-all stops the pool), dies with run-all,
     the code commit noted, progress off, one thread per job."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C is run-all's: it stops the pool
     die_with_parent()
     store.code_commit()  # the code this worker imports now, before any later edit
@@ -49,10 +53,6 @@ def die_with_parent() -> None:
     """Linux: have the kernel send this worker SIGTERM when the run-all that started it
     dies (``PR_SET_PDEATHSIG``), so a killed run-all leaves no worker writing into the store
     after its lock is free; elsewhere nothing."""
-    import ctypes
-    import signal
-    import sys
-
     if not sys.platform.startswith("linux"):
         return
     try:
@@ -61,8 +61,6 @@ def die_with_parent() -> None:
         libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
     except (OSError, AttributeError):
         return
-    import multiprocessing as mp
-
     parent = mp.parent_process()  # (not "ppid == 1": run-all may be PID 1 in a container)
     if parent is not None and os.getppid() != parent.pid:  # it died before prctl took effect
         os._exit(1)
@@ -75,8 +73,6 @@ def run_local(tasks: list, root: Path, n_workers: int, on_done, hooks: TaskHooks
     done go on in a fresh pool, and a task that was running when a pool broke
     :data:`MAX_CRASHES` times is recorded as crashed (a re-run redoes it). A task whose
     record was written and verifies counts as done, whatever its worker did after."""
-    import multiprocessing as mp
-
     ctx = mp.get_context("spawn")
     crashes: dict[str, int] = {}
     todo = list(tasks)
@@ -90,9 +86,6 @@ MAX_CRASHES = 2
 
 def _run_pool(tasks, root: Path, n_workers: int, on_done, ctx, crashes: dict, hooks) -> list:
     """One pool's run of ``tasks``; returns those to run again after the pool broke."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
     started = time.time()
     pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=worker_init)
     again, charged = [], False
@@ -144,7 +137,7 @@ def stop_pool(pool) -> None:
 def require_ray():
     """The ray module, or a one-line error naming the extra to install."""
     try:
-        import ray
+        import ray  # lazy: ray is an optional extra, slow to import
     except ImportError:
         raise ValueError("--executor ray needs ray: pip install 'uavbench[ray]'") from None
     return ray

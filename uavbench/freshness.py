@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from dataclasses import asdict
 from pathlib import Path
+from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 from . import store
+from .registry import get_method
 from .settings import as_dict, changed_fields, json_form
 
 if TYPE_CHECKING:
@@ -64,8 +66,6 @@ def stale_settings(rec: store.Record, job: Job) -> str | None:
     what re-runs such a job. A setting added after the record was written counts as
     unchanged at its default (the record ran before it existed, i.e. without it). None
     when they agree, or for a record without settings."""
-    from .registry import get_method
-
     ran = (rec.stats or {}).get("settings")
     if ran is None:
         return None
@@ -89,8 +89,6 @@ def stale_settings(rec: store.Record, job: Job) -> str | None:
 def stale_record(rec: store.Record) -> str | None:
     """:func:`stale_settings` of a record against the job it records (method, budget and
     config as it ran): what the report asks of a store it did not run."""
-    from types import SimpleNamespace
-
     job = SimpleNamespace(
         method=rec.job["method"], budget=rec.job.get("budget"), config=rec.job.get("config")
     )

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .jobs import available_profiles, load_profile
+from .registry import METHODS, get_method
+
 EXPERIMENT_SETTINGS = ("train_scenario",)
 """Settings that belong to an experiment, not to the label (a learner trained on another
 scenario, for unseen layouts): left out of what ``run LABEL`` runs."""
@@ -46,9 +49,6 @@ def _entries():
     """(profile, label, method, config, budget, controller) of every labelled method entry
     of the shipped profiles; the controller as the profile gives it (``auto`` when it
     names none), None in a static experiment."""
-    from .jobs import available_profiles, load_profile
-    from .registry import METHODS
-
     for name in available_profiles():
         for exp in load_profile(name)["experiments"]:
             if exp["methods"] == "all":
@@ -75,8 +75,6 @@ def _one_controller(method: str, controllers: set) -> str | None:
         return None
     (only,) = named
     if "auto" in controllers:
-        from .registry import get_method
-
         resolved = "replan" if get_method(method).controller is not None else "replay"
         if resolved != only:
             return None
@@ -114,8 +112,6 @@ def resolve(
     label's, the given budget else the label's else ``quick``, and its controller (a
     different one given is refused). An unknown name is passed on, to be refused with
     the list of methods by the job's validation."""
-    from .registry import METHODS
-
     label = None if name in METHODS else profile_labels().get(name)
     if label is None:
         return name, config, budget or "quick", controller

@@ -39,7 +39,7 @@ NUMPY = ArrayOps(
 @cache
 def casadi_ops() -> ArrayOps:
     """The casadi functions (imported here, never by ``import uavbench``)."""
-    import casadi as ca
+    import casadi as ca  # lazy: an optional solver; import uavbench must not load it
 
     inv_ln2 = 1.0 / math.log(2.0)
     return ArrayOps(

@@ -34,6 +34,7 @@ from pathlib import Path
 from . import store
 from .atomic import TMP_SUFFIX, atomic_open
 from .freshness import finished_or_why
+from .tuned import read_all_tuned
 
 TUNED = "tuned"
 """The tuned budget files' folder (:data:`uavbench.tuned.TUNED_DIR`)."""
@@ -89,8 +90,6 @@ def merge_stores(dest: str | Path, sources: list[str | Path], wait: bool = False
 
 def _check_tuned_agree(dest: Path, sources) -> None:
     """Refuse a merge where two of the stores hold other tuned settings for one method."""
-    from .tuned import read_all_tuned
-
     seen: dict[str, tuple[Path, dict]] = {}
     for root in [dest, *map(Path, sources)]:
         for content in read_all_tuned(root):

@@ -118,6 +118,7 @@ class UAVParallelEnv(ParallelEnv):
         so far; None without a render mode."""
         if self.render_mode is None:
             return None
+        # lazy: matplotlib (~0.4 s) and the report package are needed only to render
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 

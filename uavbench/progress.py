@@ -94,7 +94,7 @@ def progress_bar(
     if not (show and enabled()):
         return _Silent()
     if sys.stderr.isatty():
-        from tqdm.auto import tqdm
+        from tqdm.auto import tqdm  # lazy: ~50 ms (asyncio), only on a terminal
 
         return tqdm(total=total, initial=initial, desc=desc, unit=unit, leave=False, delay=delay_s)
     return _Lines(total, desc, unit, initial, delay_s)

@@ -16,10 +16,13 @@ import hashlib
 import json
 import time
 from dataclasses import asdict
+from importlib import resources
 
 import numpy as np
 
 from .bounds import BOUND_VERSION, BoundSettings, ee_upper_bounds
+from .evaluator import evaluate_batch
+from .trajectories import loiter_plan
 
 POWER_FRACTIONS = (0.125, 0.25, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
 """Transmit power as a fraction of P_max in the power sweep."""
@@ -48,9 +51,6 @@ def bound_key(scenario, deployment, settings: BoundSettings) -> str:
 def power_sweep(scenario, problem, fractions=POWER_FRACTIONS) -> dict:
     """EE and coverage of the loiter plan with every power at ``fraction x P_max``: the
     measured dEE/dP behind the OPSO-vs-GPSO finding (docs/model.md)."""
-    from .evaluator import evaluate_batch
-    from .trajectories import loiter_plan
-
     plan, _ = loiter_plan(problem)
     frac = np.asarray(fractions, dtype=np.float64)
     positions = np.broadcast_to(plan.positions, (len(frac), *plan.positions.shape))
@@ -91,8 +91,6 @@ def shipped_references() -> dict[str, dict]:
     the one a problem needs into its store instead of computing it (the key hashes every
     input of the bound and ``BOUND_VERSION``, so a shipped file is only ever found for the
     exact problem it was computed on). Empty when none ship."""
-    from importlib import resources
-
     folder = resources.files("uavbench").joinpath(SHIPPED_DIR)
     if not folder.is_dir():
         return {}

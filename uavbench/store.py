@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fcntl
 import functools
 import hashlib
 import json
@@ -37,6 +38,7 @@ from typing import Any, ClassVar
 
 from .atomic import TMP_SUFFIX, atomic_open, atomic_write_text
 from .jsonable import file_sha256, from_jsonable, to_jsonable
+from .plan import PlanError, read_plan_identity
 from .version import __version__
 
 SCENARIOS = "scenarios"
@@ -329,8 +331,6 @@ def verify_record(record: Record) -> str | None:
     for another problem. Failed records have nothing to verify."""
     if not record.ok:
         return None
-    from .plan import PlanError, read_plan_identity
-
     seal_ = record.integrity
     if not seal_:
         return "the record has no integrity seal (written by an older uavbench)"
@@ -461,8 +461,6 @@ def locked(root: Path, wait: bool = False):
     naming its PID, or, with ``wait``, a wait until it lets go. Re-entrant: a block inside
     one of this process on the same store holds the same lock (run-all holds it from its
     tuning through its jobs, with no gap for another run to take it)."""
-    import fcntl
-
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     held = root.resolve()

@@ -94,7 +94,7 @@ class SubproblemPool:
             ]:
                 f.result()
         else:
-            import ray
+            import ray  # lazy: ray is an optional extra, slow to import
 
             if not ray.is_initialized():
                 ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
@@ -120,7 +120,7 @@ class SubproblemPool:
             ]
             done = [item for f in futures for item in f.result()]
         else:
-            import ray
+            import ray  # lazy: ray is an optional extra, slow to import
 
             refs = [
                 a.solve.remote(self.solve_fn, g) for a, g in zip(self._actors, groups, strict=True)
@@ -133,7 +133,7 @@ class SubproblemPool:
             pool.shutdown(cancel_futures=True)
         self._pools = []
         if self._actors:
-            import ray
+            import ray  # lazy: ray is an optional extra, slow to import
 
             for a in self._actors:
                 ray.kill(a)

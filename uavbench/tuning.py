@@ -46,7 +46,11 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .settings import as_dict, changed_fields, json_form
+from .jobs import Job, validate_jobs
+from .methods import run_method
+from .registry import get_method
+from .scenario import load_scenario, with_user_seed
+from .settings import as_dict, changed_fields, field_names, json_form
 from .spaces import Choice, LogUniform, Uniform
 from .tuned import (
     TUNED_VERSION,
@@ -80,7 +84,7 @@ def _encode(option) -> str:
 def to_ray(space: dict) -> dict:
     """The Ray Tune space of a declared one (choices as JSON strings: Optuna's categorical
     values must be plain scalars)."""
-    from ray import tune
+    from ray import tune  # lazy: Ray Tune is an optional extra, slow to import
 
     out = {}
     for name, dist in space.items():
@@ -207,9 +211,6 @@ class Protocol:
 def objective(protocol: Protocol, params: dict) -> dict:
     """Run the method with ``params`` on every training layout and seed: the mean
     :func:`run_score` and each run's EE, feasibility and score."""
-    from .methods import run_method
-    from .scenario import load_scenario, with_user_seed
-
     base = load_scenario(protocol.scenario)
     config = {**dict(protocol.config), **params, **_quiet(protocol.method)}
     runs = []
@@ -239,17 +240,12 @@ def objective(protocol: Protocol, params: dict) -> dict:
 def _quiet(method: str) -> dict:
     """Settings that silence a method's own progress bars inside trials (no effect on its
     result), where it has them."""
-    from .registry import get_method
-    from .settings import field_names
-
     names = field_names(get_method(method).settings_type)
     return {"progress": False} if "progress" in names else {}
 
 
 def base_settings(protocol: Protocol):
     """The settings trial 0 runs: the base budget with the protocol's fixed config."""
-    from .registry import get_method
-
     return get_method(protocol.method).resolve_budget(protocol.base_budget, dict(protocol.config))
 
 
@@ -261,8 +257,6 @@ def _check_before_ray(protocol: Protocol, root: Path, jobs) -> None:
     every training run (scenario and layout, fleet size, settings: the runner's
     :func:`~uavbench.jobs.validate_jobs` on the runs :func:`objective` makes), and an
     output folder that can be written."""
-    from .jobs import Job, validate_jobs
-
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise TuneError(f"--jobs must be an integer >= 1, got {jobs!r}")
     runs = [
@@ -297,6 +291,7 @@ def tune(
     """Tune one method on Ray Tune (Optuna searcher) and write its tuned budget file;
     returns the file's content."""
     try:
+        # lazy: Ray Tune and Optuna are optional extras and take seconds to import
         import ray
         from ray import tune as ray_tune
         from ray.tune.search.optuna import OptunaSearch
@@ -305,8 +300,6 @@ def tune(
             f"tuning needs Ray Tune and Optuna ({exc.name} is missing): "
             "pip install 'uavbench[tune]'"
         ) from None
-    from .registry import get_method
-
     spec = get_method(protocol.method)
     base = base_settings(protocol)
     space = space_of(spec, base)
@@ -397,7 +390,7 @@ def _finish(
 
 def _trial(config: dict, protocol: Protocol, space: dict) -> None:
     """A Ray Tune trial: decode the point, run :func:`objective`, report."""
-    from ray import tune as ray_tune
+    from ray import tune as ray_tune  # lazy: Ray Tune is an optional extra
 
     params = decode(space, config)
     t0 = time.perf_counter()
@@ -424,7 +417,7 @@ def _trial(config: dict, protocol: Protocol, space: dict) -> None:
 
 def _log_trials(log, protocol: Protocol):
     """A Ray Tune callback that logs one line per finished trial."""
-    from ray.tune import Callback
+    from ray.tune import Callback  # lazy: Ray Tune is an optional extra
 
     class LogTrials(Callback):
         done = 0
@@ -555,8 +548,6 @@ def profile_protocols(profile: dict, jobs: list) -> list[Protocol]:
     """The tuning runs a profile's selected jobs need: one per method with ``budget:
     tuned`` in an experiment with a ``tune:`` block, checked to share no layout or seed
     with what the experiment scores."""
-    from .scenario import load_scenario
-
     protocols: dict[str, Protocol] = {}
     for exp in profile["experiments"]:
         block = exp.get("tune")
@@ -607,8 +598,6 @@ def up_to_date(root: str | Path, protocol: Protocol) -> bool:
     than the default budget it is compared with, so the method is tuned again. As for
     finished records (:func:`uavbench.freshness.stale_settings`), a field added since the file
     was written counts as unchanged at its default."""
-    from .registry import get_method
-
     try:
         content = read_tuned(root, protocol.method)
     except TuneError:

@@ -18,7 +18,9 @@ import numpy as np
 
 from .. import store
 from ..atomic import commit_texts
+from ..freshness import stale_record
 from ..plan import Plan
+from ..scenario import load_scenario
 from ..tuned import is_tuned, read_all_tuned
 from . import comparisons, figures, findings, robustness, tables
 from . import html as html_page
@@ -226,8 +228,6 @@ def _deployment_facts(root: Path) -> dict | None:
     facts = next((f for f in store.read_scenario_facts(root) if f["spec"] == PAPER_SPEC), None)
     if facts is None:
         return None
-    from ..scenario import load_scenario
-
     sc = load_scenario("paper")
     if sc.hash != facts["scenario_hash"]:
         raise store.StoreError(
@@ -270,8 +270,6 @@ def _paper_sweep(references: dict[str, dict]) -> dict | None:
 
 
 def _scenario_of(record):
-    from ..scenario import load_scenario
-
     job = record.job
     sc = load_scenario(
         job["scenario"], user_seed=job.get("user_seed"), overrides=job.get("overrides")
@@ -443,8 +441,6 @@ def _provenance_line(root: Path, records, superseded: int = 0) -> str:
 def _stale_note(records) -> str:
     """Records that ran with settings their job no longer resolves to in this code (a
     budget changed since; ``run-all`` redoes them): counted and one named, or nothing."""
-    from ..freshness import stale_record
-
     stale = [(r.key, why) for r in records if (why := stale_record(r)) is not None]
     if not stale:
         return ""

@@ -34,7 +34,8 @@ import pandas as pd
 
 from ..registry import MethodError, get_method
 from ..store import Record, problem_key
-from .tables import _bound_of, best_known, ok_records
+from .rlstats import iqm_ci, performance_profile, probability_of_improvement
+from .tables import best_known, bound_of, ok_records
 
 
 @functools.cache
@@ -77,7 +78,7 @@ def normalised_scores(records: list[Record], references: dict[str, dict]) -> Sco
     for r in ok_records(records):
         job = r.job
         key = problem_key(job)
-        bound = _bound_of(references.get(key))
+        bound = bound_of(references.get(key))
         ref = bound["value"] if bound else best.get(key, (None,))[0]
         task = job["scenario_label"]
         if not ref:
@@ -102,8 +103,6 @@ def normalised_scores(records: list[Record], references: dict[str, dict]) -> Sco
 def iqm_table(scores: Scores) -> pd.DataFrame:
     """Per compared experiment and method: IQM of the normalised EE over its runs, the 95 %
     stratified bootstrap interval, and the runs and tasks it rests on."""
-    from .rlstats import iqm_ci
-
     rows = []
     for exp, labels in scores.compared().items():
         for label, tasks in sorted(labels.items()):
@@ -123,8 +122,6 @@ def iqm_table(scores: Scores) -> pd.DataFrame:
 
 def _improvement_rows(exp: str, groups: dict[str, dict[str, np.ndarray]]) -> list[dict]:
     """P(X > Y) for every pair of ``groups`` (name -> task -> runs), X before Y by name."""
-    from .rlstats import probability_of_improvement
-
     rows = []
     for x, y in combinations(sorted(groups), 2):
         point, low, high = probability_of_improvement(groups[x], groups[y])
@@ -181,8 +178,6 @@ def profile_grid(labels: dict[str, dict[str, np.ndarray]], n: int = 201) -> np.n
 
 def profile_curves(labels: dict[str, dict[str, np.ndarray]], tau: np.ndarray) -> dict:
     """Per method, ``"label (n runs, t tasks)"`` -> (fraction above, low, high) on ``tau``."""
-    from .rlstats import performance_profile
-
     out = {}
     for label, tasks in sorted(labels.items()):
         runs = sum(len(x) for x in tasks.values())

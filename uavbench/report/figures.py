@@ -11,17 +11,18 @@ from ..atomic import atomic_open
 
 
 def _plt():
-    import matplotlib
+    """pyplot on the Agg backend; matplotlib (~0.5 s) loads when a figure is drawn."""
+    import matplotlib  # lazy: matplotlib is heavy, and the backend is set before pyplot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is set
 
     return plt
 
 
 def draw_threats(ax, scenario) -> None:
     """Threat discs (filled) and their safety margin r + d_safe (dashed)."""
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle  # lazy: matplotlib, as in _plt
 
     for i, t in enumerate(scenario.threats):
         ax.add_patch(
@@ -181,7 +182,7 @@ def convergence(curves: dict[str, dict], path: str | Path, pdf: bool = False) ->
     the EE columns in Mbit/J on the left axis, a step's predicted gain (Mbit/J) and any
     other numeric column on a right axis, integer iteration ticks from 1, one legend
     below that says what each curve is."""
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import MaxNLocator  # lazy: matplotlib, as in _plt
 
     plt = _plt()
     n = len(curves)
@@ -244,7 +245,7 @@ def rate_distribution(
         ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", lw=1.2, label=name)
     ax.axvline(r_min_bps / 1e6, color="k", ls="--", lw=1, label="R_min")
     ax.set_xscale("log")
-    from matplotlib.ticker import LogLocator, NullFormatter
+    from matplotlib.ticker import LogLocator, NullFormatter  # lazy: matplotlib, as in _plt
 
     ax.xaxis.set_major_locator(LogLocator(base=10.0, numticks=8))  # decades only
     ax.xaxis.set_minor_formatter(NullFormatter())  # no labels on minor ticks: no overlap

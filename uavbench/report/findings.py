@@ -35,7 +35,7 @@ from ..tuned import is_tuned
 from . import robustness
 from .comparisons import family
 from .rlstats import probability_of_improvement
-from .tables import _bound_of, _fmt, mean_ci, ok_records
+from .tables import bound_of, fmt, mean_ci, ok_records
 
 LEVEL = 1e-4
 """Relative EE difference under which two methods are called level (0.01 %)."""
@@ -329,7 +329,7 @@ def _learner_clause(cells: list[Cell], order: list[Cell], named: list) -> str:
 
 
 def _bound_value(references: dict, job: dict) -> float | None:
-    bound = _bound_of(references.get(problem_key(job)))
+    bound = bound_of(references.get(problem_key(job)))
     return None if bound is None else float(bound["value"])
 
 
@@ -548,13 +548,13 @@ def _kept(row: LoopCell, full: bool = False) -> str:
         return "no feasible undisturbed run to compare with"
     over = "" if row.pairs == row.n else f" (over {row.pairs} of {row.n} seeds)"
     what = " of its undisturbed EE" if full else ""
-    return f"keeping {_fmt(100 * row.retained, 4)} %{what}{over}"
+    return f"keeping {fmt(100 * row.retained, 4)} %{what}{over}"
 
 
 def _state(row: LoopCell) -> str:
     """ "3/3 runs feasible" or "0/3 runs feasible, 39 % unsafe slots"."""
     text = f"{row.n_feasible}/{row.n} runs feasible"
-    return text if row.unsafe == 0 else f"{text}, {_fmt(row.unsafe, 3)} % unsafe slots"
+    return text if row.unsafe == 0 else f"{text}, {fmt(row.unsafe, 3)} % unsafe slots"
 
 
 def _who(row: LoopCell) -> str:
@@ -567,7 +567,7 @@ def loop_sentence(dist: str, level: float, n_levels: int, rows: list[LoopCell]) 
     (or the statistically tied leaders), what the replayed plans keep, the best learner and
     the methods not feasible in every run."""
     unit = robustness.UNITS.get(dist, "")
-    text = f"**{dist}** at {_fmt(level, 4)} {unit}".rstrip()
+    text = f"**{dist}** at {fmt(level, 4)} {unit}".rstrip()
     text += f" (the strongest of {n_levels} levels): " if n_levels > 1 else ": "
     ok = sorted((r for r in rows if r.feasible), key=lambda r: -r.ee)
     parts, leaders = [], ok[:1]

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .comparisons import family
-from .tables import _fmt, mean_ci, ok_records
+from .tables import fmt, mean_ci, ok_records
 
 UNITS = {
     "wind": "m/s",
@@ -122,25 +122,25 @@ def _order(item):
 def _row(label: str, level, recs, reference) -> dict:
     ee = [r.ee_bit_per_j for r in recs]
     mean, low, high = mean_ci(ee)
-    ci = "" if np.isnan(low) else f" [{_fmt(low / 1e6, 4)}, {_fmt(high / 1e6, 4)}]"
+    ci = "" if np.isnan(low) else f" [{fmt(low / 1e6, 4)}, {fmt(high / 1e6, 4)}]"
     retained, pairs = _retained(recs, reference) if reference else (float("nan"), 0)
     delays = sorted({int(r.stats.get("delay_slots", 1)) for r in recs})
     return {
         "method": label,
         "controller": recs[0].stats.get("controller", ""),
-        "level": level if isinstance(level, str) else ("" if level is None else _fmt(level, 4)),
-        "EE (Mbit/J)": f"{_fmt(mean / 1e6, 4)}{ci} (n={len(ee)})",
-        "coverage (%)": _fmt(100 * np.mean([r.metrics["coverage"] for r in recs]), 4),
-        "unsafe slots (%)": _fmt(np.mean([r.safety_violation_pct for r in recs]), 3),
-        "rate viol. (%)": _fmt(np.mean([r.metrics["rate_violation_pct"] for r in recs]), 3),
+        "level": level if isinstance(level, str) else ("" if level is None else fmt(level, 4)),
+        "EE (Mbit/J)": f"{fmt(mean / 1e6, 4)}{ci} (n={len(ee)})",
+        "coverage (%)": fmt(100 * np.mean([r.metrics["coverage"] for r in recs]), 4),
+        "unsafe slots (%)": fmt(np.mean([r.safety_violation_pct for r in recs]), 3),
+        "rate viol. (%)": fmt(np.mean([r.metrics["rate_violation_pct"] for r in recs]), 3),
         "feasible": f"{sum(r.feasible for r in recs)}/{len(recs)}",
-        "FLOP per decision": _fmt(
+        "FLOP per decision": fmt(
             float(np.mean([r.stats.get("decision_flops", 0.0) for r in recs])), 3
         ),
         "delay (slots)": "/".join(map(str, delays)),
         "EE retained (%)": ""
         if pairs == 0
-        else _fmt(100 * retained, 4) + (f" ({pairs} pairs)" if pairs < len(recs) else ""),
+        else fmt(100 * retained, 4) + (f" ({pairs} pairs)" if pairs < len(recs) else ""),
     }
 
 
@@ -225,24 +225,24 @@ def _names(rows: list[dict]) -> str:
 
 def _sentence(dist: str, level: float, rows: list[dict]) -> str:
     unit = UNITS.get(dist, "")
-    text = f"**{dist}** at {_fmt(level, 4)} {unit}".rstrip() + ": "
+    text = f"**{dist}** at {fmt(level, 4)} {unit}".rstrip() + ": "
     ok = [r for r in rows if r["feasible"]]
     if ok:
         top = _best(ok, "ee")
         text += (
             f"highest EE with every run feasible: {_names(top)}, "
-            f"{_fmt(top[0]['ee'] / 1e6, 4)} Mbit/J"
+            f"{fmt(top[0]['ee'] / 1e6, 4)} Mbit/J"
         )
         kept = [r for r in ok if r["pairs"] == r["n"]]  # every run against a feasible calm one
         if kept:
             most = _best(kept, "retained")
-            text += f"; most EE retained: {_names(most)}, {_fmt(100 * most[0]['retained'], 4)} %"
+            text += f"; most EE retained: {_names(most)}, {fmt(100 * most[0]['retained'], 4)} %"
     elif any(r["n_finished"] for r in rows):
         safest = _best([r for r in rows if r["n_finished"]], "unsafe", sign=-1.0)  # the fewest
         names = " = ".join(r["label"] for r in safest)
         text += (
             f"no method keeps every run feasible; fewest unsafe slots: {names} "
-            f"({_fmt(safest[0]['unsafe'], 3)} %)"
+            f"({fmt(safest[0]['unsafe'], 3)} %)"
         )
     else:
         text += "no run finished"
@@ -250,10 +250,8 @@ def _sentence(dist: str, level: float, rows: list[dict]) -> str:
     if marl:
         best = max(marl, key=lambda r: (r["n_feasible"], r["ee"]))
         runs = "" if best["feasible"] or not best["n_feasible"] else " of its feasible runs"
-        state = (
-            f"{best['n_feasible']}/{best['n']} runs feasible, {_fmt(best['unsafe'], 3)} % unsafe"
-        )
-        text += f"; best MARL: {best['label']}, {_fmt(best['ee'] / 1e6, 4)} Mbit/J{runs} ({state})"
+        state = f"{best['n_feasible']}/{best['n']} runs feasible, {fmt(best['unsafe'], 3)} % unsafe"
+        text += f"; best MARL: {best['label']}, {fmt(best['ee'] / 1e6, 4)} Mbit/J{runs} ({state})"
     infeasible = sorted(
         r["label"] + (f" ({r['crashed']} crashed)" if r["crashed"] else "")
         for r in rows

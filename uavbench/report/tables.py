@@ -18,7 +18,9 @@ from importlib import resources
 import numpy as np
 import pandas as pd
 from scipy import stats as sstats
+from scipy.optimize import linear_sum_assignment
 
+from ..bounds import covers_facts
 from ..store import Record, problem_key
 from .latex import LATEX_PREAMBLE, latex_tables, numeric_column, to_latex  # noqa: F401
 
@@ -65,7 +67,7 @@ def mean_ci(values: list[float]) -> tuple[float, float, float]:
     return mean, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def _fmt(value: float, digits: int = 3) -> str:
+def fmt(value: float, digits: int = 3) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
     return f"{value:.{digits}g}"
@@ -109,15 +111,13 @@ def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
     return out
 
 
-def _bound_of(refs: dict | None, kind: str = "reachable") -> dict | None:
+def bound_of(refs: dict | None, kind: str = "reachable") -> dict | None:
     return None if refs is None else refs["bounds"].get(kind)
 
 
 def _covered(bound: dict | None, recs: list[Record]) -> str:
     if bound is None:
         return "-"
-    from ..bounds import covers_facts
-
     n = sum(
         bool(r.plan_facts)
         and covers_facts(bound, r.plan_facts["start_m"], r.plan_facts["min_tx_power_w"], r.feasible)
@@ -143,7 +143,7 @@ def ee_table(records: list[Record], references: dict[str, dict] | None = None) -
         m = [r.metrics for r in recs]
         st = [r.stats for r in recs]
         key = problem_key(recs[0].job)
-        bound = _bound_of(references.get(key))
+        bound = bound_of(references.get(key))
         mean_ee = float(np.mean([x["ee"] for x in m]))
         rows.append(
             {
@@ -157,12 +157,12 @@ def ee_table(records: list[Record], references: dict[str, dict] | None = None) -
                 "EE/bound (%)": _pct_of(mean_ee, bound and bound["value"]),
                 "certified": _covered(bound, recs),
                 "EE/best (%)": _pct_of(mean_ee, best.get(key, (None,))[0]),
-                "coverage (%)": _fmt(100 * np.mean([x["coverage"] for x in m]), 4),
-                "unsafe slots (%)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
-                "rate viol. (%)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
+                "coverage (%)": fmt(100 * np.mean([x["coverage"] for x in m]), 4),
+                "unsafe slots (%)": fmt(np.mean([x["safety_violation_pct"] for x in m])),
+                "rate viol. (%)": fmt(np.mean([x["rate_violation_pct"] for x in m])),
                 "valid": f"{sum(bool(x['valid']) for x in m)}/{len(m)}",
-                "offline (s)": _fmt(np.mean([offline_s(s) for s in st])),
-                "online (s)": _fmt(np.mean([s["wall_online_s"] for s in st])),
+                "offline (s)": fmt(np.mean([offline_s(s) for s in st])),
+                "online (s)": fmt(np.mean([s["wall_online_s"] for s in st])),
             }
         )
     return pd.DataFrame(rows)
@@ -193,7 +193,7 @@ def violation_table(records: list[Record]) -> pd.DataFrame:
         t = [r.dims["n_slots"] for r in recs]
 
         def pct(name, m=m, t=t):
-            return _fmt(np.mean([100 * x[name] / n for x, n in zip(m, t, strict=True)]))
+            return fmt(np.mean([100 * x[name] / n for x, n in zip(m, t, strict=True)]))
 
         rows.append(
             {
@@ -203,12 +203,12 @@ def violation_table(records: list[Record]) -> pd.DataFrame:
                 "collision (% slots)": pct("collision_slots"),
                 "threat (% slots)": pct("threat_slots"),
                 "bounds (% slots)": pct("bounds_slots"),
-                "any safety (% slots)": _fmt(np.mean([x["safety_violation_pct"] for x in m])),
-                "rate (% user-slots)": _fmt(np.mean([x["rate_violation_pct"] for x in m])),
-                "dynamics (UAV-slots)": _fmt(np.mean([x["dynamics_violations"] for x in m])),
-                "accel. (UAV-slots)": _fmt(np.mean([x.get("accel_violations", 0) for x in m])),
-                "max accel. (m/s^2)": _fmt(_max(x.get("max_accel_mps2") for x in m)),
-                "max turn (deg)": _fmt(_max(x.get("max_heading_change_deg") for x in m)),
+                "any safety (% slots)": fmt(np.mean([x["safety_violation_pct"] for x in m])),
+                "rate (% user-slots)": fmt(np.mean([x["rate_violation_pct"] for x in m])),
+                "dynamics (UAV-slots)": fmt(np.mean([x["dynamics_violations"] for x in m])),
+                "accel. (UAV-slots)": fmt(np.mean([x.get("accel_violations", 0) for x in m])),
+                "max accel. (m/s^2)": fmt(_max(x.get("max_accel_mps2") for x in m)),
+                "max turn (deg)": fmt(_max(x.get("max_heading_change_deg") for x in m)),
             }
         )
     return pd.DataFrame(rows)
@@ -223,12 +223,10 @@ def _max(values) -> float:
 def best_certified(records: list[Record], references: dict[str, dict]):
     """Per problem with stored bounds: the highest EE of a run its reachable bound covers
     (feasible, from the bound's start, powers at or above its floor), and its label."""
-    from ..bounds import covers_facts
-
     best: dict[str, tuple[float, str]] = {}
     for r in ok_records(records):
         key = problem_key(r.job)
-        bound = _bound_of(references.get(key))
+        bound = bound_of(references.get(key))
         if bound is None or not r.plan_facts:
             continue
         facts = r.plan_facts
@@ -242,7 +240,7 @@ def best_certified(records: list[Record], references: dict[str, dict]):
 def _bound_wall(refs: dict) -> str:
     """The bound's computation time, s; for a bound shipped with the package (copied into
     the store, not computed by this run) the time it took when it was computed, marked."""
-    wall = _fmt(refs["bounds"]["reachable"]["details"].get("wall_s"))
+    wall = fmt(refs["bounds"]["reachable"]["details"].get("wall_s"))
     return f"{wall} (shipped)" if refs.get("shipped") else wall
 
 
@@ -301,15 +299,15 @@ def ops_table(records: list[Record]) -> pd.DataFrame:
         row = {
             "method": label,
             "scenario": scen,
-            "formula offline (ops)": _fmt(formula.get("offline")),
-            "formula online (ops)": _fmt(formula.get("online")),
-            "paper offline (ops)": _fmt(ref.get(f"{paper_key}_offline")) if paper_key else "-",
-            "paper online (ops)": _fmt(ref.get(f"{paper_key}_online")) if paper_key else "-",
+            "formula offline (ops)": fmt(formula.get("offline")),
+            "formula online (ops)": fmt(formula.get("online")),
+            "paper offline (ops)": fmt(ref.get(f"{paper_key}_offline")) if paper_key else "-",
+            "paper online (ops)": fmt(ref.get(f"{paper_key}_online")) if paper_key else "-",
         }
         for header, keys in MEASURED_COLUMNS:
             value = next((counts[k] for k in keys if _is_number(counts.get(k))), None)
-            row[header] = "-" if value is None else _fmt(value)
-        row["online (s/slot)"] = _fmt(st["online_per_slot_s"])
+            row[header] = "-" if value is None else fmt(value)
+        row["online (s/slot)"] = fmt(st["online_per_slot_s"])
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -455,7 +453,7 @@ def paper_table(records: list[Record], deployment_facts: dict | None = None) -> 
             {
                 "quantity": "CKM cluster 3 to threat 1 (m)",
                 "paper": "151.31 (363 from its centroid)",
-                "suite": _fmt(deployment_facts["ckm_threat1_m"], 4),
+                "suite": fmt(deployment_facts["ckm_threat1_m"], 4),
                 "ratio": "-",
             }
         )
@@ -463,7 +461,7 @@ def paper_table(records: list[Record], deployment_facts: dict | None = None) -> 
             {
                 "quantity": "TAKM cluster 3 to threat 1 (m)",
                 "paper": "510",
-                "suite": _fmt(deployment_facts["takm_threat1_m"], 4),
+                "suite": fmt(deployment_facts["takm_threat1_m"], 4),
                 "ratio": "-",
             }
         )
@@ -474,8 +472,6 @@ def in_paper_order(centroids_m, sizes, paper_centroids_m) -> list[int]:
     """``sizes`` of the suite's clusters listed in the order of the paper's clusters: each
     paper centroid matched to one suite centroid by least total distance (the suite's UAV
     order is the Hungarian launch matching's, which with one launch point is arbitrary)."""
-    from scipy.optimize import linear_sum_assignment
-
     ours, theirs = np.asarray(centroids_m, float), np.asarray(paper_centroids_m, float)
     if ours.shape != theirs.shape:
         return list(sizes)

@@ -19,8 +19,11 @@ from collections import defaultdict
 import numpy as np
 import pandas as pd
 
+from ..freshness import stale_record
+from ..registry import get_method
+from ..settings import as_dict, changed_fields
 from ..tuned import is_tuned
-from .tables import _fmt, mean_ci, ok_records
+from .tables import fmt, mean_ci, ok_records, to_markdown
 
 TEXT = (
     "Equal tuning budgets: every method is tuned by `python -m uavbench tune` (Ray Tune, "
@@ -61,10 +64,6 @@ def tuning_table(records, tuned: list[dict]) -> pd.DataFrame:
 
 def is_current(record, side: str, info: dict | None) -> bool:
     """Whether a record belongs to the comparison today (module docstring)."""
-    from ..freshness import stale_record
-    from ..registry import get_method
-    from ..settings import as_dict, changed_fields
-
     if side == "default":
         return stale_record(record) is None
     if not info:
@@ -79,20 +78,20 @@ def _row(exp: str, method: str, default: list, tuned: list, info: dict) -> dict:
     protocol = info.get("protocol", {})
     trials, crashed = info.get("trials", []), info.get("crashed", [])
     change = mean_ci([100.0 * (t / d - 1.0) for t, d in zip(t_ee, d_ee, strict=True)])
-    ci = "" if np.isnan(change[1]) else f" [{_fmt(change[1], 3)}, {_fmt(change[2], 3)}]"
+    ci = "" if np.isnan(change[1]) else f" [{fmt(change[1], 3)}, {fmt(change[2], 3)}]"
     return {
         "experiment": exp,
         "method": method,
         "default EE (Mbit/J)": _cell(d_ee),
         "tuned EE (Mbit/J)": _cell(t_ee),
-        "change (%) [95% CI]": f"{_fmt(change[0], 3)}{ci}",
+        "change (%) [95% CI]": f"{fmt(change[0], 3)}{ci}",
         "default feasible": _feasible(default),
         "tuned feasible": _feasible(tuned),
-        "tuning score default": _fmt((info.get("default") or {}).get("score"), 4),
-        "tuning score best": _fmt((info.get("best") or {}).get("score"), 4),
+        "tuning score default": fmt((info.get("default") or {}).get("score"), 4),
+        "tuning score best": fmt((info.get("best") or {}).get("score"), 4),
         "trials": f"{len(trials)}/{protocol.get('trials', '-')}"
         + (f" ({len(crashed)} crashed)" if crashed else ""),
-        "tuning wall (s)": _fmt(info.get("wall_s"), 3)
+        "tuning wall (s)": fmt(info.get("wall_s"), 3)
         + (" (resumed)" if info.get("resumed") else ""),
     }
 
@@ -118,7 +117,7 @@ def best_settings_lines(tuned: list[dict]) -> list[str]:
         p = info["protocol"]
         best = info["best"]["params"]
         shown = ", ".join(f"{k} = {_show(v)}" for k, v in sorted(best.items()))
-        budget = "none" if p.get("time_budget_s") is None else f"{_fmt(p['time_budget_s'], 4)} s"
+        budget = "none" if p.get("time_budget_s") is None else f"{fmt(p['time_budget_s'], 4)} s"
         lines.append(
             f"`{info['method']}` on {p['scenario']} (base budget {p['base_budget']}, layouts "
             f"{p['layouts']}, seeds {p['seeds']}, {p['trials']} trials, time budget "
@@ -129,7 +128,7 @@ def best_settings_lines(tuned: list[dict]) -> list[str]:
 
 def _show(value) -> str:
     if isinstance(value, float):
-        return _fmt(value, 3)
+        return fmt(value, 3)
     return str(value)
 
 
@@ -138,8 +137,6 @@ def markdown(records, tuned: list[dict]) -> str:
     if not tuned:
         return ""
     table = tuning_table(records, tuned)
-    from .tables import to_markdown
-
     lines = ["## Tuning", "", TEXT, "", to_markdown(table), "Best settings found:", ""]
     lines += [f"- {line}" for line in best_settings_lines(tuned)] + [""]
     return "\n".join(lines)
