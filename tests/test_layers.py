@@ -191,7 +191,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "reference", "scenario", "sim", "subproblems",
     ),
     "evaluator": (
-        "bounds", "env", "env_world", "evaluator", "problems", "references",
+        "bounds", "env", "env_world", "evaluator", "generator", "pool", "problems", "references",
         "slot_relaxation", "trajectories",
     ),
     "methods": ("closedloop", "methods", "plancache"),

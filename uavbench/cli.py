@@ -11,17 +11,43 @@ import argparse
 import json
 import os
 import sys
+import time
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import cli_parser as _p
+from . import generator, pool, store
+from .atomic import atomic_write_text
+from .bounds import BoundSettings, slot_groups
+from .console import metric_texts, result_words
 from .deploy import deploy
 from .evaluator import evaluate
-from .plan import Plan
-from .registry import methods
+from .fields import NUMERIC_STR
+from .jobs import (
+    MAX_SEED,
+    SEED_LIMIT_TEXT,
+    Job,
+    available_profiles,
+    bound_experiments,
+    expand_jobs,
+    load_profile,
+    validate_jobs,
+)
+from .labels import profile_labels, resolve
+from .merge import merge_stores
+from .methods import make_problem
+from .plan import Plan, identity_mismatch, read_plan_identity
+from .progress import progress_bar
+from .references import compute_references
+from .registry import get_method, methods
+from .runner import progress_rows, progress_text, run_job, run_jobs, summary_line
 from .scenario import available_scenarios, load_scenario
+from .sim import make_world, seeded_disturbances
+from .tuned import TuneError, resolve_tuned_jobs
+from .tuning import Protocol, base_settings, profile_protocols, run_profile_tuning, space_of, tune
 
 USER_ERRORS = (ValueError, OSError)
 """ScenarioError, PlanError, DeploymentError, MethodError, ProfileError, SettingsError and
@@ -40,9 +66,7 @@ def _one_line(exc: BaseException) -> str:
 def _print_json(obj) -> None:
     """Strict JSON, as records hold it: numpy values as numbers and lists, a NaN as null
     and an infinity as the string "inf" (:func:`uavbench.store.to_jsonable`)."""
-    from .store import to_jsonable
-
-    print(json.dumps(to_jsonable(obj), indent=2, allow_nan=False))
+    print(json.dumps(store.to_jsonable(obj), indent=2, allow_nan=False))
 
 
 def _print_rows(info: dict) -> None:
@@ -57,9 +81,6 @@ def _print_rows(info: dict) -> None:
 
 
 def cmd_list(args) -> int:
-    from .jobs import available_profiles
-    from .labels import profile_labels
-
     info = {
         "methods": methods(),
         "scenarios": available_scenarios(),
@@ -125,7 +146,7 @@ def cmd_deploy(args) -> int:
         "ckm": ckm.to_dict(sc),
     }
     if args.plot:
-        from .report.figures import deployment_map
+        from .report.figures import deployment_map  # lazy: only --plot draws (matplotlib)
 
         out["plot"] = [str(p) for p in deployment_map(sc, takm.centroids, ckm.centroids, args.plot)]
     if args.json:
@@ -151,11 +172,6 @@ def cmd_deploy(args) -> int:
 
 
 def cmd_bound(args) -> int:
-    from .bounds import BoundSettings, slot_groups
-    from .methods import make_problem
-    from .progress import progress_bar
-    from .references import compute_references
-
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     sc = load_scenario(args.name, user_seed=args.user_seed)
@@ -191,10 +207,6 @@ def cmd_evaluate(args) -> int:
     ``--world-seed``. The text gives EE in Mbit/J in ``run``'s words (the headline of
     :func:`uavbench.console.result_words`), then every metric with its unit; ``--json``
     keeps SI units (bit/J)."""
-    from .console import metric_texts, result_words
-    from .plan import identity_mismatch, read_plan_identity
-    from .sim import make_world, seeded_disturbances
-
     sc = load_scenario(args.scenario, user_seed=args.user_seed)
     plan = Plan.load(args.plan)
     why = identity_mismatch(read_plan_identity(args.plan), sc, plan)
@@ -243,10 +255,6 @@ def _parse_config(pairs: list[str]) -> dict:
     """``key=value`` pairs (every ``--config`` flag's, in order); values parsed as YAML
     scalars (numbers, booleans, strings), and a number YAML 1.1 reads as a string
     (``1e-3``) as a number, as scenario files are read. A key given twice is an error."""
-    import yaml
-
-    from .fields import NUMERIC_STR
-
     out = {}
     for pair in pairs or []:
         if "=" not in pair:
@@ -269,15 +277,10 @@ def _parse_config(pairs: list[str]) -> dict:
 
 def _resolve_label(args) -> tuple[str, dict, str, str | None]:
     """``run``'s method, settings, budget and controller (:func:`uavbench.labels.resolve`)."""
-    from .labels import resolve
-
     return resolve(args.method, _parse_config(args.config), args.budget, args.controller)
 
 
 def cmd_run(args) -> int:
-    from .jobs import Job
-    from .runner import run_job, summary_line
-
     method, config, budget, controller = _resolve_label(args)
     job = Job(
         experiment="single",
@@ -294,10 +297,6 @@ def cmd_run(args) -> int:
         seed=args.seed,
         controller=controller,
     )
-    from . import store
-    from .jobs import validate_jobs
-    from .tuned import resolve_tuned_jobs
-
     (job,) = resolve_tuned_jobs([job], args.out)  # --budget tuned: the store's tuned file
     validate_jobs([job])  # seed, method, budget, settings, scenario, M: before any work
 
@@ -326,8 +325,6 @@ def _csv(value: str | None, cast=str, option: str = ""):
 
 
 def cmd_tune(args) -> int:
-    from .tuning import Protocol, tune
-
     protocol = Protocol(
         method=args.method,
         scenario=args.scenario,
@@ -340,9 +337,6 @@ def cmd_tune(args) -> int:
         time_budget_s=args.time_budget_s,
         search_seed=args.search_seed,
     )
-    from .registry import get_method
-    from .tuning import base_settings, space_of
-
     space_of(get_method(protocol.method), base_settings(protocol))  # errors before Ray starts
     content = tune(protocol, args.out, jobs=args.jobs, address=args.address)
     best, default = content["best"], content["default"]
@@ -361,13 +355,7 @@ def cmd_tune(args) -> int:
 
 
 def cmd_run_all(args) -> int:
-    import time
-
-    from .jobs import bound_experiments, expand_jobs, load_profile, validate_jobs
-    from .report.build import build_report
-    from .runner import run_jobs
-    from .tuned import resolve_tuned_jobs
-    from .tuning import run_profile_tuning
+    from .report.build import build_report  # lazy: the report package imports pandas
 
     profile = load_profile(args.profile)
     jobs, notes = expand_jobs(
@@ -386,15 +374,11 @@ def cmd_run_all(args) -> int:
     _check_run_all_flags(args, profile, jobs)
     out = Path(args.out) if args.out else Path("runs") / profile["name"]
     if args.dry_run:
-        from .tuning import profile_protocols
-
         profile_protocols(profile, jobs)  # the tune: blocks, as a real run checks them
         return _dry_run(profile["name"], jobs, out, args.jobs)
     t0 = time.perf_counter()
     validate_jobs([j for j in jobs if j.budget != "tuned"])  # before any (long) tuning
-    from .store import locked
-
-    with locked(out, wait=args.wait):  # refused before hours of tuning; held to the end
+    with store.locked(out, wait=args.wait):  # refused before hours of tuning; held to the end
         tuned = run_profile_tuning(profile, jobs, out, args.jobs or 1, args.address)
         jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
         validate_jobs(jobs)
@@ -402,7 +386,7 @@ def cmd_run_all(args) -> int:
             f"profile {profile['name']}: {len(jobs)} job(s) -> {out}"
             + (f" ({tuned} method(s) tuned first)" if tuned else "")
         )
-        with_bounds = set() if args.no_bounds else bound_experiments(profile)
+        with_bounds = {} if args.no_bounds else bound_experiments(profile)
         counts = run_jobs(
             jobs,
             out,
@@ -427,8 +411,6 @@ def cmd_run_all(args) -> int:
 
 def _check_run_all_flags(args, profile: dict, jobs) -> None:
     """Refuse a flag that the other flags make do nothing."""
-    from .tuning import profile_protocols
-
     if args.pdf and args.no_report:
         raise ValueError(
             "--pdf draws the report's figures as PDF; it does nothing with --no-report"
@@ -442,12 +424,6 @@ def _check_run_all_flags(args, profile: dict, jobs) -> None:
 
 def _dry_run(name: str, jobs, out: Path, n_workers: int | None) -> int:
     """``run-all --dry-run``: what the store has left, and nothing else."""
-    import os
-
-    from .jobs import validate_jobs
-    from .runner import progress_rows, progress_text
-    from .tuned import TuneError, resolve_tuned_jobs
-
     try:
         jobs = resolve_tuned_jobs(jobs, out)
     except TuneError as exc:  # not tuned yet: those jobs count as not run
@@ -459,8 +435,6 @@ def _dry_run(name: str, jobs, out: Path, n_workers: int | None) -> int:
 
 
 def cmd_merge(args) -> int:
-    from .merge import merge_stores
-
     counts = merge_stores(args.dest, args.sources, wait=args.wait)
     print(
         f"merged into {args.dest}: {counts.jobs} job(s), {counts.bounds} bound file(s), "
@@ -474,7 +448,7 @@ def cmd_merge(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report.build import build_report
+    from .report.build import build_report  # lazy: the report package imports pandas
 
     written = build_report(args.results, pdf=args.pdf)
     print(
@@ -482,7 +456,7 @@ def cmd_report(args) -> int:
         f"figures: {len(written['figures'])} file(s) in {Path(args.results) / 'figures'}"
     )
     if args.publish is not None:
-        from .report.publish import publish
+        from .report.publish import publish  # lazy: the report package, only --publish
 
         copied = publish(args.results, args.publish)
         print(f"published: {len(copied)} file(s) in {args.publish}")
@@ -490,6 +464,43 @@ def cmd_report(args) -> int:
 
 
 # --------------------------------------------------------------------------- parser
+
+
+def cmd_generate(args) -> int:
+    """Write (or print) the instance of a family, seed and knobs."""
+    knobs = _parse_config(args.knobs).items()
+    raw = generator.generate(args.family, args.seed, {k.replace("-", "_"): v for k, v in knobs})
+    text = generator.instance_text(raw)
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    if args.out.exists() and not args.force and args.out.read_bytes() != text.encode():
+        raise ValueError(f"{args.out} exists with other content; --force replaces it")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out, text)
+    print(
+        f"wrote {args.out}: {raw['name']}, M = {raw['uavs']['count']}, K = "
+        f"{sum(h['count'] for h in raw['users']['hotspots'])}, "
+        f"R_min = {raw['system']['r_min_bps'] / 1e3:g} kbit/s"
+    )
+    return 0
+
+
+def cmd_pool(args) -> int:
+    """Write a pool of generated instances and its profile."""
+    if not 1 <= args.size <= 10_000:
+        raise ValueError(f"--size must be 1 to 10000, got {args.size}")
+    if (args.out / "profile.yaml").exists():
+        raise ValueError(f"{args.out} already holds a pool (profile.yaml); choose another --out")
+    counts = pool.write_pool(
+        args.out, args.size, args.seed, log=lambda m: print(m, file=sys.stderr)
+    )
+    print(
+        f"wrote {counts['static']} static and {counts['dynamic']} dynamic instances under "
+        f"{args.out}/instances ({counts['refused']} knob draws refused); run them with "
+        f"`python -m uavbench run-all --profile {args.out}/profile.yaml`"
+    )
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -505,6 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
     _p.add_run_all(sub, cmd_run_all)
     _p.add_report(sub, cmd_report)
     _p.add_merge(sub, cmd_merge)
+    _p.add_generate(sub, cmd_generate, generator.knob_table())
+    _p.add_pool(sub, cmd_pool)
     return parser
 
 
@@ -518,8 +531,6 @@ def _check_seeds(args) -> None:
     seeds = {name: getattr(args, name, None) for name in SEED_OPTIONS}
     if all(value is None for value in seeds.values()):
         return
-    from .jobs import MAX_SEED, SEED_LIMIT_TEXT
-
     for name, value in seeds.items():
         if value is not None and not 0 <= value <= MAX_SEED:
             flag = "--" + name.replace("_", "-")

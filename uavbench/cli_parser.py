@@ -258,3 +258,41 @@ def add_merge(sub: argparse._SubParsersAction, func: Command) -> None:
         help="when a run-all holds DEST, wait for it instead of refusing",
     )
     p.set_defaults(func=func)
+
+
+def add_generate(sub: argparse._SubParsersAction, func: Command, epilog: str) -> None:
+    """``generate``: write a generated instance (:mod:`uavbench.generator`)."""
+    p = sub.add_parser(
+        "generate",
+        help="write a generated scenario instance (families and knobs: generate --help)",
+        description="Write the scenario instance of FAMILY at --seed, with --set knob=value "
+        "over the family's defaults. Same family, knobs and seed: same bytes.",
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("family", metavar="FAMILY", help="a family (below)")
+    p.add_argument("--seed", type=int, required=True, help="the instance's generator seed")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KNOB=VALUE",
+        dest="knobs",
+        help="a knob over the family's default (repeatable; the knobs are below)",
+    )
+    p.add_argument("--out", type=Path, help="the YAML file to write (default: print it)")
+    p.add_argument("--force", action="store_true", help="replace a different existing --out")
+    p.set_defaults(func=func)
+
+
+def add_pool(sub: argparse._SubParsersAction, func: Command) -> None:
+    """``pool``: write a pool of generated instances and its profile (:mod:`uavbench.pool`)."""
+    p = sub.add_parser(
+        "pool",
+        help="write a pool of generated instances and the profile that runs it",
+        description="Write --size generated instances under OUT/instances/ and OUT/profile.yaml; "
+        "run it with `python -m uavbench run-all --profile OUT/profile.yaml` from this folder.",
+    )
+    p.add_argument("--size", type=int, default=200, help="instances to draw (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="the pool's design seed (default 0)")
+    p.add_argument("--out", type=Path, default=Path("runs/pool-instances"), help="folder")
+    p.set_defaults(func=func)

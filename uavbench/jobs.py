@@ -18,7 +18,9 @@ experiments; each is the product of its methods, scenarios and seeds::
         method_config:            # optional: config for a method wherever it appears
           matd3: {train_scenario: paper}
         bounds: true              # optional: certified EE bounds of its problems,
-        #   computed once per problem beside the jobs (uavbench.references); open loop only
+        #   computed once per problem beside the jobs (uavbench.references); open loop only;
+        #   or a mapping of BoundSettings fields, {slot_group: 40, max_boxes: 300}: coarser,
+        #   still certified
       - name: robustness
         closed_loop: true         # the closed-loop track (uavbench.closedloop)
         methods:
@@ -41,7 +43,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,7 @@ import numpy as np
 import yaml
 
 from . import store
+from .bounds import BoundSettings
 from .fields import PROFILE as F
 from .fields import ProfileError
 from .registry import METHODS, get_method
@@ -182,7 +185,7 @@ def load_profile(name_or_path: str | Path) -> dict:
                 f"got {method_config!r:.60}"
             )
         _check_method_config(method_config, exp["methods"], where)
-        F.flag(exp.get("bounds", False), f"{where}.bounds")
+        _bound_settings(exp.get("bounds", False), f"{where}.bounds")
         if exp.get("bounds", False) and exp.get("closed_loop", False):
             raise ProfileError(
                 f"{where}: bounds: true needs an open-loop experiment; the certified bounds "
@@ -343,9 +346,30 @@ def _scenario_names(entry) -> set[str]:
     return {entry["scenario"], entry.get("label", entry["scenario"])}
 
 
-def bound_experiments(profile: dict) -> set[str]:
-    """Names of the profile's experiments with ``bounds: true``."""
-    return {e["name"] for e in profile["experiments"] if e.get("bounds", False)}
+def bound_experiments(profile: dict) -> dict[str, dict]:
+    """The profile's experiments that ask for bounds: name -> the bound settings
+    (``bounds: true``: the defaults, {}; ``bounds: {slot_group: 40, ...}``: those fields
+    of :class:`~uavbench.bounds.BoundSettings`)."""
+    out = {}
+    for e in profile["experiments"]:
+        value = e.get("bounds", False)
+        if value:
+            out[e["name"]] = {} if value is True else dict(value)
+    return out
+
+
+def _bound_settings(value, where: str) -> None:
+    """``bounds:`` is true, false, or a mapping of valid BoundSettings fields."""
+    if isinstance(value, dict):
+        try:
+            BoundSettings(**value)
+        except TypeError:
+            names = sorted(f.name for f in fields(BoundSettings))
+            raise ProfileError(f"{where}: unknown bound setting(s); known: {names}") from None
+        except ValueError as exc:
+            raise ProfileError(f"{where}: {exc}") from None
+    elif not isinstance(value, bool):
+        raise ProfileError(f"{where} must be true, false or a mapping of bound settings")
 
 
 def validate_jobs(jobs: list[Job]) -> None:

@@ -12,20 +12,35 @@ jobs and their validation are :mod:`uavbench.jobs` (re-exported here).
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import re
 import time
 import traceback
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from . import store
+from . import bounds, store
+from .bounds import BoundSettings
+from .closedloop import run_closed_loop
+from .console import result_words
+from .deploy import DEPLOY_SEED, DeploymentError, deploy
 from .executors import TaskHooks, require_ray, run_local, run_ray
+from .fields import ProfileError
 from .freshness import current_scenario_hash, finished_or_why
 from .jobs import Job, load_spec, resolved_controller, scenario_spec, seed_rounds
+from .methods import make_problem
+from .plan import plan_identity
+from .references import bound_key, compute_references, shipped_references
+from .scenario import ScenarioError
+
+_methods = importlib.import_module("uavbench.methods")
+"""The module :mod:`uavbench.methods` (the package's attribute of that name is the registry's
+``methods()``): :func:`_run_into` looks ``run_method`` up on it at call time, so a wrapped
+one is seen."""
 
 # --------------------------------------------------------------------------- one job
 
@@ -84,13 +99,12 @@ def warning_lines(key: str, entries: list[dict]) -> list[str]:
 
 def _run_into(record: store.Record, job: Job, root: Path, job_dir: Path) -> None:
     """Run the job and fill ``record`` (ok with its sealed plan, or failed with the error)."""
-    from .methods import run_method
-    from .plan import plan_identity
-
     try:
         scenario = job.load_scenario()
         record.provenance = store.provenance(scenario)
-        run = run_method if job.controller is None else _closed_loop(resolved_controller(job))
+        run = _methods.run_method
+        if job.controller is not None:
+            run = _closed_loop(resolved_controller(job))
         result = run(
             job.method,
             scenario,
@@ -118,8 +132,6 @@ def _run_into(record: store.Record, job: Job, root: Path, job_dir: Path) -> None
 
 
 def _closed_loop(controller: str):
-    from .closedloop import run_closed_loop
-
     def run(*args, **kwargs):
         return run_closed_loop(*args, controller=controller, **kwargs)
 
@@ -176,8 +188,6 @@ def summary_line(s: dict) -> str:
     """One line per finished job or bound task: EE in Mbit/J, feasible or infeasible (SPEC
     10, with what makes it infeasible), coverage and unsafe slots that never round a share
     below 1 to 100 % (:mod:`uavbench.console`), and the solver warnings the job caught."""
-    from .console import result_words
-
     if s["status"] == "ok" and "bound" in s:
         bound = s["bound"] / 1e6
         source = "shipped" if s.get("shipped") else f"{s['wall_s']:.1f} s"
@@ -237,6 +247,9 @@ class BoundTask:
     """The scenario label of the first job that asked for it (for messages)."""
     key: str
     """:func:`uavbench.references.bound_key` of the problem: its file name in the store."""
+    settings: dict = field(default_factory=dict)
+    """The :class:`~uavbench.bounds.BoundSettings` fields the experiment set (none: the
+    defaults)."""
 
     @property
     def name(self) -> str:
@@ -247,15 +260,17 @@ class BoundTask:
 def record_scenarios(
     jobs: list[Job],
     root: Path,
-    bound_experiments: frozenset[str] | set[str] = frozenset(),
+    bound_experiments: dict[str, dict] | None = None,
     hashes: dict | None = None,
     use_shipped: bool = True,
     on_shipped=None,
 ) -> list[BoundTask]:
     """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
     once, for the report's maps and clustering facts; returns the bound tasks still to
-    compute, one per problem a job of ``bound_experiments`` runs on (problems that share a
-    bound key share the task). Facts whose bound key was made by other bound code
+    compute, one per problem a job of ``bound_experiments`` (experiment -> bound settings,
+    :func:`~uavbench.jobs.bound_experiments`) runs on (problems that share a bound key
+    share the task; two experiments that bound one problem with different settings are
+    an error). Facts whose bound key was made by other bound code
     (``bound_version`` is not :data:`~uavbench.bounds.BOUND_VERSION`) are made again, so
     the bound is recomputed under its new key. A scenario that cannot be loaded or
     deployed is skipped here; its jobs record the error. ``hashes``: the scenario-hash
@@ -263,14 +278,11 @@ def record_scenarios(
     ships with the package (:func:`~uavbench.references.shipped_references`, same key) is
     copied into the store instead of computed, unless ``use_shipped`` is False;
     ``on_shipped(bound_key)`` is called for each one copied."""
-    from .bounds import BOUND_VERSION
-    from .references import shipped_references
-
     existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
     shipped = shipped_references() if use_shipped else {}
     hashes = {} if hashes is None else hashes
-    wants_bound = {store.problem_key(asdict(j)) for j in jobs if j.experiment in bound_experiments}
+    wants_bound = _wanted_bounds(jobs, bound_experiments or {})
     tasks: dict[str, BoundTask] = {}
     seen = set()
     for job in jobs:
@@ -280,15 +292,20 @@ def record_scenarios(
             continue
         seen.add(key)
         facts = existing.get(key)
-        stale_bound = facts is not None and facts.get("bound_version") != BOUND_VERSION
+        stale_bound = facts is not None and facts.get("bound_version") != bounds.BOUND_VERSION
         now = current_scenario_hash(job, hashes)
         edited = facts is not None and now is not None and facts.get("scenario_hash") != now
+        other_settings = (
+            facts is not None
+            and key in wants_bound
+            and facts.get("bound_settings", {}) != wants_bound[key]
+        )
         if (
             facts is None
             or edited
-            or (key in wants_bound and ("bound_key" not in facts or stale_bound))
+            or (key in wants_bound and ("bound_key" not in facts or stale_bound or other_settings))
         ):
-            facts = _problem_facts(job, with_bound_key=key in wants_bound)
+            facts = _problem_facts(job, wants_bound.get(key))
             if facts is None:
                 continue
             label = re.sub(r"[^A-Za-z0-9._-]", "_", job.scenario_label).lstrip(".")[:60]
@@ -302,18 +319,30 @@ def record_scenarios(
                 on_shipped(bkey)
         if key in wants_bound and facts["bound_key"] not in stored_bounds:
             tasks.setdefault(
-                facts["bound_key"], BoundTask(spec, job.scenario_label, facts["bound_key"])
+                facts["bound_key"],
+                BoundTask(spec, job.scenario_label, facts["bound_key"], wants_bound[key]),
             )
     return list(tasks.values())
 
 
-def _problem_facts(job: Job, with_bound_key: bool) -> dict | None:
-    """A job's problem: spec, scenario hash, TAKM and CKM deployments (and bound key)."""
-    from .bounds import BOUND_VERSION, BoundSettings
-    from .deploy import DEPLOY_SEED, DeploymentError, deploy
-    from .references import bound_key
-    from .scenario import ScenarioError
+def _wanted_bounds(jobs: list[Job], bound_experiments: dict[str, dict]) -> dict[str, dict]:
+    """problem key -> the bound settings its experiments ask for; a ValueError when two
+    experiments ask for one problem's bound with different settings."""
+    out: dict[str, dict] = {}
+    for j in jobs:
+        if j.experiment in bound_experiments:
+            key, settings = store.problem_key(asdict(j)), bound_experiments[j.experiment]
+            if out.setdefault(key, settings) != settings:
+                raise ProfileError(
+                    f"experiment {j.experiment} bounds {j.scenario_label} with settings "
+                    f"{settings}, another experiment with {out[key]}: give both the same"
+                )
+    return out
 
+
+def _problem_facts(job: Job, bound_settings: dict | None) -> dict | None:
+    """A job's problem: spec, scenario hash, TAKM and CKM deployments (and, with
+    ``bound_settings``, the key of its bound under those settings)."""
     try:
         sc = job.load_scenario()
         takm = deploy(sc, seed=DEPLOY_SEED, clustering="takm", n_uavs=job.n_uavs)
@@ -327,23 +356,20 @@ def _problem_facts(job: Job, with_bound_key: bool) -> dict | None:
         "takm": takm.to_dict(sc),
         "ckm": ckm.to_dict(sc),
     }
-    if with_bound_key:
-        facts["bound_key"] = bound_key(sc, takm, BoundSettings())
-        facts["bound_version"] = BOUND_VERSION
+    if bound_settings is not None:
+        facts["bound_key"] = bound_key(sc, takm, BoundSettings(**bound_settings))
+        facts["bound_version"] = bounds.BOUND_VERSION
+        facts["bound_settings"] = bound_settings
     return facts
 
 
 def run_bound_task(task: BoundTask, root: str | Path) -> dict:
     """Compute and store one problem's references; never raises. Returns a summary."""
-    from .bounds import BoundSettings
-    from .methods import make_problem
-    from .references import compute_references
-
     t0 = time.perf_counter()
     try:
         sc = load_spec(task.spec)
         problem = make_problem(sc, n_uavs=task.spec["n_uavs"])
-        refs = compute_references(sc, problem, BoundSettings())
+        refs = compute_references(sc, problem, BoundSettings(**task.settings))
         if refs["key"] != task.key:
             raise RuntimeError(f"bound key changed from {task.key} to {refs['key']}")
         store.write_references(Path(root), {**refs, "spec": task.spec, "label": task.label})
@@ -390,7 +416,7 @@ def run_jobs(
     address: str | None = None,
     progress: bool = True,
     log=print,
-    bound_experiments: frozenset[str] | set[str] = frozenset(),
+    bound_experiments: dict[str, dict] | None = None,
     wait: bool = False,
 ) -> dict:
     """Run the jobs not yet finished, in :func:`seed_rounds`, and beside them
@@ -414,7 +440,7 @@ def run_jobs(
 
 
 def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_experiments):
-    from tqdm import tqdm
+    from tqdm import tqdm  # lazy: ~40 ms, kept off the command line's start
 
     (root / "runs").mkdir(parents=True, exist_ok=True)
     store.clean_partial(root)

@@ -250,6 +250,7 @@ _TOP_KEYS = {
     "deploy",
     "allow_unphysical",
     "disturbances",
+    "generator",
 }
 
 
@@ -267,6 +268,7 @@ def build_scenario(raw: dict) -> Scenario:
     users = _users(raw["users"], params, threats, seed)
     n_uavs, max_uavs, launch = _uavs(raw.get("uavs", {}), params, users.shape[0])
     disturbances = parse_disturbances(raw.get("disturbances"), params)
+    _generator(raw.get("generator", {}))
     if not raw.get("allow_unphysical", False):
         try:
             check_plausible_disturbances(disturbances)
@@ -347,6 +349,17 @@ def _threats(block: Any, where: str = "threats") -> tuple[Threat, ...]:
         radius = F.num(item["radius_m"], f"{where}[{i}].radius_m", 0.0, strict=True)
         out.append(Threat(center=center, radius_m=radius))
     return tuple(out)
+
+
+def _generator(block: Any) -> None:
+    """The provenance of a generated instance (uavbench.generator); only checked for its
+    shape: the instance never needs the generator."""
+    F.keys(block, "generator", {"family", "seed", "version", "knobs"})
+    if block:
+        F.string(block.get("family"), "generator.family")
+        F.integer(block.get("seed"), "generator.seed", minimum=0)
+        F.integer(block.get("version"), "generator.version", minimum=1)
+        F.keys(block.get("knobs"), "generator.knobs", set(block.get("knobs") or {}))
 
 
 def _deploy(block: Any) -> DeployConfig:

@@ -437,11 +437,14 @@ def write_references(root: Path, refs: dict) -> None:
 
 
 def read_references(root: Path) -> dict[str, dict]:
-    """Every stored problem's references, by key."""
+    """Every stored problem's references, by key; a bound's value is a float (-inf: no
+    plan of its class is feasible, SPEC 10)."""
     out = {}
     for path in sorted((Path(root) / BOUNDS).glob("*.json")):
         try:
             refs = json.loads(path.read_text())
+            for bound in refs.get("bounds", {}).values():  # "-inf": certified infeasible
+                bound["value"] = from_jsonable(bound["value"])
             out[refs["key"]] = refs
         except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
             raise StoreError(

@@ -112,7 +112,10 @@ def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
 
 
 def bound_of(refs: dict | None, kind: str = "reachable") -> dict | None:
-    return None if refs is None else refs["bounds"].get(kind)
+    """The stored bound of ``kind``, or None when there is none or it is no reference: a
+    value of -inf certifies that no plan of the bound's class is feasible."""
+    bound = None if refs is None else refs["bounds"].get(kind)
+    return bound if bound is not None and math.isfinite(bound["value"]) else None
 
 
 def _covered(bound: dict | None, recs: list[Record]) -> str:
