@@ -8,7 +8,7 @@ settings, :data:`POOL_BOUNDS`, still certified) and loiter, GPSO and SCA; the dy
 ones in closed loop with the loiter plan replayed and the GPSO and SCA controllers. Run
 it with ``python -m uavbench run-all --profile folder/profile.yaml`` from the folder the
 pool was written from (the profile names the instances by those relative paths); the
-report tiers the instances.
+report tiers the instances (:mod:`uavbench.report.pool`).
 
 The design is stratified: instance i takes family ``FAMILY_CYCLE[i % len]`` and each
 numeric knob a uniform draw in its pool range, from ``SeedSequence([seed, i, POOL_STREAM])``,
@@ -48,6 +48,8 @@ FAMILY_CYCLE = ("static", "static", "static", "static", "walking", "popup", "win
 POOL_BOUNDS = {"slot_group": 30, "power_points": 4, "max_boxes": 400}
 """Bound settings of the pool: one slot group, fewer power points and boxes (coarser,
 still certified; the hard set gets the default, full-precision settings)."""
+STATIC_EXPERIMENT = "pool-static"
+DYNAMIC_EXPERIMENT = "pool-dynamic"
 STATIC_METHODS = ["loiter", "gpso", "sca"]
 LOOP_METHODS = [
     {"method": "loiter", "label": "loiter-replay", "controller": "replay"},
@@ -104,7 +106,7 @@ def _profile_text(size: int, seed: int, static: list, dynamic: list) -> str:
     if static:
         experiments.append(
             {
-                "name": "pool-static",
+                "name": STATIC_EXPERIMENT,
                 "methods": STATIC_METHODS,
                 "scenarios": static,
                 "bounds": POOL_BOUNDS,
@@ -113,7 +115,7 @@ def _profile_text(size: int, seed: int, static: list, dynamic: list) -> str:
     if dynamic:
         experiments.append(
             {
-                "name": "pool-dynamic",
+                "name": DYNAMIC_EXPERIMENT,
                 "closed_loop": True,
                 "methods": LOOP_METHODS,
                 "scenarios": dynamic,

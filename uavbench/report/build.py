@@ -24,6 +24,7 @@ from ..scenario import load_scenario
 from ..tuned import is_tuned, read_all_tuned
 from . import comparisons, figures, findings, robustness, tables
 from . import html as html_page
+from . import pool as pool_report
 from . import tuning as tuning_report
 
 ROBUSTNESS_MARK = "<!-- robustness -->"
@@ -136,12 +137,34 @@ def _named_tables(records, loop, tuned, facts, references, labels, scores) -> di
     }
     for dist, df in robustness.disturbance_tables(loop).items():
         named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
+    named |= _pool_tables(records + loop, references)
     if tuned:
         named["tuning"] = (
             tuning_report.tuning_table(records, tuned),
             "Equal tuning budgets: default and tuned budgets on held-out layouts and seeds",
         )
     return named
+
+
+def _pool_tables(records, references) -> dict:
+    """The pool's tables (uavbench.report.pool), when the store holds a pool."""
+    rows = pool_report.instance_rows(records, references)
+    if not rows:
+        return {}
+    out = {
+        "pool-tiers": (pool_report.tier_table(rows), "Generated instances per family and tier"),
+        "pool": (
+            pool_report.pool_table(rows),
+            "Every generated instance: knobs, tier, bound, best",
+        ),
+    }
+    features = pool_report.feature_table(rows, records)
+    if len(features):
+        out["pool-features"] = (
+            features,
+            "Dynamic families: the replayed offline plan against the best closed-loop controller",
+        )
+    return out
 
 
 def _latex_texts(named: dict, tex_dir: Path) -> list[tuple[Path, str]]:
@@ -513,6 +536,7 @@ def _markdown(
     provenance line, the tables and the figures."""
     lines = [
         *_head_lines(root, records, superseded, findings_md),
+        *_pool_lines(named),
         *_efficiency_lines(named),
         *_statistics_lines(named, scores),
         *_violation_lines(named),
@@ -534,6 +558,30 @@ def _head_lines(root: Path, records, superseded: int, findings_md: str) -> list[
         _provenance_line(root, records, superseded),
         "",
     ]
+
+
+POOL_TEXT = (
+    "Each instance is a generated scenario (`python -m uavbench generate`, its knobs in the "
+    "file). **open**: no feasible run, or no certified bound and nothing that makes it "
+    "hard; **hard**: the loiter plan (replayed, in a disturbed world) is infeasible or "
+    f"below {pool_report.HARD_LOITER:.0%} of the best known feasible EE, or the best "
+    f"certified run is below {pool_report.HARD_BOUND:.0%} of the certified bound; **easy**: "
+    "the rest. The bounds are certified at the pool's coarser settings; the dynamic "
+    "instances have none yet (the realised-world bound is to come), so they are hard or open."
+)
+
+
+def _pool_lines(named) -> list[str]:
+    """The pool's section (uavbench.report.pool), when the store holds one."""
+    if "pool-tiers" not in named:
+        return []
+    lines = ["## Generated instances: tiers", "", POOL_TEXT, ""]
+    lines += [tables.to_markdown(named["pool-tiers"][0]), ""]
+    if "pool-features" in named:
+        lines += ["### Dynamic families: does feedback pay?", ""]
+        lines += [tables.to_markdown(named["pool-features"][0]), ""]
+    lines += ["### Every instance", "", tables.to_markdown(named["pool"][0]), ""]
+    return lines
 
 
 def _efficiency_lines(named) -> list[str]:
