@@ -143,3 +143,11 @@ def test_any_knobs_in_range_give_a_loadable_instance_or_a_refusal(knobs, seed):
     assert sc.n_users == knobs["users"] and len(sc.threats) == knobs["threats"]
     assert raw["generator"]["knobs"] == gen.resolve_knobs("static", knobs)
     assert text == gen.instance_text(gen.generate("static", seed, knobs))
+
+
+def test_docs_list_every_family_and_knob():
+    from pathlib import Path
+
+    doc = (Path(__file__).parents[1] / "docs" / "hard.md").read_text()
+    for name in [*gen.FAMILIES, *gen.KNOBS]:
+        assert f"| `{name}` |" in doc, f"docs/hard.md has no row for {name}"
