@@ -9,6 +9,8 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
       mobility: {speed_mps: 1.5, memory: 0.9}     # Gauss-Markov walking users
       activity: {off_fraction: 0.2, mean_off_slots: 10}
       popup_threat: {center: [3000, 800], radius_m: 150, slot: 30}
+      moving_threat: {center: [2000, 800], radius_m: 100, slot: 1, velocity_mps: [2, 0],
+                      growth_mps: 5}             # SPEC 11: a zone that moves and grows
       compute: {preset: stm32h7}                 # or {flops_per_s: 1.0e9}
 
 * **wind**: mean vector plus Ornstein-Uhlenbeck gusts per axis (stationary std
@@ -30,6 +32,10 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
 * **popup_threat**: a zone known to every controller from slot ``slot`` (2..T; one in
   force from slot 1 is a scenario threat) on;
   the safety check counts it from that slot (with the scenario's d_safe margin).
+* **moving_threat** (SPEC 11): a zone that exists from slot ``slot`` (1..T) on, its
+  centre moving at ``velocity_mps`` and its radius growing at ``growth_mps`` (a spreading
+  fire, a drifting plume); the safety check and the controllers see its disc of each
+  slot, never a later one.
 * **compute**: the onboard processor's rate, FLOP/s; a method's measured operations
   per decision become a decision delay ``d = ceil(ops / (rate x slot_s))`` slots
   (:func:`uavbench.closedloop.decision_delay`). Presets (:data:`COMPUTE_PRESETS`) are
@@ -40,6 +46,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from .fields import SCENARIO as F
 from .fields import ScenarioError
@@ -107,6 +115,31 @@ class PopupThreat:
 
 
 @dataclass(frozen=True)
+class MovingThreat:
+    """A threat zone that moves and grows (SPEC 11): at slot t >= ``slot`` its centre is
+    ``center + velocity (t - slot) slot_s`` and its radius ``radius + growth (t - slot)
+    slot_s``; before ``slot`` it does not exist."""
+
+    center: tuple[float, float]
+    """Centre in its first slot, m."""
+    radius_m: float
+    """Radius r in its first slot (the keep-out radius adds d_safe), m."""
+    slot: int = 1
+    """First slot (1..T) in which the zone exists."""
+    velocity_mps: tuple[float, float] = (0.0, 0.0)
+    """Velocity of its centre, m/s."""
+    growth_mps: float = 0.0
+    """Growth of its radius, m/s (>= 0)."""
+
+    def discs(self, n_slots: int, slot_s: float):
+        """(slots, centres (n, 2), radii (n,)) of slots ``slot``..T."""
+        slots = np.arange(self.slot, n_slots + 1)
+        elapsed_s = (slots - self.slot) * slot_s
+        centers = np.asarray(self.center) + elapsed_s[:, None] * np.asarray(self.velocity_mps)
+        return slots, centers, self.radius_m + self.growth_mps * elapsed_s
+
+
+@dataclass(frozen=True)
 class Compute:
     flops_per_s: float
     """Onboard processor rate, FLOP/s."""
@@ -123,6 +156,7 @@ class Disturbances:
     mobility: Mobility | None = None
     activity: Activity | None = None
     popup_threat: PopupThreat | None = None
+    moving_threat: MovingThreat | None = None
     compute: Compute | None = None
 
     @property
@@ -134,6 +168,7 @@ class Disturbances:
             and self.mobility is None
             and self.activity is None
             and (self.popup_threat is None)
+            and (self.moving_threat is None)
         )
 
     @property
@@ -144,7 +179,7 @@ class Disturbances:
 
 NO_DISTURBANCES = Disturbances()
 
-_SECTIONS = {"wind", "gps", "mobility", "activity", "popup_threat", "compute"}
+_SECTIONS = {"wind", "gps", "mobility", "activity", "popup_threat", "moving_threat", "compute"}
 
 
 def parse_disturbances(block, params) -> Disturbances:
@@ -159,11 +194,11 @@ def parse_disturbances(block, params) -> Disturbances:
             continue
         where = f"disturbances.{name}"
         parts[name] = _PARSERS[name](value, where, params)
-    if "popup_threat" in parts and parts["popup_threat"].slot > params.n_slots:
-        raise ScenarioError(
-            f"disturbances.popup_threat.slot must be <= T = {params.n_slots}, "
-            f"got {parts['popup_threat'].slot}"
-        )
+    for name in ("popup_threat", "moving_threat"):
+        if name in parts and parts[name].slot > params.n_slots:
+            raise ScenarioError(
+                f"disturbances.{name}.slot must be <= T = {params.n_slots}, got {parts[name].slot}"
+            )
     return Disturbances(**parts)
 
 
@@ -172,6 +207,8 @@ PLAUSIBLE_DISTURBANCES = {
     "wind.gust_sigma_mps": 30.0,
     "gps.sigma_m": 1000.0,
     "mobility.speed_mps": 60.0,
+    "moving_threat.speed_mps": 60.0,
+    "moving_threat.growth_mps": 60.0,
 }
 """Plausible largest value of each disturbance size: wind up to hurricane force (60 m/s
 mean speed, 30 m/s gusts), a position error of 1 km (no fix at all), users moving like
@@ -188,6 +225,10 @@ def check_plausible_disturbances(d: Disturbances) -> None:
         "wind.gust_sigma_mps": None if d.wind is None else d.wind.gust_sigma_mps,
         "gps.sigma_m": None if d.gps is None else d.gps.sigma_m,
         "mobility.speed_mps": None if d.mobility is None else d.mobility.speed_mps,
+        "moving_threat.speed_mps": None
+        if d.moving_threat is None
+        else math.hypot(*d.moving_threat.velocity_mps),
+        "moving_threat.growth_mps": None if d.moving_threat is None else d.moving_threat.growth_mps,
     }
     for name, most in PLAUSIBLE_DISTURBANCES.items():
         value = sizes[name]
@@ -255,6 +296,25 @@ def _popup(block, where, params) -> PopupThreat:
     return PopupThreat(center, radius, slot)
 
 
+def _moving(block, where, params) -> MovingThreat:
+    F.keys(
+        block,
+        where,
+        {"center", "radius_m", "slot", "velocity_mps", "growth_mps"},
+        required={"center", "radius_m"},
+    )
+    center = F.point(block["center"], f"{where}.center")
+    if not inside_area(center, params.area_m):
+        raise ScenarioError(f"{where}.center {center} is outside the area {params.area_m}")
+    return MovingThreat(
+        center=center,
+        radius_m=F.num(block["radius_m"], f"{where}.radius_m", 0.0, strict=True),
+        slot=F.integer(block.get("slot", 1), f"{where}.slot", minimum=1),
+        velocity_mps=F.point(block.get("velocity_mps", [0.0, 0.0]), f"{where}.velocity_mps"),
+        growth_mps=F.num(block.get("growth_mps", 0.0), f"{where}.growth_mps", 0.0),
+    )
+
+
 def _compute(block, where, params) -> Compute:
     F.keys(block, where, {"preset", "flops_per_s"})
     if ("preset" in block) == ("flops_per_s" in block):
@@ -275,5 +335,6 @@ _PARSERS = {
     "mobility": _mobility,
     "activity": _activity,
     "popup_threat": _popup,
+    "moving_threat": _moving,
     "compute": _compute,
 }

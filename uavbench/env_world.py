@@ -224,6 +224,7 @@ def episode_world(worlds: WorldStack, i: int, world_seed: int) -> World:
         first.threat_from_slot,
         one("gps_noise_m"),
         world_seed,
+        first.threat_to_slot,
     )
 
 
@@ -232,8 +233,8 @@ def slot_world(worlds: WorldStack, t: int, n_envs: int) -> SlotWorld:
     only when one pops up later than slot 1."""
     w = worlds
     first = w["world"]
-    dynamic = not bool((first.threat_from_slot <= 1).all())
-    live = first.threat_from_slot <= t + 1
+    dynamic = first.threats_change
+    live = first.threat_live(np.array([t + 1]))[0]
     return SlotWorld(
         users_m=None if w["users_m"] is None else w["users_m"][t],
         active=None if w["active"] is None else w["active"][t],

@@ -83,6 +83,17 @@ class World:
     seed: int | None = None
     """The world seed it was drawn from (``make_world(scenario, M, seed)`` draws it again);
     None for a world without disturbances."""
+    threat_to_slot: np.ndarray | None = None
+    """(N',) last slot of each threat (None: every threat lasts to T); a moving threat is
+    one disc per slot (SPEC 11)."""
+
+    def threat_live(self, slots: np.ndarray) -> np.ndarray:
+        """(n, N') bool: threat n' in force in each of the 1-based ``slots`` (n,)."""
+        slots = np.asarray(slots)[:, None]
+        live = self.threat_from_slot[None, :] <= slots
+        if self.threat_to_slot is not None:
+            live &= self.threat_to_slot[None, :] >= slots
+        return live
 
     @property
     def is_static(self) -> bool:
@@ -91,12 +102,18 @@ class World:
             self.users_m is None
             and self.active is None
             and self.wind_mps is None
-            and bool((self.threat_from_slot <= 1).all())
+            and not self.threats_change
         )
+
+    @property
+    def threats_change(self) -> bool:
+        """True when some threat starts after slot 1 or ends before T."""
+        ends = self.threat_to_slot is not None and bool((self.threat_to_slot < self.n_slots).any())
+        return ends or not bool((self.threat_from_slot <= 1).all())
 
     def threats_at(self, slot: int) -> tuple[np.ndarray, np.ndarray]:
         """Centres (n, 2) and keep-out radii (n,) of the threats in force in ``slot``."""
-        live = self.threat_from_slot <= slot
+        live = self.threat_live(np.array([slot]))[0]
         return self.threat_centers_m[live], self.keep_out_m[live]
 
     def users_at(self, scenario, slot: int) -> np.ndarray:
@@ -111,16 +128,14 @@ class World:
         """The :class:`SlotWorld` of 0-based slot indices ``index`` (n,); None if static."""
         if self.is_static:
             return None
-        dynamic = not bool((self.threat_from_slot <= 1).all())
+        dynamic = self.threats_change
         return SlotWorld(
             users_m=None if self.users_m is None else self.users_m[index],
             active=None if self.active is None else self.active[index],
             wind_mps=None if self.wind_mps is None else self.wind_mps[index],
             threat_centers_m=self.threat_centers_m if dynamic else None,
             keep_out_m=self.keep_out_m if dynamic else None,
-            threat_active=(self.threat_from_slot[None, :] <= index[:, None] + 1)
-            if dynamic
-            else None,
+            threat_active=self.threat_live(np.asarray(index) + 1) if dynamic else None,
         )
 
 
@@ -173,8 +188,15 @@ def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
             centers = np.vstack([centers, np.array(pt.center)[None]])
             keep_out = np.append(keep_out, pt.radius_m + p.d_safe_m)
             from_slot = np.append(from_slot, pt.slot)
+    to_slot = None
+    if d is not None and d.moving_threat is not None:  # one disc per slot (SPEC 11)
+        slots, disc_centers, radii = d.moving_threat.discs(t, p.slot_s)
+        to_slot = np.append(np.full(len(keep_out), t), slots)
+        centers = np.vstack([centers, disc_centers])
+        keep_out = np.append(keep_out, radii + p.d_safe_m)
+        from_slot = np.append(from_slot, slots)
     drawn = None if d is None or not d.any else int(seed)
-    return World(t, users, active, wind, centers, keep_out, from_slot, noise, drawn)
+    return World(t, users, active, wind, centers, keep_out, from_slot, noise, drawn, to_slot)
 
 
 def wind_series(wind, n_slots: int, slot_s: float, rng: np.random.Generator) -> np.ndarray:
