@@ -36,6 +36,14 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
   centre moving at ``velocity_mps`` and its radius growing at ``growth_mps`` (a spreading
   fire, a drifting plume); the safety check and the controllers see its disc of each
   slot, never a later one.
+* **drift** (SPEC 11): a list of ``{hotspot, route, speed_mps}``: hotspot ``hotspot``'s
+  users keep their offsets from its centre, which moves from slot 1 along ``route`` at
+  ``speed_mps`` and stops at the route's end; a user pushed outside the area stays at
+  its edge.
+* **bursts** (SPEC 11): a list of ``{slot, hotspot, share, arrive}``: the first
+  ``ceil(share n_h)`` users of the hotspot arrive at ``slot`` (absent before) or leave
+  then (``arrive: false``, absent from it on); an absent user counts in neither the rate
+  constraint nor the sum rate, like a switched-off one.
 * **compute**: the onboard processor's rate, FLOP/s; a method's measured operations
   per decision become a decision delay ``d = ceil(ops / (rate x slot_s))`` slots
   (:func:`uavbench.closedloop.decision_delay`). Presets (:data:`COMPUTE_PRESETS`) are
@@ -140,6 +148,32 @@ class MovingThreat:
 
 
 @dataclass(frozen=True)
+class Drift:
+    """A hotspot that moves along a route (SPEC 11): its users keep their offsets from
+    the hotspot's centre, which leaves it at slot 1 for ``route`` at ``speed_mps`` and
+    stops at the route's end (a shelter)."""
+
+    hotspot: int
+    """Index of the hotspot in ``users.hotspots``."""
+    route: tuple[tuple[float, float], ...]
+    """The points the centre passes through after its own, m."""
+    speed_mps: float
+    """Speed of the centre along the route, m/s."""
+
+
+@dataclass(frozen=True)
+class Burst:
+    """Users of a hotspot that arrive or leave at a slot (SPEC 11): the first
+    ``ceil(share n_h)`` users of hotspot ``hotspot`` are absent before ``slot``
+    (``arrive``) or from ``slot`` on (leave); absent users count nowhere."""
+
+    slot: int
+    hotspot: int
+    share: float
+    arrive: bool
+
+
+@dataclass(frozen=True)
 class Compute:
     flops_per_s: float
     """Onboard processor rate, FLOP/s."""
@@ -157,6 +191,8 @@ class Disturbances:
     activity: Activity | None = None
     popup_threat: PopupThreat | None = None
     moving_threat: MovingThreat | None = None
+    drift: tuple[Drift, ...] | None = None
+    bursts: tuple[Burst, ...] | None = None
     compute: Compute | None = None
 
     @property
@@ -169,6 +205,8 @@ class Disturbances:
             and self.activity is None
             and (self.popup_threat is None)
             and (self.moving_threat is None)
+            and self.drift is None
+            and self.bursts is None
         )
 
     @property
@@ -179,7 +217,17 @@ class Disturbances:
 
 NO_DISTURBANCES = Disturbances()
 
-_SECTIONS = {"wind", "gps", "mobility", "activity", "popup_threat", "moving_threat", "compute"}
+_SECTIONS = {
+    "wind",
+    "gps",
+    "mobility",
+    "activity",
+    "popup_threat",
+    "moving_threat",
+    "drift",
+    "bursts",
+    "compute",
+}
 
 
 def parse_disturbances(block, params) -> Disturbances:
@@ -315,6 +363,54 @@ def _moving(block, where, params) -> MovingThreat:
     )
 
 
+def _entries(block, where: str) -> list:
+    if not isinstance(block, list) or not block:
+        raise ScenarioError(f"{where} must be a non-empty list of mappings")
+    return block
+
+
+def _drift(block, where, params) -> tuple[Drift, ...]:
+    out = []
+    for i, item in enumerate(_entries(block, where)):
+        at = f"{where}[{i}]"
+        F.keys(item, at, {"hotspot", "route", "speed_mps"}, required={"hotspot", "route"})
+        route = item["route"]
+        if not isinstance(route, list) or not route:
+            raise ScenarioError(f"{at}.route must be a non-empty list of [x, y]")
+        points = tuple(F.point(pt, f"{at}.route[{j}]") for j, pt in enumerate(route))
+        for j, pt in enumerate(points):
+            if not inside_area(pt, params.area_m):
+                raise ScenarioError(f"{at}.route[{j}] {pt} is outside the area {params.area_m}")
+        out.append(
+            Drift(
+                hotspot=F.integer(item["hotspot"], f"{at}.hotspot", minimum=0),
+                route=points,
+                speed_mps=F.num(item.get("speed_mps", 1.5), f"{at}.speed_mps", 0.0),
+            )
+        )
+    return tuple(out)
+
+
+def _bursts(block, where, params) -> tuple[Burst, ...]:
+    out = []
+    for i, item in enumerate(_entries(block, where)):
+        at = f"{where}[{i}]"
+        F.keys(item, at, {"slot", "hotspot", "share", "arrive"}, required={"slot", "hotspot"})
+        share = F.num(item.get("share", 0.5), f"{at}.share", 0.0, strict=True)
+        if share > 1.0:
+            raise ScenarioError(f"{at}.share must be <= 1, got {share:g}")
+        arrive = item.get("arrive", True)
+        if not isinstance(arrive, bool):
+            raise ScenarioError(f"{at}.arrive must be true (arrivals) or false (departures)")
+        slot = F.integer(item["slot"], f"{at}.slot", minimum=2)
+        if slot > params.n_slots:
+            raise ScenarioError(f"{at}.slot must be <= T = {params.n_slots}, got {slot}")
+        out.append(
+            Burst(slot, F.integer(item["hotspot"], f"{at}.hotspot", minimum=0), share, arrive)
+        )
+    return tuple(out)
+
+
 def _compute(block, where, params) -> Compute:
     F.keys(block, where, {"preset", "flops_per_s"})
     if ("preset" in block) == ("flops_per_s" in block):
@@ -336,5 +432,7 @@ _PARSERS = {
     "activity": _activity,
     "popup_threat": _popup,
     "moving_threat": _moving,
+    "drift": _drift,
+    "bursts": _bursts,
     "compute": _compute,
 }

@@ -268,6 +268,7 @@ def build_scenario(raw: dict) -> Scenario:
     users = _users(raw["users"], params, threats, seed)
     n_uavs, max_uavs, launch = _uavs(raw.get("uavs", {}), params, users.shape[0])
     disturbances = parse_disturbances(raw.get("disturbances"), params)
+    _check_hotspot_refs(disturbances, raw["users"])
     _generator(raw.get("generator", {}))
     if not raw.get("allow_unphysical", False):
         try:
@@ -349,6 +350,18 @@ def _threats(block: Any, where: str = "threats") -> tuple[Threat, ...]:
         radius = F.num(item["radius_m"], f"{where}[{i}].radius_m", 0.0, strict=True)
         out.append(Threat(center=center, radius_m=radius))
     return tuple(out)
+
+
+def _check_hotspot_refs(d, users_block: dict) -> None:
+    """A drift or burst names an existing hotspot (SPEC 11)."""
+    n = len(users_block.get("hotspots", []))
+    for name in ("drift", "bursts"):
+        for i, entry in enumerate(getattr(d, name) or ()):
+            if entry.hotspot >= n:
+                raise ScenarioError(
+                    f"disturbances.{name}[{i}].hotspot = {entry.hotspot}: the scenario has "
+                    f"{n} hotspot(s), numbered from 0"
+                )
 
 
 def _generator(block: Any) -> None:

@@ -183,6 +183,11 @@ def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
             users = walk_users(scenario, d.mobility, np.random.default_rng(walk_ss))
         if d.activity is not None:
             active = activity_series(d.activity, t, scenario.n_users, activity_ss)
+        if d.drift:
+            users = drift_users(scenario, d.drift, users)
+        if d.bursts:
+            present = burst_presence(scenario, d.bursts)
+            active = present if active is None else active & present
         if d.popup_threat is not None:
             pt = d.popup_threat
             centers = np.vstack([centers, np.array(pt.center)[None]])
@@ -238,6 +243,63 @@ def walk_users(scenario, mobility, rng: np.random.Generator) -> np.ndarray:
         vel = np.where(ok[:, None], vel, -vel)
         out[i] = pos
     return out
+
+
+def hotspot_members(config: dict) -> list[range]:
+    """The user indices of each of ``users.hotspots`` (they come first, in order)."""
+    out, start = [], 0
+    for spot in config["users"].get("hotspots", []):
+        out.append(range(start, start + spot["count"]))
+        start += spot["count"]
+    return out
+
+
+def route_offsets(start, route, speed_mps: float, n_slots: int, slot_s: float) -> np.ndarray:
+    """(T, 2) offset of a point that leaves ``start`` at slot 1 along the polyline
+    ``route`` at ``speed_mps`` and stops at its end: slot t is t slots of travel."""
+    points = np.vstack([np.asarray(start, dtype=np.float64), np.asarray(route, dtype=np.float64)])
+    legs = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    along = np.concatenate([[0.0], np.cumsum(legs)])
+    travelled = np.minimum(speed_mps * slot_s * np.arange(1, n_slots + 1), along[-1])
+    x = np.interp(travelled, along, points[:, 0])
+    y = np.interp(travelled, along, points[:, 1])
+    return np.stack([x, y], axis=1) - points[0]
+
+
+def drift_users(scenario, drifts, users: np.ndarray | None) -> np.ndarray:
+    """(T, K, 2) user positions with each drifting hotspot's users moved by its centre's
+    offset (SPEC 11; on top of the walk when users also walk), kept inside the area."""
+    p = scenario.params
+    t = p.n_slots
+    out = np.broadcast_to(scenario.users, (t, *scenario.users.shape)).copy()
+    if users is not None:
+        out = users.copy()
+    members = hotspot_members(scenario.config)
+    for drift in drifts:
+        center = scenario.config["users"]["hotspots"][drift.hotspot]["center"]
+        offset = route_offsets(center, drift.route, drift.speed_mps, t, p.slot_s)
+        idx = np.asarray(members[drift.hotspot])
+        out[:, idx] += offset[:, None, :]
+    x0, x1, y0, y1 = p.area_m
+    out[..., 0] = np.clip(out[..., 0], x0, x1)
+    out[..., 1] = np.clip(out[..., 1], y0, y1)
+    return out
+
+
+def burst_presence(scenario, bursts) -> np.ndarray:
+    """(T, K) bool: users present in each slot given the arrivals and departures (SPEC
+    11): the first ceil(share n_h) users of the hotspot, absent before an arrival's slot
+    or from a departure's slot on."""
+    t = scenario.params.n_slots
+    members = hotspot_members(scenario.config)
+    present = np.ones((t, scenario.n_users), dtype=bool)
+    slots = np.arange(1, t + 1)[:, None]
+    for burst in bursts:
+        group = members[burst.hotspot]
+        idx = np.asarray(group)[: int(np.ceil(burst.share * len(group)))]
+        absent = slots < burst.slot if burst.arrive else slots >= burst.slot
+        present[:, idx] &= ~absent
+    return present
 
 
 def activity_series(activity, n_slots: int, n_users: int, seed_seq) -> np.ndarray:
