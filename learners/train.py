@@ -362,7 +362,8 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
     wall = time.perf_counter() - t0
     loop.train_wall_s += wall
     positions = env.positions_history.swapaxes(0, 1)
-    batch = metrics_from_steps(env.scenario, steps, positions, env.wind_history)
+    # every episode of the batch has the scenario's threats: episode 0's world gives them
+    batch = metrics_from_steps(env.scenario, steps, positions, env.wind_history, env.world(0))
     t = env.n_slots
     rows = [_metric_row(batch[i], t) for i in range(env.n_envs)]  # one per layout
     return {

@@ -115,7 +115,8 @@ def test_batched_env_worlds_are_make_world_of_their_seeds(windy):
     env.reset()
     rng = np.random.default_rng(0)
     steps = [env.step(rng.uniform(size=(3, env.n_uavs, 3)))[3]["slot_metrics"] for _ in range(T)]
-    own = metrics_from_steps(sc, steps, env.positions_history.swapaxes(0, 1), env.wind_history)
+    positions = env.positions_history.swapaxes(0, 1)
+    own = metrics_from_steps(sc, steps, positions, env.wind_history, env.world(0))
     assert len(set(env.world_seeds)) == 3
     for i, seed in enumerate(env.world_seeds):
         again, mine = make_world(sc, env.n_uavs, seed), env.world(i)

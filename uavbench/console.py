@@ -36,19 +36,26 @@ def result_words(metrics: dict) -> str:
         f", coverage {pct_text(metrics['coverage'])}"
         f", unsafe slots {pct_text(metrics['safety_violation_pct'] / 100)}"
     )
+    unavoidable = int(metrics.get("unavoidable_slots") or 0)
+    if unavoidable:
+        words += f" ({unavoidable} unavoidable)"
     return words + ("" if metrics.get("valid", True) else ", INVALID")
 
 
 def _infeasible_why(m: dict) -> str:
-    """What makes a plan infeasible, as counts: rate violations (user-slots), unsafe slots,
-    dynamics violations (UAV-slots)."""
+    """What makes a plan infeasible, as counts: rate violations (user-slots), unsafe slots
+    (the avoidable ones, SPEC 11), dynamics violations (UAV-slots)."""
     parts = []
+    avoidable = int(m.get("safety_violation_slots") or 0) - int(m.get("unavoidable_slots") or 0)
     for key, noun in (
         ("rate_violations", "rate violation"),
-        ("safety_violation_slots", "unsafe slot"),
+        (
+            "avoidable_slots",
+            "avoidable unsafe slot" if m.get("unavoidable_slots") else "unsafe slot",
+        ),
         ("dynamics_violations", "dynamics violation"),
     ):
-        n = int(m.get(key) or 0)
+        n = avoidable if key == "avoidable_slots" else int(m.get(key) or 0)
         if n:
             parts.append(f"{n} {noun}{'' if n == 1 else 's'}")
     return ", ".join(parts)

@@ -225,6 +225,7 @@ def episode_world(worlds: WorldStack, i: int, world_seed: int) -> World:
         one("gps_noise_m"),
         world_seed,
         first.threat_to_slot,
+        first.threat_event_slot,
     )
 
 

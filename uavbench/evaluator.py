@@ -329,6 +329,10 @@ class Metrics:
     """Slots with a UAV outside the area."""
     safety_violation_pct: Any
     """safety_violation_slots as % of T."""
+    unavoidable_slots: Any
+    """Safety-violation slots whose only violations are unavoidable threat violations
+    (SPEC 11: no plan from the state before the threat's event could have kept out;
+    :func:`unavoidable_threat_pairs`); they do not make a plan infeasible."""
     rate_violations: Any
     """User-slots with R_k < R_min (active user-slots only, with activity)."""
     rate_violation_pct: Any
@@ -345,8 +349,9 @@ class Metrics:
     valid: Any
     """True when dynamics_violations == 0."""
     feasible: Any
-    """True when the plan is valid, has no safety-violation slot and every user meets
-    R_min in every slot (SPEC 10): the plans a ranking compares."""
+    """True when the plan is valid, has no safety-violation slot but unavoidable ones
+    (SPEC 11) and every user meets R_min in every slot (SPEC 10): the plans a ranking
+    compares."""
     worst_rate_bps: Any
     """Lowest user rate over all user-slots, bit/s (feasible plans: >= R_min)."""
     max_accel_mps2: Any
@@ -444,7 +449,46 @@ def evaluate_batch(scenario, positions_m, tx_power_w, world: World | None = None
         f.name: np.concatenate([getattr(x, f.name) for x in parts]) for f in fields(SlotMetrics)
     }
     wind = None if world is None else world.wind_mps
-    return _aggregate(slots, b, t, scenario.users.shape[0], motion_metrics(scenario, pos, wind))
+    excused = excused_slots(scenario, pos, world, wind)
+    motion = motion_metrics(scenario, pos, wind)
+    return _aggregate(slots, b, t, scenario.users.shape[0], motion, excused)
+
+
+def unavoidable_threat_pairs(scenario, positions_m: np.ndarray, world: World, wind_mps=None):
+    """``(inside, trapped)``, each (B, T, M, N') bool: UAV m is inside disc n' in slot t,
+    and no plan could have kept it out (SPEC 11): from q_(e-1), its position before the
+    disc's event slot e, the farthest it can get by slot t is (t - e + 1) V_max dt plus
+    the wind's |w_i| dt of slots e..t (an upper bound on its reach, so the count never
+    excuses an avoidable violation), and even that leaves it inside:
+    |q_(e-1) - c| + reach < r + d_safe - tol."""
+    pos = np.asarray(positions_m, dtype=np.float64)  # (B, T+1, M, 2)
+    p = scenario.params
+    slots = np.arange(1, pos.shape[1])
+    centers, keep_out, event = world.threat_centers_m, world.keep_out_m, world.event_slots
+    live = world.threat_live(slots)  # (T, N')
+    d_now = np.linalg.norm(pos[:, 1:, :, None, :] - centers, axis=-1)  # (B, T, M, N')
+    inside = live[None, :, None, :] & (d_now < keep_out - DIST_TOL_M)
+    before = pos[:, event - 1]  # (B, N', M, 2): q_(e-1) of each disc's event
+    d_then = np.linalg.norm(before - centers[None, :, None, :], axis=-1)  # (B, N', M)
+    reach = np.maximum(slots[:, None] - event[None, :] + 1, 0) * p.max_step_m  # (T, N')
+    reach = np.broadcast_to(reach, (1, *reach.shape))
+    if wind_mps is not None:
+        gust = np.linalg.norm(np.asarray(wind_mps, dtype=np.float64), axis=-1) * p.slot_s
+        gust = gust.reshape(-1, len(slots))  # (1 or B, T)
+        run = np.concatenate([np.zeros((len(gust), 1)), np.cumsum(gust, axis=1)], axis=1)
+        reach = reach + np.maximum(run[:, slots, None] - run[:, event - 1][:, None, :], 0.0)
+    trapped = d_then.transpose(0, 2, 1)[:, None] + reach[:, :, None, :] < keep_out - DIST_TOL_M
+    return inside, trapped
+
+
+def excused_slots(scenario, positions_m, world: World | None, wind_mps=None):
+    """(B, T) bool: slots where every threat violation is unavoidable
+    (:func:`unavoidable_threat_pairs`); None when the threats never change (a threat in
+    force from slot 1 is avoided by not starting inside it)."""
+    if world is None or not world.threats_change:
+        return None
+    inside, trapped = unavoidable_threat_pairs(scenario, positions_m, world, wind_mps)
+    return ~(inside & ~trapped).any(axis=(2, 3))
 
 
 def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str, np.ndarray]:
@@ -484,12 +528,13 @@ def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str
 
 
 def metrics_from_steps(
-    scenario, steps: list[SlotMetrics], positions_m: np.ndarray, wind_mps=None
+    scenario, steps: list[SlotMetrics], positions_m: np.ndarray, wind_mps=None, world=None
 ) -> Metrics:
     """Metrics of B episodes from their T per-step :class:`SlotMetrics` of B slots each
     (the environment's ``info["slot_metrics"]``), their positions (B, T+1, M, 2) and,
     under wind, their wind (B, T, 2) m/s, with a leading batch axis B, as from
-    :func:`evaluate_batch` of the recorded plans in their worlds."""
+    :func:`evaluate_batch` of the recorded plans in their worlds; ``world``, one of theirs
+    (they share the scenario's threats), for the unavoidable violations of SPEC 11."""
     if not steps:
         raise ValueError("metrics_from_steps needs at least one step")
     b, k = steps[0].rates_bps.shape
@@ -497,17 +542,27 @@ def metrics_from_steps(
     for f in fields(SlotMetrics):
         stacked = np.stack([getattr(s, f.name) for s in steps], axis=1)  # (B, T, ...)
         slots[f.name] = stacked.reshape((b * len(steps),) + stacked.shape[2:])
-    return _aggregate(slots, b, len(steps), k, motion_metrics(scenario, positions_m, wind_mps))
+    excused = excused_slots(scenario, positions_m, world, wind_mps)
+    motion = motion_metrics(scenario, positions_m, wind_mps)
+    return _aggregate(slots, b, len(steps), k, motion, excused)
 
 
-def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -> Metrics:
-    """Per-plan metrics from the flat per-slot arrays of B plans of T slots."""
+def _aggregate(
+    s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict, excused=None
+) -> Metrics:
+    """Per-plan metrics from the flat per-slot arrays of B plans of T slots; ``excused``
+    (B, T) bool marks the slots whose threat violations are all unavoidable (SPEC 11)."""
 
     def per_plan(name):
         arr = s[name]
         return arr.reshape((b, t) + arr.shape[1:])
 
     safety = per_plan("safety")
+    if excused is None:
+        unavoidable = np.zeros(b, dtype=np.int64)
+    else:
+        only_threat = per_plan("threat") & ~per_plan("collision") & ~per_plan("bounds")
+        unavoidable = (safety & only_threat & excused).sum(axis=1)
     user_slots = per_plan("n_active").sum(axis=1)
     rate_viol = user_slots - per_plan("n_covered").sum(axis=1)
     speed_viol = per_plan("speed_violations").sum(axis=1)
@@ -530,6 +585,7 @@ def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -
         threat_slots=per_plan("threat").sum(axis=1),
         bounds_slots=per_plan("bounds").sum(axis=1),
         safety_violation_pct=100.0 * safety.mean(axis=1),
+        unavoidable_slots=unavoidable,
         rate_violations=rate_viol,
         rate_violation_pct=100.0 * rate_viol / np.maximum(user_slots, 1),
         speed_violations=speed_viol,
@@ -537,7 +593,7 @@ def _aggregate(s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict) -
         accel_violations=motion["accel_violations"],
         dynamics_violations=dyn,
         valid=dyn == 0,
-        feasible=(dyn == 0) & (safe_slots == 0) & (rate_viol == 0),
+        feasible=(dyn == 0) & (safe_slots == unavoidable) & (rate_viol == 0),
         worst_rate_bps=per_plan("worst_rate_bps").min(axis=1),
         max_accel_mps2=motion["max_accel_mps2"],
         max_heading_change_deg=motion["max_heading_change_deg"],

@@ -86,6 +86,15 @@ class World:
     threat_to_slot: np.ndarray | None = None
     """(N',) last slot of each threat (None: every threat lasts to T); a moving threat is
     one disc per slot (SPEC 11)."""
+    threat_event_slot: np.ndarray | None = None
+    """(N',) the slot of the event each disc belongs to: its first slot, or for the discs
+    of a moving threat that threat's first slot (None: ``threat_from_slot``); unavoidable
+    violations are judged from the state before it (SPEC 11)."""
+
+    @property
+    def event_slots(self) -> np.ndarray:
+        """(N',) :attr:`threat_event_slot`, defaulting to each threat's first slot."""
+        return self.threat_from_slot if self.threat_event_slot is None else self.threat_event_slot
 
     def threat_live(self, slots: np.ndarray) -> np.ndarray:
         """(n, N') bool: threat n' in force in each of the 1-based ``slots`` (n,)."""
@@ -193,15 +202,16 @@ def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
             centers = np.vstack([centers, np.array(pt.center)[None]])
             keep_out = np.append(keep_out, pt.radius_m + p.d_safe_m)
             from_slot = np.append(from_slot, pt.slot)
-    to_slot = None
+    to_slot = event = None
     if d is not None and d.moving_threat is not None:  # one disc per slot (SPEC 11)
         slots, disc_centers, radii = d.moving_threat.discs(t, p.slot_s)
         to_slot = np.append(np.full(len(keep_out), t), slots)
+        event = np.append(from_slot, np.full(len(slots), d.moving_threat.slot))
         centers = np.vstack([centers, disc_centers])
         keep_out = np.append(keep_out, radii + p.d_safe_m)
         from_slot = np.append(from_slot, slots)
     drawn = None if d is None or not d.any else int(seed)
-    return World(t, users, active, wind, centers, keep_out, from_slot, noise, drawn, to_slot)
+    return World(t, users, active, wind, centers, keep_out, from_slot, noise, drawn, to_slot, event)
 
 
 def wind_series(wind, n_slots: int, slot_s: float, rng: np.random.Generator) -> np.ndarray:
