@@ -322,8 +322,9 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[lis
         )
         captions["deployment"] = "Users, threat zones with their margins, CKM and TAKM centroids."
     by_scen = defaultdict(list)
-    for r in ok:
-        by_scen[(r.experiment, r.scenario_label)].append(r)
+    for r in ok:  # a pool's hundreds of instances get its tables, not three maps each
+        if not pool_report.in_pool(r):
+            by_scen[(r.experiment, r.scenario_label)].append(r)
     for (exp, scen), recs in by_scen.items():
         stem = f"{exp}__{scen}"
         first = {}

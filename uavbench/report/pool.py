@@ -37,9 +37,14 @@ FEEDBACK_GAP = 0.01
 LOITER_LABELS = ("loiter", "loiter-replay")
 
 
+def in_pool(record: Record) -> bool:
+    """Whether the record is of one of the pool's experiments (open or closed loop)."""
+    return record.experiment in (STATIC_EXPERIMENT, DYNAMIC_EXPERIMENT)
+
+
 def pool_records(records: list[Record]) -> list[Record]:
-    """The records of the pool's experiments (open and closed loop)."""
-    return [r for r in records if r.experiment in (STATIC_EXPERIMENT, DYNAMIC_EXPERIMENT)]
+    """The records of the pool's experiments."""
+    return [r for r in records if in_pool(r)]
 
 
 def tier(loiter: Record | None, best_ee: float | None, best_cert: float | None, bound) -> str:
