@@ -236,6 +236,10 @@ def test_publish_copies_exactly_the_report(tmp_path):
         "tables.tex",
     ]
     assert not (dest / "figures" / "old.png").exists() and not (dest / "runs").exists()
+    (root / "figures" / "drawn-earlier.png").write_bytes(b"an older report's figure")
+    again = publish(root, dest, figures=[root / "figures" / "a.png"])  # what the build drew
+    assert "figures/drawn-earlier.png" not in {p.relative_to(dest).as_posix() for p in again}
+    assert sorted(p.name for p in (dest / "figures").iterdir()) == ["a.png"]
     (root / "REPORT.md").unlink()
     with pytest.raises(ValueError, match="no built report"):
         publish(root, dest)

@@ -458,7 +458,7 @@ def cmd_report(args) -> int:
     if args.publish is not None:
         from .report.publish import publish  # lazy: the report package, only --publish
 
-        copied = publish(args.results, args.publish)
+        copied = publish(args.results, args.publish, written["figures"])
         print(f"published: {len(copied)} file(s) in {args.publish}")
     return 0
 

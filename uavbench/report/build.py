@@ -351,7 +351,7 @@ def _figures(records, facts: dict | None, fig_dir: Path, pdf: bool) -> tuple[lis
         written += figures.ee_per_slot(mean_series, fig_dir / f"ee_per_slot__{stem}.png", pdf)
         counts = _per_method({lab: len(v) for lab, v in series.items()}, "runs")
         captions[f"ee_per_slot__{stem}"] = f"EE per slot, {where}: the mean over {counts}."
-    learning, iterative = curve_sets(ok)
+    learning, iterative = curve_sets([r for r in ok if not pool_report.in_pool(r)])
     if learning:
         written += figures.learning_curves(learning, fig_dir / "learning_curves.png", pdf)
         captions["learning_curves"] = (
