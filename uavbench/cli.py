@@ -492,8 +492,17 @@ def cmd_pool(args) -> int:
         raise ValueError(f"--size must be 1 to 10000, got {args.size}")
     if (args.out / "profile.yaml").exists():
         raise ValueError(f"{args.out} already holds a pool (profile.yaml); choose another --out")
+    families = pool.FAMILY_CYCLE
+    if args.families:
+        families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+        unknown = [f for f in families if f not in generator.FAMILIES]
+        if unknown or not families:
+            raise ValueError(
+                f"--families: unknown {', '.join(unknown) or '(none given)'}; families: "
+                f"{', '.join(generator.FAMILIES)}"
+            )
     counts = pool.write_pool(
-        args.out, args.size, args.seed, log=lambda m: print(m, file=sys.stderr)
+        args.out, args.size, args.seed, lambda line: print(line, file=sys.stderr), families
     )
     print(
         f"wrote {counts['static']} static and {counts['dynamic']} dynamic instances under "

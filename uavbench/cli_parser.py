@@ -295,4 +295,9 @@ def add_pool(sub: argparse._SubParsersAction, func: Command) -> None:
     p.add_argument("--size", type=int, default=200, help="instances to draw (default 200)")
     p.add_argument("--seed", type=int, default=0, help="the pool's design seed (default 0)")
     p.add_argument("--out", type=Path, default=Path("runs/pool-instances"), help="folder")
+    p.add_argument(
+        "--families",
+        help="comma-separated families drawn in turn (default: four static, then walking, "
+        "popup, windy, storm)",
+    )
     p.set_defaults(func=func)

@@ -43,8 +43,9 @@ from .deploy import DeploymentError, deploy
 from .params import SystemParams
 from .scenario import ScenarioError, build_scenario
 
-GENERATOR_VERSION = 1
-"""Bumped whenever the same family, knobs and seed would give other bytes."""
+GENERATOR_VERSION = 2
+"""Bumped whenever the same family, knobs and seed would give other bytes; an instance
+records the lowest version that writes it (:data:`V2_OFF`)."""
 GENERATOR_STREAM = 0x6E4E
 """Second entropy word of the generator's seed sequence (apart from worlds and methods)."""
 LAUNCH_CLEARANCE_M = 50.0
@@ -122,9 +123,39 @@ KNOBS: dict[str, Knob] = {
             doc="a threat appearing mid-episode over a hotspot, between two, or away",
         ),
         Knob("popup_radius_m", 150.0, 50.0, 800.0, doc="radius of the pop-up threat, m"),
+        # generator version 2 (SPEC 11); written only when one of V2_OFF is on
+        Knob("slot_s", 0.3, 0.1, 3.0, doc="the slot length, s (longer: more happens per episode)"),
+        Knob(
+            "spread_threat",
+            "none",
+            choices=("none", "over", "between", "away"),
+            doc="a growing, moving threat from slot 1 over a hotspot, between two, or away",
+        ),
+        Knob("spread_radius_m", 100.0, 50.0, 800.0, doc="its radius in slot 1, m"),
+        Knob("spread_growth_mps", 6.0, 0.0, 30.0, doc="its radius growth, m/s"),
+        Knob("spread_speed_mps", 0.0, 0.0, 20.0, doc="its speed, a random heading, m/s"),
+        Knob("drift_hotspots", 0, 0, 8, integer=True, doc="the largest hotspots that evacuate"),
+        Knob("drift_speed_mps", 3.0, 0.1, 15.0, doc="their speed to a shelter, m/s"),
+        Knob(
+            "burst",
+            "none",
+            choices=("none", "arrive", "leave"),
+            doc="a share of the largest hotspot arrives or leaves between T/3 and T/2",
+        ),
+        Knob("burst_share", 0.5, 0.05, 1.0, doc="the share that arrives or leaves"),
     )
 }
-"""Every knob with its default and range (docs/model.md, "Generated instances")."""
+"""Every knob with its default and range (docs/hard.md)."""
+V2_OFF: dict[str, Any] = {
+    "slot_s": 0.3,
+    "spread_threat": "none",
+    "drift_hotspots": 0,
+    "burst": "none",
+}
+"""The knobs of generator version 2 at which its features are off: an instance with all of
+them off is written as version 1 wrote it (its knobs block without the version-2 knobs),
+so a version-1 pool is written again byte for byte."""
+V2_KNOBS = tuple(list(KNOBS)[list(KNOBS).index("slot_s") :])
 
 FAMILIES: dict[str, dict[str, Any]] = {
     "static": {},
@@ -132,6 +163,9 @@ FAMILIES: dict[str, dict[str, Any]] = {
     "windy": {"wind_mps": 8.0},
     "popup": {"popup": "over"},
     "storm": {"user_speed_mps": 1.5, "off_fraction": 0.1, "wind_mps": 8.0, "popup": "over"},
+    "spreading": {"spread_threat": "over", "slot_s": 1.0},
+    "evacuation": {"drift_hotspots": 2, "drift_speed_mps": 5.0, "slot_s": 1.0},
+    "surge": {"burst": "arrive", "slot_s": 1.0},
 }
 """Each family's knob defaults over :data:`KNOBS`'."""
 
@@ -147,7 +181,11 @@ def resolve_knobs(family: str, knobs: dict[str, Any] | None = None) -> dict[str,
             raise GeneratorError(f"unknown knob {name!r}; knobs: {', '.join(KNOBS)}")
         out[name] = value
     out = {name: KNOBS[name].check(value) for name, value in out.items()}
-    for knob in ("threat_place", "popup"):
+    if out["drift_hotspots"] > out["hotspots"]:
+        raise GeneratorError(
+            f"drift_hotspots = {out['drift_hotspots']} is more than hotspots = {out['hotspots']}"
+        )
+    for knob in ("threat_place", "popup", "spread_threat"):
         if out[knob] == "between" and out["hotspots"] < 2:
             raise GeneratorError(f"{knob} = between needs hotspots >= 2, got {out['hotspots']}")
     return out
@@ -161,7 +199,9 @@ def generate(family: str, seed: int, knobs: dict[str, Any] | None = None) -> dic
     rng = np.random.default_rng(np.random.SeedSequence([seed, GENERATOR_STREAM]))
     side = k["area_m"]
     centers, counts = _hotspots(k, rng)
-    params = SystemParams(area_m=(0.0, side, 0.0, side), altitude_m=k["altitude_m"])
+    params = SystemParams(
+        area_m=(0.0, side, 0.0, side), altitude_m=k["altitude_m"], slot_s=k["slot_s"]
+    )
     threats = _place_discs(
         k["threats"], k["threat_radius_m"], k["threat_place"], centers, k, params, rng, "threats"
     )
@@ -186,13 +226,16 @@ def generate(family: str, seed: int, knobs: dict[str, Any] | None = None) -> dic
     }
     raw["uavs"]["count"] = _fleet(raw, k)
     disturbances = _dynamics(k, centers, threats, params, rng)
+    v2 = any(k[name] != off for name, off in V2_OFF.items())
+    if v2:
+        disturbances |= _dynamics_v2(k, centers, counts, params, rng)
     if disturbances:
         raw["disturbances"] = disturbances
     raw["generator"] = {
         "family": family,
         "seed": seed,
-        "version": GENERATOR_VERSION,
-        "knobs": k,
+        "version": 2 if v2 else 1,
+        "knobs": k if v2 else {n: v for n, v in k.items() if n not in V2_KNOBS},
     }
     _check_loads(raw)
     return raw
@@ -354,6 +397,55 @@ def _dynamics(k: dict, centers, threats, params: SystemParams, rng) -> dict:
         )
         slot = int(rng.integers(max(2, k["slots"] // 4), max(3, k["slots"] // 2) + 1))
         out["popup_threat"] = {"center": center, "radius_m": radius, "slot": slot}
+    return out
+
+
+def _dynamics_v2(k: dict, centers, counts, params: SystemParams, rng) -> dict:
+    """The SPEC 11 part of the ``disturbances:`` block (generator version 2), drawn after
+    version 1's so that its draws are unchanged."""
+    out: dict = {}
+    if k["spread_threat"] != "none":
+        (center, radius), *_ = _place_discs(
+            1,
+            k["spread_radius_m"],
+            k["spread_threat"],
+            centers,
+            k,
+            params,
+            rng,
+            "spreading threats",
+        )
+        angle = rng.uniform(0.0, 2.0 * math.pi)
+        velocity = k["spread_speed_mps"] * np.array([math.cos(angle), math.sin(angle)])
+        out["moving_threat"] = {
+            "center": center,
+            "radius_m": radius,
+            "slot": 1,
+            "velocity_mps": _pt(velocity),
+            "growth_mps": k["spread_growth_mps"],
+        }
+    if k["drift_hotspots"]:
+        side = k["area_m"]
+        largest = np.argsort(-counts, kind="stable")[: k["drift_hotspots"]]
+        out["drift"] = [
+            {
+                "hotspot": int(h),
+                "route": [_pt(rng.uniform(0.05 * side, 0.95 * side, size=2))],
+                "speed_mps": k["drift_speed_mps"],
+            }
+            for h in largest
+        ]
+    if k["burst"] != "none":
+        t = k["slots"]
+        slot = int(rng.integers(max(2, t // 3), max(3, t // 2) + 1))
+        out["bursts"] = [
+            {
+                "slot": slot,
+                "hotspot": int(np.argmax(counts)),
+                "share": k["burst_share"],
+                "arrive": k["burst"] == "arrive",
+            }
+        ]
     return out
 
 

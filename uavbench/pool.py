@@ -58,8 +58,11 @@ LOOP_METHODS = [
 ]
 
 
-def design(size: int, seed: int = 0) -> list[tuple[str, int, dict[str, Any]]]:
-    """``size`` (family, generator seed, knobs) triples (module doc)."""
+def design(
+    size: int, seed: int = 0, families: tuple[str, ...] = FAMILY_CYCLE
+) -> list[tuple[str, int, dict[str, Any]]]:
+    """``size`` (family, generator seed, knobs) triples (module doc); ``families`` is the
+    cycle of families to draw in turn."""
     out = []
     for i in range(size):
         rng = np.random.default_rng(np.random.SeedSequence([seed, i, POOL_STREAM]))
@@ -73,16 +76,18 @@ def design(size: int, seed: int = 0) -> list[tuple[str, int, dict[str, Any]]]:
                 knobs[name] = round(float(rng.uniform(*spec)), 2)
         if knobs["hotspots"] < 2 and knobs["threat_place"] == "between":
             knobs["threat_place"] = "random"
-        out.append((FAMILY_CYCLE[i % len(FAMILY_CYCLE)], int(rng.integers(2**31)), knobs))
+        out.append((families[i % len(families)], int(rng.integers(2**31)), knobs))
     return out
 
 
-def write_pool(folder: str | Path, size: int, seed: int = 0, log=print) -> dict:
+def write_pool(
+    folder: str | Path, size: int, seed: int = 0, log=print, families=FAMILY_CYCLE
+) -> dict:
     """Write the pool's instances and profile under ``folder``; a drawn knob setting the
     generator refuses is logged and left out (the pool says how many). Returns counts."""
     folder = Path(folder)
     static, dynamic, refused = [], [], []
-    for i, (family, gen_seed, knobs) in enumerate(design(size, seed)):
+    for i, (family, gen_seed, knobs) in enumerate(design(size, seed, tuple(families))):
         try:
             raw = generate(family, gen_seed, knobs)
         except GeneratorError as exc:
@@ -97,11 +102,12 @@ def write_pool(folder: str | Path, size: int, seed: int = 0, log=print) -> dict:
         (dynamic if "disturbances" in raw else static).append(entry)
     for line in refused:
         log(f"refused {line}")
-    atomic_write_text(folder / "profile.yaml", _profile_text(size, seed, static, dynamic))
+    text = _profile_text(size, seed, static, dynamic, tuple(families))
+    atomic_write_text(folder / "profile.yaml", text)
     return {"static": len(static), "dynamic": len(dynamic), "refused": len(refused)}
 
 
-def _profile_text(size: int, seed: int, static: list, dynamic: list) -> str:
+def _profile_text(size: int, seed: int, static: list, dynamic: list, families: tuple) -> str:
     experiments = []
     if static:
         experiments.append(
@@ -128,5 +134,6 @@ def _profile_text(size: int, seed: int, static: list, dynamic: list) -> str:
         "seeds": [0],
         "experiments": experiments,
     }
-    head = f"# Written by `python -m uavbench pool --size {size} --seed {seed}`.\n"
+    cycle = "" if families == FAMILY_CYCLE else f" --families {','.join(families)}"
+    head = f"# Written by `python -m uavbench pool --size {size} --seed {seed}{cycle}`.\n"
     return head + yaml.safe_dump(profile, sort_keys=False, default_flow_style=None, width=100)
