@@ -141,7 +141,8 @@ def test_any_knobs_in_range_give_a_loadable_instance_or_a_refusal(knobs, seed):
     text = gen.instance_text(raw)
     sc = build_scenario(yaml.safe_load(text))
     assert sc.n_users == knobs["users"] and len(sc.threats) == knobs["threats"]
-    assert raw["generator"]["knobs"] == gen.resolve_knobs("static", knobs)
+    resolved = gen.resolve_knobs("static", knobs)
+    assert raw["generator"]["knobs"] == {n: v for n, v in resolved.items() if n not in gen.V2_KNOBS}
     assert text == gen.instance_text(gen.generate("static", seed, knobs))
 
 
@@ -151,3 +152,36 @@ def test_docs_list_every_family_and_knob():
     doc = (Path(__file__).parents[1] / "docs" / "hard.md").read_text()
     for name in [*gen.FAMILIES, *gen.KNOBS]:
         assert f"| `{name}` |" in doc, f"docs/hard.md has no row for {name}"
+
+
+def test_version_2_families_write_their_spec11_dynamics():
+    spreading = gen.generate("spreading", 4, SMALL)
+    assert spreading["generator"]["version"] == 2
+    zone = spreading["disturbances"]["moving_threat"]
+    assert zone["slot"] == 1 and zone["growth_mps"] == gen.KNOBS["spread_growth_mps"].default
+    evacuation = gen.generate("evacuation", 4, SMALL)
+    counts = [h["count"] for h in evacuation["users"]["hotspots"]]
+    drifting = [d["hotspot"] for d in evacuation["disturbances"]["drift"]]
+    assert sorted(drifting) == sorted(np.argsort(counts)[::-1][:2].tolist())
+    surge = gen.generate("surge", 4, SMALL)
+    (burst,) = surge["disturbances"]["bursts"]
+    assert burst["arrive"] and 12 // 3 <= burst["slot"] <= 12 // 2
+    for raw in (spreading, evacuation, surge):
+        assert raw["episode"]["slot_s"] == 1.0
+        assert build_scenario(yaml.safe_load(gen.instance_text(raw))).disturbances.any
+
+
+def test_version_1_instances_keep_their_bytes():
+    """With every version-2 feature off an instance is version 1's: no version-2 knob in
+    its block, and turning one on (a longer slot) makes it version 2."""
+    raw = gen.generate("storm", 9, SMALL)
+    assert raw["generator"]["version"] == 1
+    assert not set(gen.V2_KNOBS) & set(raw["generator"]["knobs"])
+    longer = gen.generate("storm", 9, {**SMALL, "slot_s": 1.0})
+    assert longer["generator"]["version"] == 2 and longer["episode"]["slot_s"] == 1.0
+    assert set(gen.V2_KNOBS) <= set(longer["generator"]["knobs"])
+
+
+def test_more_drifting_hotspots_than_hotspots_are_refused():
+    with pytest.raises(gen.GeneratorError, match="drift_hotspots = 5 is more than hotspots = 3"):
+        gen.generate("evacuation", 1, {**SMALL, "hotspots": 3, "drift_hotspots": 5})
