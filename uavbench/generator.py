@@ -7,9 +7,12 @@ knobs and seed (the numbers are rounded before they are written). The YAML is th
 instance: running it never needs the generator; its ``generator:`` block records the
 family, seed and knobs it came from.
 
-A *family* is a set of knob defaults (:data:`FAMILIES`): ``static`` has no dynamics,
-the others switch on the per-slot world of SPEC 10 (walking and on/off users, wind, a
-pop-up threat). Every knob (:data:`KNOBS`) has a documented range and is checked
+A *family* is a set of knob defaults (:data:`FAMILIES`): ``static`` has no dynamics;
+``walking``, ``windy``, ``popup`` and ``storm`` switch on the per-slot world of SPEC 10
+(walking and on/off users, wind, a pop-up threat); generator version 2's
+``spreading``, ``evacuation`` and ``surge`` that of SPEC 11 (a growing zone, hotspots
+drifting to shelters, arrivals), with 1 s slots. An instance with every version-2
+feature off (:data:`V2_OFF`) is written byte for byte as version 1 wrote it. Every knob (:data:`KNOBS`) has a documented range and is checked
 strictly; a knob combination that would make an instance no method can serve (a
 launch point inside a threat, threats that cannot be placed, a rate target no fleet
 of Algorithm 2 reaches) is a :class:`GeneratorError` naming it, never a file.
@@ -25,7 +28,8 @@ The steps, all drawn from ``SeedSequence([seed, GENERATOR_STREAM])``:
    band and power equally among the hotspot's users (SPEC 2-3);
 4. the fleet: Algorithm 2's minimum M (SPEC 8) plus ``fleet``; a smaller fleet that the
    certified bound proves cannot serve every user is refused;
-5. the dynamics of the family (SPEC 10 ``disturbances:``).
+5. the dynamics of the family (SPEC 10 ``disturbances:``), then version 2's (SPEC 11),
+   drawn after them.
 """
 
 from __future__ import annotations
