@@ -12,10 +12,12 @@ A *family* is a set of knob defaults (:data:`FAMILIES`): ``static`` has no dynam
 (walking and on/off users, wind, a pop-up threat); generator version 2's
 ``spreading``, ``evacuation`` and ``surge`` that of SPEC 11 (a growing zone, hotspots
 drifting to shelters, arrivals), with 1 s slots. An instance with every version-2
-feature off (:data:`V2_OFF`) is written byte for byte as version 1 wrote it. Every knob (:data:`KNOBS`) has a documented range and is checked
-strictly; a knob combination that would make an instance no method can serve (a
-launch point inside a threat, threats that cannot be placed, a rate target no fleet
-of Algorithm 2 reaches) is a :class:`GeneratorError` naming it, never a file.
+feature off (:data:`V2_OFF`) is written byte for byte as version 1 wrote it.
+
+Every knob (:data:`KNOBS`) has a documented range and is checked strictly; a knob
+combination that would make an instance no method can serve (a launch point inside a
+threat, threats that cannot be placed, a rate target no fleet of Algorithm 2 reaches)
+is a :class:`GeneratorError` naming it, never a file.
 
 The steps, all drawn from ``SeedSequence([seed, GENERATOR_STREAM])``:
 
