@@ -127,3 +127,25 @@ def test_the_feature_table_says_when_feedback_pays():
     assert table.loc["popup", "verdict"] == "feedback pays"
     assert table.loc["walking", "replay shortfall (%)"] == "0.17"
     assert table.loc["walking", "verdict"] == "within 1 %: no feedback needed"
+
+
+def test_the_tier_table_counts_reasons_spreads_and_winners():
+    records = [
+        _rec("loiter", 5.0, True, scenario="a"),
+        _rec("sca", 6.0, True, scenario="a"),  # loiter below 95 % of the best: hard
+        _rec("loiter", 6.0, True, scenario="b"),
+        _rec("sca", 6.06, False, scenario="b"),  # an infeasible run counts 0: spread 100 %
+        _rec("loiter", 5.0, False, scenario="c"),  # nothing feasible: open
+    ]
+    rows = pool_report.instance_rows(records, {})
+    assert [(r["tier"], r["why"], r["spread (%)"]) for r in rows] == [
+        ("hard", "loiter below the best", "16.67"),
+        ("open", "no bound", "100.00"),
+        ("open", "no feasible run", "-"),
+    ]
+    (table,) = pool_report.tier_table(rows).to_dict("records")[-1:]
+    assert table["hard: loiter"] == 1 and table["open: none feasible"] == 1
+    assert (
+        table["median spread (%)"] == "58.34"
+    )  # of the shown 16.67 and 100.00 and table["spread > 5 %"] == 2
+    assert table["best found by"] == "sca 1, loiter 1"

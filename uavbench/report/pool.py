@@ -16,7 +16,7 @@ The tier rule, from the issue's starting point (docs/hard.md says why it holds):
 from __future__ import annotations
 
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -47,17 +47,33 @@ def pool_records(records: list[Record]) -> list[Record]:
     return [r for r in records if in_pool(r)]
 
 
+def tier_and_reason(
+    loiter: Record | None, best_ee: float | None, best_cert: float | None, bound
+) -> tuple[str, str]:
+    """The tier of one instance (module doc) and which clause of the rule set it."""
+    if best_ee is None:
+        return "open", "no feasible run"
+    if loiter is None or not loiter.feasible:
+        return "hard", "loiter infeasible"
+    if loiter.ee_bit_per_j < HARD_LOITER * best_ee:
+        return "hard", "loiter below the best"
+    if bound is None:
+        return "open", "no bound"
+    if best_cert is None or best_cert < HARD_BOUND * bound:
+        return "hard", "best below the bound"
+    return "easy", ""
+
+
 def tier(loiter: Record | None, best_ee: float | None, best_cert: float | None, bound) -> str:
     """The tier of one instance (module doc)."""
-    if best_ee is None:
-        return "open"
-    if loiter is None or not loiter.feasible or loiter.ee_bit_per_j < HARD_LOITER * best_ee:
-        return "hard"
-    if bound is None:
-        return "open"
-    if best_cert is None or best_cert < HARD_BOUND * bound:
-        return "hard"
-    return "easy"
+    return tier_and_reason(loiter, best_ee, best_cert, bound)[0]
+
+
+def spread(group: list[Record]) -> float | None:
+    """(best - worst) / best EE over an instance's methods, an infeasible run counting 0
+    (as the report's IQM does); None when no run is feasible."""
+    ees = [r.ee_bit_per_j if r.feasible else 0.0 for r in group]
+    return None if max(ees) <= 0 else (max(ees) - min(ees)) / max(ees)
 
 
 def instance_rows(records: list[Record], references: dict[str, dict]) -> list[dict]:
@@ -78,16 +94,20 @@ def instance_rows(records: list[Record], references: dict[str, dict]) -> list[di
         cert = certified.get(key, (None, "-"))[0]
         value = None if bound is None else bound["value"]
         of_bound = "-" if cert is None or value is None else f"{100 * cert / value:.1f}"
+        level, why = tier_and_reason(loiter, best and best.ee_bit_per_j, cert, value)
+        gap = spread(group)
         rows.append(
             {
                 "instance": name,
                 **_knobs(group[0].job["scenario"]),
-                "tier": tier(loiter, best and best.ee_bit_per_j, cert, value),
+                "tier": level,
+                "why": why,
                 "bound (Mbit/J)": "-" if value is None else f"{value / 1e6:.3f}",
                 "best known (Mbit/J)": "-" if best is None else f"{best.ee_bit_per_j / 1e6:.3f}",
                 "found by": "-" if best is None else best.label,
                 "loiter/best (%)": _share(loiter, best),
                 "best/bound (%)": of_bound,
+                "spread (%)": "-" if gap is None else f"{100 * gap:.2f}",
             }
         )
     return rows
@@ -123,19 +143,34 @@ def pool_table(rows: list[dict]) -> pd.DataFrame:
 
 
 def tier_table(rows: list[dict]) -> pd.DataFrame:
-    """Instances per family and tier, and in all."""
-    counts: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    """Per family, and in all: instances per tier, the hard ones by the clause that made
+    them hard, the open ones without a feasible run, the spread between the methods
+    (median over the instances with a feasible run, and how many spread more than 5 %)
+    and who found the best run how often."""
+    groups: dict[str, list[dict]] = defaultdict(list)
     for row in rows:
-        counts[row["family"]][row["tier"]] += 1
-        counts["all"][row["tier"]] += 1
-    order = sorted(f for f in counts if f != "all") + ["all"]
-    return pd.DataFrame(
-        [
-            {"family": f, **{t: counts[f][t] for t in ("easy", "hard", "open")}}
-            | {"instances": sum(counts[f].values())}
-            for f in order
-        ]
-    )
+        groups[row["family"]].append(row)
+        groups["all"].append(row)
+    out = []
+    for family in sorted(f for f in groups if f != "all") + ["all"]:
+        group = groups[family]
+        why = Counter(r["why"] for r in group if r["tier"] != "easy")
+        spreads = [float(r["spread (%)"]) for r in group if r["spread (%)"] != "-"]
+        found = Counter(r["found by"] for r in group if r["found by"] != "-")
+        out.append(
+            {
+                "family": family,
+                **{t: sum(r["tier"] == t for r in group) for t in ("easy", "hard", "open")},
+                "instances": len(group),
+                "hard: loiter": why["loiter infeasible"] + why["loiter below the best"],
+                "hard: bound only": why["best below the bound"],
+                "open: none feasible": why["no feasible run"],
+                "median spread (%)": f"{np.median(spreads):.2f}" if spreads else "-",
+                "spread > 5 %": sum(x > 5.0 for x in spreads),
+                "best found by": ", ".join(f"{k} {n}" for k, n in found.most_common()),
+            }
+        )
+    return pd.DataFrame(out)
 
 
 def feature_table(rows: list[dict], records: list[Record]) -> pd.DataFrame:
