@@ -281,9 +281,8 @@ def drift_users(scenario, drifts, users: np.ndarray | None) -> np.ndarray:
     offset (SPEC 11; on top of the walk when users also walk), kept inside the area."""
     p = scenario.params
     t = p.n_slots
-    out = np.broadcast_to(scenario.users, (t, *scenario.users.shape)).copy()
-    if users is not None:
-        out = users.copy()
+    start = scenario.users if users is None else users
+    out = np.broadcast_to(start, (t, *scenario.users.shape)).copy()
     members = hotspot_members(scenario.config)
     for drift in drifts:
         center = scenario.config["users"]["hotspots"][drift.hotspot]["center"]

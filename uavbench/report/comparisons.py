@@ -39,13 +39,20 @@ from .tables import best_known, bound_of, ok_records
 
 
 @functools.cache
+def spec_of(method: str):
+    """The method's :class:`~uavbench.methods.MethodSpec`, or None when this installation
+    does not have it (the report is built from records alone)."""
+    try:
+        return get_method(method)
+    except MethodError:
+        return None
+
+
 def family(method: str) -> str:
     """The family the method's spec names (``MethodSpec.family``); a method this
     installation does not have is a family of its own."""
-    try:
-        return get_method(method).family
-    except MethodError:
-        return method
+    spec = spec_of(method)
+    return method if spec is None else spec.family
 
 
 @dataclass

@@ -29,11 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..registry import MethodError, get_method
 from ..store import problem_key
 from ..tuned import is_tuned
 from . import robustness
-from .comparisons import family
+from .comparisons import family, spec_of
 from .rlstats import probability_of_improvement
 from .tables import bound_of, fmt, mean_ci, ok_records
 
@@ -85,13 +84,6 @@ CONTROLLERS = {
 }
 
 
-def _spec(method: str):
-    try:
-        return get_method(method)
-    except MethodError:
-        return None
-
-
 def describe(label: str, job: dict | None = None) -> str:
     """One line on what the method labelled ``label`` is: :data:`LABEL_DESCRIPTIONS` by
     label, else its method's spec's ``description`` with the variant's settings, else (a
@@ -110,7 +102,7 @@ def describe(label: str, job: dict | None = None) -> str:
         extras.append(CONTROLLERS[job["controller"]])
     if is_tuned(job.get("budget")):
         extras.append("with the settings `tune` found (equal tuning budgets)")
-    spec = _spec(method)
+    spec = spec_of(method)
     if spec is not None:
         return "; ".join([spec.description, *extras])
     return "; ".join([f"a method without a description here (registered as `{method}`)", *extras])
