@@ -83,6 +83,28 @@ def local_ray():
         ray.shutdown()
 
 
+def write_file(root, rel: str, text: str) -> None:
+    """Write ``text`` to ``root / rel``, making its folders (planted test packages)."""
+    path = root / rel
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+
+
+def console_metrics(**kw) -> dict:
+    """A feasible plan's summary metrics as the console reads them, with ``kw`` over them."""
+    base = {
+        "ee": 5.0094e6,
+        "coverage": 1.0,
+        "feasible": True,
+        "valid": True,
+        "safety_violation_pct": 0.0,
+        "safety_violation_slots": 0,
+        "rate_violations": 0,
+        "dynamics_violations": 0,
+    }
+    return {**base, **kw}
+
+
 def hover(scenario, start, power_w=None):
     """A plan that holds ``start`` (M, 2) for the scenario's T slots."""
     t = scenario.params.n_slots

@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from conftest import console_metrics
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -45,34 +46,20 @@ def test_pct_text_never_rounds_to_the_ends(share):
         assert number > 0.0, (share, pct_text(share))
 
 
-def _metrics(**kw):
-    base = {
-        "ee": 5.0094e6,
-        "coverage": 1.0,
-        "feasible": True,
-        "valid": True,
-        "safety_violation_pct": 0.0,
-        "safety_violation_slots": 0,
-        "rate_violations": 0,
-        "dynamics_violations": 0,
-    }
-    return {**base, **kw}
-
-
 def test_an_infeasible_run_says_so_with_why():
     """The issue's case: a record with feasible false, coverage 0.9996, 16 rate violations
     was printed as 'coverage 100.0 %, unsafe slots 0.0 %' with no word of it."""
-    words = result_words(_metrics(feasible=False, coverage=0.9996, rate_violations=16))
+    words = result_words(console_metrics(feasible=False, coverage=0.9996, rate_violations=16))
     assert words == (
         "EE 5.0094 Mbit/J, infeasible (16 rate violations), coverage 99.96 %, unsafe slots 0 %"
     )
-    assert result_words(_metrics()).startswith("EE 5.0094 Mbit/J, feasible, coverage 100 %")
-    invalid = result_words(_metrics(feasible=False, valid=False, dynamics_violations=1))
+    assert result_words(console_metrics()).startswith("EE 5.0094 Mbit/J, feasible, coverage 100 %")
+    invalid = result_words(console_metrics(feasible=False, valid=False, dynamics_violations=1))
     assert "infeasible (1 dynamics violation)" in invalid and invalid.endswith(", INVALID")
 
 
 def test_summary_line_of_a_job_and_of_a_bound():
-    job = {"key": "k", "status": "ok", "wall_s": 1.0, "metrics": _metrics(), "warnings": []}
+    job = {"key": "k", "status": "ok", "wall_s": 1.0, "metrics": console_metrics(), "warnings": []}
     assert summary_line(job) == (
         "done   k: EE 5.0094 Mbit/J, feasible, coverage 100 %, unsafe slots 0 % (1.0 s)"
     )

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import console_metrics
 
 import uavbench as ub
 from uavbench import store
@@ -212,16 +213,7 @@ def test_rate_axis_tick_labels_do_not_overlap(monkeypatch):
 def test_one_unit_for_ee_on_the_console():
     from uavbench.runner import summary_line
 
-    metrics = {
-        "ee": 5.4916e6,
-        "coverage": 1.0,
-        "feasible": True,
-        "valid": True,
-        "safety_violation_pct": 0.0,
-        "safety_violation_slots": 0,
-        "rate_violations": 0,
-        "dynamics_violations": 0,
-    }
+    metrics = console_metrics(ee=5.4916e6)
     job = {"key": "k", "status": "ok", "wall_s": 1.0, "metrics": metrics}
     assert "EE 5.4916 Mbit/J" in summary_line(job)
     bound = {"key": "bounds/paper", "status": "ok", "wall_s": 1.0, "bound": 5.5656e6}

@@ -17,6 +17,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from conftest import write_file as _write
+
 import uavbench
 from uavbench import registry
 
@@ -140,12 +142,6 @@ def test_registry_names_methods_by_string_only():
         v for v in layer_violations(CORE, "uavbench") if v.startswith("uavbench/registry.py:")
     ]
     assert not broken, f"the registry imports a method package: {broken}"
-
-
-def _write(root: Path, rel: str, text: str) -> None:
-    path = root / rel
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
 
 
 def test_checker_catches_planted_violations(tmp_path):

@@ -24,6 +24,8 @@ import re
 import tokenize
 from pathlib import Path
 
+from conftest import write_file as _write
+
 import uavbench
 
 CORE = Path(uavbench.__file__).resolve().parent
@@ -129,12 +131,6 @@ def test_the_scan_reaches_the_package():
     for expected in ("cli.py", "__init__.py", "runner.py", "jobs.py"):
         assert expected in checked, f"uavbench/{expected} was not checked"
     assert any(c.startswith("report/") for c in checked), "uavbench/report/ was not checked"
-
-
-def _write(root: Path, rel: str, text: str) -> None:
-    path = root / rel
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
 
 
 def test_checker_catches_planted_unexplained_imports(tmp_path):
