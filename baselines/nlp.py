@@ -15,8 +15,9 @@ is kept.
 Returns the best plan the evaluator finds feasible (zero dynamics and safety
 violations, no more rate violations than the warm start): the best accepted
 round, or the warm start when it is itself feasible and scores higher, or when
-nothing was accepted. A
-failed solve is recorded in the stats, never raised. Settings:
+nothing was accepted. A start inside a keep-out (a closed-loop re-solve) makes the
+threat rows soft and ranks plans by their depth in the keep-outs first (docs/model.md,
+closed-loop track). A failed solve is recorded in the stats, never raised. Settings:
 :class:`NLPSettings`. The design, its decisions and what limits it at paper
 size are in docs/model.md, "The NLP baseline".
 """
@@ -33,8 +34,8 @@ import numpy as np
 from uavbench.channel import gain_from_sq_distance, rate_bps
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import propulsion_power_w
-from uavbench.evaluator import evaluate
-from uavbench.geometry import hull_vertices
+from uavbench.evaluator import DIST_TOL_M, evaluate
+from uavbench.geometry import hull_vertices, keep_out_depth_m
 from uavbench.mathops import casadi_ops
 from uavbench.methods import (
     MethodSpec,
@@ -72,6 +73,13 @@ REPAIR_STEP_M = 1e-3
 """Largest speed excess per step that is repaired instead of rejected, m."""
 IPOPT_OPTIONS = {"print_level": 0, "sb": "yes"}
 """Fixed IPOPT options; max_iter, tol and max_wall_time come from the settings."""
+SLACK_PENALTY = 10.0
+"""Recovery (a start inside a keep-out, SPEC 11): Mbit/J added to the minimised -EE per
+metre of threat slack per (slot, UAV, threat); the slack s of ``d^2 / R^2 + s >= 1`` is
+about 2 (R - d) / R, so it costs SLACK_PENALTY R s / 2, far above any EE gain of a metre."""
+DEPTH_TOL_M = 1e-6
+"""Recovery: plans whose summed keep-out depths (m x slots) differ by more than this are
+ranked by depth, else by EE."""
 
 
 # --------------------------------------------------------------------------- model
@@ -233,10 +241,52 @@ class BuiltNlp:
     build_s: float
 
 
-def build_nlp(problem: Problem, association: np.ndarray, settings: NLPSettings) -> BuiltNlp:
-    """The whole-horizon NLP of the module docstring under ``association`` (T, K)."""
-    t0 = time.perf_counter()
+def threat_constraints(opti, px, py, problem: Problem, soft: bool):
+    """SPEC 6 threats ``|u - g|^2 / (r + d_safe + margin)^2 >= 1`` on ``opti`` for the
+    positions px, py (T, M) m; with ``soft`` (a recovery) each row gets a slack s >= 0.
+    Returns the slacks' penalty in the objective's unit (0 unless ``soft``)."""
     sc, p = problem.scenario, problem.scenario.params
+    penalty = 0.0
+    for (cx, cy), radius in zip(sc.threat_centers_m, sc.threat_radii_m, strict=True):
+        keep_out = (radius + p.d_safe_m + MARGIN_M) ** 2
+        ratio = ca.vec(((px - cx) ** 2 + (py - cy) ** 2) / keep_out)
+        if soft:
+            slack = opti.variable(ratio.shape[0])
+            opti.subject_to(slack >= 0.0)
+            ratio = ratio + slack
+            penalty = penalty + SLACK_PENALTY * 0.5 * np.sqrt(keep_out) * ca.sum1(slack)
+        opti.subject_to(ratio >= 1.0)
+    return penalty
+
+
+def starts_inside(problem: Problem) -> bool:
+    """A UAV starts inside a keep-out (beyond the evaluator's tolerance): no plan is safe,
+    and the NLP recovers (soft threat rows, plans ranked by depth; docs/model.md)."""
+    return _depth_m(problem, problem.start[None]) > 0.0
+
+
+def _depth_m(problem: Problem, points_m: np.ndarray) -> float:
+    """Summed keep-out depth of ``points_m`` (..., 2), m (x slots for a plan's slots)."""
+    sc = problem.scenario
+    depth = keep_out_depth_m(points_m, sc.threat_centers_m, sc.keep_out_radii_m, DIST_TOL_M)
+    return float(depth.sum())
+
+
+def _ranks_above(met, depth_m: float, other_met, other_depth_m: float) -> bool:
+    """Plan (met, depth) ranks above the other: less keep-out depth (by DEPTH_TOL_M), or
+    about as deep and a higher evaluator EE (without a recovery both depths are 0)."""
+    if depth_m < other_depth_m - DEPTH_TOL_M:
+        return True
+    return depth_m <= other_depth_m + DEPTH_TOL_M and met.ee > other_met.ee
+
+
+def build_nlp(
+    problem: Problem, association: np.ndarray, settings: NLPSettings, soft_threats: bool = False
+) -> BuiltNlp:
+    """The whole-horizon NLP of the module docstring under ``association`` (T, K); with
+    ``soft_threats`` (a recovery) the threat rows are soft (:func:`threat_constraints`)."""
+    t0 = time.perf_counter()
+    p = problem.scenario.params
     t, m = p.n_slots, problem.n_uavs
     model = model_function(problem, association, settings.eps_speed)
     opti = ca.Opti()
@@ -255,9 +305,10 @@ def build_nlp(problem: Problem, association: np.ndarray, settings: NLPSettings) 
         opti.subject_to(ca.vec(ax * ax + ay * ay) / limit**2 <= 1.0)
     px = ca.DM(np.tile(problem.start[:, 0], (t, 1))) + POS_SCALE_M * x  # (T, M) m
     py = ca.DM(np.tile(problem.start[:, 1], (t, 1))) + POS_SCALE_M * y
-    for (cx, cy), radius in zip(sc.threat_centers_m, sc.threat_radii_m, strict=True):
-        keep_out = (radius + p.d_safe_m + MARGIN_M) ** 2
-        opti.subject_to(ca.vec(((px - cx) ** 2 + (py - cy) ** 2) / keep_out) >= 1.0)
+    if soft_threats:  # a recovery: the exact penalty of the threat slacks
+        opti.minimize(objective + threat_constraints(opti, px, py, problem, True))
+    else:
+        threat_constraints(opti, px, py, problem, False)
     for i in range(m):
         for j in range(i + 1, m):
             d2 = (px[:, i] - px[:, j]) ** 2 + (py[:, i] - py[:, j]) ** 2
@@ -386,13 +437,19 @@ class Round:
     """Which start of the multi-start the round belongs to (0: the warm start)."""
 
 
-def _judge(met, warm_met) -> list[str]:
-    """Why an evaluated plan is not feasible by the evaluator's checks (empty: it is)."""
+def _judge(met, warm_met, depth_m: float | None = None, warm_depth_m: float = 0.0) -> list[str]:
+    """Why an evaluated plan is not feasible by the evaluator's checks (empty: it is). In a
+    recovery (``depth_m``, its summed keep-out depth) threat slots are allowed, but no
+    deeper than the warm start's ``warm_depth_m``."""
     reasons = []
     if met.dynamics_violations:
         reasons.append(f"{met.dynamics_violations} dynamics violations")
-    if met.safety_violation_slots:
+    if depth_m is None and met.safety_violation_slots:
         reasons.append(f"{met.safety_violation_slots} safety-violation slots")
+    if depth_m is not None and (met.collision_slots or met.bounds_slots):
+        reasons.append(f"{met.collision_slots} collision, {met.bounds_slots} bounds slots")
+    if depth_m is not None and depth_m > warm_depth_m + DEPTH_TOL_M:
+        reasons.append(f"keep-out depth {depth_m:.6g} m, deeper than the warm start's")
     if met.rate_violations > warm_met.rate_violations:
         reasons.append(
             f"{met.rate_violations} rate-violating user-slots, more than the "
@@ -402,12 +459,20 @@ def _judge(met, warm_met) -> list[str]:
 
 
 def run_round(
-    problem: Problem, association: np.ndarray, init, settings: NLPSettings, warm_met, changed: int
+    problem: Problem,
+    association: np.ndarray,
+    init,
+    settings: NLPSettings,
+    warm_met,
+    changed: int,
+    warm_depth_m: float | None = None,
 ):
     """Build and solve the NLP under ``association`` from ``init``; repair and judge its
-    iterate. Returns the :class:`Round`, and the plan with its evaluator metrics when the
-    round is accepted (else None, None)."""
-    nlp = build_nlp(problem, association, settings)
+    iterate (``warm_depth_m``: a recovery, the warm start's keep-out depth). Returns the
+    :class:`Round`, and the plan with its evaluator metrics when the round is accepted
+    (else None, None)."""
+    recovering = warm_depth_m is not None
+    nlp = build_nlp(problem, association, settings, soft_threats=recovering)
     res = solve_nlp(nlp, init)
     rnd = Round(
         res["return_status"],
@@ -426,7 +491,8 @@ def run_round(
     met = evaluate(problem.scenario, plan)
     rnd.internal_ee = float(np.asarray(nlp.model.slot_ee(*plan_to_scaled(problem, plan))).mean())
     rnd.evaluator_ee = float(met.ee)
-    reasons = _judge(met, warm_met)
+    depth = _depth_m(problem, plan.positions[1:]) if recovering else None
+    reasons = _judge(met, warm_met, depth, warm_depth_m or 0.0)
     rnd.accepted, rnd.rejected_because = not reasons, "; ".join(reasons)
     return (rnd, plan, met) if rnd.accepted else (rnd, None, None)
 
@@ -442,27 +508,32 @@ def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
         return solve_nlp_blocks(problem, settings, seed)
     warm = warm_plan(problem, settings.warm_start)
     warm_met = evaluate(problem.scenario, warm)
+    recovering = starts_inside(problem)
+    warm_depth = _depth_m(problem, warm.positions[1:]) if recovering else None
     rounds, best = [], None
     bar = progress_bar(settings.outer_rounds * settings.n_starts, "nlp (IPOPT solves)", "rounds")
     for k, start_plan in enumerate(multi_starts(problem, warm, settings.n_starts, seed)):
         association, init = fixed_association(problem), plan_to_scaled(problem, start_plan)
         changed = 0
         for _ in range(settings.outer_rounds):
-            rnd, plan, met = run_round(problem, association, init, settings, warm_met, changed)
+            rnd, plan, met = run_round(
+                problem, association, init, settings, warm_met, changed, warm_depth
+            )
             rnd.start = k
             rounds.append(rnd)
             bar.update()
             if plan is None:
                 break  # an infeasible plan is no basis for the next association
-            if best is None or met.ee > best[1].ee:
-                best = (len(rounds) - 1, met, plan)
+            depth = _depth_m(problem, plan.positions[1:]) if recovering else 0.0
+            if best is None or _ranks_above(met, depth, best[1], best[3]):
+                best = (len(rounds) - 1, met, plan, depth)
             new_association = np.asarray(met.association)
             changed = int((new_association != association).sum())
             if changed == 0:
                 break
             association, init = new_association, plan_to_scaled(problem, plan)
     bar.close()
-    return _solution(problem, settings, warm, warm_met, rounds, best)
+    return _solution(problem, settings, (warm, warm_met, warm_depth), rounds, best)
 
 
 def multi_starts(problem: Problem, warm: Plan, n_starts: int, seed: int) -> list[Plan]:
@@ -480,14 +551,17 @@ def multi_starts(problem: Problem, warm: Plan, n_starts: int, seed: int) -> list
     return starts
 
 
-def _solution(problem, settings, warm, warm_met, rounds: list[Round], best) -> Solution:
+def _solution(problem, settings, warm_start, rounds: list[Round], best) -> Solution:
     """The returned plan (the best accepted round, or the warm start when it is feasible
-    and scores higher, or when nothing was accepted) and the stats of the module
-    docstring."""
-    warm_ok = not _judge(warm_met, warm_met)  # a receding-horizon start may be unsafe
-    beats_warm = best is not None and (best[1].ee > warm_met.ee or not warm_ok)
+    and ranks higher, or when nothing was accepted) and the stats of the module
+    docstring. ``warm_start``: the warm plan, its metrics and (a recovery) its depth."""
+    warm, warm_met, warm_depth = warm_start
+    warm_ok = not _judge(warm_met, warm_met, warm_depth, warm_depth or 0.0)  # may be unsafe
+    beats_warm = best is not None and (
+        _ranks_above(best[1], best[3], warm_met, warm_depth or 0.0) or not warm_ok
+    )
     if beats_warm:
-        r, _, plan = best
+        r, _, plan, _ = best
         chosen, kept = f"round {r + 1}", rounds[r]
         objective, model_ee, fixes = kept.objective, kept.internal_ee, kept.repairs
     else:
@@ -516,6 +590,8 @@ def _solution(problem, settings, warm, warm_met, rounds: list[Round], best) -> S
         "repairs": {"power_clipped": 0, "steps_scaled": 0, **fixes},
         "rounds": [asdict(x) for x in rounds],
     }
+    if warm_depth is not None:  # a recovery: how deep in the keep-outs the plan still is
+        stats["keep_out_depth_m"] = _depth_m(problem, plan.positions[1:])
     return Solution(plan, stats, offline_s=build_s, online_s=stats["solve_s"], op_counts=ops)
 
 

@@ -73,7 +73,7 @@ import numpy as np
 from uavbench.baselines.pso_kernel import swarm_rewards
 from uavbench.closedloop import FLOP_PER_LINK, Command
 from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, score_slots
-from uavbench.geometry import decode_actions
+from uavbench.geometry import decode_actions, keep_out_depth_m
 from uavbench.methods import (
     LINK_EVALS_LIMIT,
     Dims,
@@ -103,6 +103,11 @@ is kept for the tests and the benchmark that compare them."""
 BAD_COST = 1e6
 """Stand-in for a non-finite cost (never seen: the evaluator is finite on finite
 input); counted in the stats as ``nonfinite_costs``."""
+DEPTH_PENALTY = 10.0
+"""Closed loop, a UAV measured inside a keep-out (SPEC 11 recovery): cost per metre of
+keep-out depth of the particle's fleet (reward units; eq. 22's flat safety term gives
+every move out of the disc the same price, so the swarm would not fly out). 3 m of
+depth are 30, above any EE, coverage or safety difference of one slot."""
 
 
 # --------------------------------------------------------------------------- settings
@@ -239,6 +244,9 @@ class SlotObjective:
         (a one-slot :class:`~uavbench.sim.SlotWorld`); None: the scenario's."""
         self.calls = self.evals = self.nonfinite = 0
         self.seconds = 0.0
+        self.depth_penalty = 0.0
+        """Cost per metre of the particles' keep-out depth (:data:`DEPTH_PENALTY` while
+        a UAV is inside a keep-out in closed loop; else 0: the cost is eq. 22's)."""
 
     def __enter__(self) -> SlotObjective:
         return self
@@ -282,12 +290,22 @@ class SlotObjective:
             return np.concatenate([score(part) for part in parts])
         return np.concatenate(list(self._pool.map(score, parts)))
 
+    def depth_m(self, positions: np.ndarray) -> np.ndarray:
+        """(N,) summed keep-out depth of N fleets (N, M, 2) m in the threats of
+        ``world`` (or the scenario's), m."""
+        w, sc = self.world, self.scenario
+        centres = sc.threat_centers_m if w is None else w.threat_centers_m
+        keep_out = sc.keep_out_radii_m if w is None else w.keep_out_m
+        return keep_out_depth_m(positions, centres, keep_out, DIST_TOL_M).sum(axis=-1)
+
     def __call__(
         self, x: np.ndarray, prev_m: np.ndarray, prev_move_m: np.ndarray | None = None
     ) -> np.ndarray:
         t0 = time.perf_counter()
         positions, power = self.decode(x, prev_m, prev_move_m)
         cost = -self.rewards(positions, prev_m, power)
+        if self.depth_penalty:  # recovering: the deeper, the dearer
+            cost = cost + self.depth_penalty * self.depth_m(positions)
         bad = ~np.isfinite(cost)
         if bad.any():  # never hand pyswarms a NaN: it would poison pbest / gbest
             self.nonfinite += int(bad.sum())
@@ -470,7 +488,9 @@ class ReplanController:
     hold times. The swarm plans from the measured q_(slot-1), not from where the fleet
     will be when the command takes effect (``obs.effect_slot``): it does not predict the
     flight of the command still being flown, as a certainty-equivalent controller that
-    knows no motion model of its own would not. ``last_flops``: the decision's particle
+    knows no motion model of its own would not. While a UAV is measured inside a keep-out
+    the swarm's cost adds :data:`DEPTH_PENALTY` per metre of keep-out depth (a recovery,
+    SPEC 11; docs/model.md), so it flies out. ``last_flops``: the decision's particle
     evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
 
     scenario: object
@@ -497,6 +517,8 @@ class ReplanController:
             keep_out_m=obs.keep_out_m,
             threat_active=np.ones((1, n_threats), dtype=bool),
         )
+        inside = obj.depth_m(obs.positions_m[None])[0] > 0.0
+        obj.depth_penalty = DEPTH_PENALTY if inside else 0.0  # recovery (class docstring)
         init = initial_swarm(
             self._rng, self.settings.n_particles, m, self.optimise_power, self._previous
         )

@@ -16,7 +16,10 @@ The exact fixed-association model (:class:`Fleet`, the EE, the bounds' per-itera
 and the power block are in ``baselines/sca_model.py`` and re-exported here.
 
 A step is accepted when the evaluator finds the plan valid and safe and its
-fixed-association EE did not drop (else the trust region halves). Solver
+fixed-association EE did not drop (else the trust region halves). From a start inside a
+keep-out (a closed-loop re-solve; no plan is safe) the threat rows get slacks under an
+exact penalty and a step is accepted when it leaves the plan less deep in the keep-outs
+(or as deep, with the EE test) (:func:`starts_inside`, docs/model.md). Solver
 failures end the loop and are recorded, never raised; the last accepted
 iterate (or the warm start) is returned. Settings: :class:`SCASettings`. The
 bounds, their proofs and what limits the convergence are in docs/model.md,
@@ -50,6 +53,8 @@ from uavbench.baselines.sca_model import (
 )
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import blade_power_w, parasite_coefficient
+from uavbench.evaluator import DIST_TOL_M
+from uavbench.geometry import keep_out_depth_m
 from uavbench.methods import (
     MethodSpec,
     Problem,
@@ -71,6 +76,13 @@ OBJECTIVE_SCALE = 100.0
 by ~1e-4 relative, and without the factor Clarabel stalls on its dual residual."""
 SPEED_MARGIN_M = 1e-3
 """Steps are capped at V_max dt minus this, m."""
+SLACK_PENALTY = 10.0
+"""Recovery (a start inside a keep-out, SPEC 11): Mbit/J taken off the surrogate EE per
+metre of threat slack per (slot, UAV, threat), far above any EE gain of a metre, so the
+slack is 0 wherever the step can meet the linearised threat row."""
+DEPTH_TOL_M = 1e-6
+"""Recovery: a step that takes the plan's summed keep-out depth down by more than this
+(m x slots) is progress whatever its EE; within it, the EE decides."""
 
 
 def hull_cones(cap, px, py, hull_points: list[np.ndarray]) -> tuple[list, list]:
@@ -135,8 +147,9 @@ class PositionSubproblem:
     parameters of their own.
     """
 
-    def __init__(self, fleet: Fleet, rate_mode: str):
+    def __init__(self, fleet: Fleet, rate_mode: str, soft_threats: bool = False):
         self.fleet, self.rate_mode, self.par = fleet, rate_mode, {}
+        self.soft_threats, self.slacks = soft_threats, []
         v = self._variables()
         soc_t, soc_x = self._cones(v)
         cons = [
@@ -148,9 +161,10 @@ class PositionSubproblem:
             ),  # |delta|^2 <= sq
             *self._linear_constraints(v),
         ]
-        self.problem = cp.Problem(
-            cp.Maximize(OBJECTIVE_SCALE * (self._objective(v) + self._param("obj_c", ()))), cons
-        )
+        objective = self._objective(v) + self._param("obj_c", ())
+        if self.slacks:  # recovery: the exact penalty of the threat slacks
+            objective = objective - SLACK_PENALTY * cp.sum(cp.hstack(self.slacks))
+        self.problem = cp.Problem(cp.Maximize(OBJECTIVE_SCALE * objective), cons)
         self.dx, self.dy = v.dx, v.dy
         self.compile_s: float | None = None
         """cvxpy's compile time of the first solve (later solves only re-parametrise), s."""
@@ -241,14 +255,16 @@ class PositionSubproblem:
 
     def _linear_constraints(self, v) -> list:
         """Speed cap, area, and the linearised threat and separation constraints
-        ``(u_i - g)^T delta >= (r^2 - |u_i - g|^2) / 2`` (inner approximations)."""
+        ``(u_i - g)^T delta >= (r^2 - |u_i - g|^2) / 2`` (inner approximations). With
+        ``soft_threats`` each threat row gets ``r s``, s >= 0 (T, M) m, in ``slacks``."""
         f, p = self.fleet, self.fleet.params
         cons = speed_and_area(v.step, v.ux + v.dx, v.uy + v.dy, p)
-        for i, (gx, gy) in enumerate(f.threats):
-            cons.append(
-                cp.multiply(v.ux - gx, v.dx) + cp.multiply(v.uy - gy, v.dy)
-                >= self._param(f"thr_c{i}", (f.T, f.M))
-            )
+        for i, ((gx, gy), r) in enumerate(zip(f.threats, f.threat_radii_m, strict=True)):
+            row = cp.multiply(v.ux - gx, v.dx) + cp.multiply(v.uy - gy, v.dy)
+            if self.soft_threats:
+                self.slacks.append(cp.Variable((f.T, f.M), nonneg=True, name=f"thr_s{i}"))
+                row = row + float(r) * self.slacks[-1]
+            cons.append(row >= self._param(f"thr_c{i}", (f.T, f.M)))
         self.pairs = [(i, j) for i in range(f.M) for j in range(i + 1, f.M)]
         for i, j in self.pairs:
             cons.append(
@@ -343,12 +359,15 @@ class PositionSubproblem:
 class Iterate:
     """A point of the SCA: positions (T+1, M, 2) m, tx_power_w (T, M) W, its
     fixed-association EE, bit/J, and whether the evaluator finds it feasible (the warm
-    start may not be: a receding-horizon solve starts from a measured position)."""
+    start may not be: a receding-horizon solve starts from a measured position). In a
+    recovery (:func:`starts_inside`) feasible leaves the threats out and ``depth_m``, the
+    summed keep-out depth of slots 1..T (m x slots), judges them; else it is 0."""
 
     positions: np.ndarray
     tx_power_w: np.ndarray
     ee: float
     feasible: bool = True
+    depth_m: float = 0.0
 
 
 @dataclass
@@ -372,15 +391,32 @@ class Iteration:
     accepted: bool | None = None
 
 
-def warm_iterate(problem: Problem, fleet: Fleet, warm_start: str, mode: str):
+def warm_iterate(
+    problem: Problem, fleet: Fleet, warm_start: str, mode: str, recovering: bool = False
+):
     """The first iterate, the warm start: its fixed-association EE and whether the
-    evaluator finds it feasible in rate ``mode``; and the warm start's metrics."""
+    evaluator finds it feasible in rate ``mode`` (threats judged by depth when
+    ``recovering``); and the warm start's metrics."""
     warm = warm_plan(problem, warm_start)
     ee, _, rates, _ = fixed_association_ee(fleet, warm.positions, warm.tx_power_w)
     metrics = ub.evaluate(problem.scenario, warm)
     viol = int((rates < fleet.params.r_min_bps).sum())
-    feasible = _feasible(metrics, viol, mode)
-    return Iterate(warm.positions.copy(), warm.tx_power_w.copy(), ee, feasible), metrics
+    feasible = _feasible(metrics, viol, mode, recovering)
+    depth = plan_depth_m(fleet, warm.positions) if recovering else 0.0
+    return Iterate(warm.positions.copy(), warm.tx_power_w.copy(), ee, feasible, depth), metrics
+
+
+def starts_inside(fleet: Fleet) -> bool:
+    """A UAV starts inside a keep-out (beyond the evaluator's tolerance): no plan is safe,
+    and the SCA recovers (soft threat rows, progress by depth; docs/model.md)."""
+    depth = keep_out_depth_m(fleet.start, fleet.threats, fleet.threat_radii_m, DIST_TOL_M)
+    return bool(depth.sum() > 0.0)
+
+
+def plan_depth_m(fleet: Fleet, positions: np.ndarray) -> float:
+    """Summed keep-out depth of slots 1..T of ``positions`` (T+1, M, 2), m x slots."""
+    depth = keep_out_depth_m(positions[1:], fleet.threats, fleet.threat_radii_m, DIST_TOL_M)
+    return float(depth.sum())
 
 
 def improves(ee_new: float, cur: Iterate) -> bool:
@@ -389,10 +425,23 @@ def improves(ee_new: float, cur: Iterate) -> bool:
     return ee_new >= cur.ee * (1.0 - 1e-9) or not cur.feasible
 
 
-def _feasible(metrics, rate_viol: int, mode: str) -> bool:
-    """Valid and safe per the evaluator; with hard rate constraints also R_min everywhere."""
+def progresses(ee_new: float, depth_m: float, cur: Iterate) -> bool:
+    """:func:`improves`, or in a recovery a step deeper out of the keep-outs: less depth
+    than the iterate's (by DEPTH_TOL_M) whatever the EE, the EE's test at equal depth."""
+    if depth_m < cur.depth_m - DEPTH_TOL_M:
+        return True
+    return depth_m <= cur.depth_m + DEPTH_TOL_M and improves(ee_new, cur)
+
+
+def _feasible(metrics, rate_viol: int, mode: str, recovering: bool = False) -> bool:
+    """Valid and safe per the evaluator; with hard rate constraints also R_min everywhere.
+    ``recovering``: threat violations are left to the depth (collisions and bounds count)."""
     rate_ok = mode != "hard" or rate_viol == 0
-    return metrics.dynamics_violations == 0 and metrics.safety_violation_slots == 0 and rate_ok
+    if recovering:
+        safe = metrics.collision_slots == 0 and metrics.bounds_slots == 0
+    else:
+        safe = metrics.safety_violation_slots == 0
+    return metrics.dynamics_violations == 0 and safe and rate_ok
 
 
 def sca_iteration(
@@ -422,10 +471,11 @@ def sca_iteration(
     metrics = ub.evaluate(problem.scenario, ub.Plan(positions=new_pos, tx_power_w=new_pw))
     rate_viol = int((rates < fleet.params.r_min_bps).sum())
     rec.ee_fixed, rec.ee_eval = ee_new, float(metrics.ee)
-    feasible = _feasible(metrics, rate_viol, mode)
-    rec.accepted = bool(improves(ee_new, cur) and power_ok and feasible)
+    feasible = _feasible(metrics, rate_viol, mode, sub.soft_threats)
+    depth = plan_depth_m(fleet, new_pos) if sub.soft_threats else 0.0
+    rec.accepted = bool(progresses(ee_new, depth, cur) and power_ok and feasible)
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
-    return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure
+    return rec, Iterate(new_pos, new_pw, ee_new, feasible, depth), failure
 
 
 def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
@@ -438,9 +488,10 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
 
         return solve_blocks(problem, settings, seed)
     fleet = Fleet.from_problem(problem)
-    cur, warm_metrics = warm_iterate(problem, fleet, settings.warm_start, settings.rate_constraints)
+    mode, recovering = settings.rate_constraints, starts_inside(fleet)
+    cur, warm_metrics = warm_iterate(problem, fleet, settings.warm_start, mode, recovering)
     t0 = time.perf_counter()
-    sub = PositionSubproblem(fleet, settings.rate_constraints)
+    sub = PositionSubproblem(fleet, mode, soft_threats=recovering)
     build_s = time.perf_counter() - t0
     log: list[Iteration] = []
     status, rho = "max_iters", settings.trust_region_m
@@ -456,8 +507,9 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
             rho *= 0.5
             continue
         gain = (new.ee - cur.ee) / cur.ee
+        out_m = cur.depth_m - new.depth_m  # 0 unless recovering
         was_feasible, cur = cur.feasible, new
-        if was_feasible and gain < settings.tol:  # a step out of infeasibility goes on
+        if was_feasible and gain < settings.tol and out_m <= DEPTH_TOL_M:  # out: go on
             status = "converged"
             break
     bar.close()
@@ -505,6 +557,8 @@ def _solution(
         "hull_vertices": [len(h) for h in fleet.hulls],
         "sca": hist,
     }
+    if sub.soft_threats:  # a recovery: how deep in the keep-outs the plan still is
+        stats["keep_out_depth_m"] = best.depth_m
     ops = {
         "sca_iterations": len(log),
         "clarabel_solves": len(log),

@@ -142,7 +142,8 @@ def test_any_knobs_in_range_give_a_loadable_instance_or_a_refusal(knobs, seed):
     sc = build_scenario(yaml.safe_load(text))
     assert sc.n_users == knobs["users"] and len(sc.threats) == knobs["threats"]
     resolved = gen.resolve_knobs("static", knobs)
-    assert raw["generator"]["knobs"] == {n: v for n, v in resolved.items() if n not in gen.V2_KNOBS}
+    later = {*gen.V2_KNOBS, *gen.V3_KNOBS}
+    assert raw["generator"]["knobs"] == {n: v for n, v in resolved.items() if n not in later}
     assert text == gen.instance_text(gen.generate("static", seed, knobs))
 
 

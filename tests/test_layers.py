@@ -187,8 +187,8 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "reference", "scenario", "sim", "subproblems",
     ),
     "evaluator": (
-        "bounds", "env", "env_world", "evaluator", "generator", "pool", "problems", "references",
-        "slot_relaxation", "trajectories",
+        "bounds", "env", "env_world", "evaluator", "failure", "generator", "pool",
+        "problems", "realised_bound", "references", "slot_relaxation", "trajectories",
     ),
     "methods": ("closedloop", "methods", "plancache"),
     "store": ("freshness", "jobs", "labels", "store", "tuned"),

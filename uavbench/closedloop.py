@@ -53,7 +53,8 @@ import numpy as np
 
 from .channel import gain_from_sq_distance
 from .disturbances import NO_DISTURBANCES
-from .evaluator import Metrics, evaluate
+from .evaluator import DIST_TOL_M, Metrics, evaluate
+from .geometry import keep_out_depth_m
 from .methods import check_memory, make_problem
 from .plan import Plan
 from .plancache import solve_once
@@ -87,11 +88,12 @@ class Observation:
     last_air_move_m: np.ndarray | None
     """(M, 2) the air move flown in the last slot (its own last command), m; None at t = 0."""
     users_m: np.ndarray
-    """(K, 2) user positions at q_(slot-1)'s time, m."""
+    """(K, 2) user positions at q_(slot-1)'s time, m (with a sensing radius, SPEC 11, only
+    the K' users in sight, in the scenario's order: :func:`sensed`)."""
     active: np.ndarray | None
     """(K,) users switched on (None: all)."""
     threat_centers_m: np.ndarray
-    """(N, 2) threats in force in ``slot``, m."""
+    """(N, 2) threats in force in ``slot`` (with a sensing radius, those in sight), m."""
     keep_out_m: np.ndarray
     """(N,) their keep-out radii r + d_safe, m."""
     effect_slot: int = 0
@@ -100,6 +102,9 @@ class Observation:
     hold_slots: int = 1
     """How many slots the command is then held: d, or 2d - 1 for the pre-flight
     decision that is made again once d is known (the module docstring)."""
+    alive_uavs: np.ndarray | None = None
+    """(M,) bool, the UAVs up in ``slot`` (SPEC 11: a failed UAV's commands are ignored
+    from its failure slot on); None: every UAV."""
 
     @property
     def flown_from(self) -> int:
@@ -166,14 +171,17 @@ class ReplayController(TrackController):
 class MpcController:
     """Receding-horizon re-solves of a whole-horizon method (NLP, SCA).
 
-    Every ``every`` slots, and whenever the threats in force change (a pop-up threat),
-    it solves a ``horizon``-slot problem from the measured positions, with the users and
-    threats of the moment (held fixed over the horizon: no prediction) and the
-    association of the strongest signal at P_max, warm-started from the rest of the
-    previous solution (padded with hovering); between re-solves it flies that solution's
-    moves. Under a decision delay the command is the solution's mean move over the slots
-    it is held, from the slot it takes effect (:class:`Observation`). ``solve_times_s``
-    records every solve; ``flops_of(op_counts, links)`` counts a solve's FLOPs.
+    Every ``every`` slots, whenever the threats in force change (a pop-up threat; a
+    moving or growing one, SPEC 11, changes centre or radius every slot) and in every
+    slot in which a UAV is measured inside a keep-out (the solvers then recover:
+    docs/model.md, closed-loop track), it solves a ``horizon``-slot problem from the
+    measured positions, with the users and threats of the moment (held fixed over the
+    horizon: no prediction) and the association of the strongest signal at P_max,
+    warm-started from the rest of the previous solution (padded with hovering); between
+    re-solves it flies that solution's moves. Under a decision delay the command is the
+    solution's mean move over the slots it is held, from the slot it takes effect
+    (:class:`Observation`). ``solve_times_s`` records every solve; ``flops_of(op_counts,
+    links)`` counts a solve's FLOPs.
     """
 
     solve: object
@@ -188,16 +196,17 @@ class MpcController:
     statuses: list = field(default_factory=list)
     _plan: Plan | None = None
     _solved_at: int = 0
-    _threats: int = 0
+    _threats: tuple | None = None
+    """(centres, keep-out radii) of the threats the last solve knew."""
 
     def reset(self, obs: Observation) -> None:
-        self._plan, self._solved_at, self._threats = None, 0, 0
+        self._plan, self._solved_at, self._threats = None, 0, None
         self.solve_times_s, self.statuses = [], []
 
     def act(self, obs: Observation) -> Command:
         self.last_flops = 0.0
-        new_threat = len(obs.keep_out_m) != self._threats
-        if self._plan is None or obs.slot - self._solved_at >= self.every or new_threat:
+        due = self._plan is None or obs.slot - self._solved_at >= self.every
+        if due or self._threats_changed(obs) or self._inside(obs):
             self._resolve(obs)
         i = min(obs.flown_from - self._solved_at, self.horizon - 1)
         end = min(i + obs.hold_slots, self.horizon)
@@ -219,7 +228,21 @@ class MpcController:
         links = self.horizon * sub.n_uavs * sub.scenario.n_users
         self.last_flops = float(self.flops_of(solution.op_counts, links))
         self._plan, self._solved_at = solution.plan, obs.slot
-        self._threats = len(obs.keep_out_m)
+        self._threats = (obs.threat_centers_m.copy(), obs.keep_out_m.copy())
+
+    def _threats_changed(self, obs: Observation) -> bool:
+        """The threats in force differ from the last solve's (number, centres or radii)."""
+        if self._threats is None:
+            return True
+        centres, keep_out = self._threats
+        same = np.array_equal(centres, obs.threat_centers_m)
+        return not (same and np.array_equal(keep_out, obs.keep_out_m))
+
+    @staticmethod
+    def _inside(obs: Observation) -> bool:
+        """A UAV is measured inside a keep-out (beyond the evaluator's tolerance)."""
+        depth = keep_out_depth_m(obs.positions_m, obs.threat_centers_m, obs.keep_out_m, DIST_TOL_M)
+        return bool(depth.any())
 
     def _warm_start(self, obs: Observation) -> Plan | None:
         """The rest of the last solution from the measured positions, padded by hovering
@@ -289,20 +312,52 @@ def observe(
     hold: int | None = None,
 ) -> Observation:
     """The :class:`Observation` of state q_t (deciding for slot t + 1), whose command is
-    flown from slot t + ``delay`` for ``hold`` slots (default ``delay``)."""
+    flown from slot t + ``delay`` for ``hold`` slots (default ``delay``). A failure of
+    slot t + 1 or earlier is known (``alive_uavs``); with a sensing radius (SPEC 11) only
+    what :func:`sensed` leaves is seen."""
     measured = positions[t] if world.gps_noise_m is None else positions[t] + world.gps_noise_m[t]
     centers, keep_out = world.threats_at(t + 1)
+    users = scenario.users if t == 0 else world.users_at(scenario, t)
+    active = world.active_at(max(t, 1))
+    alive = None if world.alive_uavs is None else world.alive_uavs[min(t, world.n_slots - 1)]
+    sensing = scenario.disturbances.sensing
+    if sensing is not None:
+        seers = measured if alive is None else measured[alive]
+        d_safe = scenario.params.d_safe_m
+        view = sensed(sensing.radius_m, d_safe, seers, measured, users, active, centers, keep_out)
+        users, active, centers, keep_out = view
     return Observation(
         slot=t + 1,
         positions_m=measured,
         last_air_move_m=last_move,
-        users_m=scenario.users if t == 0 else world.users_at(scenario, t),
-        active=world.active_at(max(t, 1)),
+        users_m=users,
+        active=active,
         threat_centers_m=centers,
         keep_out_m=keep_out,
         effect_slot=t + delay,
         hold_slots=delay if hold is None else hold,
+        alive_uavs=alive,
     )
+
+
+def sensed(radius_m, d_safe_m, seers_m, measured_m, users_m, active, centers_m, keep_out_m):
+    """What a fleet with sensing radius rho sees (SPEC 11): the users within ``radius_m``
+    (horizontal) of a live UAV's measured position ``seers_m`` (M', 2), with their
+    activity, and the threats whose zone (keep-out less ``d_safe_m``) comes within rho of
+    one. Returns (users (K', 2), active (K',) or None, centres, keep-out radii). When no
+    user is in sight the view holds one inactive placeholder user below the first live
+    UAV (below UAV 0 when none is up), so every controller gets a well-formed problem
+    without learning where any user is."""
+    seers = np.asarray(seers_m, dtype=np.float64)
+    near = np.linalg.norm(users_m[:, None, :] - seers[None], axis=-1) <= radius_m  # (K, M')
+    seen = near.any(axis=1)
+    if seen.any():
+        users, active = users_m[seen], None if active is None else active[seen]
+    else:
+        users, active = (seers if len(seers) else measured_m)[:1].copy(), np.zeros(1, bool)
+    gap = np.linalg.norm(centers_m[:, None, :] - seers[None], axis=-1)  # (N, M')
+    close = (gap <= (keep_out_m - d_safe_m + radius_m)[:, None]).any(axis=1)
+    return users, active, centers_m[close], keep_out_m[close]
 
 
 def check_command(cmd, n_uavs: int, p_max_w: float) -> tuple[np.ndarray, np.ndarray]:
@@ -338,7 +393,9 @@ class Rollout:
 def rollout(scenario, controller: Controller, start_m, seed: int, world=None) -> Rollout:
     """Fly ``controller`` from ``start_m`` (M, 2) through ``world`` (default: the
     scenario's world for ``seed``), with the decision timing of the module docstring. The
-    realised plan carries the world's seed (``Plan.world_seed``; None for a calm world)."""
+    realised plan carries the world's seed (``Plan.world_seed``; None for a calm world).
+    A failed UAV (SPEC 11) lands where it is: from its failure slot on it stays at its
+    last position and transmits nothing, whatever it is commanded."""
     p = scenario.params
     start = np.asarray(start_m, dtype=np.float64)
     m, t_slots = start.shape[0], p.n_slots
@@ -371,6 +428,9 @@ def rollout(scenario, controller: Controller, start_m, seed: int, world=None) ->
         wind = None if world.wind_mps is None else world.wind_mps[s - 1]
         positions[s], last_move = fly(positions[s - 1], command[0], wind, p, last_move)
         power[s - 1] = command[1]
+        if world.alive_uavs is not None:  # SPEC 11: a failed UAV lands where it is
+            down = ~world.alive_uavs[s - 1]
+            positions[s, down], last_move[down], power[s - 1, down] = positions[s - 1, down], 0, 0
         bar.update()
     bar.close()
     plan = Plan(positions, power, world_seed=world.seed)  # the world it flew (SPEC 10)

@@ -43,19 +43,24 @@ def result_words(metrics: dict) -> str:
 
 
 def _infeasible_why(m: dict) -> str:
-    """What makes a plan infeasible, as counts: rate violations (user-slots), unsafe slots
-    (the avoidable ones, SPEC 11), dynamics violations (UAV-slots)."""
+    """What makes a plan infeasible, as counts: rate violations (user-slots) and unsafe
+    slots (the avoidable ones of each, SPEC 11), dynamics violations (UAV-slots)."""
     parts = []
     avoidable = int(m.get("safety_violation_slots") or 0) - int(m.get("unavoidable_slots") or 0)
+    excused = int(m.get("unavoidable_rate_violations") or 0)
+    counts = {
+        "rate_violations": int(m.get("rate_violations") or 0) - excused,
+        "avoidable_slots": avoidable,
+    }
     for key, noun in (
-        ("rate_violations", "rate violation"),
+        ("rate_violations", "avoidable rate violation" if excused else "rate violation"),
         (
             "avoidable_slots",
             "avoidable unsafe slot" if m.get("unavoidable_slots") else "unsafe slot",
         ),
         ("dynamics_violations", "dynamics violation"),
     ):
-        n = avoidable if key == "avoidable_slots" else int(m.get(key) or 0)
+        n = counts[key] if key in counts else int(m.get(key) or 0)
         if n:
             parts.append(f"{n} {noun}{'' if n == 1 else 's'}")
     return ", ".join(parts)
@@ -71,7 +76,11 @@ _UNITS = {
     "max_heading_change_deg": lambda v: f"{v:.6g} deg",
 }
 _PER_UAV = ("speed_violations", "power_violations", "accel_violations", "dynamics_violations")
-_COUNTED = {"rate_violations": "user-slots", **dict.fromkeys(_PER_UAV, "UAV-slots")}
+_COUNTED = {
+    "rate_violations": "user-slots",
+    "unavoidable_rate_violations": "user-slots",
+    **dict.fromkeys(_PER_UAV, "UAV-slots"),
+}
 
 
 def metric_texts(metrics: dict) -> dict:

@@ -12,6 +12,8 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
       moving_threat: {center: [2000, 800], radius_m: 100, slot: 1, velocity_mps: [2, 0],
                       growth_mps: 5}             # SPEC 11: a zone that moves and grows
       compute: {preset: stm32h7}                 # or {flops_per_s: 1.0e9}
+      failure: {uav: 1, slot: 30}                # SPEC 11; or a list of such mappings
+      sensing: {radius_m: 600}                   # SPEC 11: what the controllers observe
 
 * **wind**: mean vector plus Ornstein-Uhlenbeck gusts per axis (stationary std
   ``gust_sigma_mps``, time constant ``gust_tau_s``), constant within a slot. A UAV
@@ -44,6 +46,14 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
   ``ceil(share n_h)`` users of the hotspot arrive at ``slot`` (absent before) or leave
   then (``arrive: false``, absent from it on); an absent user counts in neither the rate
   constraint nor the sum rate, like a switched-off one.
+* **failure** (SPEC 11): UAV ``uav`` (0-based) fails at slot ``slot`` (2..T) and stays
+  down: from then on it serves no one, draws no power and is out of every check
+  (:mod:`uavbench.failure`); a list fails several UAVs, each once. The UAV index is checked
+  against ``uavs.count`` (or ``uavs.max`` for an ``auto`` fleet) at load and against the
+  run's fleet when the world is made.
+* **sensing** (SPEC 11): a controller observes only the users and threats within
+  ``radius_m`` of some live UAV's measured position (:func:`uavbench.closedloop.observe`);
+  like GPS noise it changes what controllers see, never the world scored.
 * **compute**: the onboard processor's rate, FLOP/s; a method's measured operations
   per decision become a decision delay ``d = ceil(ops / (rate x slot_s))`` slots
   (:func:`uavbench.closedloop.decision_delay`). Presets (:data:`COMPUTE_PRESETS`) are
@@ -53,7 +63,7 @@ perfectly known world and every result is bit-for-bit that of SPEC 1-9. ::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -174,6 +184,24 @@ class Burst:
 
 
 @dataclass(frozen=True)
+class Failure:
+    """UAV ``uav`` fails at slot ``slot`` and stays down (SPEC 11)."""
+
+    uav: int
+    """0-based index of the failing UAV."""
+    slot: int
+    """First slot (2..T) in which it is down."""
+    where: str = field(default="disturbances.failure", compare=False)
+    """Where it was written, for error messages."""
+
+
+@dataclass(frozen=True)
+class Sensing:
+    radius_m: float
+    """rho: a controller observes the users and threats within rho of a live UAV, m."""
+
+
+@dataclass(frozen=True)
 class Compute:
     flops_per_s: float
     """Onboard processor rate, FLOP/s."""
@@ -194,11 +222,13 @@ class Disturbances:
     drift: tuple[Drift, ...] | None = None
     bursts: tuple[Burst, ...] | None = None
     compute: Compute | None = None
+    failure: tuple[Failure, ...] | None = None
+    sensing: Sensing | None = None
 
     @property
     def world_is_static(self) -> bool:
-        """True when neither users nor threats change and no wind blows (the
-        evaluator's plain path applies)."""
+        """True when neither users, threats nor the fleet change and no wind blows (the
+        evaluator's plain path applies; a sensing radius changes only what is seen)."""
         return (
             self.wind is None
             and self.mobility is None
@@ -207,12 +237,14 @@ class Disturbances:
             and (self.moving_threat is None)
             and self.drift is None
             and self.bursts is None
+            and self.failure is None
         )
 
     @property
     def any(self) -> bool:
         """True when any disturbance is on."""
-        return not (self.world_is_static and self.gps is None and self.compute is None)
+        seen_only = (self.gps, self.compute, self.sensing)  # change what is seen, not the world
+        return not (self.world_is_static and all(x is None for x in seen_only))
 
 
 NO_DISTURBANCES = Disturbances()
@@ -227,6 +259,8 @@ _SECTIONS = {
     "drift",
     "bursts",
     "compute",
+    "failure",
+    "sensing",
 }
 
 
@@ -248,6 +282,17 @@ def parse_disturbances(block, params) -> Disturbances:
                 f"disturbances.{name}.slot must be <= T = {params.n_slots}, got {parts[name].slot}"
             )
     return Disturbances(**parts)
+
+
+def check_failure_fleet(d: Disturbances, n_uavs: int, fleet: str) -> None:
+    """Each failure names a UAV of a fleet of ``n_uavs`` (``fleet`` says which fleet):
+    a one-line :class:`~uavbench.scenario.ScenarioError` otherwise."""
+    for f in d.failure or ():
+        if f.uav >= n_uavs:
+            raise ScenarioError(
+                f"{f.where}.uav = {f.uav} is not a UAV of {fleet} ({n_uavs} UAV(s), numbered "
+                "from 0)"
+            )
 
 
 PLAUSIBLE_DISTURBANCES = {
@@ -411,6 +456,33 @@ def _bursts(block, where, params) -> tuple[Burst, ...]:
     return tuple(out)
 
 
+def _failure(block, where, params) -> tuple[Failure, ...]:
+    items = [(block, where)] if isinstance(block, dict) else None
+    if items is None:
+        items = [(item, f"{where}[{i}]") for i, item in enumerate(_entries(block, where))]
+    out, seen = [], set()
+    for item, at in items:
+        F.keys(item, at, {"uav", "slot"}, required={"uav", "slot"})
+        uav = F.integer(item["uav"], f"{at}.uav", minimum=0)
+        slot = F.integer(item["slot"], f"{at}.slot", minimum=1)
+        if slot == 1:
+            raise ScenarioError(
+                f"{at}.slot must be >= 2: a UAV down from slot 1 is no failure; fly a smaller fleet"
+            )
+        if slot > params.n_slots:
+            raise ScenarioError(f"{at}.slot must be <= T = {params.n_slots}, got {slot}")
+        if uav in seen:
+            raise ScenarioError(f"{at}.uav = {uav} fails twice; a UAV fails once")
+        seen.add(uav)
+        out.append(Failure(uav, slot, at))
+    return tuple(out)
+
+
+def _sensing(block, where, params) -> Sensing:
+    F.keys(block, where, {"radius_m"}, required={"radius_m"})
+    return Sensing(F.num(block["radius_m"], f"{where}.radius_m", 0.0, strict=True))
+
+
 def _compute(block, where, params) -> Compute:
     F.keys(block, where, {"preset", "flops_per_s"})
     if ("preset" in block) == ("flops_per_s" in block):
@@ -435,4 +507,6 @@ _PARSERS = {
     "drift": _drift,
     "bursts": _bursts,
     "compute": _compute,
+    "failure": _failure,
+    "sensing": _sensing,
 }

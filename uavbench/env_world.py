@@ -226,12 +226,13 @@ def episode_world(worlds: WorldStack, i: int, world_seed: int) -> World:
         world_seed,
         first.threat_to_slot,
         first.threat_event_slot,
+        first.alive_uavs,  # a failure is the same in every world (SPEC 11)
     )
 
 
 def slot_world(worlds: WorldStack, t: int, n_envs: int) -> SlotWorld:
     """The batch's :class:`~uavbench.sim.SlotWorld` in slot t + 1 (index t); its threats
-    only when one pops up later than slot 1."""
+    only when one pops up later than slot 1, its live UAVs only when one fails."""
     w = worlds
     first = w["world"]
     dynamic = first.threats_change
@@ -243,4 +244,7 @@ def slot_world(worlds: WorldStack, t: int, n_envs: int) -> SlotWorld:
         threat_centers_m=first.threat_centers_m if dynamic else None,
         keep_out_m=first.keep_out_m if dynamic else None,
         threat_active=np.broadcast_to(live, (n_envs, len(live))) if dynamic else None,
+        alive_uavs=None
+        if first.alive_uavs is None
+        else np.broadcast_to(first.alive_uavs[t], (n_envs, first.alive_uavs.shape[1])),
     )

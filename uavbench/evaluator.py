@@ -41,6 +41,7 @@ import numpy as np
 
 from .channel import gain_from_sq_distance, rate_bps
 from .energy import propulsion_power_w
+from .failure import excused_rate_violations, live_collisions
 from .geometry import inside_area, outside_threats, separated
 from .plan import Plan, PlanError, check_plan_arrays, real_array
 from .sim import SlotWorld, World, make_world, seeded_disturbances
@@ -126,10 +127,13 @@ def score_slots(
     ``association`` entry still names that UAV), takes no bandwidth, has rate 0
     and is left out of coverage (active users covered / active users; 1 when none is
     active) and R_min. With wind, ``speeds_mps`` is the airspeed |(q_t - q_(t-1)) / dt -
-    w_t|: propulsion and the speed limit use it (SPEC 10).
+    w_t|: propulsion and the speed limit use it (SPEC 10). A failed UAV (``alive_uavs``,
+    SPEC 11) is nobody's strongest signal, draws no power (propulsion and transmission 0)
+    and is out of the separation, threat, area, speed and power checks; ``speeds_mps``
+    still reports its motion.
     """
     w = world if world is not None else _STATIC
-    rates, assoc, counts = _rates(scenario, pos, pw, w.users_m, w.active)
+    rates, assoc, counts = _rates(scenario, pos, pw, w.users_m, w.active, w.alive_uavs)
     return score_from_rates(scenario, pos, prev, pw, w, rates, assoc, counts)
 
 
@@ -149,31 +153,34 @@ def score_from_rates(
     The PSO's fast kernel (``baselines/pso_kernel.py``) computes the rates its own,
     exact, way and scores them here."""
     p = scenario.params
-    n = pos.shape[0]
-    k = rates.shape[1]
+    alive = w.alive_uavs
     if w.wind_mps is None:
         speeds = np.linalg.norm(pos - prev, axis=-1) / p.slot_s
     else:
         speeds = np.linalg.norm((pos - prev) / p.slot_s - w.wind_mps[:, None, :], axis=-1)
     propulsion = propulsion_power_w(speeds, p)
     comm = np.where(counts > 0, pw, 0.0)
+    if alive is not None:  # SPEC 11: a failed UAV draws no power
+        propulsion = np.where(alive, propulsion, 0.0)
+        comm = np.where(alive, comm, 0.0)
     total = (propulsion + comm).sum(axis=1)
     sum_rate = rates.sum(axis=1)
-    ee = sum_rate / total
-    if w.active is None:
-        n_covered = (rates >= p.r_min_bps).sum(axis=1)
-        n_active = np.full(n, k)
-        coverage = n_covered / k
-    else:
-        n_covered = ((rates >= p.r_min_bps) & w.active).sum(axis=1)
-        n_active = w.active.sum(axis=1)
-        coverage = np.where(n_active > 0, n_covered / np.maximum(n_active, 1), 1.0)
+    if alive is None:
+        ee = sum_rate / total
+    else:  # with every UAV down a slot has no power and no rate: EE 0
+        ee = np.divide(sum_rate, total, out=np.zeros(len(total)), where=total > 0)
+    n_covered, n_active, coverage, worst = _coverage(rates, w.active, p.r_min_bps)
 
     collision, threat, bounds = _safety_flags(scenario, pos, w)
     safety = collision | threat | bounds
     step_limit = p.v_max_mps * p.slot_s + DIST_TOL_M
-    speed_viol = (speeds * p.slot_s > step_limit).sum(axis=1)
-    power_viol = (pw > p.p_max_w + POWER_TOL_W).sum(axis=1)
+    over_speed = speeds * p.slot_s > step_limit
+    over_power = pw > p.p_max_w + POWER_TOL_W
+    if alive is not None:  # out of the speed and power checks from its failure on
+        over_speed &= alive
+        over_power &= alive
+    speed_viol = over_speed.sum(axis=1)
+    power_viol = over_power.sum(axis=1)
     reward = reward_eq22(ee, coverage, safety, p)
     return SlotMetrics(
         rates_bps=rates,
@@ -195,15 +202,27 @@ def score_from_rates(
         power_violations=power_viol,
         reward=reward,
         n_active=n_active,
-        worst_rate_bps=rates.min(axis=1)
-        if w.active is None
-        else np.where(w.active, rates, np.inf).min(axis=1),
+        worst_rate_bps=worst,
     )
 
 
-def _rates(scenario, pos: np.ndarray, pw: np.ndarray, users_m=None, active=None):
+def _coverage(rates: np.ndarray, active, r_min_bps: float):
+    """Covered and active users, coverage and the worst active rate of N slots (SPEC 3;
+    of the active users only with activity, SPEC 10), each (N,)."""
+    n, k = rates.shape
+    if active is None:
+        n_covered = (rates >= r_min_bps).sum(axis=1)
+        return n_covered, np.full(n, k), n_covered / k, rates.min(axis=1)
+    n_covered = ((rates >= r_min_bps) & active).sum(axis=1)
+    n_active = active.sum(axis=1)
+    coverage = np.where(n_active > 0, n_covered / np.maximum(n_active, 1), 1.0)
+    return n_covered, n_active, coverage, np.where(active, rates, np.inf).min(axis=1)
+
+
+def _rates(scenario, pos: np.ndarray, pw: np.ndarray, users_m=None, active=None, alive=None):
     """Association and user rates of SPEC 3 for (N, M, 2) positions, (N, M) powers, with
-    per-slot users (N, K, 2) and activity (N, K) when given (SPEC 10).
+    per-slot users (N, K, 2) and activity (N, K) when given (SPEC 10), and the live UAVs
+    (N, M) when one fails (SPEC 11: a failed UAV is nobody's strongest signal).
 
     Returns rates (N, K) bit/s, association (N, K) int, users per UAV (N, M).
     """
@@ -215,11 +234,12 @@ def _rates(scenario, pos: np.ndarray, pw: np.ndarray, users_m=None, active=None)
     n, m, _ = pos.shape
     k = ux.shape[-1]
     per = max(1, MAX_LINKS_AT_ONCE // (n * m))
+    pick = pw if alive is None else np.where(alive, pw, -1.0)  # a failed UAV receives < 0
     if per >= k:
-        assoc, g_user = _strongest(pos, pw, ux, uy, p)
+        assoc, g_user = _strongest(pos, pick, ux, uy, p)
     else:  # a city-sized block: chunks of users, the same numbers
         parts = [
-            _strongest(pos, pw, ux[..., a : a + per], uy[..., a : a + per], p)
+            _strongest(pos, pick, ux[..., a : a + per], uy[..., a : a + per], p)
             for a in range(0, k, per)
         ]
         assoc = np.concatenate([x[0] for x in parts], axis=1)
@@ -232,6 +252,10 @@ def _rates(scenario, pos: np.ndarray, pw: np.ndarray, users_m=None, active=None)
         weights = active.ravel().astype(np.float64)
         counts = np.bincount(flat.ravel(), weights, n * m).astype(np.int64).reshape(n, m)
         n_user = np.maximum(np.take_along_axis(counts, assoc, axis=1), 1)
+    if alive is not None:  # users land on a failed UAV only when every UAV is down: rate 0
+        counts = np.where(alive, counts, 0)
+        n_user = np.maximum(np.take_along_axis(counts, assoc, axis=1), 1)
+        pw = np.where(alive, pw, 0.0)
     p_user = np.take_along_axis(pw, assoc, axis=1) / n_user
     rates = rate_bps(g_user, p_user, p.bandwidth_hz / n_user, p)
     if active is not None:
@@ -268,10 +292,15 @@ def first_argmax_middle(x: np.ndarray) -> np.ndarray:
 
 def _safety_flags(scenario, pos: np.ndarray, world: SlotWorld | None = None):
     """Per-slot collision, threat and bounds flags (SPEC 6) for (N, M, 2) positions; the
-    threats in force per slot when ``world`` has a pop-up threat (SPEC 10)."""
+    threats in force per slot when ``world`` has a pop-up threat (SPEC 10), and only the
+    live UAVs when one fails (SPEC 11)."""
     p = scenario.params
     world = _STATIC if world is None else world
-    collision = ~separated(pos, p.d_min_m, DIST_TOL_M)
+    alive = world.alive_uavs
+    if alive is None:
+        collision = ~separated(pos, p.d_min_m, DIST_TOL_M)
+    else:
+        collision = live_collisions(pos, alive, p.d_min_m, DIST_TOL_M)
     if world.threat_active is None:
         clear = outside_threats(
             pos, scenario.threat_centers_m, scenario.keep_out_radii_m, DIST_TOL_M
@@ -280,8 +309,11 @@ def _safety_flags(scenario, pos: np.ndarray, world: SlotWorld | None = None):
         clear = outside_threats(
             pos, world.threat_centers_m, world.keep_out_m, DIST_TOL_M, world.threat_active[:, None]
         )
+    inside = inside_area(pos, p.area_m, DIST_TOL_M)
+    if alive is not None:
+        clear, inside = clear | ~alive, inside | ~alive
     threat = ~clear.all(axis=1)
-    bounds = ~inside_area(pos, p.area_m, DIST_TOL_M).all(axis=1)
+    bounds = ~inside.all(axis=1)
     return collision, threat, bounds
 
 
@@ -337,6 +369,10 @@ class Metrics:
     """User-slots with R_k < R_min (active user-slots only, with activity)."""
     rate_violation_pct: Any
     """rate_violations as % of K*T (of the active user-slots, with activity)."""
+    unavoidable_rate_violations: Any
+    """Rate violations after a UAV failure that no plan could have avoided (SPEC 11: no
+    live UAV could reach the user with R_min, :mod:`uavbench.failure`); counted in
+    rate_violations, they do not make a plan infeasible."""
     speed_violations: Any
     """UAV-slots moving farther than V_max * delta_t."""
     power_violations: Any
@@ -350,8 +386,8 @@ class Metrics:
     """True when dynamics_violations == 0."""
     feasible: Any
     """True when the plan is valid, has no safety-violation slot but unavoidable ones
-    (SPEC 11) and every user meets R_min in every slot (SPEC 10): the plans a ranking
-    compares."""
+    and every user meets R_min in every slot but the unavoidable rate violations (SPEC 10,
+    11): the plans a ranking compares."""
     worst_rate_bps: Any
     """Lowest user rate over all user-slots, bit/s (feasible plans: >= R_min)."""
     max_accel_mps2: Any
@@ -450,8 +486,20 @@ def evaluate_batch(scenario, positions_m, tx_power_w, world: World | None = None
     }
     wind = None if world is None else world.wind_mps
     excused = excused_slots(scenario, pos, world, wind)
-    motion = motion_metrics(scenario, pos, wind)
-    return _aggregate(slots, b, t, scenario.users.shape[0], motion, excused)
+    motion = motion_metrics(scenario, pos, wind, None if world is None else world.alive_uavs)
+    rates = slots["rates_bps"].reshape(b, t, -1)
+    excused_rates = _excused_rates(scenario, pos, world, rates, wind)
+    return _aggregate(slots, b, t, scenario.users.shape[0], motion, excused, excused_rates)
+
+
+def _excused_rates(scenario, pos, world: World | None, rates, wind):
+    """(B,) unavoidable rate violations after a failure (:mod:`uavbench.failure`); None
+    when no UAV fails."""
+    if world is None or world.alive_uavs is None:
+        return None
+    return excused_rate_violations(
+        scenario, pos, world, rates, wind, tol_m=DIST_TOL_M, power_tol_w=POWER_TOL_W
+    )
 
 
 def unavoidable_threat_pairs(scenario, positions_m: np.ndarray, world: World, wind_mps=None):
@@ -478,6 +526,8 @@ def unavoidable_threat_pairs(scenario, positions_m: np.ndarray, world: World, wi
         run = np.concatenate([np.zeros((len(gust), 1)), np.cumsum(gust, axis=1)], axis=1)
         reach = reach + np.maximum(run[:, slots, None] - run[:, event - 1][:, None, :], 0.0)
     trapped = d_then.transpose(0, 2, 1)[:, None] + reach[:, :, None, :] < keep_out - DIST_TOL_M
+    if world.alive_uavs is not None:  # a failed UAV is out of the threat check (SPEC 11)
+        inside &= world.alive_uavs[None, :, :, None]
     return inside, trapped
 
 
@@ -491,11 +541,14 @@ def excused_slots(scenario, positions_m, world: World | None, wind_mps=None):
     return ~(inside & ~trapped).any(axis=(2, 3))
 
 
-def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str, np.ndarray]:
+def motion_metrics(
+    scenario, positions_m: np.ndarray, wind_mps=None, alive=None
+) -> dict[str, np.ndarray]:
     """Plan-level motion checks of B plans (B, T+1, M, 2) m: acceleration violations
     (SPEC 10), the largest acceleration and the largest turn, each (B,). With wind, (T, 2)
     for every plan or (B, T, 2) per plan, m/s, they apply to the air moves (ground move -
-    w_t dt), which the UAV controls (docs/model.md, "The world")."""
+    w_t dt), which the UAV controls (docs/model.md, "The world"). ``alive`` (T, M) bool:
+    a failed UAV is out of all three from its failure slot on (SPEC 11)."""
     pos = np.asarray(positions_m, dtype=np.float64)
     b = pos.shape[0]
     moves = np.diff(pos, axis=1)  # (B, T, M, 2)
@@ -510,6 +563,8 @@ def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str
             "max_heading_change_deg": zero,
         }
     change = np.linalg.norm(np.diff(moves, axis=1), axis=-1)  # (B, T-1, M), m
+    if alive is not None:  # the change into slot t >= 2 is checked while the UAV is up
+        change = np.where(alive[1:], change, 0.0)
     limit = scenario.params.max_step_change_m
     if limit is None:
         accel = np.zeros(b, dtype=np.int64)
@@ -520,6 +575,8 @@ def motion_metrics(scenario, positions_m: np.ndarray, wind_mps=None) -> dict[str
         np.abs(np.arctan2(a[..., 0] * c[..., 1] - a[..., 1] * c[..., 0], (a * c).sum(axis=-1)))
     )
     moving = (np.linalg.norm(a, axis=-1) >= 1e-3) & (np.linalg.norm(c, axis=-1) >= 1e-3)
+    if alive is not None:
+        moving &= alive[1:]
     return {
         "accel_violations": accel,
         "max_accel_mps2": change.max(axis=(1, 2)) / scenario.params.slot_s**2,
@@ -534,7 +591,10 @@ def metrics_from_steps(
     (the environment's ``info["slot_metrics"]``), their positions (B, T+1, M, 2) and,
     under wind, their wind (B, T, 2) m/s, with a leading batch axis B, as from
     :func:`evaluate_batch` of the recorded plans in their worlds; ``world``, one of theirs
-    (they share the scenario's threats), for the unavoidable violations of SPEC 11."""
+    (they share the scenario's threats and failures), for the unavoidable violations and
+    the failures of SPEC 11. Rate violations after a failure are excused only where that
+    world's users and activity are every episode's (one episode, or neither walking nor
+    switching); elsewhere none is (never an avoidable one)."""
     if not steps:
         raise ValueError("metrics_from_steps needs at least one step")
     b, k = steps[0].rates_bps.shape
@@ -543,15 +603,22 @@ def metrics_from_steps(
         stacked = np.stack([getattr(s, f.name) for s in steps], axis=1)  # (B, T, ...)
         slots[f.name] = stacked.reshape((b * len(steps),) + stacked.shape[2:])
     excused = excused_slots(scenario, positions_m, world, wind_mps)
-    motion = motion_metrics(scenario, positions_m, wind_mps)
-    return _aggregate(slots, b, len(steps), k, motion, excused)
+    alive = None if world is None else world.alive_uavs
+    motion = motion_metrics(scenario, positions_m, wind_mps, alive)
+    shared = world is not None and (b == 1 or (world.users_m is None and world.active is None))
+    rates = slots["rates_bps"].reshape(b, len(steps), k)
+    excused_rates = _excused_rates(
+        scenario, positions_m, world if shared else None, rates, wind_mps
+    )
+    return _aggregate(slots, b, len(steps), k, motion, excused, excused_rates)
 
 
 def _aggregate(
-    s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict, excused=None
+    s: dict[str, np.ndarray], b: int, t: int, k: int, motion: dict, excused=None, rates_ok=None
 ) -> Metrics:
     """Per-plan metrics from the flat per-slot arrays of B plans of T slots; ``excused``
-    (B, T) bool marks the slots whose threat violations are all unavoidable (SPEC 11)."""
+    (B, T) bool marks the slots whose threat violations are all unavoidable, ``rates_ok``
+    (B,) counts the unavoidable rate violations (SPEC 11; None: none)."""
 
     def per_plan(name):
         arr = s[name]
@@ -565,6 +632,7 @@ def _aggregate(
         unavoidable = (safety & only_threat & excused).sum(axis=1)
     user_slots = per_plan("n_active").sum(axis=1)
     rate_viol = user_slots - per_plan("n_covered").sum(axis=1)
+    rate_excused = np.zeros(b, dtype=np.int64) if rates_ok is None else rates_ok
     speed_viol = per_plan("speed_violations").sum(axis=1)
     power_viol = per_plan("power_violations").sum(axis=1)
     dyn = speed_viol + power_viol + motion["accel_violations"]
@@ -588,12 +656,13 @@ def _aggregate(
         unavoidable_slots=unavoidable,
         rate_violations=rate_viol,
         rate_violation_pct=100.0 * rate_viol / np.maximum(user_slots, 1),
+        unavoidable_rate_violations=rate_excused,
         speed_violations=speed_viol,
         power_violations=power_viol,
         accel_violations=motion["accel_violations"],
         dynamics_violations=dyn,
         valid=dyn == 0,
-        feasible=(dyn == 0) & (safe_slots == unavoidable) & (rate_viol == 0),
+        feasible=(dyn == 0) & (safe_slots == unavoidable) & (rate_viol == rate_excused),
         worst_rate_bps=per_plan("worst_rate_bps").min(axis=1),
         max_accel_mps2=motion["max_accel_mps2"],
         max_heading_change_deg=motion["max_heading_change_deg"],

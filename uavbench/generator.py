@@ -11,8 +11,11 @@ A *family* is a set of knob defaults (:data:`FAMILIES`): ``static`` has no dynam
 ``walking``, ``windy``, ``popup`` and ``storm`` switch on the per-slot world of SPEC 10
 (walking and on/off users, wind, a pop-up threat); generator version 2's
 ``spreading``, ``evacuation`` and ``surge`` that of SPEC 11 (a growing zone, hotspots
-drifting to shelters, arrivals), with 1 s slots. An instance with every version-2
-feature off (:data:`V2_OFF`) is written byte for byte as version 1 wrote it.
+drifting to shelters, arrivals), with 1 s slots; generator version 3's ``failure`` (the
+busiest UAV fails half-way) and ``myopic`` (controllers that see only near their UAVs,
+while two hotspots evacuate) the rest of SPEC 11. An instance with every version-2
+feature off (:data:`V2_OFF`) is written byte for byte as version 1 wrote it, and one with
+every version-3 feature off (:data:`V3_OFF`) as version 2 wrote it.
 
 Every knob (:data:`KNOBS`) has a documented range and is checked strictly; a knob
 combination that would make an instance no method can serve (a launch point inside a
@@ -31,7 +34,10 @@ The steps, all drawn from ``SeedSequence([seed, GENERATOR_STREAM])``:
 4. the fleet: Algorithm 2's minimum M (SPEC 8) plus ``fleet``; a smaller fleet that the
    certified bound proves cannot serve every user is refused;
 5. the dynamics of the family (SPEC 10 ``disturbances:``), then version 2's (SPEC 11),
-   drawn after them.
+   drawn after them, then version 3's (a failure and a sensing radius, which draw
+   nothing): UAV failure at slot max(2, ceil(``fail_slot_frac`` T)) of the UAV with the
+   largest cluster in the TAKM deployment every method starts from (seed 0; ties to the
+   lowest index), so the failure orphans the most users.
 """
 
 from __future__ import annotations
@@ -49,7 +55,7 @@ from .deploy import DeploymentError, deploy
 from .params import SystemParams
 from .scenario import ScenarioError, build_scenario
 
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 """Bumped whenever the same family, knobs and seed would give other bytes; an instance
 records the lowest version that writes it (:data:`V2_OFF`)."""
 GENERATOR_STREAM = 0x6E4E
@@ -149,6 +155,21 @@ KNOBS: dict[str, Knob] = {
             doc="a share of the largest hotspot arrives or leaves between T/3 and T/2",
         ),
         Knob("burst_share", 0.5, 0.05, 1.0, doc="the share that arrives or leaves"),
+        # generator version 3 (SPEC 11); written only when one of V3_OFF is on
+        Knob(
+            "fail_slot_frac",
+            0.0,
+            0.0,
+            0.9,
+            doc="the busiest UAV fails at this fraction of T (0: no failure)",
+        ),
+        Knob(
+            "sensing_radius_m",
+            0.0,
+            0.0,
+            20000.0,
+            doc="controllers see users and threats only this near a UAV, m (0: everything)",
+        ),
     )
 }
 """Every knob with its default and range (docs/hard.md)."""
@@ -161,7 +182,11 @@ V2_OFF: dict[str, Any] = {
 """The knobs of generator version 2 at which its features are off: an instance with all of
 them off is written as version 1 wrote it (its knobs block without the version-2 knobs),
 so a version-1 pool is written again byte for byte."""
-V2_KNOBS = tuple(list(KNOBS)[list(KNOBS).index("slot_s") :])
+V3_OFF: dict[str, Any] = {"fail_slot_frac": 0.0, "sensing_radius_m": 0.0}
+"""The knobs of generator version 3 at which its features are off: an instance with all of
+them off is written as version 2 (or, with version 2's off too, version 1) wrote it."""
+V2_KNOBS = tuple(list(KNOBS)[list(KNOBS).index("slot_s") : list(KNOBS).index("fail_slot_frac")])
+V3_KNOBS = tuple(list(KNOBS)[list(KNOBS).index("fail_slot_frac") :])
 
 FAMILIES: dict[str, dict[str, Any]] = {
     "static": {},
@@ -172,6 +197,13 @@ FAMILIES: dict[str, dict[str, Any]] = {
     "spreading": {"spread_threat": "over", "slot_s": 1.0},
     "evacuation": {"drift_hotspots": 2, "drift_speed_mps": 5.0, "slot_s": 1.0},
     "surge": {"burst": "arrive", "slot_s": 1.0},
+    "failure": {"fail_slot_frac": 0.5, "slot_s": 1.0},
+    "myopic": {
+        "sensing_radius_m": 800.0,
+        "drift_hotspots": 2,
+        "drift_speed_mps": 5.0,
+        "slot_s": 1.0,
+    },
 }
 """Each family's knob defaults over :data:`KNOBS`'."""
 
@@ -233,15 +265,19 @@ def generate(family: str, seed: int, knobs: dict[str, Any] | None = None) -> dic
     raw["uavs"]["count"] = _fleet(raw, k)
     disturbances = _dynamics(k, centers, threats, params, rng)
     v2 = any(k[name] != off for name, off in V2_OFF.items())
+    v3 = any(k[name] != off for name, off in V3_OFF.items())
     if v2:
         disturbances |= _dynamics_v2(k, centers, counts, params, rng)
+    if v3:
+        disturbances |= _dynamics_v3(k, raw)
     if disturbances:
         raw["disturbances"] = disturbances
+    later = () if v3 else V3_KNOBS if v2 else V2_KNOBS + V3_KNOBS  # knobs it cannot have
     raw["generator"] = {
         "family": family,
         "seed": seed,
-        "version": 2 if v2 else 1,
-        "knobs": k if v2 else {n: v for n, v in k.items() if n not in V2_KNOBS},
+        "version": 3 if v3 else 2 if v2 else 1,
+        "knobs": {n: v for n, v in k.items() if n not in later},
     }
     _check_loads(raw)
     return raw
@@ -452,6 +488,20 @@ def _dynamics_v2(k: dict, centers, counts, params: SystemParams, rng) -> dict:
                 "arrive": k["burst"] == "arrive",
             }
         ]
+    return out
+
+
+def _dynamics_v3(k: dict, raw: dict) -> dict:
+    """The version-3 part of the ``disturbances:`` block (SPEC 11 failure and sensing,
+    step 5); it draws nothing, so every earlier draw is unchanged."""
+    out: dict = {}
+    if k["fail_slot_frac"] > 0:
+        t = k["slots"]
+        sizes = deploy(build_scenario(raw), seed=0).cluster_sizes
+        slot = min(t, max(2, math.ceil(round(k["fail_slot_frac"] * t, 9))))  # 0.3 x 10 is 3
+        out["failure"] = {"uav": int(np.argmax(sizes)), "slot": slot}
+    if k["sensing_radius_m"] > 0:
+        out["sensing"] = {"radius_m": k["sensing_radius_m"]}
     return out
 
 

@@ -42,6 +42,16 @@ def outside_threats(points_m, centers_m, keep_out_m, tol_m: float = 0.0, active=
     return ok
 
 
+def keep_out_depth_m(points_m, centers_m, keep_out_m, tol_m: float = 0.0) -> np.ndarray:
+    """(...,) how deep each point (..., 2) lies inside the keep-out discs, summed over
+    them: sum_n max(0, keep_out_m[n] - tol_m - |p - c_n|), m; 0 where
+    :func:`outside_threats` holds (SPEC 6). The recovering solvers' measure of a plan
+    that starts inside a keep-out (docs/model.md, closed-loop track)."""
+    pts = np.asarray(points_m, dtype=np.float64)
+    d = np.linalg.norm(pts[..., None, :] - np.reshape(centers_m, (-1, 2)), axis=-1)
+    return np.maximum(np.ravel(keep_out_m) - tol_m - d, 0.0).sum(axis=-1)
+
+
 def safe_step_fraction(start_m, move_m, centers_m, keep_out_m, area_m, active=None) -> np.ndarray:
     """(...,) the largest s in [0, 1] such that ``start_m + s * move_m`` (..., 2) m stays
     outside every keep-out disc (centre ``centers_m[n]``, radius ``keep_out_m[n]``) and

@@ -45,6 +45,7 @@ from .channel import check_rate_target
 from .disturbances import (
     NO_DISTURBANCES,
     Disturbances,
+    check_failure_fleet,
     check_plausible_disturbances,
     parse_disturbances,
 )
@@ -269,6 +270,10 @@ def build_scenario(raw: dict) -> Scenario:
     n_uavs, max_uavs, launch = _uavs(raw.get("uavs", {}), params, users.shape[0])
     disturbances = parse_disturbances(raw.get("disturbances"), params)
     _check_hotspot_refs(disturbances, raw["users"])
+    if n_uavs is None:  # an auto fleet: checked again against the run's fleet (sim.make_world)
+        check_failure_fleet(disturbances, max_uavs, "the largest fleet (uavs.max)")
+    else:
+        check_failure_fleet(disturbances, n_uavs, "the fleet (uavs.count)")
     _generator(raw.get("generator", {}))
     if not raw.get("allow_unphysical", False):
         try:

@@ -1,12 +1,13 @@
 """The per-slot world of a disturbed scenario (SPEC 10) and the UAV motion in it.
 
 :func:`make_world` draws one episode's :class:`World` -- wind, GPS errors, user
-paths, user activity and the threat set of every slot -- from a seed. Each
+paths, user activity, the threat set of every slot and the UAVs up in every slot (a
+failure, SPEC 11) -- from a seed. Each
 disturbance draws from its own child of ``SeedSequence([seed, WORLD_STREAM])``, so
 for one seed every method faces the identical wind, noise and user paths (common
 random numbers: comparisons are paired), and switching one disturbance on leaves
 the draws of the others unchanged. Everything is numpy, vectorised over users and
-UAVs; the only Python loops run over slots.
+UAVs; the only Python loops run over slots (and the few failures).
 
 :func:`fly` is the motion model: a UAV commands an air velocity u (|u| <= V_max,
 and |u_t - u_(t-1)| <= a_max when the scenario sets an acceleration limit; the
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .disturbances import check_failure_fleet
 from .geometry import inside_area, limit_move
 
 WORLD_STREAM = 0x5EED
@@ -45,6 +47,8 @@ class SlotWorld:
     """(N',) their keep-out radii r + d_safe, m."""
     threat_active: np.ndarray | None = None
     """(N, N') bool, threats in force in the slot."""
+    alive_uavs: np.ndarray | None = None
+    """(N, M) bool, UAVs not failed in the slot (SPEC 11; None: every UAV)."""
 
     def broadcast(self, n: int) -> SlotWorld:
         """This one-slot world (leading axis 1) for ``n`` candidate slots (read-only views)."""
@@ -59,6 +63,7 @@ class SlotWorld:
             self.threat_centers_m,
             self.keep_out_m,
             spread(self.threat_active),
+            spread(self.alive_uavs),
         )
 
 
@@ -90,6 +95,9 @@ class World:
     """(N',) the slot of the event each disc belongs to: its first slot, or for the discs
     of a moving threat that threat's first slot (None: ``threat_from_slot``); unavoidable
     violations are judged from the state before it (SPEC 11)."""
+    alive_uavs: np.ndarray | None = None
+    """(T, M) bool: False from its failure slot on for a failed UAV (SPEC 11); None when no
+    UAV fails."""
 
     @property
     def event_slots(self) -> np.ndarray:
@@ -106,11 +114,13 @@ class World:
 
     @property
     def is_static(self) -> bool:
-        """True when users, activity, wind and threats never change (SPEC 1-9 scoring)."""
+        """True when users, activity, wind, threats and the fleet never change (SPEC 1-9
+        scoring)."""
         return (
             self.users_m is None
             and self.active is None
             and self.wind_mps is None
+            and self.alive_uavs is None
             and not self.threats_change
         )
 
@@ -145,6 +155,7 @@ class World:
             threat_centers_m=self.threat_centers_m if dynamic else None,
             keep_out_m=self.keep_out_m if dynamic else None,
             threat_active=self.threat_live(np.asarray(index) + 1) if dynamic else None,
+            alive_uavs=None if self.alive_uavs is None else self.alive_uavs[index],
         )
 
 
@@ -156,8 +167,9 @@ def static_world(scenario, n_uavs: int) -> World:
 
 SEEDED_DISTURBANCES = ("wind", "mobility", "activity")
 """The disturbances whose draws change how a given plan scores (SPEC 10). A pop-up
-threat is the same in every world; GPS errors and the compute rate change what the
-controllers see and when they act, never the score of a given plan."""
+threat, a moving one, drift, bursts and a UAV failure are the same in every world; GPS
+errors, the compute rate and a sensing radius change what the controllers see and when
+they act, never the score of a given plan."""
 
 
 def seeded_disturbances(scenario) -> list[str]:
@@ -210,8 +222,21 @@ def make_world(scenario, n_uavs: int, seed: int, disturbances=...) -> World:
         centers = np.vstack([centers, disc_centers])
         keep_out = np.append(keep_out, radii + p.d_safe_m)
         from_slot = np.append(from_slot, slots)
+    alive = None if d is None or not d.failure else alive_series(d, t, n_uavs)
     drawn = None if d is None or not d.any else int(seed)
-    return World(t, users, active, wind, centers, keep_out, from_slot, noise, drawn, to_slot, event)
+    return World(
+        t, users, active, wind, centers, keep_out, from_slot, noise, drawn, to_slot, event, alive
+    )
+
+
+def alive_series(disturbances, n_slots: int, n_uavs: int) -> np.ndarray:
+    """(T, M) bool: UAV m is up in slot t, False from its failure slot on (SPEC 11); a
+    failure of a UAV the fleet does not have is a one-line ``ScenarioError``."""
+    check_failure_fleet(disturbances, n_uavs, "this run's fleet")
+    alive = np.ones((n_slots, n_uavs), dtype=bool)
+    for f in disturbances.failure:  # a few failures, each once
+        alive[f.slot - 1 :, f.uav] = False
+    return alive
 
 
 def wind_series(wind, n_slots: int, slot_s: float, rng: np.random.Generator) -> np.ndarray:
