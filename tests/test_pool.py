@@ -35,8 +35,16 @@ def test_a_written_pool_is_a_profile_that_expands(tmp_path, monkeypatch):
     assert not notes
     n_static = len(pool.STATIC_METHODS) * counts["static"]
     assert len(jobs) == n_static + len(pool.LOOP_METHODS) * counts["dynamic"]
-    assert bound_experiments(profile) == {pool.STATIC_EXPERIMENT: pool.POOL_BOUNDS}
-    assert all(j.controller for j in jobs if j.experiment == pool.DYNAMIC_EXPERIMENT)
+    wanted = {pool.STATIC_EXPERIMENT: pool.POOL_BOUNDS}
+    if any(j.experiment == pool.DYNAMIC_EXPERIMENT for j in jobs):
+        wanted[pool.DYNAMIC_EXPERIMENT] = pool.REALISED_BOUNDS  # worlds one for every seed
+    assert bound_experiments(profile) == wanted
+    seeded = {j.scenario_label for j in jobs if j.experiment == pool.SEEDED_EXPERIMENT}
+    for j in jobs:  # the seeded ones are the windy, walking and storm instances
+        assert (j.scenario_label in seeded) == j.scenario_label.endswith(
+            ("-windy", "-walking", "-storm")
+        )
+    assert all(j.controller for j in jobs if j.experiment in pool.LOOP_EXPERIMENTS)
     from uavbench.cli import main
 
     assert main(["pool", "--size", "2", "--out", "p"]) == 2  # refused: p holds a pool

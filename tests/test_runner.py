@@ -16,6 +16,7 @@ import pytest
 
 import uavbench as ub
 from uavbench import store
+from uavbench.bounds import covers_facts
 from uavbench.jobs import (
     Job,
     ProfileError,
@@ -450,15 +451,45 @@ def test_a_profile_that_repeats_a_key_is_refused(tmp_path):
         load_profile(bad)
 
 
-def test_bounds_in_a_closed_loop_experiment_are_refused(tmp_path):
-    bad = tmp_path / "cl.yaml"
-    bad.write_text(
-        "name: cl\nexperiments:\n  - {name: e, closed_loop: true, bounds: true,"
-        " methods: [{method: hover, controller: replay}],"
-        " scenarios: [{scenario: tiny, label: calm, disturbance: none, level: 0}]}\n"
+def test_a_closed_loop_experiment_gets_the_realised_bound_of_its_world(tmp_path):
+    """A closed-loop experiment with bounds: a world that is one for every seed (a pop-up
+    threat) gets its realised-world bound (SPEC 11), which every covered run respects; a
+    world that depends on the seed (wind) gets a failed bound task naming why, and its
+    jobs still run."""
+    profile_path = tmp_path / "cl.yaml"
+    popup = "{disturbances: {popup_threat: {center: [60, 60], radius_m: 10, slot: 3}}}"
+    wind = "{disturbances: {wind: {mean_mps: [2, 0], gust_sigma_mps: 0.5}}}"
+    profile_path.write_text(
+        "name: cl\nseeds: [0]\nbudget: quick\nexperiments:\n"
+        "  - {name: e, closed_loop: true, bounds: {power_points: 4, max_boxes: 50},"
+        " methods: [{method: hover, controller: replay}, {method: loiter, controller: replay}],"
+        " scenarios: [{scenario: tiny, label: popup, disturbance: popup, level: 1,"
+        f" overrides: {popup}}}, {{scenario: tiny, label: wind, disturbance: wind, level: 2,"
+        f" overrides: {wind}}}]}}\n"
     )
-    with pytest.raises(ProfileError, match="bounds: true needs an open-loop experiment"):
-        load_profile(bad)
+    profile = load_profile(profile_path)
+    jobs, _ = expand_jobs(profile)
+    lines = []
+    counts = run_jobs(
+        jobs,
+        tmp_path / "store",
+        bound_experiments=bound_experiments(profile),
+        n_workers=1,
+        progress=False,
+        log=lines.append,
+    )
+    assert counts["done"] == 4 and counts["bounds"] == 1
+    assert any("FAILED bounds/wind" in line and "depends on the seed" in line for line in lines)
+    (refs,) = store.read_references(tmp_path / "store").values()
+    bound = refs["bounds"]["realised"]
+    assert set(refs["bounds"]) == {"single-user", "realised"}
+    records = [r for r in store.load_records(tmp_path / "store") if r.scenario_label == "popup"]
+    covered = [
+        r
+        for r in records
+        if covers_facts(bound, r.plan_facts["start_m"], r.plan_facts["min_tx_power_w"], r.feasible)
+    ]
+    assert covered and all(r.ee_bit_per_j <= bound["value"] for r in covered)
 
 
 def test_a_new_bound_version_recomputes_the_bounds(tmp_path, monkeypatch):

@@ -74,7 +74,8 @@ ground move exceed ``V_max dt``, mobility moves the users and activity changes t
 bandwidth split, so :func:`ee_upper_bounds` refuses a scenario whose world is not static.
 GPS noise and decision delay change how a plan is made, not what a plan scores, and
 the single-user bound holds for any world (one user at h = 0 with the whole band and
-``P_min`` the least propulsion at any airspeed).
+``P_min`` the least propulsion at any airspeed). A world that changes has the
+realised-world bound of :mod:`uavbench.realised_bound` instead (SPEC 11).
 
 The power floor. Step 2 lets a contested user be counted twice; it is harmless when
 every UAV transmits a meaningful power, because then almost every user has one
@@ -275,36 +276,49 @@ def ee_upper_bounds(
 
 
 def _map_groups(geom, regions, st, n_workers: int, progress) -> list[tuple[float, dict]]:
-    """:func:`slot_bound` of every slot group, in order; the largest discs (the slowest)
-    go first to a process pool when ``n_workers`` > 1."""
-    out: list = [None] * len(regions)
+    """:func:`slot_bound` of every slot group of one geometry, in order."""
+    return map_slot_bounds([(geom, reg) for reg in regions], st, n_workers, progress)
+
+
+def map_slot_bounds(tasks, st, n_workers: int, progress) -> list[tuple[float, dict]]:
+    """:func:`slot_bound` of every (geometry, regions) task, in order; the last tasks (the
+    largest discs, the slowest) go first to a process pool when ``n_workers`` > 1."""
+    out: list = [None] * len(tasks)
     if n_workers == 1:
-        for i, reg in enumerate(regions):
+        for i, (geom, reg) in enumerate(tasks):
             out[i] = slot_bound(geom, reg, st)
             if progress is not None:
-                progress(i + 1, len(regions))
+                progress(i + 1, len(tasks))
         return out
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
-        futures = {
-            pool.submit(slot_bound, geom, regions[i], st): i for i in reversed(range(len(regions)))
-        }
+        futures = {pool.submit(slot_bound, *tasks[i], st): i for i in reversed(range(len(tasks)))}
         for done, fut in enumerate(as_completed(futures), start=1):
             out[futures[fut]] = fut.result()
             if progress is not None:
-                progress(done, len(regions))
+                progress(done, len(tasks))
     return out
 
 
-def covers(bound: Bound, plan, metrics) -> bool:
+def covers(bound: Bound, plan, metrics, world=None) -> bool:
     """True when ``bound`` is certified for ``plan`` (with its evaluator ``metrics``).
 
-    single-user: every plan. static and reachable: feasible plans that start from the
-    bound's start and whose every transmit power is at least the power floor.
+    single-user: every plan. static, reachable and realised: feasible plans that start from
+    the bound's start and whose every transmit power is at least the power floor (of a
+    UAV alive in the slot, with ``world``'s failures: :func:`live_min_tx_power_w`).
     """
-    return covers_facts(
-        bound.to_dict(), plan.positions[0], float(np.min(plan.tx_power_w)), metrics.feasible
-    )
+    alive = None if world is None else getattr(world, "alive_uavs", None)
+    low = live_min_tx_power_w(plan.tx_power_w, alive)
+    return covers_facts(bound.to_dict(), plan.positions[0], low, metrics.feasible)
+
+
+def live_min_tx_power_w(tx_power_w, alive_uavs=None) -> float:
+    """The lowest transmit power (T, M) W of a UAV alive in its slot (``alive_uavs`` (T, M)
+    bool, None: all alive): a failed UAV transmits nothing and the bounds leave it out
+    (SPEC 11), so it does not count against the power floor; inf when none is alive."""
+    pw = np.asarray(tx_power_w, dtype=np.float64)
+    live = pw if alive_uavs is None else pw[np.asarray(alive_uavs, dtype=bool)]
+    return float(live.min()) if live.size else math.inf
 
 
 def covers_facts(bound: dict, start_m, min_tx_power_w: float, feasible: bool) -> bool:

@@ -41,7 +41,7 @@ from .merge import merge_stores
 from .methods import make_problem
 from .plan import Plan, identity_mismatch, read_plan_identity
 from .progress import progress_bar
-from .references import compute_references
+from .references import compute_references, main_bound
 from .registry import get_method, methods
 from .runner import progress_rows, progress_text, run_job, run_jobs, summary_line
 from .scenario import available_scenarios, load_scenario
@@ -176,11 +176,19 @@ def cmd_bound(args) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     sc = load_scenario(args.name, user_seed=args.user_seed)
     problem = make_problem(sc, n_uavs=args.n_uavs)
-    settings = BoundSettings()
-    n_groups = len(slot_groups(sc.params.n_slots, settings))
+    settings = BoundSettings(**pool.POOL_BOUNDS) if args.coarse else BoundSettings()
+    static = sc.disturbances.world_is_static
+    if static and args.world_seed is not None:
+        raise ValueError(f"--world-seed: {sc.name} has one world (no disturbance changes it)")
+    n_groups = len(slot_groups(sc.params.n_slots, settings)) if static else None
     bar = progress_bar(n_groups, "bound: slot groups", "groups", show=not args.json)
+
+    def tick(done, total):
+        bar.total = total
+        bar.update()
+
     refs = compute_references(
-        sc, problem, settings, n_workers=args.jobs, progress=lambda done, total: bar.update()
+        sc, problem, settings, args.jobs, progress=tick, world_seed=args.world_seed
     )
     bar.close()
     if args.json:
@@ -188,11 +196,14 @@ def cmd_bound(args) -> int:
         return 0
     b = refs["bounds"]
     print(f"{sc.name}: K = {sc.n_users}, M = {problem.n_uavs}, TAKM start")
-    for kind in ("single-user", "static", "reachable"):
-        print(f"  {kind:12s} {b[kind]['value'] / 1e6:.4f} Mbit/J")
-    floor = b["reachable"]["details"]["power_floor_w"]
+    for kind in ("single-user", "static", "reachable", "realised"):
+        if kind in b:
+            print(f"  {kind:12s} {b[kind]['value'] / 1e6:.4f} Mbit/J")
+    certified = "static and reachable certify" if static else "realised certifies"
+    world = "" if static else " in this world"
+    floor = main_bound(refs)["details"]["power_floor_w"]
     print(
-        f"static and reachable certify feasible plans from the TAKM start with every power "
+        f"{certified} feasible plans{world} from the TAKM start with every power "
         f">= {floor:.4g} W; {refs['wall_s']:.0f} s"
     )
     sw = refs["power_sweep"]
@@ -238,7 +249,7 @@ def cmd_evaluate(args) -> int:
         if not sc.disturbances.any:
             words = f"calm (scenario {sc.name!r} has no disturbances)"
     elif seed is None:
-        words = "the scenario's (a pop-up threat: the same for every world seed)"
+        words = "the scenario's (its disturbances are the same for every world seed)"
     else:
         world, words = make_world(sc, plan.n_uavs, seed), f"seed {seed} ({origin})"
     metrics = evaluate(sc, plan, world).summary()
@@ -512,6 +523,23 @@ def cmd_pool(args) -> int:
     return 0
 
 
+def cmd_hard_set(args) -> int:
+    """Choose the hard set from pool stores (:mod:`uavbench.report.hardset`)."""
+    from .report.hardset import write_hard_set  # lazy: the report package imports pandas
+
+    if not 1 <= args.size <= 1000 or args.min_hard < 0:
+        raise ValueError(f"--size must be 1 to 1000 and --min-hard >= 0, got {args.size}")
+    for s in args.stores:
+        if not (s / "runs").is_dir():
+            raise ValueError(f"{s}: not a results store (no runs/ folder)")
+    chosen = write_hard_set(
+        args.stores, args.out, args.size, args.min_hard, lambda line: print(line, file=sys.stderr)
+    )
+    hard = sum(row["tier"] == "hard" for row in chosen)
+    print(f"wrote {len(chosen)} instances ({hard} hard) with plans and cards under {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser, then one builder per command (:mod:`uavbench.cli_parser`)."""
     parser, sub = _p.top_level()
@@ -527,6 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
     _p.add_merge(sub, cmd_merge)
     _p.add_generate(sub, cmd_generate, generator.knob_table())
     _p.add_pool(sub, cmd_pool)
+    _p.add_hard_set(sub, cmd_hard_set)
     return parser
 
 

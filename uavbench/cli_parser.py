@@ -86,6 +86,18 @@ def add_bound(sub: argparse._SubParsersAction, func: Command) -> None:
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
     _user_seed_arg(p)
     p.add_argument("--jobs", type=int, default=2, help="processes (default %(default)s)")
+    p.add_argument(
+        "--world-seed",
+        type=int,
+        help="a disturbed scenario: bound the realised world of this seed (SPEC 11); needed "
+        "when wind, walking users or random activity make the world depend on it",
+    )
+    p.add_argument(
+        "--coarse",
+        action="store_true",
+        help="the generated pool's coarser, still certified settings (fewer power points "
+        "and boxes, one slot group per 30 slots): minutes instead of hours on a large world",
+    )
     _json_arg(p)
     p.set_defaults(func=func)
 
@@ -300,4 +312,19 @@ def add_pool(sub: argparse._SubParsersAction, func: Command) -> None:
         help="comma-separated families drawn in turn (default: four static, then walking, "
         "popup, windy, storm)",
     )
+    p.set_defaults(func=func)
+
+
+def add_hard_set(sub: argparse._SubParsersAction, func: Command) -> None:
+    """``hard-set``: the hard set from tiered pool stores (:mod:`uavbench.report.hardset`)."""
+    p = sub.add_parser(
+        "hard-set",
+        help="choose a hard set from pool stores: instances, cards and best-known plans",
+        description="Tier the instances of the pool stores (each a run-all of a `pool` profile) "
+        "and write the chosen ones with their best-known plans and one-line cards under --out.",
+    )
+    p.add_argument("stores", nargs="+", type=Path, help="pool stores (run-all --out folders)")
+    p.add_argument("--out", type=Path, required=True, help="folder to write the set into")
+    p.add_argument("--size", type=int, default=24, help="instances (default 24)")
+    p.add_argument("--min-hard", type=int, default=8, help="hard instances first (default 8)")
     p.set_defaults(func=func)

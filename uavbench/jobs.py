@@ -186,11 +186,6 @@ def load_profile(name_or_path: str | Path) -> dict:
             )
         _check_method_config(method_config, exp["methods"], where)
         _bound_settings(exp.get("bounds", False), f"{where}.bounds")
-        if exp.get("bounds", False) and exp.get("closed_loop", False):
-            raise ProfileError(
-                f"{where}: bounds: true needs an open-loop experiment; the certified bounds "
-                "hold for the undisturbed world only (bound its calm scenarios in one)"
-            )
         _check_closed_loop(exp, where)
     return raw
 

@@ -5,10 +5,12 @@
 writes each instance with :mod:`uavbench.generator` under ``folder/instances/`` and a
 profile ``folder/profile.yaml``: the static instances with certified bounds (coarser
 settings, :data:`POOL_BOUNDS`, still certified) and loiter, GPSO and SCA; the dynamic
-ones in closed loop with the loiter plan replayed and the GPSO and SCA controllers. Run
-it with ``python -m uavbench run-all --profile folder/profile.yaml`` from the folder the
-pool was written from (the profile names the instances by those relative paths); the
-report tiers the instances (:mod:`uavbench.report.pool`).
+ones in closed loop with the loiter plan replayed and the GPSO and SCA controllers, those
+whose world is one for every seed with a realised-world bound (SPEC 11,
+:data:`REALISED_BOUNDS`), those whose world depends on the seed (:data:`SEEDED_EXPERIMENT`)
+without. Run it with ``python -m uavbench run-all --profile folder/profile.yaml`` from the
+folder the pool was written from (the profile names the instances by those relative
+paths); the report tiers the instances (:mod:`uavbench.report.pool`).
 
 The design is stratified: instance i takes family ``FAMILY_CYCLE[i % len]`` and each
 numeric knob a uniform draw in its pool range, from ``SeedSequence([seed, i, POOL_STREAM])``,
@@ -48,8 +50,20 @@ FAMILY_CYCLE = ("static", "static", "static", "static", "walking", "popup", "win
 POOL_BOUNDS = {"slot_group": 30, "power_points": 4, "max_boxes": 400}
 """Bound settings of the pool: one slot group, fewer power points and boxes (coarser,
 still certified; the hard set gets the default, full-precision settings)."""
+REALISED_BOUNDS = {"slot_group": 30, "power_points": 4, "max_boxes": 100}
+"""Bound settings of the pool's realised-world bounds (SPEC 11): a world that changes every
+slot needs a slot bound per slot, so fewer boxes each (still certified)."""
 STATIC_EXPERIMENT = "pool-static"
 DYNAMIC_EXPERIMENT = "pool-dynamic"
+"""The closed-loop instances whose world is one for every seed: they get a realised-world
+bound (SPEC 11) at :data:`REALISED_BOUNDS`."""
+SEEDED_EXPERIMENT = "pool-seeded"
+"""The closed-loop instances whose world depends on the seed (wind, walking users): no
+bound yet (docs/hard.md, "What remains")."""
+LOOP_EXPERIMENTS = (DYNAMIC_EXPERIMENT, SEEDED_EXPERIMENT)
+SEEDED_SECTIONS = ("wind", "mobility", "activity")
+"""Disturbances that make the world depend on the seed (as
+:data:`uavbench.sim.SEEDED_DISTURBANCES`)."""
 STATIC_METHODS = ["loiter", "gpso", "sca"]
 LOOP_METHODS = [
     {"method": "loiter", "label": "loiter-replay", "controller": "replay"},
@@ -86,7 +100,7 @@ def write_pool(
     """Write the pool's instances and profile under ``folder``; a drawn knob setting the
     generator refuses is logged and left out (the pool says how many). Returns counts."""
     folder = Path(folder)
-    static, dynamic, refused = [], [], []
+    static, dynamic, seeded, refused = [], [], [], []
     for i, (family, gen_seed, knobs) in enumerate(design(size, seed, tuple(families))):
         try:
             raw = generate(family, gen_seed, knobs)
@@ -99,15 +113,25 @@ def write_pool(
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, instance_text(raw))
         entry = {"scenario": path.as_posix(), "label": name}
-        (dynamic if "disturbances" in raw else static).append(entry)
+        world = raw.get("disturbances", {})
+        if not world:
+            static.append(entry)
+        else:
+            (seeded if set(world) & set(SEEDED_SECTIONS) else dynamic).append(entry)
     for line in refused:
         log(f"refused {line}")
-    text = _profile_text(size, seed, static, dynamic, tuple(families))
+    text = _profile_text(size, seed, static, dynamic, seeded, tuple(families))
     atomic_write_text(folder / "profile.yaml", text)
-    return {"static": len(static), "dynamic": len(dynamic), "refused": len(refused)}
+    return {
+        "static": len(static),
+        "dynamic": len(dynamic) + len(seeded),
+        "refused": len(refused),
+    }
 
 
-def _profile_text(size: int, seed: int, static: list, dynamic: list, families: tuple) -> str:
+def _profile_text(
+    size: int, seed: int, static: list, dynamic: list, seeded: list, families: tuple
+) -> str:
     experiments = []
     if static:
         experiments.append(
@@ -125,6 +149,16 @@ def _profile_text(size: int, seed: int, static: list, dynamic: list, families: t
                 "closed_loop": True,
                 "methods": LOOP_METHODS,
                 "scenarios": dynamic,
+                "bounds": REALISED_BOUNDS,
+            }
+        )
+    if seeded:
+        experiments.append(
+            {
+                "name": SEEDED_EXPERIMENT,
+                "closed_loop": True,
+                "methods": LOOP_METHODS,
+                "scenarios": seeded,
             }
         )
     profile = {

@@ -22,6 +22,8 @@ import numpy as np
 
 from .bounds import BOUND_VERSION, BoundSettings, ee_upper_bounds
 from .evaluator import evaluate_batch
+from .realised_bound import realised_bounds
+from .sim import make_world, seeded_disturbances
 from .trajectories import loiter_plan
 
 POWER_FRACTIONS = (0.125, 0.25, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
@@ -30,9 +32,10 @@ IGNORED_PARAMS = ("a_max_mps2", "e_max_bit_per_j", "zeta_e", "zeta_c", "zeta_saf
 """System parameters neither bound nor sweep reads (dynamics and reward only)."""
 
 
-def bound_key(scenario, deployment, settings: BoundSettings) -> str:
+def bound_key(scenario, deployment, settings: BoundSettings, world_seed: int | None = None) -> str:
     """sha256 (16 hex) of what the references read: users, threats, the relevant system
-    parameters, the start positions, the bound settings and ``BOUND_VERSION``."""
+    parameters, the start positions, the bound settings and ``BOUND_VERSION``; for a
+    world that changes (SPEC 10-11, a realised-world bound) also the disturbances."""
     params = {k: v for k, v in asdict(scenario.params).items() if k not in IGNORED_PARAMS}
     h = hashlib.sha256()
     h.update(f"bounds-v{BOUND_VERSION}".encode())
@@ -45,7 +48,18 @@ def bound_key(scenario, deployment, settings: BoundSettings) -> str:
         deployment.start,
     ):
         h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+    if not scenario.disturbances.world_is_static:  # static worlds keep their keys
+        h.update(json.dumps(asdict(scenario.disturbances), sort_keys=True, default=str).encode())
+    if world_seed is not None:
+        h.update(f"world-seed-{int(world_seed)}".encode())
     return h.hexdigest()[:16]
+
+
+def main_bound(refs: dict) -> dict | None:
+    """The bound a problem's runs are compared with: the reachable bound of a static
+    world, the realised-world bound of a changing one (None when neither is stored)."""
+    b = refs["bounds"]
+    return b.get("reachable", b.get("realised"))
 
 
 def power_sweep(scenario, problem, fractions=POWER_FRACTIONS) -> dict:
@@ -65,20 +79,52 @@ def power_sweep(scenario, problem, fractions=POWER_FRACTIONS) -> dict:
 
 
 def compute_references(
-    scenario, problem, settings: BoundSettings | None = None, n_workers: int = 1, progress=None
+    scenario,
+    problem,
+    settings: BoundSettings | None = None,
+    n_workers: int = 1,
+    progress=None,
+    world_seed: int | None = None,
 ) -> dict:
-    """The bounds (three kinds) and the power sweep of one problem, JSON-ready
-    (``n_workers`` and ``progress`` as in :func:`~uavbench.bounds.ee_upper_bounds`)."""
+    """The bounds and the power sweep of one problem, JSON-ready (``n_workers`` and
+    ``progress`` as in :func:`~uavbench.bounds.ee_upper_bounds`): the three kinds of a
+    static world; of a changing one, the single-user and the realised-world bound of
+    :func:`realised_world` (``world_seed``: of that seed's world)."""
     st = settings or BoundSettings()
     t0 = time.perf_counter()
-    found = ee_upper_bounds(scenario, problem.deployment, st, progress, n_workers)
+    if scenario.disturbances.world_is_static:
+        found = ee_upper_bounds(scenario, problem.deployment, st, progress, n_workers)
+    else:
+        found = realised_bounds(
+            scenario,
+            problem.deployment,
+            realised_world(scenario, problem, world_seed),
+            st,
+            progress,
+            n_workers,
+        )
     return {
-        "key": bound_key(scenario, problem.deployment, st),
+        "key": bound_key(scenario, problem.deployment, st, world_seed),
         "scenario_hash": scenario.hash,
         "bounds": {kind: b.to_dict() for kind, b in found.items()},
         "power_sweep": power_sweep(scenario, problem),
         "wall_s": time.perf_counter() - t0,
     }
+
+
+def realised_world(scenario, problem, world_seed: int | None = None):
+    """The world the realised-world bound is computed on (SPEC 11): the one world every
+    run of the scenario flies, or the world of ``world_seed``. A world that depends on
+    the seed (wind, walking users, random activity) needs the seed, one line."""
+    seeded = seeded_disturbances(scenario)
+    if world_seed is not None:
+        return make_world(scenario, problem.n_uavs, int(world_seed))
+    if seeded:
+        raise ValueError(
+            f"{scenario.name}: its world depends on the seed ({', '.join(seeded)}); the "
+            "realised-world bound of one world is `python -m uavbench bound NAME --world-seed S`"
+        )
+    return make_world(scenario, problem.n_uavs, 0)
 
 
 SHIPPED_DIR = "data/bounds"

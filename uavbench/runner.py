@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import bounds, store
-from .bounds import BoundSettings
+from .bounds import BoundSettings, live_min_tx_power_w
 from .closedloop import run_closed_loop
 from .console import result_words
 from .deploy import DEPLOY_SEED, DeploymentError, deploy
@@ -34,8 +34,9 @@ from .freshness import current_scenario_hash, finished_or_why
 from .jobs import Job, load_spec, resolved_controller, scenario_spec, seed_rounds
 from .methods import make_problem
 from .plan import plan_identity
-from .references import bound_key, compute_references, shipped_references
+from .references import bound_key, compute_references, main_bound, shipped_references
 from .scenario import ScenarioError
+from .sim import make_world
 
 _methods = importlib.import_module("uavbench.methods")
 """The module :mod:`uavbench.methods` (the package's attribute of that name is the registry's
@@ -156,9 +157,16 @@ def _fill_ok(record: store.Record, result, scenario) -> None:
     record.r_min_bps = scenario.params.r_min_bps
     record.plan_facts = {
         "start_m": result.plan.positions[0],
-        "min_tx_power_w": float(result.plan.tx_power_w.min()),
+        "min_tx_power_w": live_min_tx_power_w(result.plan.tx_power_w, _alive(scenario, result)),
     }
     record.stats = result.stats
+
+
+def _alive(scenario, result):
+    """(T, M) alive UAVs of a world with a failure (the same for every seed), else None."""
+    if scenario.disturbances.failure is None:
+        return None
+    return make_world(scenario, result.plan.tx_power_w.shape[1], 0).alive_uavs
 
 
 SUMMARY_METRICS = (
@@ -373,7 +381,7 @@ def run_bound_task(task: BoundTask, root: str | Path) -> dict:
         if refs["key"] != task.key:
             raise RuntimeError(f"bound key changed from {task.key} to {refs['key']}")
         store.write_references(Path(root), {**refs, "spec": task.spec, "label": task.label})
-        bound = refs["bounds"]["reachable"]["value"]
+        bound = main_bound(refs)["value"]
         return {
             "key": task.name,
             "status": "ok",

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from ..pool import DYNAMIC_EXPERIMENT, STATIC_EXPERIMENT
+from ..pool import LOOP_EXPERIMENTS, STATIC_EXPERIMENT
 from ..store import Record, problem_key
 from .tables import best_certified, bound_of, ok_records
 
@@ -39,7 +39,7 @@ LOITER_LABELS = ("loiter", "loiter-replay")
 
 def in_pool(record: Record) -> bool:
     """Whether the record is of one of the pool's experiments (open or closed loop)."""
-    return record.experiment in (STATIC_EXPERIMENT, DYNAMIC_EXPERIMENT)
+    return record.experiment == STATIC_EXPERIMENT or record.experiment in LOOP_EXPERIMENTS
 
 
 def pool_records(records: list[Record]) -> list[Record]:
@@ -180,7 +180,7 @@ def feature_table(rows: list[dict], records: list[Record]) -> pd.DataFrame:
     family = {row["instance"]: row["family"] for row in rows}
     by_instance: dict[str, list[Record]] = defaultdict(list)
     for r in ok_records(pool_records(records)):
-        if r.experiment == DYNAMIC_EXPERIMENT:
+        if r.experiment in LOOP_EXPERIMENTS:
             by_instance[r.scenario_label].append(r)
     stats: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for name, group in by_instance.items():

@@ -21,6 +21,7 @@ from scipy import stats as sstats
 from scipy.optimize import linear_sum_assignment
 
 from ..bounds import covers_facts
+from ..references import main_bound
 from ..store import Record, problem_key
 from .latex import LATEX_PREAMBLE, latex_tables, numeric_column, to_latex  # noqa: F401
 
@@ -111,10 +112,14 @@ def feasibility_ranks(groups: dict[tuple, list[Record]]) -> dict[tuple, str]:
     return out
 
 
-def bound_of(refs: dict | None, kind: str = "reachable") -> dict | None:
-    """The stored bound of ``kind``, or None when there is none or it is no reference: a
-    value of -inf certifies that no plan of the bound's class is feasible."""
-    bound = None if refs is None else refs["bounds"].get(kind)
+def bound_of(refs: dict | None, kind: str | None = None) -> dict | None:
+    """The stored bound of ``kind`` (default: the one runs are compared with, the
+    reachable or the realised-world bound, :func:`~uavbench.references.main_bound`), or
+    None when there is none or it is no reference: a value of -inf certifies that no
+    plan of the bound's class is feasible."""
+    if refs is None:
+        return None
+    bound = main_bound(refs) if kind is None else refs["bounds"].get(kind)
     return bound if bound is not None and math.isfinite(bound["value"]) else None
 
 
@@ -243,7 +248,7 @@ def best_certified(records: list[Record], references: dict[str, dict]):
 def _bound_wall(refs: dict) -> str:
     """The bound's computation time, s; for a bound shipped with the package (copied into
     the store, not computed by this run) the time it took when it was computed, marked."""
-    wall = fmt(refs["bounds"]["reachable"]["details"].get("wall_s"))
+    wall = fmt(main_bound(refs)["details"].get("wall_s"))
     return f"{wall} (shipped)" if refs.get("shipped") else wall
 
 
@@ -252,17 +257,23 @@ def gap_table(records: list[Record], references: dict[str, dict], labels: dict[s
     bounds cover (and who found it), and the optimality gap 1 - that EE / reachable bound.
     ``labels``: problem key -> scenario label."""
     best = best_certified(records, references)
+    realised = any("realised" in refs["bounds"] for refs in references.values())
     rows = []
     for key, refs in references.items():
         b = refs["bounds"]
         ee, who = best.get(key, (None, "-"))
-        reach = b["reachable"]["value"]
+        reach = main_bound(refs)["value"]
+        row = {
+            "scenario": labels.get(key, refs.get("label", "?")),
+            "single-user (Mbit/J)": f"{b['single-user']['value'] / 1e6:.3f}",
+            "static (Mbit/J)": _mbit(b.get("static"), 4),
+            "reachable (Mbit/J)": _mbit(b.get("reachable"), 4),
+        }
+        if realised:  # a changing world's bound (SPEC 11), a column only when there is one
+            row["realised (Mbit/J)"] = _mbit(b.get("realised"), 4)
         rows.append(
             {
-                "scenario": labels.get(key, refs.get("label", "?")),
-                "single-user (Mbit/J)": f"{b['single-user']['value'] / 1e6:.3f}",
-                "static (Mbit/J)": f"{b['static']['value'] / 1e6:.4f}",
-                "reachable (Mbit/J)": f"{reach / 1e6:.4f}",
+                **row,
                 "best certified (Mbit/J)": "-" if ee is None else f"{ee / 1e6:.4f}",
                 "found by": who,
                 "gap (%)": "-" if ee is None else f"{100 * (1 - ee / reach):.2f}",
@@ -270,6 +281,10 @@ def gap_table(records: list[Record], references: dict[str, dict], labels: dict[s
             }
         )
     return pd.DataFrame(rows)
+
+
+def _mbit(bound: dict | None, digits: int) -> str:
+    return "-" if bound is None else f"{bound['value'] / 1e6:.{digits}f}"
 
 
 # --------------------------------------------------------------------------- operation counts
@@ -393,6 +408,9 @@ GAP_TEXT = (
     "(a run from another start, such as a learner's random or pre-placed initialisation, "
     "or with a power below the floor, is not compared with them); **gap** = 1 - best "
     "certified / reachable: no covered plan beats the best certified one by more than that. "
+    "A scenario whose world changes (SPEC 11) has, in place of static and reachable, the "
+    "**realised**-world bound: the reachable bound slot by slot on the users, threats and "
+    "fleet of the one world every run of it flies, closed loop included; its gap is to it. "
     "**bound wall** is the time the bound took to compute; *(shipped)* marks a bound that "
     "ships with the package (`uavbench/data/bounds`, keyed by everything the bound reads) "
     "and was copied into the store instead of computed: its time is that of the machine "

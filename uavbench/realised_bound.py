@@ -1,0 +1,286 @@
+"""The realised-world bound (SPEC 11): a certified EE upper bound for one realised world.
+
+A world whose users, activity, threats (and, with a failure, fleet) change per slot has
+no calm-world bound (:func:`uavbench.bounds.ee_upper_bounds` refuses it). Its realised
+bound is the reachable bound of :mod:`uavbench.bounds` computed slot by slot on what the
+world is in that slot:
+
+* **users**: the slot's active users at their slot positions (an inactive or absent user
+  takes no bandwidth and counts in neither R_min nor the sum rate, SPEC 10-11, so
+  leaving it out is exact); a slot without an active user has EE 0;
+* **fleet**: the UAVs alive in the slot (``World.alive_uavs``; a dead UAV draws no power
+  and serves no one); a world where a failure could excuse a user's rate violation is
+  refused (:func:`check_no_excusable_users`; none is generated or shipped);
+* **reach**: UAV m is in slot t within ``R_t = sum_(s <= t) (V_max dt + tol + |w_s| dt)``
+  of its start (the evaluator bounds the airspeed, so a ground move can add the wind's
+  ``|w_s| dt``; propulsion is still at least P_min at any airspeed);
+* **threats**: the keep-out discs in force in the slot, less those a *feasible* run may
+  be inside: a disc whose event could trap a UAV (SPEC 11 "unavoidable violations",
+  :func:`uavbench.evaluator.unavoidable_threat_pairs`) is dropped in every slot where
+  some UAV could still be trapped in it, judged from the largest region it could have
+  been in before the event. Dropping a constraint only enlarges the feasible set.
+
+The plan EE is the mean of the slot EEs (SPEC 7), so the mean of the slot bounds bounds
+it. Slots whose world is identical are grouped (``slot_group`` at most, each group using
+its last slot's discs, which contain the earlier slots' own), and within one stretch of
+identical slots a later group's smaller bound also holds for an earlier group, as in the
+reachable bound. The world is the same for every plan flown in it: the bound holds for
+every plan and every closed-loop run of that world that starts from the bound's start
+with every power at the power floor or above (:func:`uavbench.bounds.covers`), whatever
+the controller saw or when it acted (GPS noise, decision delay and a sensing radius
+change decisions, not the world).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import asdict, replace
+
+import numpy as np
+
+from .bounds import START_ATOL_M, Bound, _geometry, map_slot_bounds, single_user_bound
+from .evaluator import DIST_TOL_M, POWER_TOL_W
+from .failure import latest_failure_slots, service_radius_m
+from .slot_relaxation import BoundSettings, _Region
+
+KIND = "realised"
+
+
+def reach_radii_m(scenario, world) -> np.ndarray:
+    """(T + 1,) how far a UAV can be from its start after slot t = 0..T, m: the start
+    tolerance of :func:`~uavbench.bounds.covers` plus every slot's ``V_max dt``, the
+    evaluator's distance tolerance and the wind's ``|w_t| dt``."""
+    p = scenario.params
+    per_slot = np.full(world.n_slots, p.max_step_m + DIST_TOL_M)
+    if world.wind_mps is not None:
+        per_slot = per_slot + np.linalg.norm(world.wind_mps, axis=-1) * p.slot_s
+    return math.sqrt(2.0) * START_ATOL_M + np.concatenate([[0.0], np.cumsum(per_slot)])
+
+
+def trappable_discs(scenario, start_m: np.ndarray, world) -> np.ndarray:
+    """(T, N') bool: some UAV may be inside disc n' in slot t in a feasible run, because a
+    violation there could be unavoidable (SPEC 11). From q_(e-1), anywhere within
+    ``R_(e-1)`` of its start, a UAV is trapped in slot t when even the evaluator's reach
+    from the event slot e on leaves it inside (the test of
+    :func:`~uavbench.evaluator.unavoidable_threat_pairs`); this is possible when the disc
+    of radius ``keep_out - reach`` around the centre meets that region."""
+    p = scenario.params
+    t_count = world.n_slots
+    slots = np.arange(1, t_count + 1)
+    event = world.event_slots  # (N',)
+    live = world.threat_live(slots)  # (T, N')
+    if not world.threats_change:
+        return np.zeros_like(live)  # nothing is excused (evaluator.excused_slots)
+    reach = np.maximum(slots[:, None] - event[None, :] + 1, 0) * p.max_step_m
+    if world.wind_mps is not None:
+        gust = np.concatenate([[0.0], np.cumsum(np.linalg.norm(world.wind_mps, axis=-1))])
+        reach = reach + np.maximum(gust[slots, None] - gust[event - 1][None, :], 0.0) * p.slot_s
+    before_m = reach_radii_m(scenario, world)[event - 1]  # (N',) region radius at e - 1
+    d_start = np.linalg.norm(start_m[:, None, :] - world.threat_centers_m[None], axis=-1)
+    nearest = np.maximum(d_start.min(axis=0) - before_m, 0.0)  # (N',)
+    return live & (nearest[None, :] + reach < world.keep_out_m[None, :] + DIST_TOL_M)
+
+
+def check_no_excusable_users(scenario, start_m: np.ndarray, world) -> None:
+    """A ValueError when, after a UAV failure, some run could have a user's rate violation
+    excused (SPEC 11; :func:`uavbench.failure.excused_rate_violations`): the relaxation
+    gives every active user R_min, so it would not bound such a run. That takes every
+    surviving UAV, from anywhere within ``R_(e-1)`` of its start, beyond its reach plus
+    the service radius of the user; with the shipped parameters that radius is above
+    100 km, so no generated or shipped world has one."""
+    alive = getattr(world, "alive_uavs", None)
+    if alive is None:
+        return
+    p = scenario.params
+    latest = latest_failure_slots(alive)
+    radii = reach_radii_m(scenario, world)
+    radius_m = service_radius_m(p, POWER_TOL_W) + DIST_TOL_M
+    for t in np.flatnonzero(latest > 0) + 1:
+        e = latest[t - 1]
+        users = world.users_at(scenario, t)
+        d = np.linalg.norm(start_m[alive[t - 1]][:, None, :] - users[None], axis=-1)
+        farthest = d.min(axis=0) + radii[e - 1] - (t - e + 1) * p.max_step_m
+        if (farthest > radius_m).any():
+            raise ValueError(
+                f"{scenario.name}: after the failure at slot {e} a user may be out of every "
+                "surviving UAV's reach (an excused violation), which the realised-world "
+                "bound does not cover"
+            )
+
+
+def slot_worlds(scenario, start_m: np.ndarray, world) -> list[tuple]:
+    """Per slot t = 1..T: (active user positions (K_t, 2), keep-out centres (n, 2), their
+    radii (n,), alive UAV indices) as the slot bound reads them (module docstring)."""
+    check_no_excusable_users(scenario, start_m, world)
+    trappable = trappable_discs(scenario, start_m, world)
+    live = world.threat_live(np.arange(1, world.n_slots + 1)) & ~trappable
+    alive = getattr(world, "alive_uavs", None)
+    out = []
+    for t in range(1, world.n_slots + 1):
+        users = world.users_at(scenario, t)
+        active = world.active_at(t)
+        users = users if active is None else users[active]
+        m_alive = np.arange(len(start_m)) if alive is None else np.flatnonzero(alive[t - 1])
+        out.append(
+            (users, world.threat_centers_m[live[t - 1]], world.keep_out_m[live[t - 1]], m_alive)
+        )
+    return out
+
+
+def seen_at(slot_world: tuple, start_m: np.ndarray, radius_m: float) -> tuple:
+    """The slot world as the relaxation with every UAV within ``radius_m`` of its start
+    reads it: a keep-out disc that meets no UAV's disc leaves every cell valid (the cells
+    of :func:`~uavbench.slot_relaxation.uav_table` meet the UAV's disc), so it is left
+    out; users and alive UAVs are kept."""
+    users, centers, keep_out, alive = slot_world
+    d = np.linalg.norm(start_m[alive][:, None, :] - centers[None], axis=-1)  # (M', n)
+    meets = (d < radius_m + keep_out[None, :] + DIST_TOL_M).any(axis=0)
+    return users, centers[meets], keep_out[meets], alive
+
+
+def _inside_every(centers, radii, worlds, first: int, last: int) -> np.ndarray:
+    """(n,) bool: disc n lies inside some keep-out disc of every slot first..last."""
+    ok = np.ones(len(radii), dtype=bool)
+    for s in range(first, last + 1):
+        _, c_s, r_s, _ = worlds[s - 1]
+        gap = np.linalg.norm(centers[:, None, :] - c_s[None], axis=-1) + radii[:, None]
+        ok &= (gap <= r_s[None, :]).any(axis=1)
+    return ok
+
+
+def group_world(worlds: list[tuple], first: int, last: int) -> tuple | None:
+    """One world whose relaxation holds for each of slots first..last, or None when their
+    users or alive UAVs differ: their users and fleet, and the keep-out discs (of any of
+    the slots) that lie inside a keep-out disc of every one of them, so that its safe set
+    contains each slot's (a growing threat keeps its first disc, a moving one is left
+    out)."""
+    users, _, _, alive = worlds[first - 1]
+    for s in range(first + 1, last + 1):
+        u_s, _, _, a_s = worlds[s - 1]
+        if not (_same((u_s, a_s), (users, alive))):
+            return None
+    centers = np.concatenate([worlds[s - 1][1] for s in range(first, last + 1)]).reshape(-1, 2)
+    radii = np.concatenate([worlds[s - 1][2] for s in range(first, last + 1)])
+    keep = _inside_every(centers, radii, worlds, first, last)
+    discs = np.unique(np.c_[centers[keep], radii[keep]], axis=0)  # each disc once
+    return users, discs[:, :2], discs[:, 2], alive
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    return all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def slot_groups_of(worlds: list[tuple], slot_group: int) -> list[tuple]:
+    """Greedy groups (first, last) of at most ``slot_group`` slots (1-based) with one
+    :func:`group_world`: the group's bound, with the last slot's discs (which contain the
+    earlier slots' own), holds for each of its slots."""
+    groups, a, t_count = [], 1, len(worlds)
+    while a <= t_count:
+        b = a
+        while b < t_count and b + 1 - a < slot_group and group_world(worlds, a, b + 1):
+            b += 1
+        groups.append((a, b))
+        a = b + 1
+    return groups
+
+
+def _inherits(worlds, relaxed: tuple, first: int, last: int) -> bool:
+    """True when the relaxation of world ``relaxed`` holds for slots first..last: the same
+    users and fleet, and every disc of it inside a keep-out disc of each of those slots."""
+    users, centers, radii, alive = relaxed
+    same = all(_same((w[0], w[3]), (users, alive)) for w in worlds[first - 1 : last])
+    return same and bool(_inside_every(centers, radii, worlds, first, last).all())
+
+
+def realised_bound(
+    scenario,
+    deployment,
+    world,
+    settings: BoundSettings | None = None,
+    progress=None,
+    n_workers: int = 1,
+) -> Bound:
+    """The realised-world bound (module docstring) of ``world`` (a
+    :class:`~uavbench.sim.World` of ``scenario`` for the deployment's fleet), kind
+    ``realised``; -inf when some slot admits no feasible configuration. ``progress`` and
+    ``n_workers`` as in :func:`~uavbench.bounds.ee_upper_bounds`."""
+    st = settings or BoundSettings()
+    t0 = time.perf_counter()
+    p = scenario.params
+    start = np.asarray(deployment.start, dtype=np.float64)
+    if world.n_slots != p.n_slots:
+        raise ValueError(f"the world has {world.n_slots} slots, the scenario {p.n_slots}")
+    alive = getattr(world, "alive_uavs", None)
+    if alive is not None and alive.shape[1] != len(start):
+        raise ValueError(f"the world is of {alive.shape[1]} UAVs, the deployment of {len(start)}")
+    worlds = slot_worlds(scenario, start, world)
+    radii = reach_radii_m(scenario, world)
+    spans = slot_groups_of(worlds, st.slot_group)
+    groups, tasks, relaxed = [], [], []
+    base = _geometry(scenario, st)
+    for i, (a, b) in enumerate(spans):
+        relaxed.append(seen_at(group_world(worlds, a, b), start, radii[b]))
+        users, centers, keep_out, m_alive = relaxed[-1]
+        groups.append(
+            {"slots": [a, b], "radius_m": float(radii[b]), "users": len(users), "bound": 0.0}
+        )
+        if len(users) and len(m_alive):  # else no rate: EE 0 (SPEC 7)
+            geom = replace(base, users=users, keep_out_centers=centers, keep_out_radii=keep_out)
+            regions = [_Region(tuple(map(float, start[m])), float(radii[b])) for m in m_alive]
+            tasks.append((i, geom, regions))
+    found = map_slot_bounds([(g, r) for _, g, r in tasks], st, n_workers, progress)
+    for (i, _, _), (value, info) in zip(tasks, found, strict=True):
+        groups[i].update(bound=value, **info)
+    total = 0.0
+    for i, (a, b) in enumerate(spans):
+        used = groups[i]["bound"]
+        for j in range(i + 1, len(spans)):  # a later group whose relaxation holds here
+            if not _inherits(worlds, relaxed[j], a, b):
+                break
+            used = min(used, groups[j]["bound"])
+        groups[i]["used"] = used
+        total += (b - a + 1) * used
+    details = {
+        "settings": asdict(st),
+        "power_floor_w": st.power_floor_frac * p.p_max_w,
+        "start_m": start.tolist(),
+        "world_seed": world.seed,
+        "world_digest": world_digest(world),
+        "groups": groups,
+        "wall_s": time.perf_counter() - t0,
+    }
+    return Bound(total / p.n_slots, KIND, details)
+
+
+def world_digest(world) -> str:
+    """sha256 (16 hex) of what the realised bound reads of a world (users, activity, wind,
+    threats and their slots, alive UAVs): two runs share a bound only in the same world."""
+    h = hashlib.sha256()
+    h.update(str(world.n_slots).encode())
+    for name in (
+        "users_m",
+        "active",
+        "wind_mps",
+        "threat_centers_m",
+        "keep_out_m",
+        "threat_from_slot",
+        "threat_to_slot",
+        "threat_event_slot",
+        "alive_uavs",
+    ):
+        arr = getattr(world, name, None)
+        h.update(name.encode())
+        if arr is not None:
+            h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+def realised_bounds(scenario, deployment, world, settings=None, progress=None, n_workers=1):
+    """{single-user, realised} :class:`~uavbench.bounds.Bound` of one realised world (the
+    single-user bound holds in any world)."""
+    return {
+        "single-user": single_user_bound(scenario),
+        KIND: realised_bound(scenario, deployment, world, settings, progress, n_workers),
+    }
