@@ -83,3 +83,22 @@ def test_bad_hard_set_arguments_are_one_line_errors(tmp_path, capsys):
     assert "not a results store" in capsys.readouterr().err
     assert main(["hard-set", str(tmp_path), "--out", "o", "--size", "0"]) == 2
     assert not Path("o").exists()
+
+
+def test_the_shipped_hard_profile_is_the_one_the_hard_set_wrote():
+    """`uavbench/profiles/hard.yaml` is a copy of `scenarios/hard/profile.yaml` (written by
+    `hard-set`), and every instance it names ships with a plan that `evaluate` confirms."""
+    root = Path(__file__).resolve().parents[1]
+    shipped = (root / "uavbench" / "profiles" / "hard.yaml").read_text()
+    assert shipped == (root / "scenarios" / "hard" / "profile.yaml").read_text()
+    jobs, notes = expand_jobs(load_profile("hard"))
+    assert not notes
+    names = {j.scenario_label for j in jobs}
+    assert len(names) == 24
+    cards = (root / "scenarios" / "hard" / "cards.md").read_text()
+    assert sum(f"| {name} |" in cards for name in names) == 24
+    assert sum("| hard (" in line for line in cards.splitlines()) >= 8
+    for name in sorted(names):
+        sc = ub.load_scenario(f"hard/{name}")
+        plan = Plan.load(root / "scenarios" / "hard" / "plans" / f"{name}.npz")
+        assert ub.evaluate(sc, plan).feasible, name
