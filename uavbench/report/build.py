@@ -23,6 +23,7 @@ from ..plan import Plan
 from ..scenario import load_scenario
 from ..tuned import is_tuned, read_all_tuned
 from . import comparisons, figures, findings, robustness, tables
+from . import hard as hard_report
 from . import html as html_page
 from . import pool as pool_report
 from . import tuning as tuning_report
@@ -138,6 +139,7 @@ def _named_tables(records, loop, tuned, facts, references, labels, scores) -> di
     for dist, df in robustness.disturbance_tables(loop).items():
         named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
     named |= _pool_tables(records + loop, references)
+    named |= hard_report.hard_tables(records + loop, references)
     if tuned:
         named["tuning"] = (
             tuning_report.tuning_table(records, tuned),
@@ -537,6 +539,7 @@ def _markdown(
     provenance line, the tables and the figures."""
     lines = [
         *_head_lines(root, records, superseded, findings_md),
+        *hard_report.hard_lines(named),
         *_pool_lines(named),
         *_efficiency_lines(named),
         *_statistics_lines(named, scores),
@@ -567,8 +570,9 @@ POOL_TEXT = (
     "hard; **hard**: the loiter plan (replayed, in a disturbed world) is infeasible or "
     f"below {pool_report.HARD_LOITER:.0%} of the best known feasible EE, or the best "
     f"certified run is below {pool_report.HARD_BOUND:.0%} of the certified bound; **easy**: "
-    "the rest. The bounds are certified at the pool's coarser settings; the dynamic "
-    "instances have none yet (the realised-world bound is to come), so they are hard or open."
+    "the rest. The bounds are certified at the pool's coarser settings; a dynamic instance "
+    "whose world is one for every seed has a realised-world bound, one whose world depends "
+    "on the seed (wind, walking users) has none yet, so it is hard or open."
 )
 
 
@@ -594,10 +598,14 @@ def _efficiency_lines(named) -> list[str]:
         COLUMNS,
         "## Optimality gap",
         "",
-        tables.GAP_TEXT,
+        tables.GAP_TEXT + (tables.REALISED_TEXT if _realised(named) else ""),
         "",
         tables.to_markdown(named["gap"][0]),
     ]
+
+
+def _realised(named) -> bool:
+    return "realised (Mbit/J)" in named["gap"][0].columns
 
 
 def _statistics_lines(named, scores) -> list[str]:

@@ -397,6 +397,12 @@ def inconsistencies(power_sweep: dict | None = None) -> list[str]:
     return [*INCONSISTENCIES, finding]
 
 
+REALISED_TEXT = (
+    " A scenario whose world changes (SPEC 11) has, in place of static and reachable, the "
+    "**realised**-world bound: the reachable bound slot by slot on the users, threats and "
+    "fleet of the one world every run of it flies, closed loop included; its gap is to it."
+)
+"""Added to :data:`GAP_TEXT` when some problem has a realised-world bound."""
 GAP_TEXT = (
     'Certified upper bounds on the EE of a class of plans (docs/model.md, "EE upper '
     'bounds"), computed once per problem and stored in `bounds/`: **single-user** holds '
@@ -408,9 +414,6 @@ GAP_TEXT = (
     "(a run from another start, such as a learner's random or pre-placed initialisation, "
     "or with a power below the floor, is not compared with them); **gap** = 1 - best "
     "certified / reachable: no covered plan beats the best certified one by more than that. "
-    "A scenario whose world changes (SPEC 11) has, in place of static and reachable, the "
-    "**realised**-world bound: the reachable bound slot by slot on the users, threats and "
-    "fleet of the one world every run of it flies, closed loop included; its gap is to it. "
     "**bound wall** is the time the bound took to compute; *(shipped)* marks a bound that "
     "ships with the package (`uavbench/data/bounds`, keyed by everything the bound reads) "
     "and was copied into the store instead of computed: its time is that of the machine "
