@@ -100,12 +100,15 @@ def test_ci_runs_exactly_the_readmes_test_command():
 def test_every_run_and_scenario_the_docs_name_exists():
     """A command that fails as typed is worse than none: every method a `run` names is a
     registered method or a profile label (`uavbench.labels`), and every `--scenario`
-    or `scenario show` argument a shipped scenario (or a placeholder in capitals)."""
+    or `scenario show` argument a shipped scenario (or a placeholder in capitals; the hard
+    set's instances are shipped as `hard/<name>`)."""
     import uavbench as ub
     from uavbench.labels import profile_labels
+    from uavbench.scenario import SCENARIO_DIR
 
     runnable = set(ub.methods()) | set(profile_labels())
-    scenarios = set(ub.available_scenarios())
+    hard = {f"hard/{p.stem}" for p in (SCENARIO_DIR / "hard").glob("hard-*.yaml")}
+    scenarios = set(ub.available_scenarios()) | hard
     checked = 0
     for path, text in _commands():
         words = text.split()

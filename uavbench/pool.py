@@ -27,6 +27,7 @@ import yaml
 
 from .atomic import atomic_write_text
 from .generator import KNOBS, GeneratorError, generate, instance_text
+from .sim import SEEDED_DISTURBANCES
 
 POOL_STREAM = 0x9001
 POOL_RANGES: dict[str, tuple] = {
@@ -61,9 +62,8 @@ SEEDED_EXPERIMENT = "pool-seeded"
 """The closed-loop instances whose world depends on the seed (wind, walking users): no
 bound yet (docs/hard.md, "What remains")."""
 LOOP_EXPERIMENTS = (DYNAMIC_EXPERIMENT, SEEDED_EXPERIMENT)
-SEEDED_SECTIONS = ("wind", "mobility", "activity")
-"""Disturbances that make the world depend on the seed (as
-:data:`uavbench.sim.SEEDED_DISTURBANCES`)."""
+SEEDED_SECTIONS = SEEDED_DISTURBANCES
+"""Disturbances that make the world depend on the seed."""
 STATIC_METHODS = ["loiter", "gpso", "sca"]
 LOOP_METHODS = [
     {"method": "loiter", "label": "loiter-replay", "controller": "replay"},

@@ -38,7 +38,7 @@ experiments:
   - {scenario: hard/hard-20-surge, label: hard-20-surge}
   - {scenario: hard/hard-23-evacuation, label: hard-23-evacuation}
   - {scenario: hard/hard-24-myopic, label: hard-24-myopic}
-  bounds: {power_points: 8, max_boxes: 400}
+  bounds: {slot_group: 30, power_points: 4, max_boxes: 100}
 - name: hard-seeded
   closed_loop: true
   methods:

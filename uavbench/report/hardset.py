@@ -33,7 +33,7 @@ import yaml
 from ..atomic import atomic_write_text
 from ..evaluator import evaluate
 from ..plan import Plan
-from ..pool import SEEDED_SECTIONS
+from ..pool import REALISED_BOUNDS, SEEDED_SECTIONS
 from ..scenario import load_scenario
 from ..store import load_records, problem_key, read_references, read_scenario_facts
 from .pool import instance_rows
@@ -125,9 +125,11 @@ HARD_LOOP_METHODS = [
     {"method": "matd3-strong", "controller": "replan"},
 ]
 """The same methods in closed loop on the dynamic instances."""
-REALISED_HARD_BOUNDS = {"power_points": 8, "max_boxes": 400}
-"""The hard set's realised-world bounds: full power resolution, fewer boxes per slot (a
-world that changes every slot has a slot bound per slot; still certified)."""
+REALISED_HARD_BOUNDS = REALISED_BOUNDS
+"""The hard set's realised-world bounds: the pool's settings (:data:`uavbench.pool.
+REALISED_BOUNDS`; a world whose users drift needs a slot bound per slot, and at 8 power
+points and 400 boxes a slot two such worlds took more than 20 minutes on 2 cores without
+finishing; still certified)."""
 
 
 def profile_text(chosen: list[tuple[str, dict]], folder: str) -> str:
