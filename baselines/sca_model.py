@@ -141,7 +141,8 @@ def min_rate_radius(fleet: Fleet, tx_power_w: np.ndarray) -> np.ndarray:
     and ``gamma = P_m / (N_m sigma^2)``: psi increases with h, so R_k >= R_min iff h_k <= h_max.
     """
     p = fleet.params
-    with np.errstate(over="ignore", divide="ignore"):
+    # a UAV without users (a sensed receding problem, SPEC 11) gives 0 / 0: no radius
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         need = np.expm1(math.log(2.0) * p.r_min_bps * fleet.counts / p.bandwidth_hz)
         target = (1.0 - RATE_MARGIN) * tx_power_w / (fleet.counts * p.noise_w) / need
     target = np.nan_to_num(target, nan=0.0, posinf=np.finfo(float).max)
