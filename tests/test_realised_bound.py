@@ -492,3 +492,31 @@ def test_reach_discs_half_as_large_are_caught_by_the_brute_force(monkeypatch):
     assert sabotaged.value < honest.value
     with pytest.raises(AssertionError):
         check_bound(sc, problem.start, world, sabotaged)
+
+
+def test_the_bound_command_gives_a_changing_world_its_realised_bound(tmp_path, capsys):
+    """`bound` on a scenario whose world changes prints the realised bound (`--coarse`:
+    the pool's settings); a world that depends on the seed needs `--world-seed`, and a
+    static world refuses one, each in one line."""
+    import yaml
+
+    from uavbench.cli import main
+
+    base = {**TINY.config, "episode": {"slots": 3, "slot_s": 2.0}}
+    path = tmp_path / "popup.yaml"
+    popup = {"popup_threat": {"center": [60, 60], "radius_m": 10, "slot": 2}}
+    path.write_text(yaml.safe_dump({**base, "disturbances": popup}))
+    assert main(["bound", str(path), "--coarse", "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "realised" in out and "reachable" not in out
+    windy = tmp_path / "windy.yaml"
+    wind = {"wind": {"mean_mps": [2.0, 0.0], "gust_sigma_mps": 0.5}}
+    windy.write_text(yaml.safe_dump({**base, "disturbances": wind}))
+    assert main(["bound", str(windy), "--coarse", "--jobs", "1"]) == 2
+    assert "depends on the seed" in capsys.readouterr().err
+    assert main(["bound", str(windy), "--coarse", "--jobs", "1", "--world-seed", "3"]) == 0
+    assert "realised" in capsys.readouterr().out
+    calm = tmp_path / "calm.yaml"
+    calm.write_text(yaml.safe_dump(base))
+    assert main(["bound", str(calm), "--coarse", "--world-seed", "1"]) == 2
+    assert "has one world" in capsys.readouterr().err

@@ -62,14 +62,15 @@ def main_bound(refs: dict) -> dict | None:
     return b.get("reachable", b.get("realised"))
 
 
-def power_sweep(scenario, problem, fractions=POWER_FRACTIONS) -> dict:
+def power_sweep(scenario, problem, fractions=POWER_FRACTIONS, world=None) -> dict:
     """EE and coverage of the loiter plan with every power at ``fraction x P_max``: the
-    measured dEE/dP behind the OPSO-vs-GPSO finding (docs/model.md)."""
+    measured dEE/dP behind the OPSO-vs-GPSO finding (docs/model.md); in ``world`` when
+    given (a realised world, SPEC 11), else the scenario's."""
     plan, _ = loiter_plan(problem)
     frac = np.asarray(fractions, dtype=np.float64)
     positions = np.broadcast_to(plan.positions, (len(frac), *plan.positions.shape))
     powers = frac[:, None, None] * plan.tx_power_w[None]
-    batch = evaluate_batch(scenario, positions, powers)
+    batch = evaluate_batch(scenario, positions, powers, world)
     return {
         "fractions": frac.tolist(),
         "ee": np.asarray(batch.ee, dtype=np.float64).tolist(),
@@ -92,22 +93,17 @@ def compute_references(
     :func:`realised_world` (``world_seed``: of that seed's world)."""
     st = settings or BoundSettings()
     t0 = time.perf_counter()
+    world = None
     if scenario.disturbances.world_is_static:
         found = ee_upper_bounds(scenario, problem.deployment, st, progress, n_workers)
     else:
-        found = realised_bounds(
-            scenario,
-            problem.deployment,
-            realised_world(scenario, problem, world_seed),
-            st,
-            progress,
-            n_workers,
-        )
+        world = realised_world(scenario, problem, world_seed)
+        found = realised_bounds(scenario, problem.deployment, world, st, progress, n_workers)
     return {
         "key": bound_key(scenario, problem.deployment, st, world_seed),
         "scenario_hash": scenario.hash,
         "bounds": {kind: b.to_dict() for kind, b in found.items()},
-        "power_sweep": power_sweep(scenario, problem),
+        "power_sweep": power_sweep(scenario, problem, world=world),
         "wall_s": time.perf_counter() - t0,
     }
 
