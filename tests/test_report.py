@@ -193,7 +193,7 @@ def test_report_shows_bounds_gap_and_power_sweep(results):
 
 
 def _references(root):
-    from uavbench.report.build import _references as refs
+    from uavbench.report.build import problem_references as refs
 
     return refs(root)[0]
 
@@ -340,7 +340,7 @@ def test_no_latex_table_is_scaled_below_footnote_size(results, tmp_path):
     and a tuning table as wide as the quick report's. Skipped without TeX."""
     import pandas as pd
 
-    from uavbench.report.build import _references as refs
+    from uavbench.report.build import problem_references as refs
 
     records = store.load_records(results)
     references, labels = refs(results)

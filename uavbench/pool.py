@@ -72,6 +72,15 @@ LOOP_METHODS = [
 ]
 
 
+def world_kind(disturbances: dict | None) -> str:
+    """How an instance runs, from its ``disturbances:`` mapping: ``static`` (none: open
+    loop, a static bound), ``seeded`` (its world depends on the seed: closed loop, no bound
+    yet) or ``dynamic`` (closed loop, a realised-world bound)."""
+    if not disturbances:
+        return "static"
+    return "seeded" if set(disturbances) & set(SEEDED_SECTIONS) else "dynamic"
+
+
 def design(
     size: int, seed: int = 0, families: tuple[str, ...] = FAMILY_CYCLE
 ) -> list[tuple[str, int, dict[str, Any]]]:
@@ -113,11 +122,8 @@ def write_pool(
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, instance_text(raw))
         entry = {"scenario": path.as_posix(), "label": name}
-        world = raw.get("disturbances", {})
-        if not world:
-            static.append(entry)
-        else:
-            (seeded if set(world) & set(SEEDED_SECTIONS) else dynamic).append(entry)
+        kind = world_kind(raw.get("disturbances"))
+        {"static": static, "dynamic": dynamic, "seeded": seeded}[kind].append(entry)
     for line in refused:
         log(f"refused {line}")
     text = _profile_text(size, seed, static, dynamic, seeded, tuple(families))

@@ -67,7 +67,7 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     tex_dir = root / "tables"
     tex_dir.mkdir(parents=True, exist_ok=True)
     facts = _deployment_facts(root)
-    references, labels = _references(root)
+    references, labels = problem_references(root)
     scores = comparisons.normalised_scores(records, references)
     named = _named_tables(records, loop, tuned, facts, references, labels, scores)
     texts = _latex_texts(named, tex_dir)
@@ -275,7 +275,7 @@ def _deployment_facts(root: Path) -> dict | None:
     }
 
 
-def _references(root: Path) -> tuple[dict[str, dict], dict[str, str]]:
+def problem_references(root: Path) -> tuple[dict[str, dict], dict[str, str]]:
     """(problem key -> its stored references, problem key -> scenario label), from the
     scenario facts' bound keys; problems without a stored bound file are left out."""
     refs = store.read_references(root)

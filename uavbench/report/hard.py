@@ -123,10 +123,9 @@ def group_table(scores: dict[str, dict], facts: dict[str, dict], key: str) -> pd
 def spread_table(scores: dict[str, dict]) -> pd.DataFrame:
     """Per method the mean EE / reference over every run of the set (an infeasible run
     0), its feasible share, and the spread (best - worst) / best of those means."""
-    means = {m: float(np.concatenate(list(ts.values())).mean()) for m, ts in scores.items()}
-    feasible = {
-        m: float((np.concatenate(list(ts.values())) > 0).mean()) for m, ts in scores.items()
-    }
+    runs = {m: np.concatenate(list(ts.values())) for m, ts in scores.items()}
+    means = {m: float(x.mean()) for m, x in runs.items()}
+    feasible = {m: float((x > 0).mean()) for m, x in runs.items()}
     top, low = max(means.values()), min(means.values())
     rows = [
         {

@@ -33,9 +33,10 @@ import yaml
 from ..atomic import atomic_write_text
 from ..evaluator import evaluate
 from ..plan import Plan
-from ..pool import REALISED_BOUNDS, SEEDED_SECTIONS
+from ..pool import REALISED_BOUNDS, world_kind
 from ..scenario import load_scenario
-from ..store import load_records, problem_key, read_references, read_scenario_facts
+from ..store import load_records
+from .build import problem_references
 from .pool import instance_rows
 
 CAPABILITY = {
@@ -57,11 +58,7 @@ def pool_rows(store: Path) -> list[dict]:
     """The tiered rows of one pool store (:func:`uavbench.report.pool.instance_rows`), each
     with its records and the path of its instance."""
     records = load_records(store)
-    refs = read_references(store)
-    references = {}
-    for f in read_scenario_facts(store):
-        if f.get("bound_key") in refs:
-            references[problem_key(f["spec"])] = refs[f["bound_key"]]
+    references, _ = problem_references(store)
     rows = instance_rows(records, references)
     by_name = defaultdict(list)
     for r in records:
@@ -132,19 +129,15 @@ points and 400 boxes a slot two such worlds took more than 20 minutes on 2 cores
 finishing; still certified)."""
 
 
-def profile_text(chosen: list[tuple[str, dict]], folder: str) -> str:
-    """The ``hard`` profile: every method of the spread test on the set, 5 seeds, with
-    full-precision bounds on the static instances and realised-world bounds on the
-    dynamic ones whose world is one for every seed."""
-    static, dynamic, seeded = [], [], []
-    for name, row in chosen:
-        entry = {"scenario": f"{folder}/{name}", "label": name}
-        raw = yaml.safe_load(Path(row["path"]).read_text(encoding="utf-8"))
-        world = raw.get("disturbances") or {}
-        if not world:
-            static.append(entry)
-        else:
-            (seeded if set(world) & set(SEEDED_SECTIONS) else dynamic).append(entry)
+def profile_text(chosen: list[tuple[str, str]], folder: str) -> str:
+    """The ``hard`` profile of the (name, :func:`~uavbench.pool.world_kind`) instances:
+    every method of the spread test on the set, 5 seeds, with full-precision bounds on
+    the static instances and realised-world bounds on the dynamic ones whose world is one
+    for every seed."""
+    by_kind: dict[str, list] = {"static": [], "dynamic": [], "seeded": []}
+    for name, kind in chosen:
+        by_kind[kind].append({"scenario": f"{folder}/{name}", "label": name})
+    static, dynamic, seeded = by_kind["static"], by_kind["dynamic"], by_kind["seeded"]
     experiments = []
     for exp, methods, scenarios, bounds, loop in (
         ("hard-static", HARD_METHODS, static, True, False),
@@ -185,9 +178,11 @@ def write_hard_set(stores: list[Path], out: Path, size: int = 24, min_hard: int 
         "| instance | family | knobs | tier (why) | best known (by) | capability |",
         "|---|---|---|---|---|---|",
     ]
+    kinds = []
     for i, row in enumerate(chosen, start=1):
         name = f"hard-{i:02d}-{row['family']}"
         text = Path(row["path"]).read_text(encoding="utf-8")
+        kinds.append((name, world_kind(yaml.safe_load(text).get("disturbances"))))
         text = text.replace(f"name: {row['instance']}\n", f"name: {name}\n", 1)
         atomic_write_text(out / f"{name}.yaml", text)
         best = _best_record(row)
@@ -200,6 +195,5 @@ def write_hard_set(stores: list[Path], out: Path, size: int = 24, min_hard: int 
         lines.append(card(name, row, float(metrics.ee)))
         log(f"{name}: {row['instance']} ({row['tier']}), best {metrics.ee / 1e6:.4f} Mbit/J")
     atomic_write_text(out / "cards.md", "\n".join(lines) + "\n")
-    names = [(f"hard-{i:02d}-{row['family']}", row) for i, row in enumerate(chosen, start=1)]
-    atomic_write_text(out / "profile.yaml", profile_text(names, out.name))
+    atomic_write_text(out / "profile.yaml", profile_text(kinds, out.name))
     return chosen
