@@ -166,6 +166,12 @@ class MATD3Config:
     train_scenario: str | None = None
     """None = train on the problem's scenario; a scenario name or path = train there (with the
     problem's M) and roll out on the problem's scenario without retraining."""
+    train_generator_seed: int | None = None
+    """Train on a *training instance* of a generated problem: its family and knobs at the
+    first generator seed from this one on that the generator accepts, in the training
+    range [2**62, 2**63) (:func:`uavbench.generator.training_instance`), with the
+    problem's M, and roll out on the problem's (test) instance: the policy never sees the
+    test instance's map or users. None = train on the problem's scenario."""
     train_disturbances: dict | None = None
     """A ``disturbances:`` section (as in a scenario file, :mod:`uavbench.disturbances`)
     to train under: every training episode draws a fresh world from it (wind, GPS noise,
@@ -358,6 +364,14 @@ def _check_train_sources(cfg: MATD3Config) -> None:
                 f"matd3: {name} must be a non-empty string (a name or a path) or null, "
                 f"got {value!r}"
             )
+    seed = cfg.train_generator_seed
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 2**62):
+        raise SettingsError(
+            "matd3: train_generator_seed must be a generator seed in the training range "
+            f"[2**62, 2**63) or null, got {seed!r}"
+        )
+    if seed is not None and cfg.train_scenario is not None:
+        raise SettingsError("matd3: give train_scenario or train_generator_seed, not both")
     if cfg.train_disturbances is not None and not isinstance(cfg.train_disturbances, dict):
         raise SettingsError(
             "matd3: train_disturbances must be a disturbances mapping or null, got "

@@ -48,8 +48,10 @@ from uavbench.learners.matd3 import SCALE_DEFAULTS, MATD3Agent, MATD3Config
 from uavbench.methods import Problem, Solution, check_work
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
+from uavbench.generator import training_instance
 from uavbench.scenario import (
     Scenario,
+    build_scenario,
     load_scenario,
     with_disturbances,
     with_user_seed,
@@ -80,12 +82,13 @@ RESULT_IRRELEVANT = (
     "checkpoint_dir",
     "checkpoint_every",
     "train_scenario",
+    "train_generator_seed",
     "train_disturbances",
     "device",
     "max_link_evals",
 )
 """Config fields that do not change a training run's result (left out of the cache key).
-``train_scenario`` and ``train_disturbances`` enter it through the training scenario's
+``train_scenario``, ``train_generator_seed`` and ``train_disturbances`` enter it through the training scenario's
 hash. ``device`` enters the key resolved, and only when it is not the CPU, so that CPU caches
 written before the setting existed stay valid."""
 
@@ -491,10 +494,14 @@ def _op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
 
 
 def training_problem(problem: Problem, cfg: MATD3Config) -> tuple[Scenario, Deployment | None]:
-    """Where a policy is trained: ``cfg.train_scenario`` (with its own deployment) or the
-    problem's scenario without its disturbances (from the problem's deployment), under
+    """Where a policy is trained: the training instance of ``cfg.train_generator_seed``
+    or ``cfg.train_scenario`` (each with its own deployment), or the problem's scenario
+    (from the problem's deployment), without disturbances, then under
     ``cfg.train_disturbances`` when given."""
-    if cfg.train_scenario is None:
+    if cfg.train_generator_seed is not None:
+        raw = training_instance(problem.scenario.config, cfg.train_generator_seed)
+        train_sc, train_dep = without_disturbances(build_scenario(raw)), None
+    elif cfg.train_scenario is None:
         train_sc, train_dep = without_disturbances(problem.scenario), problem.deployment
     else:
         train_sc, train_dep = load_scenario(cfg.train_scenario), None
@@ -532,8 +539,9 @@ def _learner_stats(result: TrainResult, cfg: MATD3Config, algo: str, seed: int, 
 def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "matd3") -> Solution:
     """The MethodSpec ``solve`` of MATD3 / MADDPG: train (or load) a policy, roll it out.
 
-    Training runs on ``cfg.train_scenario`` when given (with the problem's M and
-    that scenario's own deployment), else on the problem's scenario from the
+    Training runs on the training instance of ``cfg.train_generator_seed`` or on
+    ``cfg.train_scenario`` when given (with the problem's M and that scenario's own
+    deployment), else on the problem's scenario from the
     problem's deployment (:func:`training_problem`); the rollout is always on the
     problem's scenario from the problem's deployment (the ``init`` variant decides the
     start).

@@ -283,6 +283,42 @@ def generate(family: str, seed: int, knobs: dict[str, Any] | None = None) -> dic
     return raw
 
 
+TRAIN_SEED_MIN = 2**62
+"""The training range of generator seeds is [TRAIN_SEED_MIN, 2**63): learners train on
+instances drawn there (:func:`training_instance`) and are scored on test instances, whose
+seeds lie below it (the pool draws its seeds below 2**31, ``uavbench.pool.design``)."""
+TRAIN_TRIES = 100
+"""Seeds :func:`training_instance` tries before it gives up."""
+
+
+def training_instance(test_config: dict, seed: int) -> dict:
+    """A training instance for the generated test instance whose scenario mapping is
+    ``test_config``: the same family and knobs at the first generator seed from ``seed``
+    on (in the training range) that the generator accepts (a refused draw is skipped, at
+    most :data:`TRAIN_TRIES`). Its name says it is one: ``<test name>-train-<seed>``."""
+    block = test_config.get("generator")
+    name = test_config.get("name", "?")
+    if not isinstance(block, dict):
+        raise GeneratorError(f"{name} has no generator: block; only a generated instance has "
+                             "training instances")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not TRAIN_SEED_MIN <= seed < 2**63:
+        raise GeneratorError(
+            f"a training seed must be an integer in the training range [2**62, 2**63), got "
+            f"{seed!r}"
+        )
+    last: GeneratorError | None = None
+    for s in range(seed, min(seed + TRAIN_TRIES, 2**63)):
+        try:
+            raw = generate(block["family"], s, block["knobs"])
+        except GeneratorError as exc:
+            last = exc
+            continue
+        raw["name"] = f"{name}-train-{s}"
+        return raw
+    raise GeneratorError(f"{name}: no training instance in seeds {seed}..{seed + TRAIN_TRIES - 1}"
+                         f" (the last refusal: {last})")
+
+
 def instance_text(raw: dict) -> str:
     """The YAML of a generated mapping, deterministic (same mapping, same bytes)."""
     g = raw["generator"]

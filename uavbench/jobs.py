@@ -402,6 +402,13 @@ def validate_jobs(jobs: list[Job]) -> None:
                 f"got {job.n_uavs}"
             )
         _check_train_disturbances(settings, sc, where)
+        if getattr(settings, "train_generator_seed", None) is not None and (
+            "generator" not in sc.config
+        ):
+            raise ProfileError(
+                f"{where}: train_generator_seed needs a generated scenario (one with a "
+                f"generator: block); {job.scenario} has none"
+            )
         train = getattr(settings, "train_scenario", None)
         if train is not None and train not in scenarios:
             try:

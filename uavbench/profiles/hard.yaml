@@ -1,12 +1,20 @@
 # Written by `python -m uavbench hard-set` with the set (docs/hard.md).
 name: hard
-description: The hard set (24 instances), 5 seeds, every method
+description: The hard set (24 instances), 5 seeds, every method at its hard budget
 budget: quick
 seeds: [0, 1, 2, 3, 4]
 experiments:
 - name: hard-static
   closed_loop: false
-  methods: [loiter, gpso, sca, nlp, matd3-strong]
+  methods:
+  - {method: loiter}
+  - method: gpso
+    config: {n_particles: 100, iterations: 200, threads: 1}
+  - {method: sca, budget: paper}
+  - {method: nlp, budget: paper}
+  - method: matd3-strong
+    budget: paper
+    config: {episodes: 150, train_generator_seed: 4611686018427387904}
   scenarios:
   - {scenario: hard/hard-02-static, label: hard-02-static}
   - {scenario: hard/hard-04-static, label: hard-04-static}
@@ -24,10 +32,16 @@ experiments:
   closed_loop: true
   methods:
   - {method: loiter, label: loiter-replay, controller: replay}
-  - {method: gpso, label: gpso-replan, controller: replan}
-  - {method: sca, label: sca-mpc, controller: replan}
-  - {method: nlp, label: nlp-mpc, controller: replan}
-  - {method: matd3-strong, controller: replan}
+  - method: gpso
+    label: gpso-replan
+    controller: replan
+    config: {n_particles: 100, iterations: 200, threads: 1}
+  - {method: sca, label: sca-mpc, controller: replan, budget: paper}
+  - {method: nlp, label: nlp-mpc, controller: replan, budget: paper}
+  - method: matd3-strong
+    controller: replan
+    budget: paper
+    config: {episodes: 150, train_generator_seed: 4611686018427387904}
   scenarios:
   - {scenario: hard/hard-01-spreading, label: hard-01-spreading}
   - {scenario: hard/hard-13-evacuation, label: hard-13-evacuation}
@@ -43,10 +57,16 @@ experiments:
   closed_loop: true
   methods:
   - {method: loiter, label: loiter-replay, controller: replay}
-  - {method: gpso, label: gpso-replan, controller: replan}
-  - {method: sca, label: sca-mpc, controller: replan}
-  - {method: nlp, label: nlp-mpc, controller: replan}
-  - {method: matd3-strong, controller: replan}
+  - method: gpso
+    label: gpso-replan
+    controller: replan
+    config: {n_particles: 100, iterations: 200, threads: 1}
+  - {method: sca, label: sca-mpc, controller: replan, budget: paper}
+  - {method: nlp, label: nlp-mpc, controller: replan, budget: paper}
+  - method: matd3-strong
+    controller: replan
+    budget: paper
+    config: {episodes: 150, train_generator_seed: 4611686018427387904}
   scenarios:
   - {scenario: hard/hard-03-windy, label: hard-03-windy}
   - {scenario: hard/hard-19-storm, label: hard-19-storm}

@@ -32,6 +32,7 @@ import yaml
 
 from ..atomic import atomic_write_text
 from ..evaluator import evaluate
+from ..generator import TRAIN_SEED_MIN
 from ..plan import Plan
 from ..pool import REALISED_BOUNDS, world_kind
 from ..scenario import load_scenario
@@ -112,14 +113,32 @@ def card(name: str, row: dict, ee_bit_per_j: float) -> str:
     )
 
 
-HARD_METHODS = ["loiter", "gpso", "sca", "nlp", "matd3-strong"]
+HARD_BUDGETS = {
+    "loiter": {},
+    "gpso": {"config": {"n_particles": 100, "iterations": 200, "threads": 1}},
+    "sca": {"budget": "paper"},
+    "nlp": {"budget": "paper"},
+    "matd3-strong": {
+        "budget": "paper",
+        "config": {"episodes": 150, "train_generator_seed": TRAIN_SEED_MIN},
+    },
+}
+"""Each method's budget on the hard set, sized so that the profile fills about 2 hours
+on 2 cores (docs/hard.md): the SCA and the NLP (and their MPCs) at the paper's budget;
+GPSO at 100 particles x 200 iterations a slot (the paper's 250 x 400 costs about 10
+times as much); ``matd3-strong`` at the paper's settings for 150 episodes, trained on
+the first training instance of each test instance (the training range of generator
+seeds, :func:`uavbench.generator.training_instance`): it never sees the test map."""
+HARD_METHODS = [
+    {"method": m, **HARD_BUDGETS[m]} for m in ("loiter", "gpso", "sca", "nlp", "matd3-strong")
+]
 """The methods of the issue's spread test, open loop on the static instances."""
 HARD_LOOP_METHODS = [
     {"method": "loiter", "label": "loiter-replay", "controller": "replay"},
-    {"method": "gpso", "label": "gpso-replan", "controller": "replan"},
-    {"method": "sca", "label": "sca-mpc", "controller": "replan"},
-    {"method": "nlp", "label": "nlp-mpc", "controller": "replan"},
-    {"method": "matd3-strong", "controller": "replan"},
+    {"method": "gpso", "label": "gpso-replan", "controller": "replan", **HARD_BUDGETS["gpso"]},
+    {"method": "sca", "label": "sca-mpc", "controller": "replan", **HARD_BUDGETS["sca"]},
+    {"method": "nlp", "label": "nlp-mpc", "controller": "replan", **HARD_BUDGETS["nlp"]},
+    {"method": "matd3-strong", "controller": "replan", **HARD_BUDGETS["matd3-strong"]},
 ]
 """The same methods in closed loop on the dynamic instances."""
 REALISED_HARD_BOUNDS = REALISED_BOUNDS
@@ -152,7 +171,7 @@ def profile_text(chosen: list[tuple[str, str]], folder: str) -> str:
             experiments.append(e)
     profile = {
         "name": "hard",
-        "description": f"The hard set ({len(chosen)} instances), 5 seeds, every method",
+        "description": f"The hard set ({len(chosen)} instances), 5 seeds, every method at its hard budget",
         "budget": "quick",
         "seeds": [0, 1, 2, 3, 4],
         "experiments": experiments,
