@@ -73,7 +73,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from uavbench.env import ACTION_DIM, ACTIONS, INITS, OBSERVATIONS
+from uavbench.env import ACTION_DIM
+from uavbench.learners.matd3_checks import (
+    check_critic_options,
+    check_env_options,
+    check_hidden_widths,
+    check_train_layouts,
+    check_train_sources,
+)
 from uavbench.settings import (
     SettingsError,
     as_dict,
@@ -167,11 +174,8 @@ class MATD3Config:
     """None = train on the problem's scenario; a scenario name or path = train there (with the
     problem's M) and roll out on the problem's scenario without retraining."""
     train_generator_seed: int | None = None
-    """Train on a *training instance* of a generated problem: its family and knobs at the
-    first generator seed from this one on that the generator accepts, in the training
-    range [2**62, 2**63) (:func:`uavbench.generator.training_instance`), with the
-    problem's M, and roll out on the problem's (test) instance: the policy never sees the
-    test instance's map or users. None = train on the problem's scenario."""
+    """Train (with the problem's M) on the generated problem's training instance from this
+    seed in [2**62, 2**63) (:func:`uavbench.generator.training_instance`); None: don't."""
     train_disturbances: dict | None = None
     """A ``disturbances:`` section (as in a scenario file, :mod:`uavbench.disturbances`)
     to train under: every training episode draws a fresh world from it (wind, GPS noise,
@@ -203,11 +207,11 @@ class MATD3Config:
     method_name: ClassVar[str] = "matd3"
 
     def __post_init__(self) -> None:
-        _check_hidden_widths(self)
-        _check_env_options(self)
-        _check_train_layouts(self)
-        _check_critic_options(self)
-        _check_train_sources(self)
+        check_hidden_widths(self)
+        check_env_options(self)
+        check_train_layouts(self)
+        check_critic_options(self)
+        check_train_sources(self)
         check_ints(
             self,
             "episodes",
@@ -267,8 +271,6 @@ class MATD3Config:
 
 
 DEVICES = ("auto", "cpu", "cuda")
-CRITICS = ("joint", "mean_field")
-TIME_LIMITS = ("bootstrap", "terminal")
 SCALE_DEFAULTS = {
     "share_actor": False,
     "critic": "joint",
@@ -290,93 +292,6 @@ MADDPG_PRESET = {
     "target_noise": 0.0,
 }
 """MADDPG = MATD3 with TD3's three tricks off and the original per-agent critics."""
-
-
-# --------------------------------------------------------------------------- config checks
-# Called by MATD3Config.__post_init__ in this order (the first error raised is reported).
-
-
-def _check_hidden_widths(cfg: MATD3Config) -> None:
-    """Actor and critic widths (paper: 3 x 256): positive ints; lists from YAML / JSON -> tuples."""
-    for name in ("actor_hidden", "critic_hidden"):
-        widths = getattr(cfg, name)
-        if (
-            not isinstance(widths, (list, tuple))
-            or not widths
-            or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in widths)
-        ):
-            raise SettingsError(
-                f"matd3: {name} must be a list of positive integer widths, got {widths!r}"
-            )
-        object.__setattr__(cfg, name, tuple(widths))
-
-
-def _check_env_options(cfg: MATD3Config) -> None:
-    """Start, observation and action of :mod:`uavbench.env`; residual actions need a deployment."""
-    check_choice(cfg, "init", INITS)
-    check_choice(cfg, "observation", OBSERVATIONS)
-    check_choice(cfg, "action", ACTIONS)
-    check_numbers(cfg, "residual_scale", "power_residual", low=0.0, high=1.0)
-    check_numbers(cfg, "residual_penalty", low=0.0)
-    if cfg.action == "residual" and cfg.init not in ("takm", "ckm"):
-        raise SettingsError(
-            f"matd3: action residual loiters around the deployment; init must be takm "
-            f"or ckm, got {cfg.init!r}"
-        )
-
-
-def _check_train_layouts(cfg: MATD3Config) -> None:
-    """User seeds >= 0 (list -> tuple), each layout starting from its own deployment."""
-    layouts = cfg.train_layouts
-    if not isinstance(layouts, (list, tuple)) or not all(
-        isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in layouts
-    ):
-        raise SettingsError(
-            f"matd3: train_layouts must be a list of user seeds (integers >= 0), got {layouts!r}"
-        )
-    object.__setattr__(cfg, "train_layouts", tuple(layouts))
-    if layouts and cfg.train_disturbances is not None:
-        raise SettingsError("matd3: train_layouts cannot be combined with train_disturbances")
-    if layouts and cfg.init not in ("takm", "ckm"):
-        raise SettingsError(
-            "matd3: train_layouts start from each layout's deployment; init must be "
-            f"takm or ckm, got {cfg.init!r}"
-        )
-
-
-def _check_critic_options(cfg: MATD3Config) -> None:
-    """Critic input, last-slot TD target and actor sharing; mean_field is one shared critic."""
-    check_choice(cfg, "critic", CRITICS)
-    check_choice(cfg, "time_limit", TIME_LIMITS)
-    check_bools(cfg, "share_actor")
-    if cfg.critic == "mean_field" and cfg.critic_per_agent:
-        raise SettingsError(
-            "matd3: critic mean_field is one shared critic; set critic_per_agent false"
-        )
-
-
-def _check_train_sources(cfg: MATD3Config) -> None:
-    """Train scenario and checkpoint folder (non-empty strings or None), disturbances mapping."""
-    for name in ("train_scenario", "checkpoint_dir"):
-        value = getattr(cfg, name)
-        if value is not None and (not isinstance(value, str) or not value):
-            raise SettingsError(
-                f"matd3: {name} must be a non-empty string (a name or a path) or null, "
-                f"got {value!r}"
-            )
-    seed = cfg.train_generator_seed
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 2**62):
-        raise SettingsError(
-            "matd3: train_generator_seed must be a generator seed in the training range "
-            f"[2**62, 2**63) or null, got {seed!r}"
-        )
-    if seed is not None and cfg.train_scenario is not None:
-        raise SettingsError("matd3: give train_scenario or train_generator_seed, not both")
-    if cfg.train_disturbances is not None and not isinstance(cfg.train_disturbances, dict):
-        raise SettingsError(
-            "matd3: train_disturbances must be a disturbances mapping or null, got "
-            f"{cfg.train_disturbances!r}"
-        )
 
 
 # --------------------------------------------------------------------------- networks

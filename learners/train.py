@@ -43,12 +43,12 @@ from uavbench.atomic import atomic_open
 from uavbench.deploy import Deployment
 from uavbench.env import ACTION_DIM, BatchedUAVEnv
 from uavbench.evaluator import metrics_from_steps
+from uavbench.generator import training_instance
 from uavbench.learners.buffer import Batch, ReplayBuffer
 from uavbench.learners.matd3 import SCALE_DEFAULTS, MATD3Agent, MATD3Config
 from uavbench.methods import Problem, Solution, check_work
 from uavbench.plan import Plan
 from uavbench.progress import progress_bar
-from uavbench.generator import training_instance
 from uavbench.scenario import (
     Scenario,
     build_scenario,
@@ -88,9 +88,9 @@ RESULT_IRRELEVANT = (
     "max_link_evals",
 )
 """Config fields that do not change a training run's result (left out of the cache key).
-``train_scenario``, ``train_generator_seed`` and ``train_disturbances`` enter it through the training scenario's
-hash. ``device`` enters the key resolved, and only when it is not the CPU, so that CPU caches
-written before the setting existed stay valid."""
+``train_scenario``, ``train_generator_seed`` and ``train_disturbances`` enter it through
+the training scenario's hash. ``device`` enters the key resolved, and only when it is not
+the CPU, so that CPU caches written before the setting existed stay valid."""
 
 
 @dataclass

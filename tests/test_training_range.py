@@ -94,8 +94,13 @@ def test_the_policy_trains_on_the_training_instance_and_flies_the_test(test_inst
     m = make_problem(test).n_uavs
     assert res.plan.positions.shape == (test.params.n_slots + 1, m, 2)
     np.testing.assert_allclose(res.plan.positions[0], make_problem(test).start)
-    on_test = run_method("matd3-strong", test, seed=0, config={**cfg, "train_generator_seed": None},
-                         work_dir=tmp_path)
+    on_test = run_method(
+        "matd3-strong",
+        test,
+        seed=0,
+        config={**cfg, "train_generator_seed": None},
+        work_dir=tmp_path,
+    )
     assert on_test.stats["train_scenario_hash"] == test.hash
 
 

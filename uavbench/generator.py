@@ -291,6 +291,14 @@ TRAIN_TRIES = 100
 """Seeds :func:`training_instance` tries before it gives up."""
 
 
+def training_seed_error(seed) -> str | None:
+    """Why ``seed`` (None: no training instance asked for) is not in the training range;
+    None when it is."""
+    if seed is None or (type(seed) is int and TRAIN_SEED_MIN <= seed < 2**63):
+        return None
+    return f"train_generator_seed must be in the training range [2**62, 2**63), got {seed!r}"
+
+
 def training_instance(test_config: dict, seed: int) -> dict:
     """A training instance for the generated test instance whose scenario mapping is
     ``test_config``: the same family and knobs at the first generator seed from ``seed``
@@ -299,13 +307,11 @@ def training_instance(test_config: dict, seed: int) -> dict:
     block = test_config.get("generator")
     name = test_config.get("name", "?")
     if not isinstance(block, dict):
-        raise GeneratorError(f"{name} has no generator: block; only a generated instance has "
-                             "training instances")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not TRAIN_SEED_MIN <= seed < 2**63:
         raise GeneratorError(
-            f"a training seed must be an integer in the training range [2**62, 2**63), got "
-            f"{seed!r}"
+            f"{name} has no generator: block; only a generated instance has training instances"
         )
+    if seed is None or training_seed_error(seed):
+        raise GeneratorError(training_seed_error(seed) or "a training seed is needed, got None")
     last: GeneratorError | None = None
     for s in range(seed, min(seed + TRAIN_TRIES, 2**63)):
         try:
@@ -315,8 +321,10 @@ def training_instance(test_config: dict, seed: int) -> dict:
             continue
         raw["name"] = f"{name}-train-{s}"
         return raw
-    raise GeneratorError(f"{name}: no training instance in seeds {seed}..{seed + TRAIN_TRIES - 1}"
-                         f" (the last refusal: {last})")
+    raise GeneratorError(
+        f"{name}: no training instance in seeds {seed}..{seed + TRAIN_TRIES - 1}"
+        f" (the last refusal: {last})"
+    )
 
 
 def instance_text(raw: dict) -> str:

@@ -171,7 +171,9 @@ def profile_text(chosen: list[tuple[str, str]], folder: str) -> str:
             experiments.append(e)
     profile = {
         "name": "hard",
-        "description": f"The hard set ({len(chosen)} instances), 5 seeds, every method at its hard budget",
+        "description": (
+            f"The hard set ({len(chosen)} instances), 5 seeds, every method at its hard budget"
+        ),
         "budget": "quick",
         "seeds": [0, 1, 2, 3, 4],
         "experiments": experiments,
