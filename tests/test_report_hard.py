@@ -82,3 +82,25 @@ def test_the_bound_check_counts_covered_runs_above_the_bound():
     assert hard.bound_check([rec], refs) == (1, 1)  # a planted violation is caught
     bound["value"] = 7.0
     assert hard.bound_check([rec], refs) == (1, 0)
+
+
+def test_the_clairvoyant_is_a_best_known_and_never_ranked():
+    """A clairvoyant run (method sca, controller clairvoyant) raises the best known of its
+    instance but is not merged into ``sca``; its gap to the best method is 1 - 5 / 6."""
+    recs = _records()
+    for seed in range(3):
+        clair = _rec("sca", "sca-clairvoyant", "b", 6.0, True, seed, "hard-dynamic")
+        clair.job["controller"] = "clairvoyant"
+        recs.append(clair)
+    recs = hard.hard_records(recs)
+    facts = hard.instance_facts(recs, {})
+    assert facts["b"]["reference"] == 6.0  # the clairvoyant's EE is the best known
+    scores = hard.method_scores(recs, facts)
+    assert set(scores) == {"loiter", "gpso", "sca"}
+    np.testing.assert_allclose(scores["sca"]["b"], [5 / 6] * 3)  # sca-mpc only
+    table = hard.hard_tables(recs, {})["hard-clairvoyant"][0]
+    (row,) = table.to_dict("records")
+    assert row["instance"] == "b" and row["best method"] == "sca (0.8333)"
+    assert row["sca-clairvoyant (sees the future)"] == "1.0000"
+    assert row["gap (%)"] == "16.67"
+    assert "hard-clairvoyant" not in hard.hard_tables(_records(), {})

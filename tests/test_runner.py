@@ -454,8 +454,8 @@ def test_a_profile_that_repeats_a_key_is_refused(tmp_path):
 def test_a_closed_loop_experiment_gets_the_realised_bound_of_its_world(tmp_path):
     """A closed-loop experiment with bounds: a world that is one for every seed (a pop-up
     threat) gets its realised-world bound (SPEC 11), which every covered run respects; a
-    world that depends on the seed (wind) gets a failed bound task naming why, and its
-    jobs still run."""
+    world that depends on the seed (wind) gets the bound of each world seed its jobs fly
+    (tests/test_seeded_bounds.py)."""
     profile_path = tmp_path / "cl.yaml"
     popup = "{disturbances: {popup_threat: {center: [60, 60], radius_m: 10, slot: 3}}}"
     wind = "{disturbances: {wind: {mean_mps: [2, 0], gust_sigma_mps: 0.5}}}"
@@ -478,9 +478,11 @@ def test_a_closed_loop_experiment_gets_the_realised_bound_of_its_world(tmp_path)
         progress=False,
         log=lines.append,
     )
-    assert counts["done"] == 4 and counts["bounds"] == 1
-    assert any("FAILED bounds/wind" in line and "depends on the seed" in line for line in lines)
-    (refs,) = store.read_references(tmp_path / "store").values()
+    assert counts["done"] == 4 and counts["bounds"] == 2 and counts["failed"] == 0
+    assert any(line.startswith("done   bounds/wind/world-seed-0:") for line in lines)
+    by_label = {r["label"]: r for r in store.read_references(tmp_path / "store").values()}
+    refs = by_label["popup"]
+    assert by_label["wind"]["world_seed"] == 0 and "world_seed" not in refs
     bound = refs["bounds"]["realised"]
     assert set(refs["bounds"]) == {"single-user", "realised"}
     records = [r for r in store.load_records(tmp_path / "store") if r.scenario_label == "popup"]

@@ -146,9 +146,10 @@ def add_run(sub: argparse._SubParsersAction, func: Command) -> None:
     p.add_argument("--n-uavs", type=int, help="fix M instead of the scenario's rule")
     p.add_argument(
         "--controller",
-        choices=("replay", "track", "replan", "auto"),
+        choices=("replay", "track", "replan", "clairvoyant", "auto"),
         help="closed-loop track: fly the method in the scenario's disturbed world "
-        "(auto = replan where the method has a feedback form, else replay)",
+        "(auto = replan where the method has a feedback form, else replay; clairvoyant = "
+        "a reference that is given the realised world and solves the whole horizon in it)",
     )
     p.add_argument("--out", default="runs/single", help="results store (default %(default)s)")
     _json_arg(p)

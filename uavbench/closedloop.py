@@ -39,7 +39,14 @@ Controllers (one per method family; ``controller:`` in a closed-loop experiment)
 * ``replan``: the method's own feedback form, ``MethodSpec.controller``: GPSO / OPSO
   re-optimise every slot from the measured state, MATD3 / MADDPG act on their
   (noisy) observation, the NLP and the SCA re-solve a receding horizon
-  (:class:`MpcController`).
+  (:class:`MpcController`);
+* ``clairvoyant`` (:class:`ClairvoyantController`): a reference, not a competitor. Before
+  slot 1 it is handed the realised world the rollout flies (every slot's users and
+  activity, threats, fleet and wind: it sees the future), solves the whole horizon in
+  it (the SCA of ``baselines/sca_world.py``, from the best of the method's offline plan,
+  loiter and hover as flown there) and flies that plan open loop, the known wind taken
+  off its commands. The cost of not knowing the future is a replanner's gap to it
+  (:func:`clairvoyant_controller`).
 """
 
 from __future__ import annotations
@@ -63,6 +70,7 @@ from .registry import get_method
 from .scenario import Threat, without_disturbances
 from .settings import as_dict
 from .sim import World, fly, make_world
+from .trajectories import warm_plan
 
 FLOP_PER_LINK = 60
 """FLOPs of one (UAV, user) link evaluation in the evaluator's rate chain (SPEC 2-3),
@@ -71,7 +79,12 @@ P_LoS 6 + sqrt, atan, exp (30), excess loss and gain 6, received power and
 association 2, rate and its log2 per user (< 11 per link at M >= 1). The unit in which
 a solver's operation count (links evaluated) becomes FLOPs for the decision delay."""
 
-CONTROLLERS = ("replay", "track", "replan")
+CONTROLLERS = ("replay", "track", "replan", "clairvoyant")
+CLAIRVOYANT_MIN_ITERS = 50
+"""The clairvoyant's world SCA runs at least this many iterations (the ``paper`` budget's),
+with ``tol`` at most 1e-6: a reference stopped after a ``quick`` budget's 3 iterations would
+measure the budget, not the knowledge of the future (a recovery out of a spreading threat
+takes about 10)."""
 
 
 class ControllerError(RuntimeError):
@@ -165,6 +178,27 @@ class ReplayController(TrackController):
     tracker without feedback, 0 FLOPs)."""
 
     gain: float = 0.0
+
+
+@dataclass
+class ClairvoyantController(ReplayController):
+    """A plan solved before take-off in the world it will fly (:func:`clairvoyant_controller`),
+    flown open loop: slot s commands the plan's ground move less the wind ``w_s dt`` it
+    knows (``wind_step_m`` (T, 2) m; None: still air), so the realised plan is the plan.
+    ``stats`` and ``curves`` are its world solve's."""
+
+    wind_step_m: np.ndarray | None = None
+    stats: dict = field(default_factory=dict)
+    curves: dict | None = None
+
+    def act(self, obs: Observation) -> Command:
+        cmd = super().act(obs)
+        if self.wind_step_m is None:
+            return cmd
+        s = min(obs.flown_from, self.plan.n_slots)
+        end = min(s - 1 + obs.hold_slots, self.plan.n_slots)
+        wind = self.wind_step_m[s - 1 : end].mean(axis=0)
+        return Command(cmd.air_velocity_mps - wind / self.slot_s, cmd.tx_power_w)
 
 
 @dataclass
@@ -450,10 +484,65 @@ class ClosedLoopResult:
     world: World
 
 
-def make_controller(kind: str, spec, problem, settings, seed: int, offline_plan=None):
+def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offline_plan=None):
+    """The ``clairvoyant`` reference (module docstring) of ``problem`` in ``world``: the
+    candidates ``offline_plan`` (when given), loiter and hover, each as
+    :class:`ReplayController` flies it in ``world``, the best by (feasible, EE) as warm
+    start of the world SCA (``sca_settings``), whose result is never worse than it. A calm
+    world with an SCA offline plan: that plan (the offline solve is the whole-horizon
+    solve of the calm world), bit for bit."""
+    # lazy: cvxpy, and baselines.sca imports this module (an import circle)
+    from .baselines.sca import SCASettings
+    from .baselines.sca_world import plan_key, solve_in_world  # lazy: as the line above
+
+    sc, p = problem.scenario, problem.scenario.params
+    wind = None if world.wind_mps is None else world.wind_mps * p.slot_s
+    if world.is_static and offline_plan is not None and isinstance(sca_settings, SCASettings):
+        stats = {"clairvoyant": {"chosen": "offline plan (calm world)", "solve_s": 0.0}}
+        return ClairvoyantController(offline_plan, p.slot_s, wind_step_m=wind, stats=stats)
+    named = ([("offline", offline_plan)] if offline_plan is not None else []) + [
+        (w, warm_plan(replace(problem, warm_start=None), w)) for w in ("loiter", "hover")
+    ]
+    with quiet():
+        flown = [
+            rollout(sc, ReplayController(plan, p.slot_s), problem.start, seed, world).plan
+            for _, plan in named
+        ]
+    keys = [plan_key(evaluate(sc, plan, world)) for plan in flown]
+    best = max(range(len(keys)), key=lambda i: (keys[i], -i))  # ties: the earlier
+    solver = replace(
+        sca_settings,
+        max_iters=max(sca_settings.max_iters, CLAIRVOYANT_MIN_ITERS),
+        tol=min(sca_settings.tol, 1e-6),
+    )
+    t0 = time.perf_counter()
+    with quiet():
+        solution = solve_in_world(problem, world, solver, flown[best])
+    stats = {
+        "clairvoyant": {
+            "warm_start": named[best][0],
+            "candidates": {name: list(k) for (name, _), k in zip(named, keys, strict=True)},
+            "solve_s": time.perf_counter() - t0,
+            **{k: solution.stats[k] for k in ("status", "chosen", "iterations", "recovering")},
+        }
+    }
+    return ClairvoyantController(
+        solution.plan, p.slot_s, wind_step_m=wind, stats=stats, curves=solution.curves
+    )
+
+
+def make_controller(
+    kind: str, spec, problem, settings, seed: int, offline_plan=None, world=None, sca_settings=None
+):
     """The controller of ``kind`` (:data:`CONTROLLERS`) for a method; ``replay`` and
-    ``track`` fly ``offline_plan`` (the method's open-loop plan)."""
+    ``track`` fly ``offline_plan`` (the method's open-loop plan); ``clairvoyant`` solves in
+    ``world`` (the rollout's) with ``sca_settings`` (default: ``settings``)."""
     p = problem.scenario.params
+    if kind == "clairvoyant":
+        if world is None:
+            raise ValueError("controller clairvoyant needs the world the rollout flies")
+        solver = settings if sca_settings is None else sca_settings
+        return clairvoyant_controller(problem, world, solver, seed, offline_plan)
     if kind == "replay":
         return ReplayController(offline_plan, p.slot_s)
     if kind == "track":
@@ -491,15 +580,20 @@ def run_closed_loop(
     )
     check_memory(spec, problem.dims, settings=settings)
     offline, curves, method_stats, solve_s = None, None, {}, 0.0
-    if controller in ("replay", "track"):  # a loaded solve keeps its own wall time
+    if controller in ("replay", "track", "clairvoyant"):  # a loaded solve keeps its wall time
         calm = replace(problem, scenario=without_disturbances(scenario))
         solution, solve_s = solve_once(spec, calm, settings, seed)  # once for every level
         offline, curves, method_stats = solution.plan, solution.curves, dict(solution.stats)
+    world = sca_settings = None
+    if controller == "clairvoyant":  # the rollout's world, handed over before slot 1
+        world, sca = make_world(scenario, problem.n_uavs, seed), get_method("sca")
+        own = isinstance(settings, sca.settings_type)  # else another method's plan, SCA's budget
+        sca_settings = settings if own else sca.resolve_budget(budget)
     t0 = time.perf_counter()
-    ctrl = make_controller(controller, spec, problem, settings, seed, offline)
+    ctrl = make_controller(controller, spec, problem, settings, seed, offline, world, sca_settings)
     offline_s = solve_s + time.perf_counter() - t0
     t1 = time.perf_counter()
-    run = rollout(scenario, ctrl, getattr(ctrl, "start_m", problem.start), seed)
+    run = rollout(scenario, ctrl, getattr(ctrl, "start_m", problem.start), seed, world)
     online_s = time.perf_counter() - t1
     curves = getattr(ctrl, "curves", None) or curves
     stats = {

@@ -18,9 +18,11 @@ experiments; each is the product of its methods, scenarios and seeds::
         method_config:            # optional: config for a method wherever it appears
           matd3: {train_scenario: paper}
         bounds: true              # optional: certified EE bounds of its problems,
-        #   computed once per problem beside the jobs (uavbench.references); open loop only;
-        #   or a mapping of BoundSettings fields, {slot_group: 40, max_boxes: 300}: coarser,
-        #   still certified
+        #   computed once per problem beside the jobs (uavbench.references); closed loop:
+        #   the realised-world bound (SPEC 11), of a world that depends on the seed (wind,
+        #   walking users, random activity) one per world seed its jobs fly (a job's seed
+        #   draws its world); or a mapping of BoundSettings fields,
+        #   {slot_group: 40, max_boxes: 300}: coarser, still certified
       - name: robustness
         closed_loop: true         # the closed-loop track (uavbench.closedloop)
         methods:
@@ -133,7 +135,7 @@ _EXPERIMENT_KEYS = {
 }
 _METHOD_KEYS = {"method", "label", "config", "budget", "controller", "seeds"}
 _SCENARIO_KEYS = {"scenario", "label", "user_seed", "overrides", "n_uavs", "disturbance", "level"}
-CONTROLLER_CHOICES = ("replay", "track", "replan", "auto")
+CONTROLLER_CHOICES = ("replay", "track", "replan", "clairvoyant", "auto")
 
 
 def load_profile(name_or_path: str | Path) -> dict:
@@ -344,7 +346,8 @@ def _scenario_names(entry) -> set[str]:
 def bound_experiments(profile: dict) -> dict[str, dict]:
     """The profile's experiments that ask for bounds: name -> the bound settings
     (``bounds: true``: the defaults, {}; ``bounds: {slot_group: 40, ...}``: those fields
-    of :class:`~uavbench.bounds.BoundSettings`)."""
+    of :class:`~uavbench.bounds.BoundSettings`). Which bounds that makes, one per problem
+    or one per (problem, world seed), is :func:`uavbench.runner.wanted_bounds`."""
     out = {}
     for e in profile["experiments"]:
         value = e.get("bounds", False)

@@ -8,7 +8,9 @@
   so a job already finished and verified in the destination is kept as it is, and a
   failed or unverifiable one there is replaced;
 * the bound files (``bounds/``) it lacks, and the scenario facts (``scenarios/``) of
-  the problems it has none for (under any label);
+  the problems it has none for (under any label); of a world that depends on the seed,
+  the bound keys of the world seeds it lacks (facts' ``bound_keys``, where both stores'
+  facts are of the same scenario, bound code and settings), so each seed's bound is found;
 * the caches it lacks: trained policies (``policies/*.pt``) and solved plans
   (``policies/plans/``), so later jobs in the destination load them;
 * the tuned budget files (``tuned/``) it lacks, so its ``budget: tuned`` jobs resolve as
@@ -144,16 +146,40 @@ def _copy_missing_facts(src: Path, dest: Path) -> int:
     Facts are read by problem (:func:`uavbench.store.problem_key` of their spec), not by
     file name: a problem the destination has under another label (``calm`` and
     ``paper``, say) is skipped, so each problem keeps one facts file."""
-    known = {store.problem_key(f["spec"]) for f in store.read_scenario_facts(dest)}
+    known = {
+        store.problem_key(store.read_scenario_facts_file(p)["spec"]): p
+        for p in sorted((dest / store.SCENARIOS).glob("*.json"))
+    }
     copied = 0
     for path in sorted((src / store.SCENARIOS).glob("*.json")):
         facts = store.read_scenario_facts_file(path)
         key = store.problem_key(facts["spec"])
         if key in known:
+            copied += _merge_world_keys(facts, known[key])
             continue
         copied += _copy_missing(path.parent, dest / store.SCENARIOS, path.name)
-        known.add(key)
+        known[key] = dest / store.SCENARIOS / path.name
     return copied
+
+
+SAME_BOUNDS = ("scenario_hash", "bound_version", "bound_settings")
+"""What two facts of one problem must share for their bound keys to be of one kind."""
+
+
+def _merge_world_keys(facts: dict, dest_path: Path) -> int:
+    """Add to the destination's facts of a world that depends on the seed the world seeds'
+    bound keys (``bound_keys``) that ``facts`` has and they lack, when both are of the same
+    scenario, bound code and settings; 1 when the file was rewritten, else 0."""
+    mine = store.read_scenario_facts_file(dest_path)
+    theirs, keys = facts.get("bound_keys", {}), mine.get("bound_keys")
+    if keys is None or any(mine.get(k) != facts.get(k) for k in SAME_BOUNDS):
+        return 0
+    if set(theirs) <= set(keys):
+        return 0
+    merged = {**theirs, **keys}
+    mine["bound_keys"] = {s: merged[s] for s in sorted(merged, key=int)}
+    store.write_scenario_facts(dest_path.parent.parent, dest_path.stem, mine)  # root/scenarios
+    return 1
 
 
 def _copy_missing(src: Path, dest: Path, pattern: str) -> int:

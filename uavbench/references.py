@@ -8,6 +8,12 @@ under ``bounds/<key>.json``. The key hashes exactly what the bound reads, so ``p
 and ``paper-accel`` share one file: the bounds ignore the acceleration limit (adding a
 constraint only removes plans, so a bound without it is still a bound) and the reward
 weights (EE does not depend on them).
+
+A world that depends on the seed (wind, walking users, random activity; SPEC 10-11) has
+one realised-world bound per world seed, keyed by ``bound_key(..., world_seed)``. A
+closed-loop job flies the world of its own seed (:func:`world_seed_of`), so its run is
+compared with that world's bound (:func:`references_of`); every other problem keeps its
+one bound and key.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from .bounds import BOUND_VERSION, BoundSettings, ee_upper_bounds
 from .evaluator import evaluate_batch
 from .realised_bound import realised_bounds
 from .sim import make_world, seeded_disturbances
+from .store import problem_key, world_key
 from .trajectories import loiter_plan
 
 POWER_FRACTIONS = (0.125, 0.25, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
@@ -60,6 +67,33 @@ def main_bound(refs: dict) -> dict | None:
     world, the realised-world bound of a changing one (None when neither is stored)."""
     b = refs["bounds"]
     return b.get("reachable", b.get("realised"))
+
+
+def world_seed_of(job: dict) -> int | None:
+    """The seed of the world a job's run flies (SPEC 10): a closed-loop job (a
+    ``controller``) flies ``make_world(scenario, M, seed)`` of its own ``seed``
+    (:func:`uavbench.closedloop.run_closed_loop`, whose realised plan carries it as
+    ``Plan.world_seed``); an open-loop job flies no world (None)."""
+    return None if job.get("controller") is None else int(job["seed"])
+
+
+def reference_key(references: dict, job: dict) -> str:
+    """The key of ``references`` (the report's :func:`~uavbench.store.problem_key` or
+    :func:`~uavbench.store.world_key` -> stored references) that a job's run is compared
+    with: its own world's (:func:`world_seed_of`) where that world has references of its
+    own (a world that depends on the seed), else its problem's."""
+    seed = world_seed_of(job)
+    if seed is not None:
+        own = world_key(job, seed)
+        if own in references:
+            return own
+    return problem_key(job)
+
+
+def references_of(references: dict, job: dict) -> dict | None:
+    """The stored references a job's run is compared with (:func:`reference_key`), or
+    None: a world that depends on the seed has none of its problem, only per world seed."""
+    return references.get(reference_key(references, job))
 
 
 def power_sweep(scenario, problem, fractions=POWER_FRACTIONS, world=None) -> dict:
@@ -99,13 +133,16 @@ def compute_references(
     else:
         world = realised_world(scenario, problem, world_seed)
         found = realised_bounds(scenario, problem.deployment, world, st, progress, n_workers)
-    return {
+    refs = {
         "key": bound_key(scenario, problem.deployment, st, world_seed),
         "scenario_hash": scenario.hash,
         "bounds": {kind: b.to_dict() for kind, b in found.items()},
         "power_sweep": power_sweep(scenario, problem, world=world),
         "wall_s": time.perf_counter() - t0,
     }
+    if world_seed is not None:  # one world of a world that depends on the seed
+        refs["world_seed"] = int(world_seed)
+    return refs
 
 
 def realised_world(scenario, problem, world_seed: int | None = None):

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bounds, store
+from . import bounds, references, store
 from .bounds import BoundSettings, live_min_tx_power_w
 from .closedloop import run_closed_loop
 from .console import result_words
@@ -36,7 +36,7 @@ from .methods import make_problem
 from .plan import plan_identity
 from .references import bound_key, compute_references, main_bound, shipped_references
 from .scenario import ScenarioError
-from .sim import make_world
+from .sim import make_world, seeded_disturbances
 
 _methods = importlib.import_module("uavbench.methods")
 """The module :mod:`uavbench.methods` (the package's attribute of that name is the registry's
@@ -120,6 +120,7 @@ def _run_into(record: store.Record, job: Job, root: Path, job_dir: Path) -> None
                 f"plan has {result.plan.n_slots} slots, scenario "
                 f"{scenario.name!r} has {scenario.params.n_slots}"
             )
+        _check_world_seed(job, result.plan)
         identity = plan_identity(scenario, result.plan)
         store.save_plan(job_dir / store.PLAN, result.plan, identity)
         (job_dir / store.CURVES).unlink(missing_ok=True)  # a stale one from an earlier try
@@ -130,6 +131,14 @@ def _run_into(record: store.Record, job: Job, root: Path, job_dir: Path) -> None
     except Exception as exc:  # a failing job is recorded, the others go on
         record.error = f"{type(exc).__name__}: {exc}"
         record.traceback = traceback.format_exc(limit=20)
+
+
+def _check_world_seed(job: Job, plan) -> None:
+    """A ValueError when a closed-loop run flew another world than its job's seed draws:
+    the realised-world bound of that seed (:func:`record_scenarios`) would not be its."""
+    flew, own = plan.world_seed, references.world_seed_of(asdict(job))
+    if own is not None and flew is not None and flew != own:
+        raise ValueError(f"the run flew the world of seed {flew}, its job has seed {job.seed}")
 
 
 def _closed_loop(controller: str):
@@ -247,7 +256,8 @@ def _record_crash(job, root: Path, exc: BaseException) -> dict:
 
 @dataclass(frozen=True)
 class BoundTask:
-    """Compute one problem's references (certified bounds, power sweep) into the store."""
+    """Compute one problem's references (certified bounds, power sweep) into the store, or
+    of one world seed's world where the problem's world depends on the seed."""
 
     spec: dict
     """The problem, as :func:`scenario_spec` gives it."""
@@ -258,11 +268,26 @@ class BoundTask:
     settings: dict = field(default_factory=dict)
     """The :class:`~uavbench.bounds.BoundSettings` fields the experiment set (none: the
     defaults)."""
+    world_seed: int | None = None
+    """The world seed whose realised world is bounded (SPEC 11; a world that depends on
+    the seed, :func:`~uavbench.references.world_seed_of` of its jobs); None: the problem's
+    one world."""
 
     @property
     def name(self) -> str:
-        """Readable identity."""
-        return f"bounds/{self.label}"
+        """Readable identity (with the world seed where there is one)."""
+        seed = "" if self.world_seed is None else f"/world-seed-{self.world_seed}"
+        return f"bounds/{self.label}{seed}"
+
+
+@dataclass(frozen=True)
+class WantedBounds:
+    """What the bound experiments of a run ask for (:func:`wanted_bounds`): ``settings``,
+    problem key -> the bound settings; ``world_seeds``, problem key -> the sorted world
+    seeds its jobs fly, for a world that depends on the seed (one bound per seed)."""
+
+    settings: dict[str, dict]
+    world_seeds: dict[str, list[int]]
 
 
 def record_scenarios(
@@ -275,22 +300,22 @@ def record_scenarios(
 ) -> list[BoundTask]:
     """Write each distinct problem's TAKM and CKM deployments (the same M) to the store,
     once, for the report's maps and clustering facts; returns the bound tasks still to
-    compute, one per problem a job of ``bound_experiments`` (experiment -> bound settings,
-    :func:`~uavbench.jobs.bound_experiments`) runs on (problems that share a bound key
-    share the task; two experiments that bound one problem with different settings are
-    an error). Facts whose bound key was made by other bound code
-    (``bound_version`` is not :data:`~uavbench.bounds.BOUND_VERSION`) are made again, so
-    the bound is recomputed under its new key. A scenario that cannot be loaded or
-    deployed is skipped here; its jobs record the error. ``hashes``: the scenario-hash
-    cache of :func:`current_scenario_hash`, shared with the caller's checks. A bound that
-    ships with the package (:func:`~uavbench.references.shipped_references`, same key) is
-    copied into the store instead of computed, unless ``use_shipped`` is False;
-    ``on_shipped(bound_key)`` is called for each one copied."""
+    compute (:func:`wanted_bounds`): one per problem a job of ``bound_experiments``
+    (experiment -> bound settings, :func:`~uavbench.jobs.bound_experiments`) runs on
+    (problems that share a bound key share the task), and of a problem whose world depends
+    on the seed one per world seed its jobs fly (its facts keep ``bound_keys``, world seed
+    -> key, instead of ``bound_key``). Facts made by other bound code (``bound_version``)
+    are made again, so the bound is recomputed under its new key. A scenario that cannot be
+    loaded or deployed is skipped here; its jobs record the error. ``hashes``: the
+    scenario-hash cache of :func:`current_scenario_hash`, shared with the caller's checks.
+    A bound that ships with the package (:func:`~uavbench.references.shipped_references`,
+    same key) is copied into the store instead of computed, unless ``use_shipped`` is
+    False; ``on_shipped(bound_key)`` is called for each one copied."""
     existing = {store.problem_key(f["spec"]): f for f in store.read_scenario_facts(root)}
     stored_bounds = set(store.read_references(root))
     shipped = shipped_references() if use_shipped else {}
     hashes = {} if hashes is None else hashes
-    wants_bound = _wanted_bounds(jobs, bound_experiments or {})
+    wants = wanted_bounds(jobs, bound_experiments or {}, hashes)
     tasks: dict[str, BoundTask] = {}
     seen = set()
     for job in jobs:
@@ -300,57 +325,116 @@ def record_scenarios(
             continue
         seen.add(key)
         facts = existing.get(key)
-        stale_bound = facts is not None and facts.get("bound_version") != bounds.BOUND_VERSION
-        now = current_scenario_hash(job, hashes)
-        edited = facts is not None and now is not None and facts.get("scenario_hash") != now
-        other_settings = (
-            facts is not None
-            and key in wants_bound
-            and facts.get("bound_settings", {}) != wants_bound[key]
-        )
-        if (
-            facts is None
-            or edited
-            or (key in wants_bound and ("bound_key" not in facts or stale_bound or other_settings))
-        ):
-            facts = _problem_facts(job, wants_bound.get(key))
+        if _facts_to_make(facts, key, wants, current_scenario_hash(job, hashes)):
+            facts = _problem_facts(job, wants.settings.get(key), _seeds_to_key(facts, key, wants))
             if facts is None:
                 continue
             label = re.sub(r"[^A-Za-z0-9._-]", "_", job.scenario_label).lstrip(".")[:60]
             name = f"{label or 'scenario'}-{hashlib.sha256(key.encode()).hexdigest()[:8]}"
             store.write_scenario_facts(root, name, facts)
-        bkey = facts.get("bound_key")
-        if key in wants_bound and bkey in shipped and bkey not in stored_bounds:
-            store.write_references(root, {**shipped[bkey], "shipped": True})  # computed once
-            stored_bounds.add(bkey)
-            if on_shipped is not None:
-                on_shipped(bkey)
-        if key in wants_bound and facts["bound_key"] not in stored_bounds:
-            tasks.setdefault(
-                facts["bound_key"],
-                BoundTask(spec, job.scenario_label, facts["bound_key"], wants_bound[key]),
-            )
+        if key not in wants.settings:
+            continue
+        for seed, bkey in _wanted_keys(facts, wants.world_seeds.get(key)):
+            if bkey in shipped and bkey not in stored_bounds:
+                store.write_references(root, {**shipped[bkey], "shipped": True})  # computed once
+                stored_bounds.add(bkey)
+                if on_shipped is not None:
+                    on_shipped(bkey)
+            if bkey not in stored_bounds:
+                tasks.setdefault(
+                    bkey, BoundTask(spec, job.scenario_label, bkey, wants.settings[key], seed)
+                )
     return list(tasks.values())
 
 
-def _wanted_bounds(jobs: list[Job], bound_experiments: dict[str, dict]) -> dict[str, dict]:
-    """problem key -> the bound settings its experiments ask for; a ValueError when two
-    experiments ask for one problem's bound with different settings."""
-    out: dict[str, dict] = {}
+def _facts_to_make(facts: dict | None, key: str, wants: WantedBounds, now: str | None) -> bool:
+    """Whether a problem's scenario facts are to be made (again): none yet, the scenario
+    edited since, or a bound wanted whose key they lack (another world seed too), made by
+    other bound code or under other settings."""
+    if facts is None or (now is not None and facts.get("scenario_hash") != now):
+        return True
+    if key not in wants.settings:
+        return False
+    seeds = wants.world_seeds.get(key)
+    if seeds is None:
+        has_keys = "bound_key" in facts
+    else:
+        has_keys = all(str(s) in facts.get("bound_keys", {}) for s in seeds)
+    return (
+        not has_keys
+        or facts.get("bound_version") != bounds.BOUND_VERSION
+        or facts.get("bound_settings", {}) != wants.settings[key]
+    )
+
+
+def _seeds_to_key(facts: dict | None, key: str, wants: WantedBounds) -> list[int] | None:
+    """The world seeds new facts key bounds for (each key made anew): those wanted now and
+    those the old facts keyed (another run's seeds); None for a problem with one bound."""
+    seeds = wants.world_seeds.get(key)
+    if seeds is None:
+        return None
+    kept = {int(s) for s in (facts or {}).get("bound_keys", {})}
+    return sorted(kept | set(seeds))
+
+
+def _wanted_keys(facts: dict, seeds: list[int] | None) -> list[tuple[int | None, str]]:
+    """(world seed, bound key) of each bound a problem's jobs want: its one bound (seed
+    None), or one per world seed its jobs fly."""
+    if seeds is None:
+        return [(None, facts["bound_key"])]
+    return [(s, facts["bound_keys"][str(s)]) for s in seeds]
+
+
+def wanted_bounds(jobs: list[Job], bound_experiments: dict, hashes=None) -> WantedBounds:
+    """The bounds the jobs of ``bound_experiments`` ask for (:class:`WantedBounds`). A
+    :class:`ProfileError` (one line) when two experiments ask for one problem's bound with
+    different settings, or when a job of a world that depends on the seed flies no world
+    seed (open loop). ``hashes``: as in :func:`record_scenarios`."""
+    hashes = {} if hashes is None else hashes
+    settings: dict[str, dict] = {}
+    world_seeds: dict[str, set[int]] = {}
+    seeded: dict[str, list[str]] = {}
     for j in jobs:
-        if j.experiment in bound_experiments:
-            key, settings = store.problem_key(asdict(j)), bound_experiments[j.experiment]
-            if out.setdefault(key, settings) != settings:
-                raise ProfileError(
-                    f"experiment {j.experiment} bounds {j.scenario_label} with settings "
-                    f"{settings}, another experiment with {out[key]}: give both the same"
-                )
-    return out
+        if j.experiment not in bound_experiments:
+            continue
+        key, wanted = store.problem_key(asdict(j)), bound_experiments[j.experiment]
+        if settings.setdefault(key, wanted) != wanted:
+            raise ProfileError(
+                f"experiment {j.experiment} bounds {j.scenario_label} with settings "
+                f"{wanted}, another experiment with {settings[key]}: give both the same"
+            )
+        if key not in seeded:
+            seeded[key] = _seeded(j, hashes)
+        if not seeded[key]:
+            continue
+        seed = references.world_seed_of(asdict(j))
+        if seed is None:
+            raise ProfileError(
+                f"{j.key}: experiment {j.experiment} asks for bounds, and the world of "
+                f"{j.scenario_label!r} depends on the seed ({', '.join(seeded[key])}), but "
+                "an open-loop job flies no world seed: put it in a closed_loop experiment"
+            )
+        world_seeds.setdefault(key, set()).add(seed)
+    return WantedBounds(settings, {k: sorted(v) for k, v in world_seeds.items()})
 
 
-def _problem_facts(job: Job, bound_settings: dict | None) -> dict | None:
+def _seeded(job: Job, hashes: dict) -> list[str]:
+    """The job's seeded disturbances (:func:`~uavbench.sim.seeded_disturbances`; none when
+    its scenario does not load: its job records why); fills the scenario-hash cache."""
+    try:
+        sc = job.load_scenario()
+    except (ValueError, OSError):
+        return []
+    hashes.setdefault(store.problem_key(asdict(job)), sc.hash)
+    return seeded_disturbances(sc)
+
+
+def _problem_facts(
+    job: Job, bound_settings: dict | None, world_seeds: list[int] | None = None
+) -> dict | None:
     """A job's problem: spec, scenario hash, TAKM and CKM deployments (and, with
-    ``bound_settings``, the key of its bound under those settings)."""
+    ``bound_settings``, the key of its bound under those settings; with ``world_seeds``,
+    ``bound_keys``: the key of each of those worlds' bound)."""
     try:
         sc = job.load_scenario()
         takm = deploy(sc, seed=DEPLOY_SEED, clustering="takm", n_uavs=job.n_uavs)
@@ -365,19 +449,25 @@ def _problem_facts(job: Job, bound_settings: dict | None) -> dict | None:
         "ckm": ckm.to_dict(sc),
     }
     if bound_settings is not None:
-        facts["bound_key"] = bound_key(sc, takm, BoundSettings(**bound_settings))
+        st = BoundSettings(**bound_settings)
+        if world_seeds is None:
+            facts["bound_key"] = bound_key(sc, takm, st)
+        else:
+            facts["bound_keys"] = {str(s): bound_key(sc, takm, st, s) for s in world_seeds}
         facts["bound_version"] = bounds.BOUND_VERSION
         facts["bound_settings"] = bound_settings
     return facts
 
 
 def run_bound_task(task: BoundTask, root: str | Path) -> dict:
-    """Compute and store one problem's references; never raises. Returns a summary."""
+    """Compute and store one problem's references (of its world seed's world, where it has
+    one); never raises. Returns a summary."""
     t0 = time.perf_counter()
     try:
         sc = load_spec(task.spec)
         problem = make_problem(sc, n_uavs=task.spec["n_uavs"])
-        refs = compute_references(sc, problem, BoundSettings(**task.settings))
+        settings = BoundSettings(**task.settings)
+        refs = compute_references(sc, problem, settings, world_seed=task.world_seed)
         if refs["key"] != task.key:
             raise RuntimeError(f"bound key changed from {task.key} to {refs['key']}")
         store.write_references(Path(root), {**refs, "spec": task.spec, "label": task.label})

@@ -6,9 +6,11 @@ Layout under the store root (``--out``, default ``runs/<profile>/``)::
     runs/<job-dir>/curves.csv    per-episode training curves (learners only)
     runs/<job-dir>/record.json   job, status, metrics, stats, provenance
     scenarios/<label>-<id>.json  per scenario of the jobs: its TAKM and CKM deployments
-                                 (and the key of its bound file)
-    bounds/<key>.json            certified EE bounds and the power sweep of a problem
-                                 (experiments with ``bounds: true``; uavbench.references)
+                                 (and the key of its bound file; of a world that depends
+                                 on the seed, ``bound_keys``: world seed -> key)
+    bounds/<key>.json            certified EE bounds and the power sweep of a problem, or
+                                 of one world seed's world (experiments with ``bounds:``;
+                                 uavbench.references)
 
 ``record.json`` is written last, through a temporary file and ``os.replace``,
 so its presence means the job is complete: a run killed at any moment leaves
@@ -397,6 +399,23 @@ def problem_key(job: dict) -> str:
     """The problem of a job (or of a spec) as the key that the scenario facts, the bound
     files' owners and the report's per-problem tables share."""
     return json.dumps(problem_spec(job), sort_keys=True)
+
+
+def world_key(job: dict, world_seed: int) -> str:
+    """The problem of a job (or of a spec) in the world of ``world_seed`` (SPEC 10-11): the
+    key the report files a realised-world bound of a world that depends on the seed under
+    (:func:`uavbench.references.reference_key`); never equal to a :func:`problem_key`."""
+    return json.dumps({**problem_spec(job), "world_seed": int(world_seed)}, sort_keys=True)
+
+
+def facts_bound_keys(facts: dict) -> dict[str, tuple[str, str | None]]:
+    """(label, bound key or None) of a problem's facts under its :func:`problem_key` and,
+    for a world that depends on the seed, of each world seed's world (``bound_keys``, in
+    seed order) under its :func:`world_key`."""
+    out = {problem_key(facts["spec"]): (facts["label"], facts.get("bound_key"))}
+    for seed, key in facts.get("bound_keys", {}).items():
+        out[world_key(facts["spec"], int(seed))] = (f"{facts['label']} (world seed {seed})", key)
+    return out
 
 
 def write_scenario_facts(root: Path, name: str, facts: dict) -> None:

@@ -1,20 +1,15 @@
 # Written by `python -m uavbench hard-set` with the set (docs/hard.md).
 name: hard
 description: The hard set (24 instances), 5 seeds, every method at its hard budget
-budget: quick
+budget: paper
 seeds: [0, 1, 2, 3, 4]
 experiments:
 - name: hard-static
   closed_loop: false
-  methods:
-  - {method: loiter}
-  - method: gpso
-    config: {n_particles: 100, iterations: 200, threads: 1}
-  - {method: sca, budget: paper}
-  - {method: nlp, budget: paper}
-  - method: matd3-strong
-    budget: paper
-    config: {episodes: 150, train_generator_seed: 4611686018427387904}
+  methods: [loiter, gpso, sca, nlp, matd3-strong]
+  method_config:
+    gpso: {n_particles: 100, iterations: 200, threads: 1}
+    matd3-strong: {episodes: 150, train_generator_seed: 4611686018427387904}
   scenarios:
   - {scenario: hard/hard-02-static, label: hard-02-static}
   - {scenario: hard/hard-04-static, label: hard-04-static}
@@ -32,16 +27,14 @@ experiments:
   closed_loop: true
   methods:
   - {method: loiter, label: loiter-replay, controller: replay}
-  - method: gpso
-    label: gpso-replan
-    controller: replan
-    config: {n_particles: 100, iterations: 200, threads: 1}
-  - {method: sca, label: sca-mpc, controller: replan, budget: paper}
-  - {method: nlp, label: nlp-mpc, controller: replan, budget: paper}
-  - method: matd3-strong
-    controller: replan
-    budget: paper
-    config: {episodes: 150, train_generator_seed: 4611686018427387904}
+  - {method: gpso, label: gpso-replan, controller: replan}
+  - {method: sca, label: sca-mpc, controller: replan}
+  - {method: nlp, label: nlp-mpc, controller: replan}
+  - {method: matd3-strong, controller: replan}
+  - {method: sca, label: sca-clairvoyant, controller: clairvoyant}
+  method_config:
+    gpso: {n_particles: 100, iterations: 200, threads: 1}
+    matd3-strong: {episodes: 150, train_generator_seed: 4611686018427387904}
   scenarios:
   - {scenario: hard/hard-01-spreading, label: hard-01-spreading}
   - {scenario: hard/hard-13-evacuation, label: hard-13-evacuation}
@@ -57,18 +50,17 @@ experiments:
   closed_loop: true
   methods:
   - {method: loiter, label: loiter-replay, controller: replay}
-  - method: gpso
-    label: gpso-replan
-    controller: replan
-    config: {n_particles: 100, iterations: 200, threads: 1}
-  - {method: sca, label: sca-mpc, controller: replan, budget: paper}
-  - {method: nlp, label: nlp-mpc, controller: replan, budget: paper}
-  - method: matd3-strong
-    controller: replan
-    budget: paper
-    config: {episodes: 150, train_generator_seed: 4611686018427387904}
+  - {method: gpso, label: gpso-replan, controller: replan}
+  - {method: sca, label: sca-mpc, controller: replan}
+  - {method: nlp, label: nlp-mpc, controller: replan}
+  - {method: matd3-strong, controller: replan}
+  - {method: sca, label: sca-clairvoyant, controller: clairvoyant}
+  method_config:
+    gpso: {n_particles: 100, iterations: 200, threads: 1}
+    matd3-strong: {episodes: 150, train_generator_seed: 4611686018427387904}
   scenarios:
   - {scenario: hard/hard-03-windy, label: hard-03-windy}
   - {scenario: hard/hard-19-storm, label: hard-19-storm}
   - {scenario: hard/hard-21-walking, label: hard-21-walking}
   - {scenario: hard/hard-22-windy, label: hard-22-windy}
+  bounds: {slot_group: 30, power_points: 4, max_boxes: 100}

@@ -116,7 +116,7 @@ def _named_tables(records, loop, tuned, facts, references, labels, scores) -> di
     named = {
         "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
         "gap": (
-            tables.gap_table(records, references, labels),
+            tables.gap_table(records, references, labels, loop),
             "Certified EE upper bounds and the optimality gap of the best certified plan",
         ),
         "iqm": (
@@ -277,14 +277,15 @@ def _deployment_facts(root: Path) -> dict | None:
 
 def problem_references(root: Path) -> tuple[dict[str, dict], dict[str, str]]:
     """(problem key -> its stored references, problem key -> scenario label), from the
-    scenario facts' bound keys; problems without a stored bound file are left out."""
+    scenario facts' bound keys; problems without a stored bound file are left out. A world
+    that depends on the seed has them per world seed, under :func:`store.world_key`."""
     refs = store.read_references(root)
     found, labels = {}, {}
     for f in store.read_scenario_facts(root):
-        key = store.problem_key(f["spec"])
-        labels[key] = f["label"]
-        if f.get("bound_key") in refs:
-            found[key] = refs[f["bound_key"]]
+        for key, (label, bkey) in store.facts_bound_keys(f).items():
+            labels[key] = label
+            if bkey in refs:
+                found[key] = refs[bkey]
     return found, labels
 
 

@@ -15,8 +15,9 @@ experiment with at least two methods the report gives
   families, MARL against the solvers and heuristics (:func:`family_improvement_table`);
 * a performance profile per method (:func:`profile_curves`).
 
-Normalised EE: a run's EE over its problem's certified reachable bound, or over the best
-known feasible EE of the store where no bound is stored; an infeasible run scores 0 (it
+Normalised EE: a run's EE over its problem's certified reachable bound (its own world's,
+where the world depends on the seed), or over the best known feasible EE of the store
+where no bound is stored; an infeasible run scores 0 (it
 failed the task's constraints, SPEC 10), so no aggregate lifts it above a feasible one.
 A problem with neither a bound nor a feasible run has no reference; its runs are left
 out and named (:attr:`Scores.dropped`).
@@ -35,7 +36,7 @@ import pandas as pd
 from ..registry import MethodError, get_method
 from ..store import Record, problem_key
 from .rlstats import iqm_ci, performance_profile, probability_of_improvement
-from .tables import best_known, bound_of, ok_records
+from .tables import best_known, ok_records, run_bound
 
 
 @functools.cache
@@ -85,7 +86,7 @@ def normalised_scores(records: list[Record], references: dict[str, dict]) -> Sco
     for r in ok_records(records):
         job = r.job
         key = problem_key(job)
-        bound = bound_of(references.get(key))
+        bound = run_bound(references, r)  # its own world's where the world has one
         ref = bound["value"] if bound else best.get(key, (None,))[0]
         task = job["scenario_label"]
         if not ref:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..store import problem_key
+from ..references import references_of
 from ..tuned import is_tuned
 from . import robustness
 from .comparisons import family, spec_of
@@ -321,7 +321,7 @@ def _learner_clause(cells: list[Cell], order: list[Cell], named: list) -> str:
 
 
 def _bound_value(references: dict, job: dict) -> float | None:
-    bound = bound_of(references.get(problem_key(job)))
+    bound = bound_of(references_of(references, job))
     return None if bound is None else float(bound["value"])
 
 

@@ -5,11 +5,12 @@ The records are those of the ``hard`` profile's experiments (names starting ``ha
 open loop on the static instances, closed loop on the dynamic ones. A method is compared
 under its registered name (``loiter`` and ``loiter-replay`` are one method), so that every
 method has a run on every instance. A run scores its EE over the instance's certified
-bound (the reachable or the realised-world bound), or over the best known feasible EE
-where the instance has no bound (a world that depends on the seed); an infeasible run
+bound (the reachable or the realised-world bound; of a world that depends on the seed,
+the realised bound of the run's own world seed, where every run's world has one), or
+over the best known feasible EE where the instance has no bound; an infeasible run
 scores 0, as the report's IQM does (:mod:`uavbench.report.comparisons`). An instance's
 tier is the pool's rule (:mod:`uavbench.report.pool`) applied to this run's records and
-bounds.
+bounds (per world seed: the mean over the worlds of best certified / bound against 1).
 """
 
 from __future__ import annotations
@@ -21,13 +22,23 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from ..bounds import covers_facts
+from ..references import world_seed_of
 from ..scenario import SCENARIO_DIR
 from ..store import Record, problem_key
 from .comparisons import family
 from .pool import LOITER_LABELS, tier_and_reason
 from .rlstats import iqm_ci, probability_of_improvement
-from .tables import best_certified, best_known, bound_of, ok_records, to_markdown
+from .tables import (
+    best_certified,
+    best_known,
+    bound_of,
+    certified_share,
+    covered_by,
+    ok_records,
+    run_bound,
+    to_markdown,
+    world_bounds,
+)
 
 PREFIX = "hard-"
 
@@ -50,7 +61,8 @@ def _generator_family(scenario: str) -> str:
 
 def instance_facts(records: list[Record], references: dict[str, dict]) -> dict[str, dict]:
     """Per instance: its generator family, tier and why, and the reference its runs are
-    divided by (``value``, ``how``)."""
+    divided by (``reference``, ``how``; ``per_world``: world seed -> the bound of that
+    world, where every run's world has one of its own)."""
     by_instance: dict[str, list[Record]] = defaultdict(list)
     for r in records:
         by_instance[r.scenario_label].append(r)
@@ -59,32 +71,49 @@ def instance_facts(records: list[Record], references: dict[str, dict]) -> dict[s
     out = {}
     for name, group in sorted(by_instance.items()):
         key = problem_key(group[0].job)
-        bound = bound_of(references.get(key))
         feasible = [r.ee_bit_per_j for r in group if r.feasible]
         loiters = [r for r in group if r.label in LOITER_LABELS]
         loiter = loiters[0] if loiters else None
-        value = None if bound is None else bound["value"]
-        level, why = tier_and_reason(
-            loiter, max(feasible) if feasible else None, certified.get(key, (None,))[0], value
-        )
-        ref = value if value is not None else known.get(key, (None,))[0]
+        best_ee = max(feasible) if feasible else None
+        worlds = world_bounds(group, references)
+        if worlds:  # each run over its own world's bound
+            level, why = tier_and_reason(loiter, best_ee, certified_share(worlds, certified), 1.0)
+            ref, how = None, PER_WORLD
+        else:
+            bound = bound_of(references.get(key))
+            value = None if bound is None else bound["value"]
+            level, why = tier_and_reason(loiter, best_ee, certified.get(key, (None,))[0], value)
+            ref = value if value is not None else known.get(key, (None,))[0]
+            how = "bound" if value is not None else "best known"
         out[name] = {
             "family": _generator_family(group[0].job["scenario"]),
             "tier": level,
             "why": why,
             "reference": ref,
-            "how": "bound" if value is not None else "best known",
+            "how": how,
+            "per_world": {seed: value for seed, (_, value) in worlds.items()} or None,
         }
     return out
 
 
-def method_scores(records: list[Record], facts: dict[str, dict]) -> dict[str, dict]:
-    """method -> instance -> (runs,) EE / reference, an infeasible run 0."""
+def is_reference(record: Record) -> bool:
+    """A run of the ``clairvoyant`` reference (it is given the realised world): a best
+    known, never ranked among the methods."""
+    return record.job.get("controller") == "clairvoyant"
+
+
+def method_scores(records: list[Record], facts: dict[str, dict], references_only=False) -> dict:
+    """method -> instance -> (runs,) EE / reference, an infeasible run 0; the methods'
+    runs, or (``references_only``) the clairvoyant's, under its label."""
     runs: dict = defaultdict(lambda: defaultdict(list))
     for r in records:
-        ref = facts[r.scenario_label]["reference"]
+        if is_reference(r) != references_only:
+            continue
+        f = facts[r.scenario_label]
+        ref = f["per_world"][world_seed_of(r.job)] if f.get("per_world") else f["reference"]
         if ref:
-            runs[r.method][r.scenario_label].append(r.ee_bit_per_j / ref if r.feasible else 0.0)
+            name = r.label if references_only else r.method
+            runs[name][r.scenario_label].append(r.ee_bit_per_j / ref if r.feasible else 0.0)
     return {m: {t: np.asarray(v) for t, v in ts.items()} for m, ts in runs.items()}
 
 
@@ -147,16 +176,35 @@ def spread_table(scores: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def clairvoyant_table(scores: dict[str, dict], clairvoyant: dict[str, dict]) -> pd.DataFrame:
+    """Per instance with clairvoyant runs: its mean EE / reference, the best method's (by
+    mean) and the gap between them, what knowing the future is worth there."""
+    rows = []
+    for label, per_task in sorted(clairvoyant.items()):
+        for task, mine in sorted(per_task.items()):
+            means = {m: float(ts[task].mean()) for m, ts in scores.items() if task in ts}
+            if not means:
+                continue
+            best = max(means, key=lambda m: (means[m], m))
+            ref = float(mine.mean())
+            rows.append(
+                {
+                    "instance": task,
+                    f"{label} (sees the future)": f"{ref:.4f}",
+                    "best method": f"{best} ({means[best]:.4f})",
+                    "gap (%)": f"{100 * (ref - means[best]) / ref:.2f}" if ref else "-",
+                }
+            )
+    return pd.DataFrame(rows)
+
+
 def bound_check(records: list[Record], references: dict[str, dict]) -> tuple[int, int]:
     """(covered runs, covered runs above their bound): the certified bounds, realised
     ones included, must lie above every run they cover (the second count is 0)."""
     covered = above = 0
     for r in records:
-        bound = bound_of(references.get(problem_key(r.job)))
-        facts = r.plan_facts
-        if bound is None or not facts:
-            continue
-        if covers_facts(bound, facts["start_m"], facts["min_tx_power_w"], r.feasible):
+        bound = run_bound(references, r)  # its own world's where the world has one
+        if covered_by(bound, r):
             covered += 1
             above += r.ee_bit_per_j > bound["value"]
     return covered, above
@@ -175,6 +223,7 @@ def hard_tables(records: list[Record], references: dict[str, dict]) -> dict:
             for n, f in facts.items()
         ]
     )
+    clairvoyant = clairvoyant_table(scores, method_scores(recs, facts, references_only=True))
     covered, above = bound_check(recs, references)
     check = pd.DataFrame([{"runs": len(recs), "covered by a bound": covered, "above it": above}])
     return {
@@ -189,6 +238,11 @@ def hard_tables(records: list[Record], references: dict[str, dict]) -> dict:
             "The hard set per generator family: IQM, winner",
         ),
         "hard-instances": (instances, "The hard set's instances: family, tier, reference"),
+        **(
+            {"hard-clairvoyant": (clairvoyant, "The hard set: the clairvoyant reference's gap")}
+            if len(clairvoyant)
+            else {}
+        ),
     }
 
 
@@ -204,17 +258,40 @@ HARD_TEXT = (
 )
 
 
+CLAIRVOYANT_TEXT = (
+    "The clairvoyant reference (`controller: clairvoyant`) is given the realised world "
+    "before take-off and solves the whole horizon in it: its runs count as best known and "
+    "are checked against the bounds, but they are not ranked among the methods. Its gap "
+    "to the best method is what knowing the future is worth on that instance (negative: "
+    "a method beat it)."
+)
+
+PER_WORLD = "bound per world seed"
+PER_WORLD_TEXT = (
+    " An instance whose world depends on the seed (wind, walking users, random activity) "
+    "and whose every run's world has its realised-world bound (`bound per world seed`) "
+    "scores each run over its own world seed's bound; its tier compares the mean over "
+    "those worlds of best certified / bound with the pool's share."
+)
+
+
 def hard_lines(named: dict) -> list[str]:
     """The section's Markdown, when the store holds hard-set runs."""
     if "hard-methods" not in named:
         return []
-    lines = ["## The hard set", "", HARD_TEXT, ""]
+    text = HARD_TEXT
+    if (named["hard-instances"][0]["how"] == PER_WORLD).any():
+        text += PER_WORLD_TEXT
+    lines = ["## The hard set", "", text, ""]
     for name, title in (
         ("hard-methods", "Every method over the set"),
         ("hard-tiers", "Per tier"),
         ("hard-families", "Per generator family (dynamic feature)"),
         ("hard-bound-check", "The bounds lie above every run they cover"),
+        ("hard-clairvoyant", "What knowing the future is worth"),
         ("hard-instances", "The instances"),
     ):
-        lines += [f"### {title}", "", to_markdown(named[name][0]), ""]
+        if name in named:
+            about = [CLAIRVOYANT_TEXT, ""] if name == "hard-clairvoyant" else []
+            lines += [f"### {title}", "", *about, to_markdown(named[name][0]), ""]
     return lines

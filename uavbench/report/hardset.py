@@ -113,34 +113,31 @@ def card(name: str, row: dict, ee_bit_per_j: float) -> str:
     )
 
 
-HARD_BUDGETS = {
-    "loiter": {},
-    "gpso": {"config": {"n_particles": 100, "iterations": 200, "threads": 1}},
-    "sca": {"budget": "paper"},
-    "nlp": {"budget": "paper"},
-    "matd3-strong": {
-        "budget": "paper",
-        "config": {"episodes": 150, "train_generator_seed": TRAIN_SEED_MIN},
-    },
+HARD_BUDGET = "paper"
+HARD_METHOD_CONFIG = {
+    "gpso": {"n_particles": 100, "iterations": 200, "threads": 1},
+    "matd3-strong": {"episodes": 150, "train_generator_seed": TRAIN_SEED_MIN},
 }
-"""Each method's budget on the hard set, sized so that the profile fills about 2 hours
-on 2 cores (docs/hard.md): the SCA and the NLP (and their MPCs) at the paper's budget;
-GPSO at 100 particles x 200 iterations a slot (the paper's 250 x 400 costs about 10
-times as much); ``matd3-strong`` at the paper's settings for 150 episodes, trained on
-the first training instance of each test instance (the training range of generator
-seeds, :func:`uavbench.generator.training_instance`): it never sees the test map."""
-HARD_METHODS = [
-    {"method": m, **HARD_BUDGETS[m]} for m in ("loiter", "gpso", "sca", "nlp", "matd3-strong")
-]
+"""The hard set's budgets, sized so that the profile fills about 2 hours on 2 cores
+(docs/hard.md): every method at the paper's budget (the SCA and the NLP and their MPCs
+as the paper runs them), except GPSO at 100 particles x 200 iterations a slot (the
+paper's 250 x 400 costs about 10 times as much) and ``matd3-strong`` at 150 episodes,
+trained on the first training instance of each test instance (the training range of
+generator seeds, :func:`uavbench.generator.training_instance`): it never sees the test
+map. An experiment's ``method_config``, so that the labels keep the meaning they have in
+the other profiles."""
+HARD_METHODS = ["loiter", "gpso", "sca", "nlp", "matd3-strong"]
 """The methods of the issue's spread test, open loop on the static instances."""
 HARD_LOOP_METHODS = [
     {"method": "loiter", "label": "loiter-replay", "controller": "replay"},
-    {"method": "gpso", "label": "gpso-replan", "controller": "replan", **HARD_BUDGETS["gpso"]},
-    {"method": "sca", "label": "sca-mpc", "controller": "replan", **HARD_BUDGETS["sca"]},
-    {"method": "nlp", "label": "nlp-mpc", "controller": "replan", **HARD_BUDGETS["nlp"]},
-    {"method": "matd3-strong", "controller": "replan", **HARD_BUDGETS["matd3-strong"]},
+    {"method": "gpso", "label": "gpso-replan", "controller": "replan"},
+    {"method": "sca", "label": "sca-mpc", "controller": "replan"},
+    {"method": "nlp", "label": "nlp-mpc", "controller": "replan"},
+    {"method": "matd3-strong", "controller": "replan"},
+    {"method": "sca", "label": "sca-clairvoyant", "controller": "clairvoyant"},
 ]
-"""The same methods in closed loop on the dynamic instances."""
+"""The same methods in closed loop on the dynamic instances, and the clairvoyant reference
+(given the realised world: a best known, which the report keeps out of the ranking)."""
 REALISED_HARD_BOUNDS = REALISED_BOUNDS
 """The hard set's realised-world bounds: the pool's settings (:data:`uavbench.pool.
 REALISED_BOUNDS`; a world whose users drift needs a slot bound per slot, and at 8 power
@@ -161,20 +158,21 @@ def profile_text(chosen: list[tuple[str, str]], folder: str) -> str:
     for exp, methods, scenarios, bounds, loop in (
         ("hard-static", HARD_METHODS, static, True, False),
         ("hard-dynamic", HARD_LOOP_METHODS, dynamic, REALISED_HARD_BOUNDS, True),
-        ("hard-seeded", HARD_LOOP_METHODS, seeded, False, True),
+        ("hard-seeded", HARD_LOOP_METHODS, seeded, REALISED_HARD_BOUNDS, True),
     ):
         if scenarios:
             e = {"name": exp, "closed_loop": loop, "methods": copy.deepcopy(methods)}
+            e["method_config"] = copy.deepcopy(HARD_METHOD_CONFIG)
             e["scenarios"] = scenarios
             if bounds:
-                e["bounds"] = bounds
+                e["bounds"] = copy.deepcopy(bounds)
             experiments.append(e)
     profile = {
         "name": "hard",
         "description": (
             f"The hard set ({len(chosen)} instances), 5 seeds, every method at its hard budget"
         ),
-        "budget": "quick",
+        "budget": HARD_BUDGET,
         "seeds": [0, 1, 2, 3, 4],
         "experiments": experiments,
     }

@@ -21,7 +21,7 @@ from scipy import stats as sstats
 from scipy.optimize import linear_sum_assignment
 
 from ..bounds import covers_facts
-from ..references import main_bound
+from ..references import main_bound, reference_key, references_of, world_seed_of
 from ..store import Record, problem_key
 from .latex import LATEX_PREAMBLE, latex_tables, numeric_column, to_latex  # noqa: F401
 
@@ -123,15 +123,44 @@ def bound_of(refs: dict | None, kind: str | None = None) -> dict | None:
     return bound if bound is not None and math.isfinite(bound["value"]) else None
 
 
-def _covered(bound: dict | None, recs: list[Record]) -> str:
-    if bound is None:
-        return "-"
-    n = sum(
-        bool(r.plan_facts)
+def run_bound(references: dict, record: Record) -> dict | None:
+    """The bound a run is compared with (:func:`bound_of`): its own world's where its world
+    depends on the seed (:func:`~uavbench.references.references_of`), else its problem's."""
+    return bound_of(references_of(references, record.job))
+
+
+def covered_by(bound: dict | None, r: Record) -> bool:
+    """Whether ``bound`` provably covers run ``r`` (:func:`~uavbench.bounds.covers_facts`)."""
+    return (
+        bound is not None
+        and bool(r.plan_facts)
         and covers_facts(bound, r.plan_facts["start_m"], r.plan_facts["min_tx_power_w"], r.feasible)
-        for r in recs
     )
+
+
+def _covered(bounds: list[dict | None], recs: list[Record]) -> str:
+    if all(b is None for b in bounds):
+        return "-"
+    n = sum(covered_by(b, r) for b, r in zip(bounds, recs, strict=True))
     return f"{n}/{len(recs)}"
+
+
+def _bound_cells(bounds: list[dict | None], recs: list[Record]) -> tuple[str, str]:
+    """The EE table's bound and EE/bound cells of one cell's runs: of the one bound they
+    share, as before; of runs in worlds of their own (a world that depends on the seed),
+    the mean of the worlds' bounds and the mean of each run's EE over its own world's
+    bound, or "-" unless every run has its bound."""
+    first = bounds[0]
+    if all(b is first for b in bounds):
+        mean_ee = float(np.mean([r.metrics["ee"] for r in recs]))
+        cell = "-" if first is None else f"{first['value'] / 1e6:.3f}"
+        return cell, _pct_of(mean_ee, first and first["value"])
+    if any(b is None for b in bounds):
+        return "-", "-"
+    values = [b["value"] for b in bounds]
+    share = np.mean([r.metrics["ee"] / v for r, v in zip(recs, values, strict=True)])
+    n_worlds = len({id(b) for b in bounds})
+    return f"{np.mean(values) / 1e6:.3f} (mean of {n_worlds})", f"{100 * share:.1f}"
 
 
 def _pct_of(value: float, ref: float | None) -> str:
@@ -151,7 +180,8 @@ def ee_table(records: list[Record], references: dict[str, dict] | None = None) -
         m = [r.metrics for r in recs]
         st = [r.stats for r in recs]
         key = problem_key(recs[0].job)
-        bound = bound_of(references.get(key))
+        bounds = [run_bound(references, r) for r in recs]
+        bound_cell, of_bound = _bound_cells(bounds, recs)
         mean_ee = float(np.mean([x["ee"] for x in m]))
         rows.append(
             {
@@ -161,9 +191,9 @@ def ee_table(records: list[Record], references: dict[str, dict] | None = None) -
                 "EE (Mbit/J) [95% CI] (n)": _ee_cell([x["ee"] for x in m]),
                 "feasible": f"{sum(bool(x.get('feasible')) for x in m)}/{len(m)}",
                 "rank": ranks[(exp, label, scen)],
-                "bound (Mbit/J)": "-" if bound is None else f"{bound['value'] / 1e6:.3f}",
-                "EE/bound (%)": _pct_of(mean_ee, bound and bound["value"]),
-                "certified": _covered(bound, recs),
+                "bound (Mbit/J)": bound_cell,
+                "EE/bound (%)": of_bound,
+                "certified": _covered(bounds, recs),
                 "EE/best (%)": _pct_of(mean_ee, best.get(key, (None,))[0]),
                 "coverage (%)": fmt(100 * np.mean([x["coverage"] for x in m]), 4),
                 "unsafe slots (%)": fmt(np.mean([x["safety_violation_pct"] for x in m])),
@@ -229,20 +259,37 @@ def _max(values) -> float:
 
 
 def best_certified(records: list[Record], references: dict[str, dict]):
-    """Per problem with stored bounds: the highest EE of a run its reachable bound covers
-    (feasible, from the bound's start, powers at or above its floor), and its label."""
+    """Per problem with stored bounds (per world seed where its world depends on the seed,
+    by :func:`~uavbench.references.reference_key`): the highest EE of a run its bound
+    covers (feasible, from the bound's start, powers at or above its floor), its label."""
     best: dict[str, tuple[float, str]] = {}
     for r in ok_records(records):
-        key = problem_key(r.job)
-        bound = bound_of(references.get(key))
-        if bound is None or not r.plan_facts:
-            continue
-        facts = r.plan_facts
-        if covers_facts(bound, facts["start_m"], facts["min_tx_power_w"], r.feasible):
+        key = reference_key(references, r.job)
+        if covered_by(bound_of(references.get(key)), r):
             ee = r.ee_bit_per_j
             if key not in best or ee > best[key][0]:
                 best[key] = (ee, r.label)
     return best
+
+
+def world_bounds(group: list[Record], references: dict[str, dict]) -> dict[int, tuple]:
+    """World seed -> (world key, bound value) of the worlds an instance's runs flew, where
+    every run's world has a bound of its own (a world that depends on the seed); else {}."""
+    out = {}
+    for r in group:
+        key = reference_key(references, r.job)
+        bound = bound_of(references.get(key))
+        if key == problem_key(r.job) or bound is None:
+            return {}
+        out[world_seed_of(r.job)] = (key, bound["value"])
+    return out
+
+
+def certified_share(worlds: dict[int, tuple], certified: dict) -> float | None:
+    """The mean over the worlds of their best certified EE over their bound (None when a
+    world has no certified run): the tier rule's best certified / bound, per world."""
+    shares = [certified[key][0] / value for key, value in worlds.values() if key in certified]
+    return float(np.mean(shares)) if len(shares) == len(worlds) else None
 
 
 def _bound_wall(refs: dict) -> str:
@@ -252,11 +299,14 @@ def _bound_wall(refs: dict) -> str:
     return f"{wall} (shipped)" if refs.get("shipped") else wall
 
 
-def gap_table(records: list[Record], references: dict[str, dict], labels: dict[str, str]):
-    """Per problem with stored bounds: the three certified bounds, the best EE of a run the
-    bounds cover (and who found it), and the optimality gap 1 - that EE / reachable bound.
-    ``labels``: problem key -> scenario label."""
-    best = best_certified(records, references)
+def gap_table(records: list[Record], references: dict[str, dict], labels: dict[str, str], loop=()):
+    """Per problem with stored bounds (per world seed of a world that depends on the seed):
+    the certified bounds, the best EE of a run the bounds cover (and who found it), and the
+    optimality gap 1 - that EE / reachable (or realised) bound. ``labels``: problem (or
+    world) key -> scenario label. The closed-loop runs ``loop`` count on the rows of their
+    own world (a world that depends on the seed); a problem's row counts ``records``."""
+    own = [r for r in loop if reference_key(references, r.job) != problem_key(r.job)]
+    best = best_certified([*records, *own], references)
     realised = any("realised" in refs["bounds"] for refs in references.values())
     rows = []
     for key, refs in references.items():
