@@ -38,6 +38,8 @@ def test_a_written_pool_is_a_profile_that_expands(tmp_path, monkeypatch):
     wanted = {pool.STATIC_EXPERIMENT: pool.POOL_BOUNDS}
     if any(j.experiment == pool.DYNAMIC_EXPERIMENT for j in jobs):
         wanted[pool.DYNAMIC_EXPERIMENT] = pool.REALISED_BOUNDS  # worlds one for every seed
+    if any(j.experiment == pool.SEEDED_EXPERIMENT for j in jobs):
+        wanted[pool.SEEDED_EXPERIMENT] = pool.REALISED_BOUNDS  # a bound per world seed
     assert bound_experiments(profile) == wanted
     seeded = {j.scenario_label for j in jobs if j.experiment == pool.SEEDED_EXPERIMENT}
     for j in jobs:  # the seeded ones are the windy, walking and storm instances

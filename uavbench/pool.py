@@ -8,9 +8,9 @@ settings, :data:`POOL_BOUNDS`, still certified) and loiter, GPSO and SCA; the dy
 ones in closed loop with the loiter plan replayed and the GPSO and SCA controllers, those
 whose world is one for every seed with a realised-world bound (SPEC 11,
 :data:`REALISED_BOUNDS`), those whose world depends on the seed (:data:`SEEDED_EXPERIMENT`)
-without. Run it with ``python -m uavbench run-all --profile folder/profile.yaml`` from the
-folder the pool was written from (the profile names the instances by those relative
-paths); the report tiers the instances (:mod:`uavbench.report.pool`).
+with one such bound per world seed. Run it with ``python -m uavbench run-all --profile
+folder/profile.yaml`` from the folder the pool was written from (the profile names the
+instances by those relative paths); the report tiers the instances (:mod:`uavbench.report.pool`).
 
 The design is stratified: instance i takes family ``FAMILY_CYCLE[i % len]`` and each
 numeric knob a uniform draw in its pool range, from ``SeedSequence([seed, i, POOL_STREAM])``,
@@ -59,8 +59,8 @@ DYNAMIC_EXPERIMENT = "pool-dynamic"
 """The closed-loop instances whose world is one for every seed: they get a realised-world
 bound (SPEC 11) at :data:`REALISED_BOUNDS`."""
 SEEDED_EXPERIMENT = "pool-seeded"
-"""The closed-loop instances whose world depends on the seed (wind, walking users): no
-bound yet (docs/hard.md, "What remains")."""
+"""The closed-loop instances whose world depends on the seed (wind, walking users): a
+realised-world bound per world seed (SPEC 11) at :data:`REALISED_BOUNDS`."""
 LOOP_EXPERIMENTS = (DYNAMIC_EXPERIMENT, SEEDED_EXPERIMENT)
 SEEDED_SECTIONS = SEEDED_DISTURBANCES
 """Disturbances that make the world depend on the seed."""
@@ -165,6 +165,7 @@ def _profile_text(
                 "closed_loop": True,
                 "methods": LOOP_METHODS,
                 "scenarios": seeded,
+                "bounds": REALISED_BOUNDS,
             }
         )
     profile = {

@@ -25,7 +25,7 @@ import yaml
 
 from ..pool import LOOP_EXPERIMENTS, STATIC_EXPERIMENT
 from ..store import Record, problem_key
-from .tables import best_certified, bound_of, ok_records
+from .tables import best_certified, bound_of, certified_share, ok_records, world_bounds
 
 HARD_LOITER = 0.95
 """Loiter below this share of the best known feasible EE makes an instance hard."""
@@ -93,8 +93,15 @@ def instance_rows(records: list[Record], references: dict[str, dict]) -> list[di
         loiter = next((r for r in group if r.label in LOITER_LABELS), None)
         cert = certified.get(key, (None, "-"))[0]
         value = None if bound is None else bound["value"]
-        of_bound = "-" if cert is None or value is None else f"{100 * cert / value:.1f}"
-        level, why = tier_and_reason(loiter, best and best.ee_bit_per_j, cert, value)
+        share = None if cert is None or value is None else cert / value
+        best_ee = best and best.ee_bit_per_j
+        level, why = tier_and_reason(loiter, best_ee, cert, value)
+        worlds = world_bounds(group, references)
+        if worlds:  # a world per seed, each with its own bound: the mean over the worlds
+            value = float(np.mean([v for _, v in worlds.values()]))
+            share = certified_share(worlds, certified)
+            level, why = tier_and_reason(loiter, best_ee, share, 1.0)
+        of_bound = "-" if share is None else f"{100 * share:.1f}"
         gap = spread(group)
         rows.append(
             {
