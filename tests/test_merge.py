@@ -161,3 +161,59 @@ def test_tuned_budget_files_are_merged_and_disagreeing_ones_refused(stores, tmp_
     with pytest.raises(store.StoreError, match="hold other tuned settings for gpso"):
         merge_stores(tmp_path / "dest2", [src, other])
     assert not (tmp_path / "dest2" / "runs").exists()  # refused before anything is copied
+
+
+SHARDED = (
+    "name: shards\nbudget: quick\nseeds: [0, 1]\n"
+    "experiments: [{name: main, bounds: true, methods: [hover, loiter, gpso], "
+    "scenarios: [tiny]}]\n"
+)
+
+
+def test_shards_merged_equal_one_whole_run(tmp_path, capsys):
+    """run-all --shard 1/2 and 2/2 split the jobs without overlap, compute the one bound
+    once, and merge into what one run-all writes."""
+    profile = tmp_path / "shards.yaml"
+    profile.write_text(SHARDED)
+    run_all(profile, tmp_path / "whole")
+    run_all(profile, tmp_path / "s1", "--shard", "1/2")
+    run_all(profile, tmp_path / "s2", "--shard", "2/2")
+    parts = [set(fingerprints(tmp_path / s)) for s in ("s1", "s2")]
+    assert parts[0] and parts[1] and not parts[0] & parts[1]
+    assert parts[0] | parts[1] == set(fingerprints(tmp_path / "whole"))
+    bounds = [len(store.read_references(tmp_path / s)) for s in ("s1", "s2")]
+    assert sorted(bounds) == [0, 1]  # the bound is computed by one shard only
+    merged = tmp_path / "merged"
+    assert main(["merge", str(merged), str(tmp_path / "s1"), str(tmp_path / "s2")]) == 0
+    assert fingerprints(merged) == fingerprints(tmp_path / "whole")
+    assert store.read_references(merged).keys() == store.read_references(tmp_path / "whole").keys()
+
+
+def test_shards_keep_a_policy_or_a_solve_together_and_are_deterministic():
+    from uavbench.jobs import expand_jobs, load_profile
+    from uavbench.shards import select_shard, shard_group
+
+    jobs, _ = expand_jobs(load_profile("paper"))
+    split = [select_shard(jobs, k, 3) for k in (1, 2, 3)]
+    keys = [[j.key for j in mine] for mine, _ in split]
+    assert sum(map(len, keys)) == len(jobs) and len(set().union(*map(set, keys))) == len(jobs)
+    assert keys == [[j.key for j in select_shard(jobs, k, 3)[0]] for k in (1, 2, 3)]
+    home = {}
+    for k, (mine, _) in enumerate(split):
+        for job in mine:
+            assert home.setdefault(shard_group(job), k) == k  # a group is on one shard
+    owners = [problems for _, problems in split]
+    assert not (owners[0] & owners[1]) and not (owners[1] & owners[2])
+    strong = [j for j in jobs if j.method == "matd3-strong" and j.seed == 0]
+    assert len({shard_group(j) for j in strong if j.scenario == "paper"}) < len(strong)
+
+
+@pytest.mark.parametrize("text", ["0/2", "3/2", "1/0", "a/b", "1", "1/2/3", ""])
+def test_a_bad_shard_is_one_line(tmp_path, capsys, text):
+    profile = tmp_path / "shards.yaml"
+    profile.write_text(SHARDED)
+    args = ["run-all", "--profile", str(profile), "--out", str(tmp_path / "s"), "--shard", text]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--shard" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "s").exists()

@@ -17,6 +17,7 @@ import pytest
 import uavbench as ub
 from uavbench import store
 from uavbench.bounds import covers_facts
+from uavbench.costs import QUICK_JOB_S
 from uavbench.jobs import (
     Job,
     ProfileError,
@@ -386,20 +387,24 @@ def test_dry_run_counts_what_is_left_and_writes_nothing(tmp_path, capsys):
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     capsys.readouterr()
     assert main([*base, "--dry-run", "--out", str(tmp_path / "empty")]) == 0
-    assert "6 job(s): none finished yet, so no time to estimate from." in capsys.readouterr().out
+    empty = capsys.readouterr().out
+    assert "6 job(s): 0 finished, 6 left, about 0.0 h of job time" in empty
+    assert "6 of them from the documented estimates" in empty
     assert not (tmp_path / "empty").exists()  # a dry run creates no store
     assert main([*base, "--dry-run", "--jobs", "2"]) == 0
     text = capsys.readouterr().out
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
     assert "dry run: nothing runs" in text
-    assert re.search(r"main +hover +3 +2 +1 +[0-9.]+ s +0\.0 h", text)
-    assert re.search(r"main +loiter +3 +0 +3 +- +-", text)
+    assert re.search(r"main +hover +3 +2 +1 +[0-9.]+ s +0\.00\n", text)
+    assert re.search(r"main +loiter +3 +0 +3 +- +0\.00 est\.", text)
+    assert "left per experiment (core-h): main 0.00" in text
     assert "6 job(s): 2 finished, 4 left" in text
-    assert "3 left job(s) in groups with none finished are not estimated" in text
+    assert "3 of them from the documented estimates" in text
     rows = {r["method"]: r for r in progress_rows(expand_jobs(load_profile(profile))[0], out)}
     assert rows["hover"]["finished"] == 2 and rows["hover"]["left"] == 1
     assert rows["hover"]["left_est_s"] == pytest.approx(rows["hover"]["mean_job_s"])
-    assert rows["loiter"]["mean_job_s"] is None
+    assert rows["loiter"]["mean_job_s"] is None and rows["loiter"]["source"] == "estimate"
+    assert rows["loiter"]["left_est_s"] == 3 * QUICK_JOB_S
     assert main([*base, "--no-report"]) == 0
     capsys.readouterr()
     assert main([*base, "--dry-run"]) == 0

@@ -23,6 +23,7 @@ from . import generator, pool, store
 from .atomic import atomic_write_text
 from .bounds import BoundSettings, slot_groups
 from .console import metric_texts, result_words
+from .costs import progress_rows, progress_text
 from .deploy import deploy
 from .evaluator import evaluate
 from .fields import NUMERIC_STR
@@ -43,8 +44,9 @@ from .plan import Plan, identity_mismatch, read_plan_identity
 from .progress import progress_bar
 from .references import compute_references, main_bound
 from .registry import get_method, methods
-from .runner import progress_rows, progress_text, run_job, run_jobs, summary_line
+from .runner import run_job, run_jobs, summary_line
 from .scenario import available_scenarios, load_scenario
+from .shards import parse_shard, select_shard
 from .sim import make_world, seeded_disturbances
 from .tuned import TuneError, resolve_tuned_jobs
 from .tuning import Protocol, base_settings, profile_protocols, run_profile_tuning, space_of, tune
@@ -380,6 +382,13 @@ def cmd_run_all(args) -> int:
         print(f"note: {note}", file=sys.stderr)
     if not jobs:
         raise ValueError("the profile and filters select no job")
+    bound_problems, part = None, ""
+    if args.shard is not None:
+        k, n = parse_shard(args.shard)
+        jobs, bound_problems = select_shard(jobs, k, n)
+        part = f" (shard {k}/{n})"
+        if not jobs:
+            raise ValueError(f"shard {k}/{n} of this profile holds no job; use fewer shards")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     _check_run_all_flags(args, profile, jobs)
@@ -394,7 +403,7 @@ def cmd_run_all(args) -> int:
         jobs = resolve_tuned_jobs(jobs, out)  # budget: tuned -> the store's tuned settings
         validate_jobs(jobs)
         print(
-            f"profile {profile['name']}: {len(jobs)} job(s) -> {out}"
+            f"profile {profile['name']}{part}: {len(jobs)} job(s) -> {out}"
             + (f" ({tuned} method(s) tuned first)" if tuned else "")
         )
         with_bounds = {} if args.no_bounds else bound_experiments(profile)
@@ -407,6 +416,7 @@ def cmd_run_all(args) -> int:
             progress=not args.no_progress,
             bound_experiments=with_bounds,
             wait=args.wait,
+            bound_problems=bound_problems,
         )
     print(
         f"{counts['done']} done, {counts['failed']} failed, {counts['skipped']} skipped, "

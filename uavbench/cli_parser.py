@@ -215,6 +215,13 @@ def add_run_all(sub: argparse._SubParsersAction, func: Command) -> None:
     p.add_argument("--methods", help="comma-separated method names or labels to keep")
     p.add_argument("--scenarios", help="comma-separated scenario names or labels to keep")
     p.add_argument("--seeds", help="comma-separated seeds to keep")
+    p.add_argument(
+        "--shard",
+        metavar="K/N",
+        help="run part K of N of the (filtered) profile: jobs that share a policy, an "
+        "offline solve or a tuning stay together, each bound is computed by one part; "
+        "`merge` joins the N stores into what one run-all gives (docs/usage.md)",
+    )
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     p.add_argument(
         "--wait",
@@ -233,8 +240,8 @@ def add_run_all(sub: argparse._SubParsersAction, func: Command) -> None:
         "--dry-run",
         action="store_true",
         help="print, per experiment and method, the jobs the store has finished and left "
-        "(with their measured mean job time and an estimate of what is left), and exit "
-        "without running or writing anything",
+        "and the core-hours left (from the store's measured job times, else from documented "
+        "estimates), and exit without running or writing anything",
     )
     p.set_defaults(func=func)
 

@@ -27,6 +27,7 @@ from . import bounds, references, store
 from .bounds import BoundSettings, live_min_tx_power_w
 from .closedloop import run_closed_loop
 from .console import result_words
+from .costs import progress_rows, progress_text  # noqa: F401 (re-exported: the dry run)
 from .deploy import DEPLOY_SEED, DeploymentError, deploy
 from .executors import TaskHooks, require_ray, run_local, run_ray
 from .fields import ProfileError
@@ -516,13 +517,15 @@ def run_jobs(
     log=print,
     bound_experiments: dict[str, dict] | None = None,
     wait: bool = False,
+    bound_problems: set[str] | None = None,
 ) -> dict:
     """Run the jobs not yet finished, in :func:`seed_rounds`, and beside them
     (:func:`beside`) the bound tasks (:class:`BoundTask`) of the problems that jobs of
     ``bound_experiments`` run on and whose bound is neither stored nor shipped; returns
     counts {done, failed, skipped, bounds (computed), bounds_shipped (copied from the
     package)}. The store is locked meanwhile (:func:`store.locked`; ``wait`` queues
-    behind another run)."""
+    behind another run). ``bound_problems``: compute only the bound tasks of these problem
+    keys (a shard's, :func:`uavbench.shards.select_shard`); None: every one."""
     if isinstance(n_workers, bool) or (
         n_workers is not None and not (isinstance(n_workers, int) and n_workers >= 1)
     ):
@@ -533,11 +536,21 @@ def run_jobs(
         require_ray()
     with store.locked(Path(root), wait=wait):
         return _run_jobs(
-            jobs, Path(root), executor, n_workers, address, progress, log, bound_experiments
+            jobs,
+            Path(root),
+            executor,
+            n_workers,
+            address,
+            progress,
+            log,
+            bound_experiments,
+            bound_problems,
         )
 
 
-def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_experiments):
+def _run_jobs(
+    jobs, root, executor, n_workers, address, progress, log, bound_experiments, bound_problems
+):
     from tqdm import tqdm  # lazy: ~40 ms, kept off the command line's start
 
     (root / "runs").mkdir(parents=True, exist_ok=True)
@@ -556,6 +569,8 @@ def _run_jobs(jobs, root, executor, n_workers, address, progress, log, bound_exp
         log(f"{skipped} finished job(s) found in {root}, skipped")
     copied: list[str] = []
     bound_tasks = record_scenarios(jobs, root, bound_experiments, hashes, on_shipped=copied.append)
+    if bound_problems is not None:  # a shard computes its own problems' bounds only
+        bound_tasks = [t for t in bound_tasks if store.problem_key(t.spec) in bound_problems]
     counts["bounds_shipped"] = len(copied)
     if counts["bounds_shipped"]:
         log(f"{counts['bounds_shipped']} certified bound(s) taken from the package's shipped files")
@@ -597,79 +612,6 @@ def beside(bound_tasks: list, jobs: list, n_workers: int) -> list:
         if queue and i % jobs_before == 0:
             out.append(queue.pop(0))
     return out + queue
-
-
-def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
-    """What a run-all on ``root`` has left, per experiment and method label (``--dry-run``):
-    jobs, finished (ok, verified and not stale, as :func:`finished_or_why` decides), left,
-    and the measured job wall time of the finished ones (mean, s; None when none has
-    finished). Reads the store only: nothing runs and nothing is written."""
-    root = Path(root)
-    groups: dict[tuple[str, str], dict] = {}
-    hashes: dict = {}
-    for job in jobs:
-        row = groups.setdefault(
-            (job.experiment, job.label),
-            {"experiment": job.experiment, "method": job.label, "jobs": 0, "finished": 0},
-        )
-        row["jobs"] += 1
-        walls = row.setdefault("_walls", [])
-        if finished_or_why(root / "runs" / job.dirname, job, hashes) is None:
-            row["finished"] += 1
-            walls.append(store.read_record(root / "runs" / job.dirname).wall_s)
-    rows = []
-    for row in groups.values():
-        walls = [w for w in row.pop("_walls") if w is not None]
-        mean = float(np.mean(walls)) if walls else None
-        left = row["jobs"] - row["finished"]
-        rows.append(
-            {
-                **row,
-                "left": left,
-                "mean_job_s": mean,
-                "left_est_s": None if mean is None else left * mean,
-            }
-        )
-    return rows
-
-
-def progress_text(rows: list[dict], n_workers: int) -> str:
-    """``--dry-run``'s table and totals. The estimate extrapolates each group's measured
-    mean to its jobs left; groups with nothing finished are counted, not guessed."""
-
-    def hours(seconds: float) -> str:
-        return f"{seconds / 3600:.1f} h"
-
-    head = f"{'experiment':16s} {'method':22s} {'jobs':>5s} {'done':>5s} {'left':>5s}"
-    lines = [head + f" {'mean job':>10s} {'left (est.)':>12s}"]
-    for r in rows:
-        mean = "-" if r["mean_job_s"] is None else f"{r['mean_job_s']:.1f} s"
-        est = "-" if r["left_est_s"] is None else hours(r["left_est_s"])
-        lines.append(
-            f"{r['experiment']:16s} {r['method']:22s} {r['jobs']:5d} {r['finished']:5d} "
-            f"{r['left']:5d} {mean:>10s} {est:>12s}"
-        )
-    total = sum(r["jobs"] for r in rows)
-    done = sum(r["finished"] for r in rows)
-    measured = [r for r in rows if r["left_est_s"] is not None]
-    est_s = sum(r["left_est_s"] for r in measured)
-    unmeasured = sum(r["left"] for r in rows if r["left_est_s"] is None)
-    if done == total:
-        lines.append(f"{total} job(s): all finished, nothing left to run.")
-        return "\n".join(lines)
-    if done == 0:
-        lines.append(
-            f"{total} job(s): none finished yet, so no time to estimate from. "
-            "Bound tasks are not counted."
-        )
-        return "\n".join(lines)
-    lines.append(
-        f"{total} job(s): {done} finished, {total - done} left. The left jobs of groups with a "
-        f"finished run: about {hours(est_s)} of job time ({hours(est_s / n_workers)} on "
-        f"{n_workers} worker(s)); {unmeasured} left job(s) in groups with none finished "
-        "are not estimated. Bound tasks are not counted."
-    )
-    return "\n".join(lines)
 
 
 def record_fingerprint(record: store.Record) -> dict:
