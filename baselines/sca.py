@@ -642,6 +642,12 @@ def _mpc(problem: Problem, settings: SCASettings, seed: int) -> MpcController:
     )
 
 
+def _solve_in_world(problem: Problem, world, settings: SCASettings, warm):
+    from .sca_world import solve_in_world  # lazy: sca_world imports this module
+
+    return solve_in_world(problem, world, settings, warm)
+
+
 def sca_space(base: SCASettings) -> dict:
     """Tunable SCA settings: the trust region and the SCA iterations (half, the same, twice
     the base budget's)."""
@@ -664,5 +670,6 @@ SCA = MethodSpec(
     memory_bytes=decomposable_memory_bytes(BLOCK_BYTES_PER_USER_SLOT),
     memory_hint=", sca's block_uavs (the decomposition),",
     controller=_mpc,
+    world_solver=_solve_in_world,
     plan_seeded=lambda s: False,  # deterministic from the warm start, blocks or not
 )

@@ -187,11 +187,11 @@ LAYERS: dict[str, tuple[str, ...]] = {
         "reference", "scenario", "sim", "subproblems",
     ),
     "evaluator": (
-        "bounds", "env", "env_world", "evaluator", "failure", "generator", "pool",
+        "anytime", "bounds", "env", "env_world", "evaluator", "failure", "generator", "pool",
         "problems", "realised_bound", "references", "slot_relaxation", "trajectories",
     ),
     "methods": ("closedloop", "methods", "plancache"),
-    "store": ("freshness", "jobs", "labels", "store", "tuned"),
+    "store": ("costs", "freshness", "jobs", "labels", "shards", "store", "tuned"),
     "runner": ("executors", "merge", "runner", "tuning"),
     "report": ("report",),
     "cli": ("__init__", "__main__", "cli", "cli_parser", "pettingzoo_env"),

@@ -24,10 +24,11 @@ from uavbench.merge import merge_stores
 from uavbench.methods import make_problem
 from uavbench.plan import Plan
 from uavbench.realised_bound import world_digest
-from uavbench.references import bound_key, compute_references, reference_key, references_of
+from uavbench.references import bound_key, compute_references
 from uavbench.report import hard, tables
 from uavbench.report.build import build_report, problem_references
 from uavbench.sim import make_world
+from uavbench.store import reference_key, references_of
 
 SETTINGS = {"power_points": 4, "max_boxes": 50}
 SLOTS = "episode: {slots: 4}"

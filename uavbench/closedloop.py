@@ -58,6 +58,7 @@ from typing import Protocol
 
 import numpy as np
 
+from .anytime import check_curve, single_point, timing_protocol
 from .channel import gain_from_sq_distance
 from .disturbances import NO_DISTURBANCES
 from .evaluator import DIST_TOL_M, Metrics, evaluate
@@ -484,6 +485,11 @@ class ClosedLoopResult:
     world: World
 
 
+def _plan_key(metrics) -> tuple:
+    """How two plans of one world are ranked: feasible first, then EE."""
+    return (bool(metrics.feasible), float(metrics.ee))
+
+
 def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offline_plan=None):
     """The ``clairvoyant`` reference (module docstring) of ``problem`` in ``world``: the
     candidates ``offline_plan`` (when given), loiter and hover, each as
@@ -491,13 +497,10 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
     start of the world SCA (``sca_settings``), whose result is never worse than it. A calm
     world with an SCA offline plan: that plan (the offline solve is the whole-horizon
     solve of the calm world), bit for bit."""
-    # lazy: cvxpy, and baselines.sca imports this module (an import circle)
-    from .baselines.sca import SCASettings
-    from .baselines.sca_world import plan_key, solve_in_world  # lazy: as the line above
-
+    sca = get_method("sca")  # its world solver (the core imports no method directly)
     sc, p = problem.scenario, problem.scenario.params
     wind = None if world.wind_mps is None else world.wind_mps * p.slot_s
-    if world.is_static and offline_plan is not None and isinstance(sca_settings, SCASettings):
+    if world.is_static and offline_plan is not None and isinstance(sca_settings, sca.settings_type):
         stats = {"clairvoyant": {"chosen": "offline plan (calm world)", "solve_s": 0.0}}
         return ClairvoyantController(offline_plan, p.slot_s, wind_step_m=wind, stats=stats)
     named = ([("offline", offline_plan)] if offline_plan is not None else []) + [
@@ -508,7 +511,7 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
             rollout(sc, ReplayController(plan, p.slot_s), problem.start, seed, world).plan
             for _, plan in named
         ]
-    keys = [plan_key(evaluate(sc, plan, world)) for plan in flown]
+    keys = [_plan_key(evaluate(sc, plan, world)) for plan in flown]
     best = max(range(len(keys)), key=lambda i: (keys[i], -i))  # ties: the earlier
     solver = replace(
         sca_settings,
@@ -517,7 +520,7 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
     )
     t0 = time.perf_counter()
     with quiet():
-        solution = solve_in_world(problem, world, solver, flown[best])
+        solution = sca.world_solver(problem, world, solver, flown[best])
     stats = {
         "clairvoyant": {
             "warm_start": named[best][0],
@@ -554,6 +557,17 @@ def make_controller(
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
 
 
+def loop_anytime(ctrl, wall_s: float, cpu_s: float, metrics) -> dict:
+    """A closed-loop run's anytime curve (:mod:`uavbench.anytime`): the controller's own
+    points (``anytime_points``: an MPC's solves, which have no finished plan yet) and one
+    at the end with the realised plan's EE; and the timing protocol."""
+    points = [list(p) for p in getattr(ctrl, "anytime_points", None) or []]
+    end = single_point(wall_s, cpu_s, points[-1][2] if points else 0, metrics.ee, metrics.feasible)
+    curve = {**end, "points": points + end["points"]}
+    check_curve(curve)
+    return {"anytime": curve, "timing_protocol": timing_protocol()}
+
+
 def run_closed_loop(
     name: str,
     scenario,
@@ -580,6 +594,7 @@ def run_closed_loop(
     )
     check_memory(spec, problem.dims, settings=settings)
     offline, curves, method_stats, solve_s = None, None, {}, 0.0
+    cpu0 = time.process_time()
     if controller in ("replay", "track", "clairvoyant"):  # a loaded solve keeps its wall time
         calm = replace(problem, scenario=without_disturbances(scenario))
         solution, solve_s = solve_once(spec, calm, settings, seed)  # once for every level
@@ -620,6 +635,7 @@ def run_closed_loop(
         stats["mpc_solve_s"] = list(ctrl.solve_times_s)
         stats["mpc_statuses"] = list(ctrl.statuses)
     metrics = evaluate(scenario, run.plan, run.world)
+    stats.update(loop_anytime(ctrl, offline_s + online_s, time.process_time() - cpu0, metrics))
     return ClosedLoopResult(
         run.plan, metrics, stats, curves, problem.deployment, problem.dims, run.world
     )

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .anytime import check_curve, single_point, timing_protocol
 from .deploy import DEPLOY_SEED, Deployment, deploy
 from .evaluator import Metrics, evaluate
 from .plan import Plan
@@ -93,6 +94,10 @@ class MethodSpec:
     search_space: Callable[[Any], dict] | None = None
     """Its tunable settings: base settings -> {name: distribution} (:mod:`uavbench.tuning`,
     ``python -m uavbench tune``); None: nothing to tune."""
+    world_solver: Callable[[Problem, Any, Any, Plan], Solution] | None = None
+    """(problem, world, settings, warm plan) -> a whole-horizon solve in a realised world
+    (SPEC 10-11), the ``clairvoyant`` reference of :mod:`uavbench.closedloop`; None: the
+    method has none."""
     plan_seeded: Callable[[Any], bool] | None = None
     """settings -> whether the offline plan depends on the seed; None: it does. The plan
     cache (:mod:`uavbench.plancache`) keys a seed-free plan without the seed, so the
@@ -243,6 +248,17 @@ def make_problem(
     return Problem(scenario, dep, None if work_dir is None else Path(work_dir))
 
 
+def anytime_stats(method_stats: dict, wall_s: float, metrics) -> dict:
+    """The run's anytime curve (:mod:`uavbench.anytime`; the method's own, or one point at
+    the end of its solve) and the timing protocol it was measured under."""
+    curve = method_stats.get("anytime")
+    if curve is None:
+        cpu_s = method_stats.get("solve_cpu_s", wall_s)
+        curve = single_point(wall_s, cpu_s, 0, metrics.ee, metrics.feasible)
+    check_curve(curve)
+    return {"anytime": curve, "timing_protocol": timing_protocol()}
+
+
 def run_method(
     name: str,
     scenario,
@@ -269,8 +285,10 @@ def run_method(
     solution, wall = solve_once(spec, problem, settings, seed)
     online = wall - solution.offline_s if solution.online_s is None else solution.online_s
     dims = problem.dims
+    metrics = evaluate(scenario, solution.plan)
     stats = {
         **solution.stats,
+        **anytime_stats(solution.stats, wall, metrics),
         "wall_total_s": wall,
         "wall_offline_s": solution.offline_s,
         "wall_online_s": online,
@@ -283,7 +301,7 @@ def run_method(
     }
     return Result(
         solution.plan,
-        evaluate(scenario, solution.plan),
+        metrics,
         stats,
         solution.curves,
         problem.deployment,

@@ -105,9 +105,10 @@ def solve_once(spec, problem, settings, seed: int):
         hit = _load(problem, key)
         if hit is not None:
             return hit
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     solution: Solution = spec.solve(problem, settings, seed)
     wall_s = time.perf_counter() - t0
+    solution.stats = {**solution.stats, "solve_cpu_s": time.process_time() - cpu0}
     if key is not None:
         _store(problem, key, solution, wall_s)
         solution.stats = {**solution.stats, "plan_cache": "solved"}

@@ -11,9 +11,9 @@ weights (EE does not depend on them).
 
 A world that depends on the seed (wind, walking users, random activity; SPEC 10-11) has
 one realised-world bound per world seed, keyed by ``bound_key(..., world_seed)``. A
-closed-loop job flies the world of its own seed (:func:`world_seed_of`), so its run is
-compared with that world's bound (:func:`references_of`); every other problem keeps its
-one bound and key.
+closed-loop job flies the world of its own seed (:func:`uavbench.store.world_seed_of`),
+so its run is compared with that world's bound (:func:`uavbench.store.references_of`);
+every other problem keeps its one bound and key.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from .bounds import BOUND_VERSION, BoundSettings, ee_upper_bounds
 from .evaluator import evaluate_batch
 from .realised_bound import realised_bounds
 from .sim import make_world, seeded_disturbances
-from .store import problem_key, world_key
 from .trajectories import loiter_plan
 
 POWER_FRACTIONS = (0.125, 0.25, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0)
@@ -67,33 +66,6 @@ def main_bound(refs: dict) -> dict | None:
     world, the realised-world bound of a changing one (None when neither is stored)."""
     b = refs["bounds"]
     return b.get("reachable", b.get("realised"))
-
-
-def world_seed_of(job: dict) -> int | None:
-    """The seed of the world a job's run flies (SPEC 10): a closed-loop job (a
-    ``controller``) flies ``make_world(scenario, M, seed)`` of its own ``seed``
-    (:func:`uavbench.closedloop.run_closed_loop`, whose realised plan carries it as
-    ``Plan.world_seed``); an open-loop job flies no world (None)."""
-    return None if job.get("controller") is None else int(job["seed"])
-
-
-def reference_key(references: dict, job: dict) -> str:
-    """The key of ``references`` (the report's :func:`~uavbench.store.problem_key` or
-    :func:`~uavbench.store.world_key` -> stored references) that a job's run is compared
-    with: its own world's (:func:`world_seed_of`) where that world has references of its
-    own (a world that depends on the seed), else its problem's."""
-    seed = world_seed_of(job)
-    if seed is not None:
-        own = world_key(job, seed)
-        if own in references:
-            return own
-    return problem_key(job)
-
-
-def references_of(references: dict, job: dict) -> dict | None:
-    """The stored references a job's run is compared with (:func:`reference_key`), or
-    None: a world that depends on the seed has none of its problem, only per world seed."""
-    return references.get(reference_key(references, job))
 
 
 def power_sweep(scenario, problem, fractions=POWER_FRACTIONS, world=None) -> dict:

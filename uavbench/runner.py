@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bounds, references, store
+from . import bounds, store
 from .bounds import BoundSettings, live_min_tx_power_w
 from .closedloop import run_closed_loop
 from .console import result_words
@@ -137,7 +137,7 @@ def _run_into(record: store.Record, job: Job, root: Path, job_dir: Path) -> None
 def _check_world_seed(job: Job, plan) -> None:
     """A ValueError when a closed-loop run flew another world than its job's seed draws:
     the realised-world bound of that seed (:func:`record_scenarios`) would not be its."""
-    flew, own = plan.world_seed, references.world_seed_of(asdict(job))
+    flew, own = plan.world_seed, store.world_seed_of(asdict(job))
     if own is not None and flew is not None and flew != own:
         raise ValueError(f"the run flew the world of seed {flew}, its job has seed {job.seed}")
 
@@ -271,7 +271,7 @@ class BoundTask:
     defaults)."""
     world_seed: int | None = None
     """The world seed whose realised world is bounded (SPEC 11; a world that depends on
-    the seed, :func:`~uavbench.references.world_seed_of` of its jobs); None: the problem's
+    the seed, :func:`~uavbench.store.world_seed_of` of its jobs); None: the problem's
     one world."""
 
     @property
@@ -408,7 +408,7 @@ def wanted_bounds(jobs: list[Job], bound_experiments: dict, hashes=None) -> Want
             seeded[key] = _seeded(j, hashes)
         if not seeded[key]:
             continue
-        seed = references.world_seed_of(asdict(j))
+        seed = store.world_seed_of(asdict(j))
         if seed is None:
             raise ProfileError(
                 f"{j.key}: experiment {j.experiment} asks for bounds, and the world of "

@@ -404,8 +404,35 @@ def problem_key(job: dict) -> str:
 def world_key(job: dict, world_seed: int) -> str:
     """The problem of a job (or of a spec) in the world of ``world_seed`` (SPEC 10-11): the
     key the report files a realised-world bound of a world that depends on the seed under
-    (:func:`uavbench.references.reference_key`); never equal to a :func:`problem_key`."""
+    (:func:`reference_key`); never equal to a :func:`problem_key`."""
     return json.dumps({**problem_spec(job), "world_seed": int(world_seed)}, sort_keys=True)
+
+
+def world_seed_of(job: dict) -> int | None:
+    """The seed of the world a job's run flies (SPEC 10): a closed-loop job (a
+    ``controller``) flies ``make_world(scenario, M, seed)`` of its own ``seed``
+    (:func:`uavbench.closedloop.run_closed_loop`, whose realised plan carries it as
+    ``Plan.world_seed``); an open-loop job flies no world (None)."""
+    return None if job.get("controller") is None else int(job["seed"])
+
+
+def reference_key(references: dict, job: dict) -> str:
+    """The key of ``references`` (the report's :func:`problem_key` or
+    :func:`world_key` -> stored references) that a job's run is compared
+    with: its own world's (:func:`world_seed_of`) where that world has references of its
+    own (a world that depends on the seed), else its problem's."""
+    seed = world_seed_of(job)
+    if seed is not None:
+        own = world_key(job, seed)
+        if own in references:
+            return own
+    return problem_key(job)
+
+
+def references_of(references: dict, job: dict) -> dict | None:
+    """The stored references a job's run is compared with (:func:`reference_key`), or
+    None: a world that depends on the seed has none of its problem, only per world seed."""
+    return references.get(reference_key(references, job))
 
 
 def facts_bound_keys(facts: dict) -> dict[str, tuple[str, str | None]]:

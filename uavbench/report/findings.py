@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..references import references_of
+from ..store import references_of
 from ..tuned import is_tuned
 from . import robustness
 from .comparisons import family, spec_of

@@ -22,9 +22,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from ..references import world_seed_of
 from ..scenario import SCENARIO_DIR
-from ..store import Record, problem_key
+from ..store import Record, problem_key, world_seed_of
 from .comparisons import family
 from .pool import LOITER_LABELS, tier_and_reason
 from .rlstats import iqm_ci, probability_of_improvement

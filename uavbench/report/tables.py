@@ -21,8 +21,8 @@ from scipy import stats as sstats
 from scipy.optimize import linear_sum_assignment
 
 from ..bounds import covers_facts
-from ..references import main_bound, reference_key, references_of, world_seed_of
-from ..store import Record, problem_key
+from ..references import main_bound
+from ..store import Record, problem_key, reference_key, references_of, world_seed_of
 from .latex import LATEX_PREAMBLE, latex_tables, numeric_column, to_latex  # noqa: F401
 
 GROUP = ("experiment", "label", "scenario_label")
@@ -125,7 +125,7 @@ def bound_of(refs: dict | None, kind: str | None = None) -> dict | None:
 
 def run_bound(references: dict, record: Record) -> dict | None:
     """The bound a run is compared with (:func:`bound_of`): its own world's where its world
-    depends on the seed (:func:`~uavbench.references.references_of`), else its problem's."""
+    depends on the seed (:func:`~uavbench.store.references_of`), else its problem's."""
     return bound_of(references_of(references, record.job))
 
 
@@ -260,7 +260,7 @@ def _max(values) -> float:
 
 def best_certified(records: list[Record], references: dict[str, dict]):
     """Per problem with stored bounds (per world seed where its world depends on the seed,
-    by :func:`~uavbench.references.reference_key`): the highest EE of a run its bound
+    by :func:`~uavbench.store.reference_key`): the highest EE of a run its bound
     covers (feasible, from the bound's start, powers at or above its floor), its label."""
     best: dict[str, tuple[float, str]] = {}
     for r in ok_records(records):
