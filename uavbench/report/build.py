@@ -22,6 +22,7 @@ from ..freshness import stale_record
 from ..plan import Plan
 from ..scenario import load_scenario
 from ..tuned import is_tuned, read_all_tuned
+from . import anytime as anytime_report
 from . import comparisons, figures, findings, robustness, tables
 from . import hard as hard_report
 from . import html as html_page
@@ -30,6 +31,7 @@ from . import tuning as tuning_report
 
 ROBUSTNESS_MARK = "<!-- robustness -->"
 TUNING_MARK = "<!-- tuning -->"
+ANYTIME_MARK = "<!-- anytime -->"
 
 COLUMNS = """\
 Columns: **EE** is the plan's energy efficiency, the mean over slots of sum-rate / fleet
@@ -76,18 +78,13 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     figs += _profile_figures(scores, fig_dir, pdf, captions)
     figs += _robustness_figure(loop, fig_dir, pdf, captions)
     findings_md = findings.markdown(records, loop, references, scores)
-    md = _markdown(
-        root,
-        every,
-        named,
-        figs,
-        _paper_sweep(references),
-        scores,
-        captions,
-        superseded,
-        findings_md=findings_md,
-    )
+    runs = anytime_report.anytime_runs(records + loop, references)
+    figs += anytime_report.anytime_figures(runs, fig_dir, pdf, captions)
+    parts = (root, every, named, figs, _paper_sweep(references), scores, captions, superseded)
+    md = _markdown(*parts, findings_md=findings_md)
     md = md.replace(ROBUSTNESS_MARK, _robustness_markdown(named, robustness.sentences(loop)))
+    anytime_md = anytime_report.anytime_lines(named, anytime_report.leader_sentences(runs))
+    md = md.replace(ANYTIME_MARK + "\n", "".join(f"{line}\n" for line in anytime_md))
     md = md.replace(TUNING_MARK, tuning_report.markdown(records, tuned))
     page = html_page.render(
         f"uavbench report: {root.name}",
@@ -140,6 +137,7 @@ def _named_tables(records, loop, tuned, facts, references, labels, scores) -> di
         named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
     named |= _pool_tables(records + loop, references)
     named |= hard_report.hard_tables(records + loop, references)
+    named |= anytime_report.anytime_tables(records + loop, references)
     if tuned:
         named["tuning"] = (
             tuning_report.tuning_table(records, tuned),
@@ -541,6 +539,7 @@ def _markdown(
     lines = [
         *_head_lines(root, records, superseded, findings_md),
         *hard_report.hard_lines(named),
+        ANYTIME_MARK,
         *_pool_lines(named),
         *_efficiency_lines(named),
         *_statistics_lines(named, scores),
