@@ -69,9 +69,10 @@ def test_report_numbers_equal_rescored_plans(results):
 
 def test_latex_is_well_formed(results):
     tex_files = [results / "tables.tex", *sorted((results / "tables").glob("*.tex"))]
-    # tables.tex + ee, gap, iqm, 2 x improvement, violations, operations, paper: one file
-    # per table, a wide one holding its parts
-    assert len(tex_files) == 9
+    # tables.tex + ee, gap, iqm, 2 x improvement, violations, operations, paper and the
+    # equal-compute targets and profile: one file per table, a wide one holding its parts
+    assert len(tex_files) == 11
+    assert (results / "tables" / "anytime-targets.tex").is_file()
     ee = (results / "tables" / "ee.tex").read_text()
     assert [f"tab:ee{s}" for s in ("", "-bound", "-quality")] == re.findall(r"label\{(.*?)\}", ee)
     for path in tex_files:
@@ -433,7 +434,7 @@ def test_html_page_is_self_contained(results):
     assert len(srcs) == len(pngs) > 0
     assert all((results / s).is_file() for s in srcs)
     tex = list((results / "tables").glob("*.tex"))
-    assert page.count('<table class="sortable">') == len(tex) == 8  # every table, whole
+    assert page.count('<table class="sortable">') == len(tex) == 10  # every table, whole
     for src in srcs:  # every figure links to its full-size file
         assert f'<a href="{src}" title="the full-size figure"><img src="{src}"' in page
     figcaptions = re.findall(r"<figcaption>(.*?)</figcaption>", page)
