@@ -54,6 +54,15 @@ Decisions the paper leaves open:
   directory. While pyswarms is imported and an optimiser is built, ``dictConfig``
   is a no-op here (:func:`pyswarms_logging_off`), so neither happens; ``optimize``
   runs with ``verbose=False`` (no progress bar).
+
+Anytime curve (:mod:`uavbench.anytime`; docs/usage.md): no complete plan exists before
+the last slot's swarm ends, so the curve has a point per iteration count i of
+:func:`iteration_ladder` (1, 2, 4, ..., I): the plan of every slot's best decision after i
+iterations (pyswarms' ``pbest_pos[pbest_cost.argmin()]``), decoded slot by slot from its
+own positions, at the set-up time plus every slot's time to iteration i; ``evals`` counts
+particle evaluations. The run notes only those decisions and clock readings; the plans
+are built and scored after it. Later slots started from the full-budget decisions, so the
+plan at i approximates a run with ``iterations=i``; the one at i = I is the returned plan.
 """
 
 from __future__ import annotations
@@ -65,14 +74,15 @@ import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
 
+from uavbench.anytime import FIELDS
 from uavbench.baselines.pso_kernel import swarm_rewards
 from uavbench.closedloop import FLOP_PER_LINK, Command
-from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, score_slots
+from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, evaluate, score_slots
 from uavbench.geometry import decode_actions, keep_out_depth_m
 from uavbench.methods import (
     LINK_EVALS_LIMIT,
@@ -357,6 +367,34 @@ class SlotResult:
     """Building the optimiser plus ``optimize``, s."""
     objective_s: float
     """Of which inside the objective, s."""
+    marks: list = field(default_factory=list)
+    """(iteration i, best decision (D,) after i iterations, perf_counter s, process_time s)
+    for each i of the ``ladder`` asked for (:class:`LadderProbe`)."""
+
+
+class LadderProbe:
+    """The objective as pyswarms calls it, costs unchanged; for every i in ``ladder`` it
+    notes the best decision ``pbest_pos[pbest_cost.argmin()]`` and the clocks at the start
+    of call i + 1 (after iteration i's personal bests), or as ``optimize`` returns."""
+
+    def __init__(self, objective: SlotObjective, optimizer, ladder: tuple[int, ...]):
+        self.objective, self.optimizer = objective, optimizer
+        self.ladder, self.calls, self.marks = frozenset(ladder), 0, []
+
+    def __call__(self, x: np.ndarray, **kwargs) -> np.ndarray:
+        if self.calls in self.ladder:
+            swarm = self.optimizer.swarm
+            self._mark(self.calls, swarm.pbest_pos[swarm.pbest_cost.argmin()])
+        self.calls += 1
+        return self.objective(x, **kwargs)
+
+    def finish(self, best: np.ndarray) -> None:
+        """The best decision ``optimize`` returned, after its last iteration."""
+        if self.calls in self.ladder:
+            self._mark(self.calls, best)
+
+    def _mark(self, iteration: int, best: np.ndarray) -> None:
+        self.marks.append((iteration, best.copy(), time.perf_counter(), time.process_time()))
 
 
 def optimise_slot(
@@ -365,10 +403,12 @@ def optimise_slot(
     init_pos: np.ndarray,
     settings: PSOSettings,
     prev_move_m: np.ndarray | None = None,
+    ladder: tuple[int, ...] = (),
 ) -> SlotResult:
     """Run one GlobalBestPSO from ``init_pos`` (N, D) for the slot leaving ``prev_m``
     (M, 2) m after the move ``prev_move_m`` (None in slot 1). Call inside
-    :func:`seeded_global_numpy` for reproducible runs."""
+    :func:`seeded_global_numpy` for reproducible runs. ``ladder``: iteration counts
+    whose best decision :attr:`SlotResult.marks` notes (the decisions are the same)."""
     t0 = time.perf_counter()
     in_objective = objective.seconds
     dims = objective.dimensions
@@ -384,18 +424,21 @@ def optimise_slot(
             velocity_clamp=None if clamp is None else (-clamp, clamp),
             init_pos=init_pos,
         )
+    probe = LadderProbe(objective, optimizer, ladder)
     cost, best = optimizer.optimize(
-        objective,
+        probe if ladder else objective,
         iters=settings.iterations,
         verbose=False,
         prev_m=prev_m,
         prev_move_m=prev_move_m,
     )
+    probe.finish(best)
     return SlotResult(
         decision=best,
         reward=-float(cost),
         wall_s=time.perf_counter() - t0,
         objective_s=objective.seconds - in_objective,
+        marks=probe.marks,
     )
 
 
@@ -423,22 +466,27 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
     power = np.empty((t_slots, m))
     init_seq, swarm_seq = np.random.SeedSequence(seed).spawn(2)
     rng = np.random.default_rng(init_seq)
-    swarm_s, previous = 0.0, None
+    swarm_s, previous, marks, setup = 0.0, None, [], (0.0, 0.0)
+    ladder = iteration_ladder(settings.iterations)
     _global_best_pso()  # import pyswarms outside the timed loop
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     with (
         SlotObjective(sc, m, optimise_power, settings.threads) as objective,
         seeded_global_numpy(swarm_seq),
     ):
         bar = progress_bar(t_slots, f"{'opso' if optimise_power else 'gpso'}", "slots")
         for t in range(t_slots):
+            slot0 = (time.perf_counter(), time.process_time())
             init = initial_swarm(rng, settings.n_particles, m, optimise_power, previous)
             last_move = positions[t] - positions[t - 1] if t > 0 else None
-            result = optimise_slot(objective, positions[t], init, settings, last_move)
+            result = optimise_slot(objective, positions[t], init, settings, last_move, ladder)
             swarm_s += result.wall_s
             previous = result.decision
             new_pos, new_power = objective.decode(previous[None], positions[t], last_move)
             positions[t + 1], power[t] = new_pos[0], new_power[0]
+            marks.append([(d, w - slot0[0], c - slot0[1]) for _, d, w, c in result.marks])
+            if t == 0:
+                setup = (slot0[0] - t0, slot0[1] - cpu0)  # before slot 1: in every point
             bar.update()
         bar.close()
     wall = time.perf_counter() - t0
@@ -456,11 +504,49 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
         "threads": settings.threads,
         "nonfinite_costs": objective.nonfinite,
         "power_optimised": optimise_power,
+        "anytime": ladder_curve(objective, problem, marks, ladder, setup, settings.n_particles),
+        "anytime_iterations": list(ladder),
     }
     ops = {"particle_evals": objective.evals, "link_evals": links}
     return Solution(
         Plan(positions=positions, tx_power_w=power), stats, online_s=wall, op_counts=ops
     )
+
+
+def iteration_ladder(iterations: int) -> tuple[int, ...]:
+    """The anytime curve's iteration counts (module doc): 1, 2, 4, ... below I, and I."""
+    ladder = [1 << k for k in range(max(iterations, 1).bit_length()) if 1 << k < iterations]
+    return (*ladder, iterations)
+
+
+def ladder_plans(objective: SlotObjective, start_m: np.ndarray, marks: list) -> list[Plan]:
+    """One plan per ladder rung: ``marks[t][r]`` = (decision, ...) of slot t at rung r,
+    decoded slot by slot from the plan's own positions and moves (module doc)."""
+    t_slots, plans = len(marks), []
+    for rung in range(len(marks[0])):
+        positions = np.empty((t_slots + 1, *start_m.shape))
+        positions[0] = start_m
+        power = np.empty((t_slots, start_m.shape[0]))
+        for t in range(t_slots):
+            last_move = positions[t] - positions[t - 1] if t > 0 else None
+            pos, pw = objective.decode(marks[t][rung][0][None], positions[t], last_move)
+            positions[t + 1], power[t] = pos[0], pw[0]
+        plans.append(Plan(positions=positions, tx_power_w=power))
+    return plans
+
+
+def ladder_curve(objective, problem: Problem, marks: list, ladder: tuple, setup, n_p: int) -> dict:
+    """The anytime curve (module doc) from each slot's ``marks`` and the ``setup`` (wall,
+    CPU) s before slot 1, for swarms of ``n_p`` particles: plans scored after the run."""
+    points, best = [], None
+    for rung, plan in enumerate(ladder_plans(objective, problem.start, marks)):
+        metrics = evaluate(problem.scenario, plan)
+        if metrics.feasible and math.isfinite(metrics.ee):
+            best = float(metrics.ee) if best is None else max(best, float(metrics.ee))
+        wall = setup[0] + sum(slot[rung][1] for slot in marks)
+        cpu = setup[1] + sum(slot[rung][2] for slot in marks)
+        points.append([wall, cpu, n_p * ladder[rung] * len(marks), best])
+    return {"fields": list(FIELDS), "points": points}
 
 
 def check_episode_work(problem: Problem, settings: PSOSettings) -> None:

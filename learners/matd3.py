@@ -187,6 +187,10 @@ class MATD3Config:
     A finished checkpoint of the same (train scenario, M, config, seed) is reused."""
     checkpoint_every: int = 10
     """Episodes between checkpoints (one is always written at the end)."""
+    anytime_every: int | None = None
+    """Episodes between the greedy evaluations of the anytime curve (and one at the end;
+    :mod:`uavbench.learners.train`); None = max(1, episodes // 20), 0 = none. The weights
+    do not depend on it (it is left out of the policy cache key)."""
     progress: bool = True
     """Progress on stderr (:mod:`uavbench.progress`)."""
     share_actor: bool = False
@@ -222,6 +226,8 @@ class MATD3Config:
             "torch_threads",
             "checkpoint_every",
         )
+        if self.anytime_every is not None:
+            check_ints(self, "anytime_every", minimum=0)
         check_numbers(self, "tau", low=0.0, high=1.0, low_open=True)
         check_numbers(self, "max_link_evals", low=0.0, low_open=True)
         check_numbers(self, "gamma", "noise_decay", low=0.0, high=1.0)

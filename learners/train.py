@@ -23,6 +23,11 @@
   the report charges a job that loaded a policy with the training it cost.
 * :func:`rollout` runs the trained actors without noise and returns the
   :class:`~uavbench.plan.Plan` that the evaluator scores.
+* Anytime curve (:mod:`uavbench.anytime`; docs/usage.md): every ``anytime_every``
+  episodes and after the last, :class:`AnytimeProbe` scores the :func:`rollout` of the
+  current actors on the problem (the final plan's rollout), off the training's clocks and
+  generators (the weights do not change). The checkpoint keeps the curve, so a resumed
+  training ends with the uninterrupted one's points and a cached policy brings its own.
 """
 
 from __future__ import annotations
@@ -39,10 +44,11 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from uavbench.anytime import FIELDS
 from uavbench.atomic import atomic_open
 from uavbench.deploy import Deployment
 from uavbench.env import ACTION_DIM, BatchedUAVEnv
-from uavbench.evaluator import metrics_from_steps
+from uavbench.evaluator import evaluate, metrics_from_steps
 from uavbench.generator import training_instance
 from uavbench.learners.buffer import Batch, ReplayBuffer
 from uavbench.learners.matd3 import SCALE_DEFAULTS, MATD3Agent, MATD3Config
@@ -86,6 +92,7 @@ RESULT_IRRELEVANT = (
     "train_disturbances",
     "device",
     "max_link_evals",
+    "anytime_every",
 )
 """Config fields that do not change a training run's result (left out of the cache key).
 ``train_scenario``, ``train_generator_seed`` and ``train_disturbances`` enter it through
@@ -114,8 +121,65 @@ class _Loop:
     episode: int = 0
     env_steps: int = 0
     train_wall_s: float = 0.0
+    train_cpu_s: float = 0.0
+    anytime: dict | None = None
+    """The anytime curve so far: ``key`` (of the evaluated problem) and ``points``."""
     reward_scale: tuple[float, float] | None = None
     """(mean, std) of ``reward_scaling``, fixed at the first update; None before."""
+
+
+@dataclass
+class AnytimeProbe:
+    """A training's greedy evaluations (module doc): the :func:`rollout` (``seed``) on
+    ``scenario`` from ``deployment``, scored, after every ``every``-th episode and the last."""
+
+    scenario: Scenario
+    deployment: Deployment | None
+    seed: int
+    every: int
+
+    @property
+    def key(self) -> str:
+        """16 hex digits naming the evaluated problem (scenario, start, seed)."""
+        h = hashlib.sha256(f"{self.scenario.hash}|{self.seed}".encode())
+        if self.deployment is not None:  # its start: the centroids (the residual's base)
+            h.update(np.ascontiguousarray(self.deployment.start, dtype=np.float64).tobytes())
+        return h.hexdigest()[:16]
+
+    def offer(self, loop: _Loop, cfg: MATD3Config) -> None:
+        """After a due episode, a point for the current actors at the training's wall / CPU s
+        and environment steps so far (the rollout and its scoring on neither clock)."""
+        if loop.episode % self.every and loop.episode != cfg.episodes:
+            return
+        plan = rollout(loop.agent, self.scenario, cfg, self.seed, deployment=self.deployment)
+        met = evaluate(self.scenario, plan[0][0])
+        points = loop.anytime["points"]
+        best = points[-1][3] if points else None
+        if met.feasible and np.isfinite(met.ee):
+            best = float(met.ee) if best is None else max(best, float(met.ee))
+        points.append([loop.train_wall_s, loop.train_cpu_s, loop.env_steps, best])
+
+
+def anytime_probe(problem: Problem, cfg: MATD3Config, seed: int) -> AnytimeProbe | None:
+    """The evaluations of a problem's training: on its undisturbed scenario from its
+    deployment, every ``cfg.anytime_every`` (None: max(1, episodes // 20), about 20
+    points) episodes; None for 0."""
+    every = max(1, cfg.episodes // 20) if cfg.anytime_every is None else cfg.anytime_every
+    calm = without_disturbances(problem.scenario)
+    return AnytimeProbe(calm, problem.deployment, seed, every) if every else None
+
+
+def _adopt_curve(loop: _Loop, probe: AnytimeProbe | None, episodes: int) -> dict:
+    """Before training goes on, a checkpoint's curve of another problem (or none) gives way
+    to an empty one of ``probe``'s (None without one). Returns the stats' ``anytime``
+    (a finished policy's curve, when it is ``probe``'s problem's)."""
+    key = None if probe is None else probe.key
+    if loop.episode < episodes and (loop.anytime or {}).get("key") != key:
+        loop.anytime = None if key is None else {"key": key, "points": []}
+    curve = loop.anytime
+    if key is None or not curve or curve["key"] != key or not curve["points"]:
+        return {}
+    return {"anytime": {"fields": list(FIELDS), "points": [list(p) for p in curve["points"]]}}
 
 
 def cache_key(algo: str, scenario: Scenario, n_uavs: int, cfg: MATD3Config, seed: int) -> str:
@@ -172,6 +236,8 @@ def save_checkpoint(path: Path, loop: _Loop, cfg: MATD3Config, finished: bool) -
         "episode": loop.episode,
         "env_steps": loop.env_steps,
         "train_wall_s": loop.train_wall_s,
+        "train_cpu_s": loop.train_cpu_s,
+        "anytime": loop.anytime,
         "noise_std": _noise_std(cfg, loop.episode),
         "agent": loop.agent.state_dict(),
         "buffer": loop.buffer.state_dict(),
@@ -199,6 +265,9 @@ def _restore(loop: _Loop, state: dict) -> None:
     loop.episode = int(state["episode"])
     loop.env_steps = int(state["env_steps"])
     loop.train_wall_s = float(state["train_wall_s"])
+    # checkpoints older than the CPU clock: one thread, CPU ~ wall
+    loop.train_cpu_s = float(state.get("train_cpu_s", loop.train_wall_s))
+    loop.anytime = state.get("anytime")
     scale = state.get("reward_scale")
     loop.reward_scale = tuple(scale) if scale else None
 
@@ -231,6 +300,7 @@ def train(
     algo: str = "matd3",
     callback: Callable[[int, dict], None] | None = None,
     deployment: Deployment | None = None,
+    anytime: AnytimeProbe | None = None,
 ) -> TrainResult:
     """Train MATD3 / MADDPG on ``scenario`` for ``cfg.episodes`` episodes.
 
@@ -242,22 +312,18 @@ def train(
     the agent's torch generator, the exploration noise and the environment's
     generator (``random`` starts). With ``cfg.train_layouts`` every episode plays the
     scenario's layout and one per extra user seed at once (:func:`training_env`).
+    anytime: the greedy evaluations of the anytime curve (None = none).
     """
     env = training_env(scenario, cfg, seed, n_uavs, start, deployment)
+    ckpt = Path(checkpoint) if checkpoint else None
     with _Threads(cfg.torch_threads):
-        return _train(env, cfg, seed, Path(checkpoint) if checkpoint else None, algo, callback)
+        return _train(env, cfg, seed, ckpt, algo, callback, anytime)
 
 
 def env_options(cfg: MATD3Config) -> dict:
     """The environment arguments a config fixes (observation and action parametrisation)."""
-    return {
-        "init": cfg.init,
-        "observation": cfg.observation,
-        "action": cfg.action,
-        "residual_scale": cfg.residual_scale,
-        "power_residual": cfg.power_residual,
-        "shield": cfg.shield,
-    }
+    names = ("init", "observation", "action", "residual_scale", "power_residual", "shield")
+    return {name: getattr(cfg, name) for name in names}
 
 
 def training_env(
@@ -287,24 +353,21 @@ def training_env(
 
 
 def _train(
-    env: BatchedUAVEnv, cfg: MATD3Config, seed: int, ckpt: Path | None, algo: str, callback
+    env: BatchedUAVEnv, cfg: MATD3Config, seed: int, ckpt: Path | None, algo: str, callback, probe
 ) -> TrainResult:
     """Algorithm 3's outer loop: episodes of :func:`_episode`, checkpoints, progress."""
     m, d = env.n_uavs, env.obs_dim
     agent = MATD3Agent(cfg, m, d, ACTION_DIM, seed=seed)
-    loop = _Loop(
-        agent=agent,
-        buffer=ReplayBuffer(cfg.buffer_size, m, d, ACTION_DIM, device=agent.device),
-        noise_rng=np.random.default_rng([seed, 0]),
-        env=env,
-        curves={k: [] for k in CURVE_KEYS},
-    )
+    buffer = ReplayBuffer(cfg.buffer_size, m, d, ACTION_DIM, device=agent.device)
+    noise_rng, curves = np.random.default_rng([seed, 0]), {k: [] for k in CURVE_KEYS}
+    loop = _Loop(agent=agent, buffer=buffer, noise_rng=noise_rng, env=env, curves=curves)
     source = "trained"
     if ckpt is not None and ckpt.exists():
         state = load_checkpoint(ckpt)
         _restore(loop, state)
         source = "cache" if state["finished"] else "resumed"
     earlier_s = loop.train_wall_s  # training done before this call (0 for a fresh policy)
+    _adopt_curve(loop, probe, cfg.episodes)
     bar = progress_bar(cfg.episodes, f"{algo} training", "episodes", loop.episode, cfg.progress)
     while loop.episode < cfg.episodes:
         row = _episode(loop, cfg)
@@ -312,6 +375,8 @@ def _train(
             loop.curves[k].append(row[k])
         loop.episode += 1
         finished = loop.episode == cfg.episodes
+        if probe is not None:
+            probe.offer(loop, cfg)
         if ckpt is not None and (finished or loop.episode % cfg.checkpoint_every == 0):
             save_checkpoint(ckpt, loop, cfg, finished)
         bar.update(1)
@@ -328,6 +393,7 @@ def _train(
         "policy_source": source,
         "final_noise_std": _noise_std(cfg, loop.episode),
         "checkpoint": str(ckpt) if ckpt is not None else None,
+        **_adopt_curve(loop, probe, cfg.episodes),
     }
     return TrainResult(agent=loop.agent, curves=loop.curves, stats=stats)
 
@@ -336,7 +402,7 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
     """One training episode: act with exploration noise, store, update once per step after
     the warm-up. Returns the episode's row of :data:`CURVE_KEYS`, its metrics aggregated by
     the evaluator from the environment's per-slot scores."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     agent, buffer, rng, env = loop.agent, loop.buffer, loop.noise_rng, loop.env
     sigma = _noise_std(cfg, loop.episode)
     obs = env.reset()
@@ -364,6 +430,7 @@ def _episode(loop: _Loop, cfg: MATD3Config) -> dict:
                 aloss.append(losses["actor_loss"])
     wall = time.perf_counter() - t0
     loop.train_wall_s += wall
+    loop.train_cpu_s += time.process_time() - cpu0
     positions = env.positions_history.swapaxes(0, 1)
     # every episode of the batch has the scenario's threats: episode 0's world gives them
     batch = metrics_from_steps(env.scenario, steps, positions, env.wind_history, env.world(0))
@@ -429,12 +496,7 @@ def rollout(
         start=start,
         **env_options(cfg),
     )
-    if env.n_uavs != agent.n_agents or env.obs_dim != agent.obs_dim:
-        raise ValueError(
-            f"the policy takes {agent.n_agents} UAVs with {agent.obs_dim}-dim "
-            f"observations, this problem gives {env.n_uavs} with {env.obs_dim} "
-            "(different number of threats or UAVs?)"
-        )
+    _check_fits(agent, env, " (different number of threats or UAVs?)")
     with _Threads(cfg.torch_threads):
         t0 = time.perf_counter()
         obs = env.reset()
@@ -446,6 +508,15 @@ def rollout(
             obs, *_ = env.step(action)
         wall = time.perf_counter() - t0
     return [env.plan(i) for i in range(n_envs)], {"wall_s": wall, "actor_s": actor_s}
+
+
+def _check_fits(agent: MATD3Agent, env: BatchedUAVEnv, hint: str = "") -> None:
+    """A ValueError unless the policy takes the problem's M and observation size."""
+    if env.n_uavs != agent.n_agents or env.obs_dim != agent.obs_dim:
+        raise ValueError(
+            f"the policy takes {agent.n_agents} UAVs with {agent.obs_dim}-dim "
+            f"observations, this problem gives {env.n_uavs} with {env.obs_dim}{hint}"
+        )
 
 
 def op_counts(agent: MATD3Agent, cfg: MATD3Config) -> dict:
@@ -518,8 +589,9 @@ def trained_agent(problem: Problem, cfg: MATD3Config, seed: int, algo: str):
     links = cfg.episodes * train_sc.params.n_slots * m * train_sc.n_users
     check_work(algo, links, cfg.max_link_evals, "episodes x T x M x K")
     ckpt = checkpoint_path(cfg, algo, train_sc, m, seed, default_dir=problem.work_dir)
+    probe = anytime_probe(problem, cfg, seed)
     t0 = time.perf_counter()
-    result = train(train_sc, cfg, seed, n_uavs=m, checkpoint=ckpt, algo=algo, deployment=train_dep)
+    result = train(train_sc, cfg, seed, m, None, ckpt, algo, None, train_dep, probe)
     return result, train_sc, time.perf_counter() - t0
 
 
@@ -539,12 +611,9 @@ def _learner_stats(result: TrainResult, cfg: MATD3Config, algo: str, seed: int, 
 def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "matd3") -> Solution:
     """The MethodSpec ``solve`` of MATD3 / MADDPG: train (or load) a policy, roll it out.
 
-    Training runs on the training instance of ``cfg.train_generator_seed`` or on
-    ``cfg.train_scenario`` when given (with the problem's M and that scenario's own
-    deployment), else on the problem's scenario from the
-    problem's deployment (:func:`training_problem`); the rollout is always on the
+    Training runs where :func:`training_problem` says; the rollout is always on the
     problem's scenario from the problem's deployment (the ``init`` variant decides the
-    start).
+    start), as are the anytime curve's (:func:`anytime_probe`).
     """
     sc = problem.scenario
     result, train_sc, wall_offline = trained_agent(problem, cfg, seed, algo)
@@ -560,14 +629,7 @@ def solve_problem(problem: Problem, cfg: MATD3Config, seed: int, algo: str = "ma
         **_learner_stats(result, cfg, algo, seed, train_sc),
         "actor_per_slot_s": timing["actor_s"] / t,
     }
-    return Solution(
-        plan=plans[0],
-        stats=stats,
-        curves=result.curves,
-        offline_s=wall_offline,
-        online_s=timing["wall_s"],
-        op_counts=ops,
-    )
+    return Solution(plans[0], stats, result.curves, wall_offline, timing["wall_s"], ops)
 
 
 @dataclass
@@ -576,7 +638,10 @@ class PolicyController:
     the observation of its *measured* position, and its action becomes an air velocity
     (``speed_frac * V_max`` along ``heading_frac * 2 pi``) and a power; ``last_flops``
     is the fleet decision's FLOPs (``torch.utils.flop_counter``). ``start_m`` is where the
-    ``init`` variant starts the fleet; ``curves`` and ``stats`` are the training's."""
+    ``init`` variant starts the fleet; ``curves`` and ``stats`` are the training's.
+    ``anytime_points``: the training's anytime points (:mod:`uavbench.anytime`) without
+    their EE (that of an open-loop rollout, not of the flight); only for a policy trained
+    wholly in this call, whose points fall within the closed-loop run's time."""
 
     agent: MATD3Agent
     env: BatchedUAVEnv
@@ -588,6 +653,7 @@ class PolicyController:
     last_flops: float = 0.0
     last_action: np.ndarray | None = None
     """(M, 3) the actor's last output (the ``local`` observation's own last action)."""
+    anytime_points: list | None = None
 
     def reset(self, obs) -> None:
         self.last_action = None
@@ -617,21 +683,17 @@ class PolicyController:
 def policy_controller(problem: Problem, cfg: MATD3Config, seed: int, algo: str) -> PolicyController:
     """The ``replan`` controller of a learner: the trained (or cached) policy."""
     result, train_sc, wall_offline = trained_agent(problem, cfg, seed, algo)
-    env = BatchedUAVEnv(
-        problem.scenario,
-        deployment=problem.deployment,
-        seed=[seed, 2],
-        **env_options(cfg),
-    )
-    if env.n_uavs != result.agent.n_agents or env.obs_dim != result.agent.obs_dim:
-        raise ValueError(
-            f"the policy takes {result.agent.n_agents} UAVs with {result.agent.obs_dim}-dim "
-            f"observations, this problem gives {env.n_uavs} with {env.obs_dim}"
-        )
+    dep, options = problem.deployment, env_options(cfg)
+    env = BatchedUAVEnv(problem.scenario, deployment=dep, seed=[seed, 2], **options)
+    _check_fits(result.agent, env)
     env.reset()
     start = env.pos[0].copy()
     ops = op_counts(result.agent, cfg)
     stats = {**_learner_stats(result, cfg, algo, seed, train_sc), "wall_train_s": wall_offline}
-    return PolicyController(
-        result.agent, env, cfg, float(ops["actor_flops_per_decision"]), start, result.curves, stats
-    )
+    curve = stats.pop("anytime", None)  # the loop's curve is the flight's: kept apart
+    stats["train_anytime"] = curve
+    flops = float(ops["actor_flops_per_decision"])
+    ctrl = PolicyController(result.agent, env, cfg, flops, start, result.curves, stats)
+    if curve and not stats["train_wall_s_earlier"]:  # trained in this call: on its clock
+        ctrl.anytime_points = [[*p[:3], None] for p in curve["points"]]
+    return ctrl
