@@ -6,14 +6,17 @@ estimates :mod:`uavbench.shards` balances its shards with.
 :data:`ESTIMATES_S` are core-seconds per job at the ``paper`` scenario's size (K = 300
 users, T = 100 slots, M = 4 UAVs), measured on this project's 2-core machine: a
 paper-budget MATD3 training 855, MADDPG 1195, ``matd3-strong`` 315, a GPSO or OPSO
-episode 520, the NLP 176, the SCA 17; a quick-budget job about 2 (the quick profile's
+episode about 160 with the exact kernel (``baselines/pso_kernel.py``; 520 before it), the
+NLP 176, the SCA 17; a quick-budget job about 2 (the quick profile's
 261 jobs in 260 s on 2 workers). They ignore the problem's size and the policy and plan
-caches (a job that reuses a trained policy costs a rollout), so they are a guide for
-planning and for balancing shards, not a measurement.
+caches only as far as :func:`job_estimates` counts a job that shares another's policy or
+solve as a quick one, so they are a guide for planning and for balancing shards, not a
+measurement.
 """
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -21,14 +24,14 @@ import numpy as np
 
 from . import store
 from .freshness import finished_or_why
-from .jobs import Job
+from .jobs import Job, resolved_controller
 
 ESTIMATES_S = {
     ("matd3", "paper"): 855.0,
     ("maddpg", "paper"): 1195.0,
     ("matd3-strong", "paper"): 315.0,
-    ("gpso", "paper"): 520.0,
-    ("opso", "paper"): 520.0,
+    ("gpso", "paper"): 160.0,
+    ("opso", "paper"): 160.0,
     ("nlp", "paper"): 176.0,
     ("sca", "paper"): 17.0,
     ("hover", "paper"): 1.0,
@@ -67,6 +70,41 @@ def estimate_job_s(job: Job) -> float:
     return ESTIMATES_S.get((job.method, "paper"), OTHER_JOB_S) * scale
 
 
+def shard_group(job: Job) -> str:
+    """The jobs that share work and so a store (:mod:`uavbench.shards`), as a canonical
+    string: one method, budget, setting (a learner's ``train_scenario`` aside) and seed on
+    one problem's calm world (scenario, user layout and fleet; the ``train_scenario``
+    instead where one is set, whatever the fleet), whose jobs share one trained policy or
+    one offline solve over every experiment and disturbance level; a tuned method's jobs
+    in one experiment (its tuning)."""
+    if job.budget == "tuned":
+        return json.dumps(["tuned", job.experiment, job.method])
+    config = {k: v for k, v in job.config.items() if k != "train_scenario"}
+    train = job.config.get("train_scenario")
+    own = [job.scenario] + ([job.user_seed, job.n_uavs] if job.user_seed or job.n_uavs else [])
+    world = [train] if train is not None else own
+    return json.dumps([job.method, job.budget, config, job.seed, world], sort_keys=True)
+
+
+def job_estimates(jobs: list[Job], done: set[str] = frozenset()) -> list[float]:
+    """Each job's documented estimate, core-seconds: :func:`estimate_job_s` for the first
+    job of its :func:`shard_group` (in profile order) and :data:`QUICK_JOB_S` for the
+    rest, which load its policy or solve (a re-planning solver in closed loop shares
+    nothing: its full estimate); a group with a job in ``done`` (shard groups) has that
+    work done already."""
+    seen = set(done)
+    out = []
+    for job in jobs:
+        if job.controller is not None and resolved_controller(job) == "replan":
+            if job.method not in SCALES or "episodes" not in SCALES[job.method]:
+                out.append(estimate_job_s(job))  # a re-planning solver shares nothing
+                continue
+        group = shard_group(job)
+        out.append(QUICK_JOB_S if group in seen else estimate_job_s(job))
+        seen.add(group)
+    return out
+
+
 def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
     """What a run-all on ``root`` has left, per experiment and method label (``--dry-run``):
     jobs, finished (ok, verified and not stale, as :func:`finished_or_why` decides), left,
@@ -78,6 +116,7 @@ def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
     groups: dict[tuple[str, str], dict] = {}
     hashes: dict = {}
     left_jobs: dict[tuple[str, str], list[Job]] = defaultdict(list)
+    done_groups: set[str] = set()
     for job in jobs:
         row = groups.setdefault(
             (job.experiment, job.label),
@@ -88,14 +127,17 @@ def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:
         if finished_or_why(root / "runs" / job.dirname, job, hashes) is None:
             row["finished"] += 1
             walls.append(store.read_record(root / "runs" / job.dirname).wall_s)
+            done_groups.add(shard_group(job))
         else:
             left_jobs[(job.experiment, job.label)].append(job)
+    left = [j for group in left_jobs.values() for j in group]
+    estimates = dict(zip(map(id, left), job_estimates(left, done_groups), strict=True))
     rows = []
     for group, row in groups.items():
         walls = [w for w in row.pop("_walls") if w is not None]
         mean = float(np.mean(walls)) if walls else None
         left = row["jobs"] - row["finished"]
-        estimate = sum(estimate_job_s(j) for j in left_jobs[group])
+        estimate = sum(estimates[id(j)] for j in left_jobs[group])
         rows.append(
             {
                 **row,

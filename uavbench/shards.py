@@ -5,26 +5,25 @@ run-all gives.
 The split is deterministic (the same profile and filters give the same shards, on any
 machine) and keeps together what must run in one store:
 
-* the jobs of one *group* (:func:`shard_group`): one method with one budget and one
-  setting, one seed, on one problem's calm world (its scenario, user layout, overrides and
-  fleet; a learner's ``train_scenario`` instead). A learner's jobs there share one trained
+* the jobs of one *group* (:func:`uavbench.costs.shard_group`): one method with one
+  budget and one setting, one seed, on one problem's calm world (its scenario, user layout
+  and fleet; a learner's ``train_scenario`` instead). A learner's jobs there share one trained
   policy (its cache), an offline method's share one offline solve (the plan cache), over
   every disturbance level and experiment; the jobs of a method with ``budget: tuned`` in
   one experiment share its tuning, so they are one group too;
 * each bound task goes to the shard that runs the first job (in profile order) of its
   problem, so every bound is computed once and beside a job that needs it.
 
-Groups are dealt longest first (:func:`uavbench.costs.estimate_job_s`, documented
+Groups are dealt longest first (:func:`uavbench.costs.job_estimates`, documented
 estimates, never the store's timings, which differ between machines) to the shard with
 the least work so far, ties to the lower shard.
 """
 
 from __future__ import annotations
 
-import json
 import re
 
-from .costs import estimate_job_s
+from .costs import job_estimates, shard_group
 from .jobs import Job
 from .store import problem_key
 
@@ -42,26 +41,12 @@ def parse_shard(text: str) -> tuple[int, int]:
     return k, n
 
 
-def shard_group(job: Job) -> str:
-    """The jobs that must share a store (module doc), as a canonical string."""
-    if job.budget == "tuned":
-        return json.dumps(["tuned", job.experiment, job.method])
-    config = {k: v for k, v in sorted(job.config.items())}
-    train = config.get("train_scenario")
-    world = (
-        ["train", train]
-        if train is not None
-        else [job.scenario, job.user_seed, job.overrides, job.n_uavs]
-    )
-    return json.dumps([job.method, job.budget, config, job.seed, world], sort_keys=True)
-
-
 def assign_groups(jobs: list[Job], n_shards: int) -> dict[str, int]:
     """Group -> shard (1..n): longest group first to the least-loaded shard (module doc)."""
     cost: dict[str, float] = {}
-    for job in jobs:
+    for job, estimate in zip(jobs, job_estimates(jobs), strict=True):
         group = shard_group(job)
-        cost[group] = cost.get(group, 0.0) + estimate_job_s(job)
+        cost[group] = cost.get(group, 0.0) + estimate
     load = [0.0] * n_shards
     out = {}
     for group in sorted(cost, key=lambda g: (-cost[g], g)):

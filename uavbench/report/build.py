@@ -27,6 +27,7 @@ from . import comparisons, figures, findings, robustness, tables
 from . import hard as hard_report
 from . import html as html_page
 from . import pool as pool_report
+from . import prediction as prediction_report
 from . import tuning as tuning_report
 
 ROBUSTNESS_MARK = "<!-- robustness -->"
@@ -539,6 +540,7 @@ def _markdown(
     lines = [
         *_head_lines(root, records, superseded, findings_md),
         *hard_report.hard_lines(named),
+        *prediction_report.prediction_lines(records),
         ANYTIME_MARK,
         *_pool_lines(named),
         *_efficiency_lines(named),
