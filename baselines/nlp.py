@@ -12,25 +12,27 @@ circles with each UAV's offset from its start scaled by a factor drawn from U(0.
 and each power by U(0.6, 1), from the method seed; the best accepted plan over every start
 is kept.
 
-Returns the best plan the evaluator finds feasible (zero dynamics and safety
-violations, no more rate violations than the warm start): the best accepted
-round, or the warm start when it is itself feasible and scores higher, or when
-nothing was accepted. A start inside a keep-out (a closed-loop re-solve) makes the
-threat rows soft and ranks plans by their depth in the keep-outs first (docs/model.md,
-closed-loop track). A failed solve is recorded in the stats, never raised. Settings:
-:class:`NLPSettings`. The design, its decisions and what limits it at paper
-size are in docs/model.md, "The NLP baseline".
+Returns the best plan the evaluator finds feasible (zero dynamics and safety violations,
+no more rate violations than the warm start): the best accepted round, or the warm start
+when it is itself feasible and scores higher, or when nothing was accepted. A start
+inside a keep-out (a closed-loop re-solve) makes the threat rows soft and ranks plans by
+their depth in the keep-outs first (docs/model.md, closed-loop track). A failed solve is
+recorded in the stats, never raised. Settings: :class:`NLPSettings`. The design, its
+decisions and what limits it at paper size are in docs/model.md, "The NLP baseline"; its
+anytime curve (a point per IPOPT iteration, ``baselines/nlp_anytime.py``) in docs/usage.md.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
+from uavbench.baselines.nlp_anytime import IpoptIterates, NlpCurve
 from uavbench.channel import gain_from_sq_distance, rate_bps
 from uavbench.closedloop import FLOP_PER_LINK, MpcController
 from uavbench.energy import propulsion_power_w
@@ -233,12 +235,13 @@ class BuiltNlp:
 
     ``solver(x0, y0, pn0) -> (x, y, pn, objective)`` runs IPOPT from an initial
     guess of the scaled variables, each (T, M); ``solver.stats()`` describes the
-    last run.
+    last run; ``iterates`` is its per-iteration hook (the anytime curve).
     """
 
     solver: ca.Function
     model: Model
     build_s: float
+    iterates: object = None
 
 
 def threat_constraints(opti, px, py, problem: Problem, soft: bool):
@@ -324,9 +327,10 @@ def build_nlp(
     if settings.rate_constraints and critical:
         opti.subject_to(ca.vec(rate_ratio)[critical] >= 1.0)
 
+    iterates = IpoptIterates(opti.nx, opti.ng, opti.np)  # never changes the solve
     opti.solver(
         "ipopt",
-        {"print_time": False, "expand": False},
+        {"print_time": False, "expand": False, "iteration_callback": iterates},
         {
             **IPOPT_OPTIONS,
             "max_iter": settings.max_iter,
@@ -341,7 +345,7 @@ def build_nlp(
         ["x0", "y0", "pn0"],
         ["x", "y", "pn", "objective"],
     )
-    return BuiltNlp(solver, model, time.perf_counter() - t0)
+    return BuiltNlp(solver, model, time.perf_counter() - t0, iterates)
 
 
 def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) -> dict:
@@ -365,8 +369,7 @@ def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) ->
             "function_evals": {},
         }
     solve_s = time.perf_counter() - t0
-    stats = nlp.solver.stats()
-    shape = init[0].shape
+    stats, shape, pre = nlp.solver.stats(), init[0].shape, "n_call_nlp_"
     return {
         "values": tuple(np.asarray(v, dtype=np.float64).reshape(shape) for v in out[:3]),
         "return_status": str(stats.get("return_status", "unknown")),
@@ -375,9 +378,7 @@ def solve_nlp(nlp: BuiltNlp, init: tuple[np.ndarray, np.ndarray, np.ndarray]) ->
         "objective": float(out[3]),
         "solve_s": solve_s,
         "function_evals": {
-            k.removeprefix("n_call_nlp_"): int(v)
-            for k, v in stats.items()
-            if k.startswith("n_call_nlp_")
+            k.removeprefix(pre): int(v) for k, v in stats.items() if k.startswith(pre)
         },
     }
 
@@ -406,10 +407,8 @@ def repair(problem: Problem, values) -> tuple[Plan, dict]:
         step[fix] *= (p.max_step_m / length[fix])[:, None]
         scaled += int(fix.sum())
         positions[t + 1] = positions[t] + step
-    return Plan(positions=positions, tx_power_w=power), {
-        "power_clipped": clipped,
-        "steps_scaled": scaled,
-    }
+    fixes = {"power_clipped": clipped, "steps_scaled": scaled}
+    return Plan(positions=positions, tx_power_w=power), fixes
 
 
 # --------------------------------------------------------------------------- method
@@ -465,30 +464,25 @@ def run_round(
     settings: NLPSettings,
     warm_met,
     changed: int,
+    curve,
     warm_depth_m: float | None = None,
 ):
     """Build and solve the NLP under ``association`` from ``init``; repair and judge its
-    iterate (``warm_depth_m``: a recovery, the warm start's keep-out depth). Returns the
-    :class:`Round`, and the plan with its evaluator metrics when the round is accepted
-    (else None, None)."""
+    iterate (``curve``: the anytime curve, ``nlp_anytime.NlpCurve``; ``warm_depth_m``: a
+    recovery, the warm start's keep-out depth). Returns the :class:`Round`, and the plan with
+    its evaluator metrics when the round is accepted (else None, None)."""
     recovering = warm_depth_m is not None
     nlp = build_nlp(problem, association, settings, soft_threats=recovering)
+    curve.watch(nlp, problem)
     res = solve_nlp(nlp, init)
-    rnd = Round(
-        res["return_status"],
-        res["success"],
-        res["iterations"],
-        res["objective"],
-        res["solve_s"],
-        nlp.build_s,
-        res["function_evals"],
-        changed,
-    )
+    head = (res[k] for k in ("return_status", "success", "iterations", "objective", "solve_s"))
+    rnd = Round(*head, nlp.build_s, res["function_evals"], changed)
     if res["values"] is None:
         rnd.rejected_because = "no iterate"
         return rnd, None, None
     plan, rnd.repairs = repair(problem, res["values"])
     met = evaluate(problem.scenario, plan)
+    curve.scored(met)
     rnd.internal_ee = float(np.asarray(nlp.model.slot_ee(*plan_to_scaled(problem, plan))).mean())
     rnd.evaluator_ee = float(met.ee)
     depth = _depth_m(problem, plan.positions[1:]) if recovering else None
@@ -497,17 +491,20 @@ def run_round(
     return (rnd, plan, met) if rnd.accepted else (rnd, None, None)
 
 
-def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
+def _solve(problem: Problem, settings: NLPSettings, seed: int, iterates: bool = True) -> Solution:
     """Outer rounds of :func:`run_round` from each start, re-associating on each accepted
-    plan, then the best feasible plan visited (module docstring). With ``block_uavs > 0``,
-    the decomposed NLP of ``baselines/nlp_blocks.py``."""
+    plan, then the best feasible plan visited (module docstring); ``iterates``: a point of
+    the anytime curve per IPOPT iteration. With ``block_uavs > 0``, the decomposed NLP of
+    ``baselines/nlp_blocks.py``."""
     check_accel_margin("nlp", problem.scenario.params, ACCEL_MARGIN_M)
     if settings.block_uavs:
         from uavbench.baselines.nlp_blocks import solve_nlp_blocks
 
         return solve_nlp_blocks(problem, settings, seed)
+    curve = NlpCurve(iterates)
     warm = warm_plan(problem, settings.warm_start)
     warm_met = evaluate(problem.scenario, warm)
+    curve.scored(warm_met)
     recovering = starts_inside(problem)
     warm_depth = _depth_m(problem, warm.positions[1:]) if recovering else None
     rounds, best = [], None
@@ -517,7 +514,7 @@ def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
         changed = 0
         for _ in range(settings.outer_rounds):
             rnd, plan, met = run_round(
-                problem, association, init, settings, warm_met, changed, warm_depth
+                problem, association, init, settings, warm_met, changed, curve, warm_depth
             )
             rnd.start = k
             rounds.append(rnd)
@@ -533,7 +530,7 @@ def _solve(problem: Problem, settings: NLPSettings, seed: int) -> Solution:
                 break
             association, init = new_association, plan_to_scaled(problem, plan)
     bar.close()
-    return _solution(problem, settings, (warm, warm_met, warm_depth), rounds, best)
+    return _solution(problem, settings, (warm, warm_met, warm_depth), rounds, best, curve)
 
 
 def multi_starts(problem: Problem, warm: Plan, n_starts: int, seed: int) -> list[Plan]:
@@ -551,10 +548,11 @@ def multi_starts(problem: Problem, warm: Plan, n_starts: int, seed: int) -> list
     return starts
 
 
-def _solution(problem, settings, warm_start, rounds: list[Round], best) -> Solution:
+def _solution(problem, settings, warm_start, rounds: list[Round], best, curve) -> Solution:
     """The returned plan (the best accepted round, or the warm start when it is feasible
     and ranks higher, or when nothing was accepted) and the stats of the module
-    docstring. ``warm_start``: the warm plan, its metrics and (a recovery) its depth."""
+    docstring. ``warm_start``: the warm plan, its metrics and (a recovery) its depth;
+    ``curve``: the run's ``nlp_anytime.NlpCurve``."""
     warm, warm_met, warm_depth = warm_start
     warm_ok = not _judge(warm_met, warm_met, warm_depth, warm_depth or 0.0)  # may be unsafe
     beats_warm = best is not None and (
@@ -589,6 +587,7 @@ def _solution(problem, settings, warm_start, rounds: list[Round], best) -> Solut
         "chosen": chosen,
         "repairs": {"power_clipped": 0, "steps_scaled": 0, **fixes},
         "rounds": [asdict(x) for x in rounds],
+        **curve.stats(),
     }
     if warm_depth is not None:  # a recovery: how deep in the keep-outs the plan still is
         stats["keep_out_depth_m"] = _depth_m(problem, plan.positions[1:])
@@ -670,8 +669,9 @@ def solve_flops(op_counts: dict, links: int) -> float:
 
 
 def _mpc(problem: Problem, settings: NLPSettings, seed: int) -> MpcController:
+    solve = partial(_solve, iterates=False)  # a point per re-solve, no IPOPT iterate scored
     return MpcController(
-        _solve, problem, settings, seed, settings.mpc_horizon, settings.mpc_every, solve_flops
+        solve, problem, settings, seed, settings.mpc_horizon, settings.mpc_every, solve_flops
     )
 
 

@@ -24,7 +24,8 @@ SCA's convex minorant:
 
 The association stays the deployment's for the whole run (the whole-horizon NLP's
 re-association rounds would change each block's users). ``stats["blocks"]`` records
-IPOPT's return status of every block in every iteration.
+IPOPT's return status of every block in every iteration; ``stats["anytime"]`` has a point
+per iteration (docs/usage.md).
 """
 
 from __future__ import annotations

@@ -23,11 +23,13 @@ exact penalty and a step is accepted when it leaves the plan less deep in the ke
 failures end the loop and are recorded, never raised; the last accepted
 iterate (or the warm start) is returned. Settings: :class:`SCASettings`. The
 bounds, their proofs and what limits the convergence are in docs/model.md,
-"The SCA baseline"; ``stats["sca"]`` logs one :class:`Iteration` per iteration.
+"The SCA baseline"; ``stats["sca"]`` logs one :class:`Iteration` per iteration, and
+``stats["anytime"]`` has a point for the warm start and each iteration (docs/usage.md).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, fields
 from types import SimpleNamespace
@@ -38,6 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import uavbench as ub
+from uavbench.anytime import AnytimeRecorder
 from uavbench.baselines.sca_model import (
     DIST_MARGIN_M,  # noqa: F401  (the four noqa names: re-exported, as before the split)
     RATE_MARGIN,  # noqa: F401
@@ -368,6 +371,8 @@ class Iterate:
     ee: float
     feasible: bool = True
     depth_m: float = 0.0
+    eval_feasible: bool = False
+    """The evaluator's ``Metrics.feasible`` of the plan (the anytime curve's test)."""
 
 
 @dataclass
@@ -403,7 +408,8 @@ def warm_iterate(
     viol = int((rates < fleet.params.r_min_bps).sum())
     feasible = _feasible(metrics, viol, mode, recovering)
     depth = plan_depth_m(fleet, warm.positions) if recovering else 0.0
-    return Iterate(warm.positions.copy(), warm.tx_power_w.copy(), ee, feasible, depth), metrics
+    pos, power, ok = warm.positions.copy(), warm.tx_power_w.copy(), bool(metrics.feasible)
+    return Iterate(pos, power, ee, feasible, depth, ok), metrics
 
 
 def starts_inside(fleet: Fleet) -> bool:
@@ -475,7 +481,17 @@ def sca_iteration(
     depth = plan_depth_m(fleet, new_pos) if sub.soft_threats else 0.0
     rec.accepted = bool(progresses(ee_new, depth, cur) and power_ok and feasible)
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
-    return rec, Iterate(new_pos, new_pw, ee_new, feasible, depth), failure
+    new = Iterate(new_pos, new_pw, ee_new, feasible, depth, bool(metrics.feasible))
+    return rec, new, failure
+
+
+def offer_iteration(recorder: AnytimeRecorder, accepted: bool, ee_eval, new, evals: int) -> None:
+    """An iteration's anytime point (docs/usage.md): an accepted step, the plan the SCA would
+    now return, with its evaluator EE ``ee_eval`` (bit/J) if feasible; else the best stays."""
+    if accepted and new is not None:
+        recorder.offer(float(ee_eval), new.eval_feasible, evals)
+    else:
+        recorder.offer(math.nan, False, evals)
 
 
 def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
@@ -487,9 +503,12 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
         from uavbench.baselines.sca_blocks import solve_blocks
 
         return solve_blocks(problem, settings, seed)
+    recorder = AnytimeRecorder(problem.scenario)  # the curve: one point per iteration
     fleet = Fleet.from_problem(problem)
     mode, recovering = settings.rate_constraints, starts_inside(fleet)
     cur, warm_metrics = warm_iterate(problem, fleet, settings.warm_start, mode, recovering)
+    evals = 1  # the warm start's
+    recorder.offer(float(warm_metrics.ee), cur.eval_feasible, evals)
     t0 = time.perf_counter()
     sub = PositionSubproblem(fleet, mode, soft_threats=recovering)
     build_s = time.perf_counter() - t0
@@ -500,6 +519,8 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
         rec, new, failure = sca_iteration(problem, fleet, sub, cur, rho, settings)
         log.append(rec)
         bar.update()
+        evals += rec.ee_eval is not None
+        offer_iteration(recorder, rec.accepted, rec.ee_eval, new, evals)
         if failure is not None:
             status = failure
             break
@@ -513,7 +534,9 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
             status = "converged"
             break
     bar.close()
-    return _solution(fleet, sub, cur, log, status, build_s, warm_metrics)
+    solution = _solution(fleet, sub, cur, log, status, build_s, warm_metrics)
+    solution.stats["anytime"] = recorder.to_dict()
+    return solution
 
 
 def _solution(

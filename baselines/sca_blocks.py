@@ -37,7 +37,8 @@ block whose solve fails keeps its UAVs where they are for that iteration.
 Blocks are contiguous runs of UAV indices, solved by a
 :class:`~uavbench.subproblems.SubproblemPool` of ``workers`` processes or Ray actors;
 the result does not depend on ``workers`` or ``executor`` (tests/test_sca_blocks.py).
-``stats["blocks"]`` records every block's status in every iteration.
+``stats["blocks"]`` records every block's status in every iteration; ``stats["anytime"]``
+(docs/usage.md) has a point for the warm start and each iteration, as the SCA's.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 import uavbench as ub
+from uavbench.anytime import AnytimeRecorder
 from uavbench.baselines.sca import (
     DIST_MARGIN_M,
     OBJECTIVE_SCALE,
@@ -67,6 +69,7 @@ from uavbench.baselines.sca import (
     induced_factor,
     keep_out_offset,
     min_rate_radius,
+    offer_iteration,
     per_uav_max,
     power_block,
     rate_bound_terms,
@@ -435,10 +438,12 @@ def solve_decomposed(
     :class:`SubproblemPool` (``settings.block_uavs``, ``workers``, ``executor``), the
     combined step and the acceptance test, until an accepted step gains less than ``tol``
     (relative) or ``iterations`` are spent; a rejected step halves the trust region."""
+    recorder = AnytimeRecorder(problem.scenario)  # the curve: one point per iteration
     fleet = Fleet.from_problem(problem)
     mode = "hard" if dec.hard_rates(settings) else "keep"
     cur, warm_metrics = warm_iterate(problem, fleet, settings.warm_start, mode)
-    cur_viol = int(warm_metrics.rate_violations)
+    cur_viol, evals = int(warm_metrics.rate_violations), 1
+    recorder.offer(float(warm_metrics.ee), cur.eval_feasible, evals)
     blocks = block_ranges(fleet.M, settings.block_uavs)
     t0 = time.perf_counter()
     specs = dec.specs(fleet, blocks, settings)
@@ -453,6 +458,8 @@ def solve_decomposed(
             )
             log.append(rec)
             bar.update()
+            evals += rec.get("ee_eval") is not None
+            offer_iteration(recorder, rec["accepted"], rec.get("ee_eval"), new, evals)
             if failure is not None:
                 status = failure
                 break
@@ -466,7 +473,9 @@ def solve_decomposed(
                 status = "converged"
                 break
     bar.close()
-    return _solution(cur, log, status, build_s, warm_metrics, blocks, pool)
+    solution = _solution(cur, log, status, build_s, warm_metrics, blocks, pool)
+    solution.stats["anytime"] = recorder.to_dict()
+    return solution
 
 
 def _iteration(
@@ -505,7 +514,7 @@ def _iteration(
         improves(ee_new, cur) and power_ok and feasible and int(metrics.rate_violations) <= cur_viol
     )
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
-    return rec, Iterate(new_pos, new_pw, ee_new, feasible), failure
+    return rec, Iterate(new_pos, new_pw, ee_new, feasible, 0.0, bool(metrics.feasible)), failure
 
 
 def _solution(best: Iterate, log, status, build_s, warm_metrics, blocks, pool) -> Solution:

@@ -44,6 +44,7 @@ import cvxpy as cp
 import numpy as np
 
 import uavbench as ub
+from uavbench.anytime import AnytimeRecorder
 from uavbench.baselines.sca import (
     RATE_SCALE,
     SLACK_PENALTY,  # noqa: F401  (documented above)
@@ -54,6 +55,7 @@ from uavbench.baselines.sca import (
     _solution,
     induced_factor,
     keep_out_offset,
+    offer_iteration,
     progresses,
 )
 from uavbench.baselines.sca_model import RATE_MARGIN, min_rate_radius, path_loss_curvature
@@ -452,8 +454,8 @@ def world_iterate(f: WorldFleet, plan: ub.Plan, mode: str, recovering: bool):
     metrics = ub.evaluate(f.scenario, plan, f.world)
     viol = int((rates < f.params.r_min_bps)[f.served].sum())
     depth = avoidable_depth_m(f, plan.positions) if recovering else 0.0
-    feasible = _feasible(metrics, viol, mode, recovering)
-    return Iterate(plan.positions.copy(), plan.tx_power_w.copy(), ee, feasible, depth), metrics
+    feasible, ok = _feasible(metrics, viol, mode, recovering), bool(metrics.feasible)
+    return Iterate(plan.positions.copy(), plan.tx_power_w.copy(), ee, feasible, depth, ok), metrics
 
 
 def world_iteration(f: WorldFleet, sub: WorldSubproblem, cur: Iterate, rho: float, settings):
@@ -490,11 +492,15 @@ def solve_in_world(problem: Problem, world: World, settings: SCASettings, warm: 
     starting at ``problem.start``): :func:`world_iteration` until converged or out of
     ``settings.max_iters``, a rejected step halving the trust region. Returns the
     :class:`~uavbench.methods.Solution` of the better of its result and ``warm`` by
-    :func:`plan_key` (``stats["chosen"]`` says which)."""
+    :func:`plan_key` (``stats["chosen"]`` says which); ``stats["anytime"]``: a point for
+    the warm start, one per iteration and one for the choice (docs/usage.md)."""
+    recorder = AnytimeRecorder(problem.scenario, world)
     mode = settings.rate_constraints
     f = world_fleet(problem, world, warm)
     recovering = avoidable_depth_m(f, warm.positions) > 0.0
     cur, warm_metrics = world_iterate(f, warm, mode, recovering)
+    evals = 2  # the association's and the warm start's
+    recorder.offer(float(warm_metrics.ee), cur.eval_feasible, evals)
     t0 = time.perf_counter()
     sub = WorldSubproblem(f, mode, soft_threats=recovering)
     build_s = time.perf_counter() - t0
@@ -505,6 +511,8 @@ def solve_in_world(problem: Problem, world: World, settings: SCASettings, warm: 
         rec, new, failure = world_iteration(f, sub, cur, rho, settings)
         log.append(rec)
         bar.update()
+        evals += rec.ee_eval is not None
+        offer_iteration(recorder, rec.accepted, rec.ee_eval, new, evals)
         if failure is not None:
             status = failure
             break
@@ -523,6 +531,8 @@ def solve_in_world(problem: Problem, world: World, settings: SCASettings, warm: 
     if plan_key(found) < plan_key(warm_metrics):  # never worse than the plan it started from
         solution.plan = ub.Plan(warm.positions.copy(), warm.tx_power_w.copy())
         solution.stats["chosen"] = "warm_start"
+    recorder.offer(float(found.ee), bool(found.feasible), evals + 1)
+    solution.stats["anytime"] = recorder.to_dict()
     solution.stats["recovering"] = recovering
     solution.stats["lanes"] = len(f.lane_disc)
     return solution

@@ -58,7 +58,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .anytime import check_curve, single_point, timing_protocol
+from .anytime import FIELDS, check_curve, single_point, timing_protocol
 from .channel import gain_from_sq_distance
 from .disturbances import NO_DISTURBANCES
 from .evaluator import DIST_TOL_M, Metrics, evaluate
@@ -186,11 +186,13 @@ class ClairvoyantController(ReplayController):
     """A plan solved before take-off in the world it will fly (:func:`clairvoyant_controller`),
     flown open loop: slot s commands the plan's ground move less the wind ``w_s dt`` it
     knows (``wind_step_m`` (T, 2) m; None: still air), so the realised plan is the plan.
-    ``stats`` and ``curves`` are its world solve's."""
+    ``stats`` and ``curves`` are its world solve's; ``anytime_points`` its world SCA's
+    curve, from the start of :func:`clairvoyant_controller` (empty: no solve)."""
 
     wind_step_m: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
     curves: dict | None = None
+    anytime_points: list = field(default_factory=list)
 
     def act(self, obs: Observation) -> Command:
         cmd = super().act(obs)
@@ -216,7 +218,9 @@ class MpcController:
     re-solves it flies that solution's moves. Under a decision delay the command is the
     solution's mean move over the slots it is held, from the slot it takes effect
     (:class:`Observation`). ``solve_times_s`` records every solve; ``flops_of(op_counts,
-    links)`` counts a solve's FLOPs.
+    links)`` counts a solve's FLOPs. ``anytime_points`` has one anytime point per solve
+    (:mod:`uavbench.anytime`): the solves' wall and CPU s so far, their evaluator calls so
+    far (the last point of each solve's own curve; 0 without one), no finished plan yet.
     """
 
     solve: object
@@ -229,6 +233,7 @@ class MpcController:
     last_flops: float = 0.0
     solve_times_s: list = field(default_factory=list)
     statuses: list = field(default_factory=list)
+    anytime_points: list = field(default_factory=list)
     _plan: Plan | None = None
     _solved_at: int = 0
     _threats: tuple | None = None
@@ -236,7 +241,7 @@ class MpcController:
 
     def reset(self, obs: Observation) -> None:
         self._plan, self._solved_at, self._threats = None, 0, None
-        self.solve_times_s, self.statuses = [], []
+        self.solve_times_s, self.statuses, self.anytime_points = [], [], []
 
     def act(self, obs: Observation) -> Command:
         self.last_flops = 0.0
@@ -252,10 +257,11 @@ class MpcController:
 
     def _resolve(self, obs: Observation) -> None:
         sub = receding_problem(self.problem, obs, self.horizon, self._warm_start(obs))
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         with quiet():
             solution = self.solve(sub, self.settings, self.seed)
         self.solve_times_s.append(time.perf_counter() - t0)
+        self._anytime_point(time.process_time() - cpu0, solution.stats.get("anytime"))
         status = str(solution.stats.get("status", "ok"))
         if solution.stats.get("chosen") == "warm_start":  # the solve found nothing better
             status += " (kept its warm start)"
@@ -264,6 +270,13 @@ class MpcController:
         self.last_flops = float(self.flops_of(solution.op_counts, links))
         self._plan, self._solved_at = solution.plan, obs.slot
         self._threats = (obs.threat_centers_m.copy(), obs.keep_out_m.copy())
+
+    def _anytime_point(self, cpu_s: float, curve: dict | None) -> None:
+        """The point of the solve just made (``cpu_s`` its CPU s, ``curve`` its own)."""
+        wall, cpu, evals = self.anytime_points[-1][:3] if self.anytime_points else (0, 0, 0)
+        solve_evals = int(curve["points"][-1][2]) if curve and curve.get("points") else 0
+        point = [wall + self.solve_times_s[-1], cpu + cpu_s, evals + solve_evals, None]
+        self.anytime_points.append(point)
 
     def _threats_changed(self, obs: Observation) -> bool:
         """The threats in force differ from the last solve's (number, centres or radii)."""
@@ -497,6 +510,7 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
     start of the world SCA (``sca_settings``), whose result is never worse than it. A calm
     world with an SCA offline plan: that plan (the offline solve is the whole-horizon
     solve of the calm world), bit for bit."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()  # the curve's clock
     sca = get_method("sca")  # its world solver (the core imports no method directly)
     sc, p = problem.scenario, problem.scenario.params
     wind = None if world.wind_mps is None else world.wind_mps * p.slot_s
@@ -518,9 +532,12 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
         max_iters=max(sca_settings.max_iters, CLAIRVOYANT_MIN_ITERS),
         tol=min(sca_settings.tol, 1e-6),
     )
-    t0 = time.perf_counter()
+    t0, cpu1 = time.perf_counter(), time.process_time()
     with quiet():
         solution = sca.world_solver(problem, world, solver, flown[best])
+    shift = (t0 - wall0, cpu1 - cpu0, len(keys))  # the candidates' time and evaluator calls
+    curve = solution.stats.get("anytime") or {"points": []}
+    points = [[w + shift[0], c + shift[1], e + shift[2], ee] for w, c, e, ee in curve["points"]]
     stats = {
         "clairvoyant": {
             "warm_start": named[best][0],
@@ -530,7 +547,12 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
         }
     }
     return ClairvoyantController(
-        solution.plan, p.slot_s, wind_step_m=wind, stats=stats, curves=solution.curves
+        solution.plan,
+        p.slot_s,
+        wind_step_m=wind,
+        stats=stats,
+        curves=solution.curves,
+        anytime_points=points,
     )
 
 
@@ -557,13 +579,22 @@ def make_controller(
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {kind!r}")
 
 
-def loop_anytime(ctrl, wall_s: float, cpu_s: float, metrics) -> dict:
+def loop_anytime(ctrl, wall_s: float, cpu_s: float, metrics, offset=(0.0, 0.0)) -> dict:
     """A closed-loop run's anytime curve (:mod:`uavbench.anytime`): the controller's own
-    points (``anytime_points``: an MPC's solves, which have no finished plan yet) and one
-    at the end with the realised plan's EE; and the timing protocol."""
-    points = [list(p) for p in getattr(ctrl, "anytime_points", None) or []]
-    end = single_point(wall_s, cpu_s, points[-1][2] if points else 0, metrics.ee, metrics.feasible)
-    curve = {**end, "points": points + end["points"]}
+    points (``anytime_points``: an MPC's solves, which have no finished plan yet; the
+    clairvoyant's world solve, after the offline solve, ``offset`` (wall s, CPU s)) and one
+    at the end with the realised plan's EE (the best so far where an earlier plan, scored
+    in the same world, was better); and the timing protocol."""
+    points = [
+        [w + offset[0], c + offset[1], e, b]
+        for w, c, e, b in getattr(ctrl, "anytime_points", None) or []
+    ]
+    evals = points[-1][2] if points else 0
+    end = single_point(wall_s, cpu_s, evals, metrics.ee, metrics.feasible)["points"][0]
+    before = [p[3] for p in points if p[3] is not None]
+    if before and (end[3] is None or end[3] < max(before)):
+        end[3] = max(before)
+    curve = {"fields": list(FIELDS), "points": points + [end]}
     check_curve(curve)
     return {"anytime": curve, "timing_protocol": timing_protocol()}
 
@@ -635,7 +666,10 @@ def run_closed_loop(
         stats["mpc_solve_s"] = list(ctrl.solve_times_s)
         stats["mpc_statuses"] = list(ctrl.statuses)
     metrics = evaluate(scenario, run.plan, run.world)
-    stats.update(loop_anytime(ctrl, offline_s + online_s, time.process_time() - cpu0, metrics))
+    solved = (solve_s, method_stats.get("solve_cpu_s", solve_s))  # before the world solve
+    stats.update(
+        loop_anytime(ctrl, offline_s + online_s, time.process_time() - cpu0, metrics, solved)
+    )
     return ClosedLoopResult(
         run.plan, metrics, stats, curves, problem.deployment, problem.dims, run.world
     )
