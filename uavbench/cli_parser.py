@@ -196,7 +196,7 @@ def add_run_all(sub: argparse._SubParsersAction, func: Command) -> None:
     p.add_argument(
         "--profile",
         default="quick",
-        help="quick | paper | city | tune | hard | a YAML path (default quick)",
+        help="quick | standard | paper | city | tune | hard | a YAML path (default quick)",
     )
     p.add_argument(
         "--executor",
