@@ -60,6 +60,7 @@ from uavbench.baselines.sca import (
 )
 from uavbench.baselines.sca_model import RATE_MARGIN, min_rate_radius, path_loss_curvature
 from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_bps
+from uavbench.closedloop import plan_key
 from uavbench.energy import blade_power_w, parasite_coefficient, propulsion_power_w
 from uavbench.evaluator import DIST_TOL_M, unavoidable_threat_pairs
 from uavbench.geometry import hull_vertices
@@ -480,11 +481,6 @@ def world_iteration(f: WorldFleet, sub: WorldSubproblem, cur: Iterate, rho: floa
     rec.accepted = bool(progresses(new.ee, new.depth_m, cur) and power_ok and new.feasible)
     failure = None if power_ok else "failed: power block infeasible (R_min above P_max)"
     return rec, new, failure
-
-
-def plan_key(metrics) -> tuple:
-    """How two plans of one world are ranked: feasible first, then EE."""
-    return (bool(metrics.feasible), float(metrics.ee))
 
 
 def solve_in_world(problem: Problem, world: World, settings: SCASettings, warm: ub.Plan):

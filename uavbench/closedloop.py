@@ -498,7 +498,7 @@ class ClosedLoopResult:
     world: World
 
 
-def _plan_key(metrics) -> tuple:
+def plan_key(metrics) -> tuple:
     """How two plans of one world are ranked: feasible first, then EE."""
     return (bool(metrics.feasible), float(metrics.ee))
 
@@ -525,7 +525,7 @@ def clairvoyant_controller(problem, world: World, sca_settings, seed: int, offli
             rollout(sc, ReplayController(plan, p.slot_s), problem.start, seed, world).plan
             for _, plan in named
         ]
-    keys = [_plan_key(evaluate(sc, plan, world)) for plan in flown]
+    keys = [plan_key(evaluate(sc, plan, world)) for plan in flown]
     best = max(range(len(keys)), key=lambda i: (keys[i], -i))  # ties: the earlier
     solver = replace(
         sca_settings,
