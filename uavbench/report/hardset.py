@@ -121,7 +121,7 @@ HARD_METHOD_CONFIG = {
 """The hard set's budgets, sized so that the profile fills about 2 hours on 2 cores
 (docs/hard.md): every method at the paper's budget (the SCA and the NLP and their MPCs
 as the paper runs them), except GPSO at 100 particles x 200 iterations a slot (the
-paper's 250 x 400 costs about 10 times as much) and ``matd3-strong`` at 150 episodes,
+paper's 250 x 400 is five times the evaluations) and ``matd3-strong`` at 150 episodes,
 trained on the first training instance of each test instance (the training range of
 generator seeds, :func:`uavbench.generator.training_instance`): it never sees the test
 map. An experiment's ``method_config``, so that the labels keep the meaning they have in
