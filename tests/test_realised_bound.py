@@ -289,14 +289,9 @@ def offline_plans(problem, world) -> dict:
     return plans
 
 
-@pytest.mark.parametrize("name", sorted(DYNAMIC))
-def test_every_covered_run_and_plan_is_below_the_bound(name):
-    dist, seed = DYNAMIC[name]
-    sc = small(dist, slots=5)
-    problem = make_problem(sc)
-    world = make_world(sc, problem.n_uavs, seed)
-    st = replace(COARSE, slot_group=2)
-    bound = rb.realised_bound(sc, problem.deployment, world, st)
+def covered_runs(sc, problem, seed: int, world, bound) -> tuple[dict, dict]:
+    """Every shipped closed-loop run (``RUNS``) and offline plan flown in ``world``, and
+    the EE of those ``bound`` covers, each checked to be below it."""
     plans = {f"{m}/{c}": run_closed_loop(m, sc, seed, c, config=cfg).plan for m, c, cfg in RUNS}
     plans.update(offline_plans(problem, world))
     covered = {}
@@ -305,6 +300,18 @@ def test_every_covered_run_and_plan_is_below_the_bound(name):
         if covers(bound, plan, met):
             covered[label] = met.ee
             assert met.ee <= bound.value * (1.0 + RTOL), (label, met.ee, bound.value)
+    return plans, covered
+
+
+@pytest.mark.parametrize("name", sorted(DYNAMIC))
+def test_every_covered_run_and_plan_is_below_the_bound(name):
+    dist, seed = DYNAMIC[name]
+    sc = small(dist, slots=5)
+    problem = make_problem(sc)
+    world = make_world(sc, problem.n_uavs, seed)
+    st = replace(COARSE, slot_group=2)
+    bound = rb.realised_bound(sc, problem.deployment, world, st)
+    plans, covered = covered_runs(sc, problem, seed, world, bound)
     # measured: in drift-threat-burst all 8 runs and plans are covered; in popup-wind the
     # zone over UAV 0 makes those that stay (hover, loiter, replay, track) infeasible and
     # the three replanners and the straight exit are covered
@@ -363,7 +370,7 @@ def test_identical_slots_group_and_a_change_of_users_splits():
         assert rb.slot_groups_of(worlds, g) == slot_groups(5, st), g
     drift = small({"drift": [{"hotspot": 0, "route": [[400, 300]], "speed_mps": 5.0}]}, slots=5)
     moving = rb.slot_worlds(drift, BASE_START, make_world(drift, 2, 0))
-    assert rb.slot_groups_of(moving, 10) == [(t, t) for t in range(1, 6)]
+    assert rb.slot_groups_of(moving, 10) == [(1, 5)]  # moving users are boxes, not splits
     burst = small({"bursts": [{"slot": 3, "hotspot": 1, "share": 0.5, "arrive": True}]}, slots=5)
     arrivals = rb.slot_worlds(burst, BASE_START, make_world(burst, 2, 0))
     assert rb.slot_groups_of(arrivals, 10) == [(1, 2), (3, 5)]

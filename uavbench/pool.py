@@ -52,8 +52,9 @@ POOL_BOUNDS = {"slot_group": 30, "power_points": 4, "max_boxes": 400}
 """Bound settings of the pool: one slot group, fewer power points and boxes (coarser,
 still certified; the hard set gets the default, full-precision settings)."""
 REALISED_BOUNDS = {"slot_group": 30, "power_points": 4, "max_boxes": 100}
-"""Bound settings of the pool's realised-world bounds (SPEC 11): a world that changes every
-slot needs a slot bound per slot, so fewer boxes each (still certified)."""
+"""Bound settings of the pool's realised-world bounds (SPEC 11): fewer power points and
+boxes than the full bound, and groups of up to 30 slots (users that move are boxes within a
+group, :mod:`uavbench.realised_bound`); looser, still certified."""
 STATIC_EXPERIMENT = "pool-static"
 DYNAMIC_EXPERIMENT = "pool-dynamic"
 """The closed-loop instances whose world is one for every seed: they get a realised-world

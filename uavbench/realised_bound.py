@@ -21,14 +21,17 @@ world is in that slot:
   been in before the event. Dropping a constraint only enlarges the feasible set.
 
 The plan EE is the mean of the slot EEs (SPEC 7), so the mean of the slot bounds bounds
-it. Slots whose world is identical are grouped (``slot_group`` at most, each group using
-its last slot's discs, which contain the earlier slots' own), and within one stretch of
-identical slots a later group's smaller bound also holds for an earlier group, as in the
-reachable bound. The world is the same for every plan flown in it: the bound holds for
-every plan and every closed-loop run of that world that starts from the bound's start
-with every power at the power floor or above (:func:`uavbench.bounds.covers`), whatever
-the controller saw or when it acted (GPS noise, decision delay and a sensing radius
-change decisions, not the world).
+it. Slots with the same active users and fleet are grouped (``slot_group`` at most, each
+group using its last slot's discs, which contain the earlier slots' own); users that move
+(a drift, a walk) are boxes holding their positions over the group's slots, read
+optimistically by the relaxation (:mod:`uavbench.slot_relaxation`, "User boxes"), and a
+user that stays is a point, as before boxes. A later group's smaller bound also holds for
+an earlier group whose slots lie inside its world, as in the reachable bound. The world
+is the same for every plan flown in it: the bound holds for every plan and every
+closed-loop run of that world that starts from the bound's start with every power at the
+power floor or above (:func:`uavbench.bounds.covers`), whatever the controller saw or
+when it acted (GPS noise, decision delay and a sensing radius change decisions, not the
+world).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import hashlib
 import math
 import time
 from dataclasses import asdict, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,6 +50,26 @@ from .failure import latest_failure_slots, service_radius_m
 from .slot_relaxation import BoundSettings, _Region
 
 KIND = "realised"
+MOVING_USERS_VERSION = 2
+"""Changes whenever the realised bound of a world whose users move changes (1: a slot bound
+per slot; 2: slots grouped, each user a box of its positions). :func:`key_part` puts it in
+such a world's store key and in no other's."""
+
+
+def users_move(scenario) -> bool:
+    """True when the scenario's users can stand at different places in different slots
+    (a hotspot drift at a positive speed, walking users): the worlds whose realised bound
+    groups slots with user boxes (SPEC 10-11)."""
+    d = scenario.disturbances
+    walking = d.mobility is not None and d.mobility.speed_mps > 0
+    return walking or any(x.speed_mps > 0 for x in d.drift or ())
+
+
+def key_part(scenario) -> str:
+    """What the store key of the scenario's bound (:func:`uavbench.references.bound_key`)
+    adds to its inputs: ``MOVING_USERS_VERSION`` when its users move, "" otherwise (the
+    keys of every other problem stay)."""
+    return f"moving-users-v{MOVING_USERS_VERSION}" if users_move(scenario) else ""
 
 
 def reach_radii_m(scenario, world) -> np.ndarray:
@@ -110,9 +134,26 @@ def check_no_excusable_users(scenario, start_m: np.ndarray, world) -> None:
             )
 
 
-def slot_worlds(scenario, start_m: np.ndarray, world) -> list[tuple]:
-    """Per slot t = 1..T: (active user positions (K_t, 2), keep-out centres (n, 2), their
-    radii (n,), alive UAV indices) as the slot bound reads them (module docstring)."""
+class SlotView(NamedTuple):
+    """One slot's world (or a group's, :func:`group_world`) as the slot bound reads it."""
+
+    users: np.ndarray
+    """(K, 2) active users' positions, m; with ``users_hi``, their boxes' low corners."""
+    centers: np.ndarray
+    """(n, 2) keep-out centres, m."""
+    keep_out: np.ndarray
+    """(n,) their radii, m."""
+    alive: np.ndarray
+    """Indices of the alive UAVs."""
+    ids: np.ndarray
+    """(K,) indices of the active users in the scenario."""
+    users_hi: np.ndarray | None = None
+    """(K, 2) the boxes' high corners, m (a group whose users move); None: one point each."""
+
+
+def slot_worlds(scenario, start_m: np.ndarray, world) -> list[SlotView]:
+    """Per slot t = 1..T: the active users at their positions, the keep-out discs in force
+    less the trappable ones and the alive UAVs (module docstring)."""
     check_no_excusable_users(scenario, start_m, world)
     trappable = trappable_discs(scenario, start_m, world)
     live = world.threat_live(np.arange(1, world.n_slots + 1)) & ~trappable
@@ -121,61 +162,81 @@ def slot_worlds(scenario, start_m: np.ndarray, world) -> list[tuple]:
     for t in range(1, world.n_slots + 1):
         users = world.users_at(scenario, t)
         active = world.active_at(t)
+        ids = np.arange(len(users)) if active is None else np.flatnonzero(active)
         users = users if active is None else users[active]
         m_alive = np.arange(len(start_m)) if alive is None else np.flatnonzero(alive[t - 1])
-        out.append(
-            (users, world.threat_centers_m[live[t - 1]], world.keep_out_m[live[t - 1]], m_alive)
-        )
+        lv = live[t - 1]
+        out.append(SlotView(users, world.threat_centers_m[lv], world.keep_out_m[lv], m_alive, ids))
     return out
 
 
-def seen_at(slot_world: tuple, start_m: np.ndarray, radius_m: float) -> tuple:
-    """The slot world as the relaxation with every UAV within ``radius_m`` of its start
-    reads it: a keep-out disc that meets no UAV's disc leaves every cell valid (the cells
-    of :func:`~uavbench.slot_relaxation.uav_table` meet the UAV's disc), so it is left
-    out; users and alive UAVs are kept."""
-    users, centers, keep_out, alive = slot_world
-    d = np.linalg.norm(start_m[alive][:, None, :] - centers[None], axis=-1)  # (M', n)
-    meets = (d < radius_m + keep_out[None, :] + DIST_TOL_M).any(axis=0)
-    return users, centers[meets], keep_out[meets], alive
+def seen_at(view: SlotView, start_m: np.ndarray, radius_m: float) -> SlotView:
+    """The slot (or group) world as the relaxation with every UAV within ``radius_m`` of
+    its start reads it: a keep-out disc that meets no UAV's disc leaves every cell valid
+    (the cells of :func:`~uavbench.slot_relaxation.uav_table` meet the UAV's disc), so it
+    is left out; users and alive UAVs are kept."""
+    d = np.linalg.norm(start_m[view.alive][:, None, :] - view.centers[None], axis=-1)  # (M', n)
+    meets = (d < radius_m + view.keep_out[None, :] + DIST_TOL_M).any(axis=0)
+    return view._replace(centers=view.centers[meets], keep_out=view.keep_out[meets])
 
 
 def _inside_every(centers, radii, worlds, first: int, last: int) -> np.ndarray:
     """(n,) bool: disc n lies inside some keep-out disc of every slot first..last."""
     ok = np.ones(len(radii), dtype=bool)
     for s in range(first, last + 1):
-        _, c_s, r_s, _ = worlds[s - 1]
+        c_s, r_s = worlds[s - 1].centers, worlds[s - 1].keep_out
         gap = np.linalg.norm(centers[:, None, :] - c_s[None], axis=-1) + radii[:, None]
         ok &= (gap <= r_s[None, :]).any(axis=1)
     return ok
 
 
-def group_world(worlds: list[tuple], first: int, last: int) -> tuple | None:
+def _same_users(a: SlotView, b: SlotView) -> bool:
+    """The same active users (by index, or at the same positions) and the same fleet."""
+    ids = _same((a.ids,), (b.ids,)) or _same((a.users,), (b.users,))
+    return ids and _same((a.alive,), (b.alive,))
+
+
+def group_world(worlds: list[SlotView], first: int, last: int) -> SlotView | None:
     """One world whose relaxation holds for each of slots first..last, or None when their
-    users or alive UAVs differ: their users and fleet, and the keep-out discs (of any of
-    the slots) that lie inside a keep-out disc of every one of them, so that its safe set
-    contains each slot's (a growing threat keeps its first disc, a moving one is left
+    active users or alive UAVs differ. Its users are boxes (section "User boxes" of
+    :mod:`uavbench.slot_relaxation`): user k's box is the smallest axis-aligned box that
+    holds its positions in every one of the slots, of zero size (``users_hi`` None, the
+    exact slot bound of one position) when it does not move. Its keep-out discs are those
+    (of any of the slots) inside a keep-out disc of every one of them, so that its safe
+    set contains each slot's (a growing threat keeps its first disc, a moving one is left
     out)."""
-    users, _, _, alive = worlds[first - 1]
-    for s in range(first + 1, last + 1):
-        u_s, _, _, a_s = worlds[s - 1]
-        if not (_same((u_s, a_s), (users, alive))):
-            return None
-    centers = np.concatenate([worlds[s - 1][1] for s in range(first, last + 1)]).reshape(-1, 2)
-    radii = np.concatenate([worlds[s - 1][2] for s in range(first, last + 1)])
+    views = worlds[first - 1 : last]
+    if not all(_same_users(v, views[0]) for v in views[1:]):
+        return None
+    stack = np.stack([v.users for v in views])  # (n, K, 2)
+    lo, hi = stack.min(axis=0), stack.max(axis=0)
+    centers = np.concatenate([v.centers for v in views]).reshape(-1, 2)
+    radii = np.concatenate([v.keep_out for v in views])
     keep = _inside_every(centers, radii, worlds, first, last)
     discs = np.unique(np.c_[centers[keep], radii[keep]], axis=0)  # each disc once
-    return users, discs[:, :2], discs[:, 2], alive
+    moves = not np.array_equal(lo, hi)
+    return SlotView(
+        lo, discs[:, :2], discs[:, 2], views[0].alive, views[0].ids, hi if moves else None
+    )
+
+
+def user_box_m(view: SlotView) -> float:
+    """The largest diagonal of a user's box in ``view``, m (0: every user at one point)."""
+    if view.users_hi is None or not len(view.users):
+        return 0.0
+    return float(np.linalg.norm(view.users_hi - view.users, axis=1).max())
 
 
 def _same(a: tuple, b: tuple) -> bool:
     return all(x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a, b, strict=True))
 
 
-def slot_groups_of(worlds: list[tuple], slot_group: int) -> list[tuple]:
+def slot_groups_of(worlds: list[SlotView], slot_group: int) -> list[tuple]:
     """Greedy groups (first, last) of at most ``slot_group`` slots (1-based) with one
     :func:`group_world`: the group's bound, with the last slot's discs (which contain the
-    earlier slots' own), holds for each of its slots."""
+    earlier slots' own) and each user's box over its slots, holds for each of its slots.
+    Slots whose users move group as slots whose users stay: ``slot_group`` caps both how
+    far a UAV and how far a user moves within a group (docs/model.md, realised bound)."""
     groups, a, t_count = [], 1, len(worlds)
     while a <= t_count:
         b = a
@@ -186,12 +247,19 @@ def slot_groups_of(worlds: list[tuple], slot_group: int) -> list[tuple]:
     return groups
 
 
-def _inherits(worlds, relaxed: tuple, first: int, last: int) -> bool:
-    """True when the relaxation of world ``relaxed`` holds for slots first..last: the same
-    users and fleet, and every disc of it inside a keep-out disc of each of those slots."""
-    users, centers, radii, alive = relaxed
-    same = all(_same((w[0], w[3]), (users, alive)) for w in worlds[first - 1 : last])
-    return same and bool(_inside_every(centers, radii, worlds, first, last).all())
+def _inherits(worlds: list[SlotView], relaxed: SlotView, first: int, last: int) -> bool:
+    """True when the relaxation of world ``relaxed`` holds for slots first..last: in each of
+    those slots as many active users, the i-th inside the i-th box of ``relaxed`` (for
+    boxes of zero size: the same positions), the same fleet, and every disc of ``relaxed``
+    inside a keep-out disc of the slot."""
+    lo = relaxed.users
+    hi = lo if relaxed.users_hi is None else relaxed.users_hi
+    for w in worlds[first - 1 : last]:
+        if w.users.shape != lo.shape or not _same((w.alive,), (relaxed.alive,)):
+            return False
+        if not ((w.users >= lo) & (w.users <= hi)).all():
+            return False
+    return bool(_inside_every(relaxed.centers, relaxed.keep_out, worlds, first, last).all())
 
 
 def realised_bound(
@@ -222,13 +290,25 @@ def realised_bound(
     base = _geometry(scenario, st)
     for i, (a, b) in enumerate(spans):
         relaxed.append(seen_at(group_world(worlds, a, b), start, radii[b]))
-        users, centers, keep_out, m_alive = relaxed[-1]
+        view = relaxed[-1]
         groups.append(
-            {"slots": [a, b], "radius_m": float(radii[b]), "users": len(users), "bound": 0.0}
+            {
+                "slots": [a, b],
+                "radius_m": float(radii[b]),
+                "users": len(view.users),
+                "user_box_m": user_box_m(view),
+                "bound": 0.0,
+            }
         )
-        if len(users) and len(m_alive):  # else no rate: EE 0 (SPEC 7)
-            geom = replace(base, users=users, keep_out_centers=centers, keep_out_radii=keep_out)
-            regions = [_Region(tuple(map(float, start[m])), float(radii[b])) for m in m_alive]
+        if len(view.users) and len(view.alive):  # else no rate: EE 0 (SPEC 7)
+            geom = replace(
+                base,
+                users=view.users,
+                users_hi=view.users_hi,
+                keep_out_centers=view.centers,
+                keep_out_radii=view.keep_out,
+            )
+            regions = [_Region(tuple(map(float, start[m])), float(radii[b])) for m in view.alive]
             tasks.append((i, geom, regions))
     found = map_slot_bounds([(g, r) for _, g, r in tasks], st, n_workers, progress)
     for (i, _, _), (value, info) in zip(tasks, found, strict=True):

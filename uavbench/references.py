@@ -28,7 +28,7 @@ import numpy as np
 
 from .bounds import BOUND_VERSION, BoundSettings, ee_upper_bounds
 from .evaluator import evaluate_batch
-from .realised_bound import realised_bounds
+from .realised_bound import key_part, realised_bounds
 from .sim import make_world, seeded_disturbances
 from .trajectories import loiter_plan
 
@@ -56,6 +56,7 @@ def bound_key(scenario, deployment, settings: BoundSettings, world_seed: int | N
         h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
     if not scenario.disturbances.world_is_static:  # static worlds keep their keys
         h.update(json.dumps(asdict(scenario.disturbances), sort_keys=True, default=str).encode())
+        h.update(key_part(scenario).encode())  # "" unless the users move: those keys stay
     if world_seed is not None:
         h.update(f"world-seed-{int(world_seed)}".encode())
     return h.hexdigest()[:16]

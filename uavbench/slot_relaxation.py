@@ -8,6 +8,25 @@ module docstring", its steps and sections ("Tolerances", "The power floor") name
 are those of :mod:`uavbench.bounds`, which builds the discs, combines the slot bounds
 into the three kinds and says which plans they cover; nothing here knows of plans, slot
 groups or stores.
+
+User boxes (SPEC 11 drift, SPEC 10 walking users; :mod:`uavbench.realised_bound`). A
+geometry may give each user an axis-aligned box ``[users, users_hi]`` instead of a point:
+the relaxation then holds for the user anywhere in its box, so one bound covers slots in
+which the users stand at different places. Every distance between a UAV's region or cell
+and a user is the optimistic one for what reads it (:func:`_box_offsets`): rates, the R_min
+tests, the least power for R_min and the power a rival can deliver (upper bounds) read the
+box's nearest point; the strongest-signal rule's guaranteed signals, ``g(dmax) Pl`` of
+step 1 and the weakest signal that forces a user onto a UAV in step 2 (lower bounds), read
+its farthest corner. Step 3's second-order model is of ``u -> r(d(u, box)^2)``: its
+gradient points to the box's nearest point, and its Hessian is a point user's (off a
+corner) or flatter (0 along a face), so Lambda still bounds it, with "near" judged on the
+distance to the box. The cell-centre values only prune (a pruned cell's bound is below
+the returned value whatever they are): rate at the nearest point, forcing at the farthest
+corner. A box, not a disc: its nearest and farthest points are a clip and a max, a user
+that stays is a box of zero size that gives the point computation bit for bit, and for a
+straight drift (a hotspot between two route points) the box spanned by the segment lies
+inside the smallest disc holding it (its half-diagonal is that disc's radius); a drift
+along an axis gives a box of zero width.
 """
 
 from __future__ import annotations
@@ -86,11 +105,21 @@ class BoundSettings:
 @dataclass(frozen=True)
 class _Geometry:
     users: np.ndarray
+    """(K, 2) user positions, m; with ``users_hi``, the low corners of the users' boxes."""
     params: object
     p_min_w: float
     keep_out_centers: np.ndarray
     keep_out_radii: np.ndarray
     near_m: float
+    users_hi: np.ndarray | None = None
+    """(K, 2) high corners of the users' boxes (``[users, users_hi]`` holds every position
+    a user takes in the slots bounded together, SPEC 11 drift), m; None: each user at one
+    point. Every distance from a UAV's cell or region to a user is then the optimistic one
+    for the test that reads it (section "User boxes")."""
+
+    def box(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(low corners, high corners or None) of users ``idx``."""
+        return self.users[idx], None if self.users_hi is None else self.users_hi[idx]
 
 
 @dataclass(frozen=True)
@@ -99,6 +128,19 @@ class _Region:
 
     center: tuple[float, float]
     radius_m: float
+
+
+def _box_offsets(lo, hi, cx, cy):
+    """(dx, dy, fx, fy) between points (cx, cy) and boxes [lo, hi] (broadcast, lo (..., 2)):
+    the offset to the box's nearest point and the per-axis distance to its farthest corner.
+    With ``hi`` None (boxes of zero size) both are the offset to the user, computed as
+    before boxes existed (``fx = |dx|``); a box of zero size gives the same bits."""
+    dx, dy = lo[..., 0] - cx, lo[..., 1] - cy
+    if hi is None:
+        return dx, dy, np.abs(dx), np.abs(dy)
+    hx, hy = hi[..., 0] - cx, hi[..., 1] - cy
+    near_x, near_y = np.minimum(np.maximum(dx, 0.0), hx), np.minimum(np.maximum(dy, 0.0), hy)
+    return near_x, near_y, np.maximum(-dx, hx), np.maximum(-dy, hy)
 
 
 def _rate(gain, bw, gamma):
@@ -164,10 +206,11 @@ def _cell_validity(geom, region, cx, cy, a):
     return meets_area, centre_ok & meets_area
 
 
-def _prefix_sums(rates_desc: np.ndarray) -> np.ndarray:
-    """Sums of the first j rates, j = 0..n, along the last axis."""
-    zero = np.zeros(rates_desc.shape[:-1] + (1,))
-    return np.concatenate([zero, np.cumsum(rates_desc, axis=-1)], axis=-1)
+def _sum_of_first(rates_desc: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """The sum of the first ``j`` rates along the last axis (a running sum, so the value
+    does not depend on the rates after them; 0 for j = 0)."""
+    total = _take(np.cumsum(rates_desc, axis=-1), np.maximum(j - 1, 0))
+    return np.where(j > 0, total, 0.0)
 
 
 def _take(arr: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -178,23 +221,50 @@ def _best_selection(gains, must, bw3, gam3, r_min, c_lo, c_hi):
     """Largest sum rate of between c_lo and c_hi users, every one at R_min, that includes
     every ``must`` user, when the users' gains are ``gains`` (nb, n). Rates are
     nonnegative and ordered by gain for every (power, count): the must users plus the
-    strongest others, as many as allowed; -inf when impossible. Shapes (nb, Q, R)."""
+    strongest others, as many as allowed; -inf when impossible. Shapes (nb, Q, R).
+
+    Only the first c_hi users of that order count (their sum, their R_min tests), so the
+    count ranges go in chunks (:func:`_chunks`), each over as many users as its largest
+    c_hi: the same values as over all n users, at a fraction of the rates."""
     nb, n = gains.shape
     shape = (nb,) + np.broadcast_shapes(np.shape(gam3)[1:3], np.shape(c_lo))
     lo, hi = np.broadcast_to(c_lo, shape), np.broadcast_to(c_hi, shape)
     if n == 0:
         return np.where(lo == 0, 0.0, -np.inf)
     order = np.argsort(np.where(must, -np.inf, -gains), axis=1, kind="stable")
-    g_ord = np.take_along_axis(gains, order, axis=1)
+    g_ord = np.take_along_axis(gains, order, axis=1)[:, None, None, :]
     must_ord = np.take_along_axis(must, order, axis=1)[:, None, None, :]
-    rates = _rate(g_ord[:, None, None, :], bw3, gam3)
-    ok = rates >= r_min
     n_must = must.sum(axis=1).reshape(nb, 1, 1)
-    must_ok = (ok | ~must_ord).all(axis=-1)
-    eligible = n_must + (ok & ~must_ord).sum(axis=-1)
-    total = _take(_prefix_sums(rates), np.minimum(hi, eligible))
-    feasible = must_ok & (n_must <= hi) & (eligible >= lo)
-    return np.where(feasible, total, -np.inf)
+    any_must = bool(must.any())
+    bw_qr = np.broadcast_to(bw3, (1, *shape[1:], 1))
+    gam_qr = np.broadcast_to(gam3, (1, *shape[1:], 1))
+    out = np.empty(shape)
+    for r0, r1, width in _chunks(hi.reshape(-1, shape[-1]).max(axis=0), n):
+        sl = slice(r0, r1)
+        rates = _rate(g_ord[..., :width], bw_qr[:, :, sl], gam_qr[:, :, sl])
+        ok = rates >= r_min
+        if any_must:
+            m_ord = must_ord[..., :width]
+            must_ok = (ok | ~m_ord).all(axis=-1)
+            eligible = n_must + (ok & ~m_ord).sum(axis=-1)
+        else:  # the same counts, without the masks
+            must_ok, eligible = True, ok.sum(axis=-1)
+        total = _sum_of_first(rates, np.minimum(hi[:, :, sl], eligible))
+        feasible = must_ok & (n_must <= hi[:, :, sl]) & (eligible >= lo[:, :, sl])
+        out[:, :, sl] = np.where(feasible, total, -np.inf)
+    return out
+
+
+def _chunks(caps: np.ndarray, n: int) -> list[tuple[int, int, int]]:
+    """(first, end, width): consecutive count ranges whose caps (the most users each
+    takes, ``caps`` (R,)) fall in one power-of-two class, with width = their largest cap,
+    at least 1 and at most n. With the must users first (n_must <= cap or the range is
+    infeasible) and the others by gain, the first ``width`` users hold every user a
+    range may take and its R_min count up to its cap."""
+    width = np.clip(caps, 1, n).astype(np.int64)
+    klass = np.ceil(np.log2(width)).astype(np.int64)
+    cuts = [0, *(np.flatnonzero(np.diff(klass)) + 1).tolist(), len(caps)]
+    return [(a, b, int(width[a:b].max())) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
 
 
 def uav_table(
@@ -224,12 +294,12 @@ def uav_table(
     when it is not a candidate of this UAV at all. ``min_half_m`` stops the refinement at
     that half side (a quick, looser bound; default ``st.min_half_side_m``)."""
     p = geom.params
-    qf, qc = geom.users[forced], geom.users[contested]
+    qf, qc = geom.box(forced), geom.box(contested)
     n_f = len(forced)
     force = None
     if p_low_w > 0 and rival_w is not None:
         others = np.setdiff1d(np.arange(len(geom.users)), np.concatenate([forced, contested]))
-        force = (p_low_w, rival_w[contested], geom.users[others], rival_w[others])
+        force = (p_low_w, rival_w[contested], geom.box(others), rival_w[others])
     nl = n_ranges[:, 0].astype(np.float64)
     bw = p.bandwidth_hz / nl  # (R,)
     gamma = powers_w[:, None] / (nl[None, :] * p.noise_w)  # (Q, R)
@@ -274,22 +344,29 @@ def _cell_bounds(geom, region, cx, cy, a, qf, qc, bw, gamma, lam, c_lo, c_hi, fo
     """(upper bound over each cell, value at each cell centre) of the relaxed sum rate of
     :func:`uav_table`, shapes (nb, Q, R). For a count range (Nl < Nh) the relaxed value
     gives every user the rate of Nl users and takes up to Nh of them: the true value of
-    every N in the range is below it."""
+    every N in the range is below it. ``qf``, ``qc`` and the others of ``force`` are
+    (low, high or None) user boxes (:meth:`_Geometry.box`): rates and the R_min tests
+    read the nearest point of a box, the strongest-signal rule its farthest."""
     p = geom.params
     valid, centre_ok = _cell_validity(geom, region, cx, cy, a)
     rho = a * math.sqrt(2.0)
 
-    def distances(points):
-        dx = points[None, :, 0] - cx[:, None]
-        dy = points[None, :, 1] - cy[:, None]
+    def distances(box):
+        """Per (cell, user): offset from the centre to the box's nearest point (dx, dy),
+        its square, the least squared distance from the cell, and the per-axis distance
+        from the centre to the farthest corner (fx, fy)."""
+        lo, hi = box
+        dx, dy, fx, fy = _box_offsets(
+            lo[None], None if hi is None else hi[None], cx[:, None], cy[:, None]
+        )
         near_x = np.maximum(np.abs(dx) - a[:, None], 0.0)
         near_y = np.maximum(np.abs(dy) - a[:, None], 0.0)
-        return dx, dy, dx * dx + dy * dy, near_x * near_x + near_y * near_y
+        return dx, dy, dx * dx + dy * dy, near_x * near_x + near_y * near_y, fx, fy
 
     g = (len(cx), 1, 1)
     bw3, gam3, lam3 = bw[None, None, :, None], gamma[None, :, :, None], lam[None]
     # forced users: second-order model for the far ones, exact best rate for the near ones
-    dx, dy, s_c, s_min = distances(qf)
+    dx, dy, s_c, s_min, _, _ = distances(qf)
     r_best = _rate(gain_from_sq_distance(s_min, p)[:, None, None, :], bw3, gam3)
     eligible_f = (r_best >= p.r_min_bps).all(axis=-1)
     far = (np.sqrt(s_c) >= rho[:, None] + geom.near_m)[:, None, None, :]
@@ -307,17 +384,19 @@ def _cell_bounds(geom, region, cx, cy, a, qf, qc, bw, gamma, lam, c_lo, c_hi, fo
     forced_lb_ok = (r_c >= p.r_min_bps).all(axis=-1)
     # contested users: exact best rate per user; those the strongest-signal rule hands to
     # this UAV must be served; the rest as many as allowed, strongest first
-    dx2, dy2, s_c2, s_min2 = distances(qc)
+    _, _, s_c2, s_min2, fx2, fy2 = distances(qc)
     must_cell = must_centre = np.zeros(s_c2.shape, dtype=bool)
-    if force is not None:
+    if force is not None:  # the weakest signal: from the cell's and the box's far corners
         p_low, rival_c, q_out, rival_out = force
-        far_sq = lambda ddx, ddy: (np.abs(ddx) + a[:, None]) ** 2 + (np.abs(ddy) + a[:, None]) ** 2  # noqa: E731
-        must_cell = gain_from_sq_distance(far_sq(dx2, dy2), p) * p_low > rival_c[None]
-        must_centre = gain_from_sq_distance(s_c2, p) * p_low > rival_c[None]
-        if len(q_out):  # a user that is not this UAV's candidate cannot be handed to it
-            ox, oy, o_c, _ = distances(q_out)
+        far_sq = lambda fx, fy: (fx + a[:, None]) ** 2 + (fy + a[:, None]) ** 2  # noqa: E731
+        must_cell = gain_from_sq_distance(far_sq(fx2, fy2), p) * p_low > rival_c[None]
+        must_centre = gain_from_sq_distance(fx2 * fx2 + fy2 * fy2, p) * p_low > rival_c[None]
+        if len(q_out[0]):  # a user that is not this UAV's candidate cannot be handed to it
+            _, _, _, _, ox, oy = distances(q_out)
             valid &= ~(gain_from_sq_distance(far_sq(ox, oy), p) * p_low > rival_out[None]).any(1)
-            centre_ok &= ~(gain_from_sq_distance(o_c, p) * p_low > rival_out[None]).any(1)
+            centre_ok &= ~(
+                gain_from_sq_distance(ox * ox + oy * oy, p) * p_low > rival_out[None]
+            ).any(1)
     ub = forced_ub + _best_selection(
         gain_from_sq_distance(s_min2, p), must_cell, bw3, gam3, p.r_min_bps, c_lo, c_hi
     )
@@ -358,12 +437,12 @@ class _SlotProblem:
     def __init__(self, geom: _Geometry, regions: list[_Region], st: BoundSettings):
         self.geom, self.regions, self.st = geom, regions, st
         p = geom.params
-        users = geom.users
+        lo, hi = geom.users, geom.users_hi
         d_lo, d_hi = [], []
-        for r in regions:
-            d = np.linalg.norm(users - np.asarray(r.center), axis=1)
-            d_lo.append(np.maximum(d - r.radius_m, 0.0))
-            d_hi.append(d + r.radius_m)
+        for r in regions:  # nearest and farthest points of each user's box
+            dx, dy, fx, fy = _box_offsets(lo, hi, *r.center)
+            d_lo.append(np.maximum(np.linalg.norm(np.stack([dx, dy], 1), axis=1) - r.radius_m, 0.0))
+            d_hi.append(np.linalg.norm(np.stack([fx, fy], 1), axis=1) + r.radius_m)
         self.g_near = gain_from_sq_distance(np.stack(d_lo, 1) ** 2, p)  # (K, M)
         self.g_far = gain_from_sq_distance(np.stack(d_hi, 1) ** 2, p)
         self.cache: dict = {}
@@ -551,11 +630,12 @@ def _zoom(grid: np.ndarray, q: int, points: int) -> np.ndarray:
 
 def _max_plus(a: np.ndarray, b: np.ndarray, k: int) -> np.ndarray:
     """c[n] = max_j a[n - j] + b[j] for n = 0..K (max-plus convolution, -inf padded)."""
-    out = np.full(min(len(a) + len(b) - 1, k + 1), -np.inf)
-    for j in np.flatnonzero(np.isfinite(b)):
-        seg = a[: len(out) - j]
-        out[j : j + len(seg)] = np.maximum(out[j : j + len(seg)], seg + b[j])
-    return out
+    n_out = min(len(a) + len(b) - 1, k + 1)
+    j = np.flatnonzero(np.isfinite(b))[:, None]  # (J, 1); every term at once (a max is exact)
+    idx = np.arange(n_out)[None, :] - j  # (J, n_out) into a
+    terms = np.where(idx >= 0, a[np.clip(idx, 0, len(a) - 1)] + b[j], -np.inf)
+    terms = np.where(idx < len(a), terms, -np.inf)
+    return terms.max(axis=0, initial=-np.inf)
 
 
 def slot_bound(geom: _Geometry, regions: list[_Region], st: BoundSettings) -> tuple[float, dict]:

@@ -140,9 +140,10 @@ HARD_LOOP_METHODS = [
 (given the realised world: a best known, which the report keeps out of the ranking)."""
 REALISED_HARD_BOUNDS = REALISED_BOUNDS
 """The hard set's realised-world bounds: the pool's settings (:data:`uavbench.pool.
-REALISED_BOUNDS`; a world whose users drift needs a slot bound per slot, and at 8 power
-points and 400 boxes a slot two such worlds took more than 20 minutes on 2 cores without
-finishing; still certified)."""
+REALISED_BOUNDS`: 30 slots a group, each drifting user a box of its positions over the
+group, 4 power points and 100 boxes; at 8 power points and 400 boxes, before user boxes,
+two drifting worlds took more than 20 minutes on 2 cores without finishing; still
+certified)."""
 
 
 def profile_text(chosen: list[tuple[str, str]], folder: str) -> str:
