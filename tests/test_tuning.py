@@ -7,13 +7,17 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uavbench import tuned, tuning
 from uavbench.cli import main
+from uavbench.generator import TRAIN_SEED_MIN, training_instance
 from uavbench.jobs import Job
 from uavbench.registry import get_method
+from uavbench.scenario import build_scenario, load_scenario
 from uavbench.store import Record
 from uavbench.tuning import Choice, LogUniform, Protocol, TuneError
 
@@ -449,3 +453,69 @@ def test_the_tuning_table_pairs_current_runs_by_scenario_and_seed():
     crashed["wall_s"] = 12.0
     (row,) = tuning_table(records, [crashed]).to_dict("records")
     assert row["trials"] == "0/2 (1 crashed)" and row["tuning wall (s)"] == "12 (resumed)"
+
+
+# --------------------------------------------------------------------------- generated instances
+
+GENERATED = str(Path(__file__).resolve().parents[1] / "scenarios" / "hard" / "hard-02-static.yaml")
+"""A committed test instance of the hard set (it has a ``generator:`` block)."""
+
+
+def test_a_generated_instance_is_tuned_on_its_training_instance_by_default():
+    assert tuning.tuning_seed(GENERATED, None) == TRAIN_SEED_MIN
+    assert tuning.tuning_seed(GENERATED, TRAIN_SEED_MIN + 7) == TRAIN_SEED_MIN + 7
+    assert tuning.tuning_seed("tiny", None) is None
+    with pytest.raises(TuneError, match="needs a generated scenario.*tiny has none"):
+        tuning.tuning_seed("tiny", TRAIN_SEED_MIN)
+    with pytest.raises(TuneError, match="training range"):
+        tuning.tuning_seed(GENERATED, 5)
+    with pytest.raises(TuneError, match="training range"):
+        Protocol("gpso", scenario=GENERATED, train_generator_seed=2**31)
+
+
+def test_only_a_protocol_with_a_training_seed_names_it():
+    """Tuned files of scenarios that are not generated keep their protocol (and so stay
+    up to date); a generated instance's records the seed it was tuned at."""
+    assert "train_generator_seed" not in Protocol("gpso").as_dict()
+    p = Protocol("gpso", scenario=GENERATED, train_generator_seed=TRAIN_SEED_MIN)
+    assert p.as_dict()["train_generator_seed"] == TRAIN_SEED_MIN
+
+
+def test_the_trials_never_run_on_the_test_instance(monkeypatch):
+    seen = []
+    real = tuning.run_method
+
+    def spy(method, scenario, **kw):
+        seen.append(scenario)
+        return real(method, scenario, **kw)
+
+    monkeypatch.setattr(tuning, "run_method", spy)
+    test = load_scenario(GENERATED)
+    p = Protocol("loiter", scenario=GENERATED, layouts=(2, 3), train_generator_seed=TRAIN_SEED_MIN)
+    out = tuning.objective(p, {})
+    assert len(out["runs"]) == len(seen) == 2
+    expected = build_scenario(training_instance(test.config, TRAIN_SEED_MIN))
+    for sc, layout in zip(seen, (2, 3), strict=True):
+        assert sc.name == f"{test.name}-train-{TRAIN_SEED_MIN}" and sc.user_seed == layout
+        assert not np.array_equal(sc.users, test.users)
+        assert np.array_equal(sc.threat_centers_m, expected.threat_centers_m)
+    assert not np.array_equal(expected.threat_centers_m, test.threat_centers_m)
+
+
+def test_a_profile_tunes_a_generated_instance_on_its_training_range(tmp_path):
+    from uavbench.jobs import expand_jobs, load_profile
+
+    path = _profile(tmp_path, "[2, 4]")
+    path.write_text(path.read_text().replace("[tiny]", f"[{GENERATED}]"))
+    profile = load_profile(path)
+    [p] = tuning.profile_protocols(profile, expand_jobs(profile)[0])
+    assert p.train_generator_seed == TRAIN_SEED_MIN
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        _profile(tmp_path, "[2, 4]")
+        .read_text()
+        .replace("budget: quick}", f"budget: quick, train_generator_seed: {TRAIN_SEED_MIN}}}")
+    )
+    bad_profile = load_profile(bad)
+    with pytest.raises(TuneError, match="needs a generated scenario"):
+        tuning.profile_protocols(bad_profile, expand_jobs(bad_profile)[0])

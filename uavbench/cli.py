@@ -49,7 +49,15 @@ from .scenario import available_scenarios, load_scenario
 from .shards import parse_shard, select_shard
 from .sim import make_world, seeded_disturbances
 from .tuned import TuneError, resolve_tuned_jobs
-from .tuning import Protocol, base_settings, profile_protocols, run_profile_tuning, space_of, tune
+from .tuning import (
+    Protocol,
+    base_settings,
+    profile_protocols,
+    run_profile_tuning,
+    space_of,
+    tune,
+    tuning_seed,
+)
 
 USER_ERRORS = (ValueError, OSError)
 """ScenarioError, PlanError, DeploymentError, MethodError, ProfileError, SettingsError and
@@ -349,6 +357,7 @@ def cmd_tune(args) -> int:
         trials=args.trials,
         time_budget_s=args.time_budget_s,
         search_seed=args.search_seed,
+        train_generator_seed=tuning_seed(args.scenario, args.train_generator_seed),
     )
     space_of(get_method(protocol.method), base_settings(protocol))  # errors before Ray starts
     content = tune(protocol, args.out, jobs=args.jobs, address=args.address)

@@ -162,7 +162,8 @@ def add_tune(sub: argparse._SubParsersAction, func: Command) -> None:
         "tune",
         help="tune one method's settings on training layouts and seeds (Ray Tune + Optuna)",
         description="Tune METHOD on the training user layouts and seeds with Ray Tune's "
-        "Optuna searcher; trial 0 is the base budget. The best settings go to "
+        "Optuna searcher (a generated instance on its training instance, never on itself); "
+        "trial 0 is the base budget. The best settings go to "
         "<out>/tuned/METHOD.json, which `run --budget tuned --out <out>` and a profile's "
         "`budget: tuned` read. Score the tuned budget on other layouts and seeds. A killed "
         "or interrupted tuning resumes when the same command runs again (the Ray Tune "
@@ -186,6 +187,12 @@ def add_tune(sub: argparse._SubParsersAction, func: Command) -> None:
     )
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     p.add_argument("--search-seed", type=int, default=0, help="Optuna sampler seed (default 0)")
+    p.add_argument(
+        "--train-generator-seed",
+        type=int,
+        help="a generated (test) instance is tuned on its training instance at this "
+        "generator seed, in [2**62, 2**63) (default 2**62); not for other scenarios",
+    )
     p.add_argument("--out", default="runs/tune", help="results store (default %(default)s)")
     p.set_defaults(func=func)
 

@@ -14,6 +14,10 @@ The protocol (docs/architecture.md, "Tuning"):
   seeds of the scenario, :func:`uavbench.scenario.with_user_seed`) and every *training*
   method seed, and scores the runs by :func:`run_score`; the report scores on held-out
   layouts and seeds (a profile's ``tune:`` block may not share any with its experiment);
+* a generated test instance (one with a ``generator:`` block, SPEC 11) is never tuned on:
+  the trials run on its *training instance* (:func:`uavbench.generator.training_instance`,
+  the same family and knobs at a generator seed of the training range, by default
+  ``TRAIN_SEED_MIN``), as the learners' ``train_generator_seed`` does (docs/hard.md);
 * trial 0 is the base budget itself (Optuna's ``points_to_evaluate``), so the best trial
   is never worse than the default on the tuning objective;
 * every method gets the same budget: ``trials`` and ``time_budget_s`` (Ray Tune's
@@ -46,10 +50,11 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from .generator import TRAIN_SEED_MIN, GeneratorError, training_instance, training_seed_error
 from .jobs import Job, validate_jobs
 from .methods import run_method
 from .registry import get_method
-from .scenario import load_scenario, with_user_seed
+from .scenario import Scenario, build_scenario, load_scenario, with_user_seed
 from .settings import as_dict, changed_fields, field_names, json_form
 from .spaces import Choice, LogUniform, Uniform
 from .tuned import (
@@ -174,6 +179,9 @@ class Protocol:
     trials: int = 8
     time_budget_s: float | None = None
     search_seed: int = 0
+    train_generator_seed: int | None = None
+    """The generator seed of the training instance the trials run on, for a generated
+    scenario (:func:`tuning_seed`); None: the scenario itself (its other layouts)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.trials, int) or isinstance(self.trials, bool) or self.trials < 1:
@@ -199,19 +207,55 @@ class Protocol:
         m = self.n_uavs
         if m is not None and (not isinstance(m, int) or isinstance(m, bool) or m < 1):
             raise TuneError(f"n_uavs must be an integer >= 1, got {m!r}")
+        if self.train_generator_seed is not None and training_seed_error(self.train_generator_seed):
+            raise TuneError(training_seed_error(self.train_generator_seed))
 
     def as_dict(self) -> dict:
-        """JSON-ready fields."""
+        """JSON-ready fields (``train_generator_seed`` only when set, so that the tuned
+        files of scenarios that are not generated keep their protocol)."""
         out = asdict(self)
         out["config"] = dict(self.config)
         out["layouts"], out["seeds"] = list(self.layouts), list(self.seeds)
+        if self.train_generator_seed is None:
+            del out["train_generator_seed"]
         return out
+
+
+def tuning_seed(scenario: str, given: int | None) -> int | None:
+    """The ``train_generator_seed`` a tuning of ``scenario`` runs with: for a generated
+    instance ``given``, by default :data:`~uavbench.generator.TRAIN_SEED_MIN` (it is a
+    test instance, so the trials run on a training instance of its family and knobs,
+    SPEC 11); None for any other scenario, which may not be given one."""
+    generated = isinstance(load_scenario(scenario).config.get("generator"), dict)
+    if not generated:
+        if given is not None:
+            raise TuneError(
+                f"train_generator_seed needs a generated scenario (one with a generator: "
+                f"block); {scenario} has none"
+            )
+        return None
+    seed = TRAIN_SEED_MIN if given is None else given
+    if training_seed_error(seed):
+        raise TuneError(training_seed_error(seed))
+    return seed
+
+
+def tuning_scenario(protocol: Protocol) -> Scenario:
+    """The scenario the trials run on: the protocol's, or its training instance at
+    ``train_generator_seed`` (:func:`uavbench.generator.training_instance`)."""
+    base = load_scenario(protocol.scenario)
+    if protocol.train_generator_seed is None:
+        return base
+    try:
+        return build_scenario(training_instance(base.config, protocol.train_generator_seed))
+    except GeneratorError as exc:
+        raise TuneError(str(exc)) from None
 
 
 def objective(protocol: Protocol, params: dict) -> dict:
     """Run the method with ``params`` on every training layout and seed: the mean
     :func:`run_score` and each run's EE, feasibility and score."""
-    base = load_scenario(protocol.scenario)
+    base = tuning_scenario(protocol)
     config = {**dict(protocol.config), **params, **_quiet(protocol.method)}
     runs = []
     for layout in protocol.layouts:
@@ -276,6 +320,7 @@ def _check_before_ray(protocol: Protocol, root: Path, jobs) -> None:
         for seed in protocol.seeds
     ]
     validate_jobs(runs)
+    tuning_scenario(protocol)  # a generated instance's training instance exists
     blocker = next((p for p in (root, *root.parents) if p.exists() and not p.is_dir()), None)
     if blocker is not None:
         raise TuneError(f"cannot use {root} as the output folder: {blocker} is a file")
@@ -541,7 +586,16 @@ def check_held_out(protocol: Protocol, user_seeds: set, seeds: set, where: str) 
 
 # --------------------------------------------------------------------------- profiles
 
-TUNE_KEYS = {"trials", "time_budget_s", "layouts", "seeds", "budget", "scenario", "search_seed"}
+TUNE_KEYS = {
+    "trials",
+    "time_budget_s",
+    "layouts",
+    "seeds",
+    "budget",
+    "scenario",
+    "search_seed",
+    "train_generator_seed",
+}
 
 
 def profile_protocols(profile: dict, jobs: list) -> list[Protocol]:
@@ -565,10 +619,12 @@ def profile_protocols(profile: dict, jobs: list) -> list[Protocol]:
             j.user_seed if j.user_seed is not None else load_scenario(j.scenario).user_seed
             for j in mine
         }
+        scenario = block.get("scenario", first.scenario)
+        train_seed = tuning_seed(scenario, block.get("train_generator_seed"))
         for job in tuned:
             protocol = Protocol(
                 method=job.method,
-                scenario=block.get("scenario", first.scenario),
+                scenario=scenario,
                 layouts=tuple(block.get("layouts", (2, 3))),
                 seeds=tuple(block.get("seeds", (100,))),
                 n_uavs=first.n_uavs,
@@ -577,6 +633,7 @@ def profile_protocols(profile: dict, jobs: list) -> list[Protocol]:
                 trials=block.get("trials", 8),
                 time_budget_s=block.get("time_budget_s"),
                 search_seed=block.get("search_seed", 0),
+                train_generator_seed=train_seed,
             )
             check_held_out(protocol, scored_layouts, {j.seed for j in mine}, where)
             known = protocols.get(job.method)
