@@ -247,3 +247,16 @@ def test_every_covered_run_of_a_drifting_world_is_below_the_one_group_bound():
     assert len(covered) == len(plans) == 8, sorted(set(plans) - set(covered))
     best = brute_force(sc, problem.start, world)
     assert (best <= used_per_slot(bound) * (1.0 + RTOL)).all()
+
+
+def test_a_world_whose_users_move_groups_at_most_moving_slot_group_slots():
+    """``slot_group`` 30 on 12 slots: one group while the users stay, groups of at most
+    ``MOVING_SLOT_GROUP`` (10) once a hotspot drifts."""
+    st = replace(COARSE, slot_group=30)
+    drift = {"drift": [{"hotspot": 0, "route": [[400, 300]], "speed_mps": 2.0}]}
+    for dist, expected in (({}, [[1, 12]]), (drift, [[1, 10], [11, 12]])):
+        sc = small(dist, slots=12)
+        problem = make_problem(sc)
+        world = make_world(sc, problem.n_uavs, 0)
+        bound = rb.realised_bound(sc, problem.deployment, world, st)
+        assert [g["slots"] for g in bound.details["groups"]] == expected, dist

@@ -50,10 +50,17 @@ from .failure import latest_failure_slots, service_radius_m
 from .slot_relaxation import BoundSettings, _Region
 
 KIND = "realised"
-MOVING_USERS_VERSION = 2
+MOVING_USERS_VERSION = 3
 """Changes whenever the realised bound of a world whose users move changes (1: a slot bound
-per slot; 2: slots grouped, each user a box of its positions). :func:`key_part` puts it in
-such a world's store key and in no other's."""
+per slot; 2: slots grouped, each user a box of its positions; 3: such groups of at most
+:data:`MOVING_SLOT_GROUP` slots). :func:`key_part` puts it in such a world's store key and
+in no other's."""
+MOVING_SLOT_GROUP = 10
+"""The most slots a group of a world whose users move takes, whatever ``slot_group`` allows:
+a longer group has larger reach discs and user boxes. Measured (CPU s on one core of a
+shared machine, pool settings): ``hard-23-evacuation`` 10.07 Mbit/J in 282 s at 30 slots a
+group, 7.94 in 750 s at 10, 7.02 in 3728 s at 1; ``hard-24-myopic`` 6.05 in 71 s, 5.88 in
+42 s, 5.80 in 174 s. 10 keeps most of the tightness at a fifth of the per-slot cost."""
 
 
 def users_move(scenario) -> bool:
@@ -285,7 +292,8 @@ def realised_bound(
         raise ValueError(f"the world is of {alive.shape[1]} UAVs, the deployment of {len(start)}")
     worlds = slot_worlds(scenario, start, world)
     radii = reach_radii_m(scenario, world)
-    spans = slot_groups_of(worlds, st.slot_group)
+    cap = min(st.slot_group, MOVING_SLOT_GROUP) if users_move(scenario) else st.slot_group
+    spans = slot_groups_of(worlds, cap)
     groups, tasks, relaxed = [], [], []
     base = _geometry(scenario, st)
     for i, (a, b) in enumerate(spans):
