@@ -491,6 +491,9 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
         bar.close()
     wall = time.perf_counter() - t0
     _check_dynamics(positions, power, p)
+    scoring0 = time.perf_counter()  # the curve's decoding and scoring: not the method's time
+    curve = ladder_curve(objective, problem, marks, ladder, setup, settings.n_particles)
+    scoring_s = time.perf_counter() - scoring0
     links = objective.evals * m * sc.n_users
     stats = {
         "status": "ok",
@@ -504,8 +507,9 @@ def solve_pso(problem: Problem, settings: PSOSettings, seed: int, optimise_power
         "threads": settings.threads,
         "nonfinite_costs": objective.nonfinite,
         "power_optimised": optimise_power,
-        "anytime": ladder_curve(objective, problem, marks, ladder, setup, settings.n_particles),
+        "anytime": curve,
         "anytime_iterations": list(ladder),
+        "anytime_scoring_s": scoring_s,
     }
     ops = {"particle_evals": objective.evals, "link_evals": links}
     return Solution(

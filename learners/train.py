@@ -137,6 +137,9 @@ class AnytimeProbe:
     deployment: Deployment | None
     seed: int
     every: int
+    seconds: float = 0.0
+    """Wall s spent in this call's evaluations (on neither of the training's clocks, and
+    taken off the method's wall time: ``anytime_scoring_s``)."""
 
     @property
     def key(self) -> str:
@@ -151,6 +154,7 @@ class AnytimeProbe:
         and environment steps so far (the rollout and its scoring on neither clock)."""
         if loop.episode % self.every and loop.episode != cfg.episodes:
             return
+        t0 = time.perf_counter()
         plan = rollout(loop.agent, self.scenario, cfg, self.seed, deployment=self.deployment)
         met = evaluate(self.scenario, plan[0][0])
         points = loop.anytime["points"]
@@ -158,6 +162,7 @@ class AnytimeProbe:
         if met.feasible and np.isfinite(met.ee):
             best = float(met.ee) if best is None else max(best, float(met.ee))
         points.append([loop.train_wall_s, loop.train_cpu_s, loop.env_steps, best])
+        self.seconds += time.perf_counter() - t0
 
 
 def anytime_probe(problem: Problem, cfg: MATD3Config, seed: int) -> AnytimeProbe | None:
@@ -393,6 +398,7 @@ def _train(
         "policy_source": source,
         "final_noise_std": _noise_std(cfg, loop.episode),
         "checkpoint": str(ckpt) if ckpt is not None else None,
+        "anytime_scoring_s": 0.0 if probe is None else probe.seconds,
         **_adopt_curve(loop, probe, cfg.episodes),
     }
     return TrainResult(agent=loop.agent, curves=loop.curves, stats=stats)
@@ -592,7 +598,10 @@ def trained_agent(problem: Problem, cfg: MATD3Config, seed: int, algo: str):
     probe = anytime_probe(problem, cfg, seed)
     t0 = time.perf_counter()
     result = train(train_sc, cfg, seed, m, None, ckpt, algo, None, train_dep, probe)
-    return result, train_sc, time.perf_counter() - t0
+    wall_s = (
+        time.perf_counter() - t0 - result.stats["anytime_scoring_s"]
+    )  # the curve's: not training
+    return result, train_sc, wall_s
 
 
 def _learner_stats(result: TrainResult, cfg: MATD3Config, algo: str, seed: int, train_sc) -> dict:

@@ -4,6 +4,7 @@ learners (learners/train.py: greedy evaluations during training), on ``tiny``.""
 from __future__ import annotations
 
 import dataclasses
+import importlib
 
 import numpy as np
 import pytest
@@ -82,6 +83,7 @@ def test_pso_ladder_curve_and_unchanged_plan(tiny, monkeypatch, name):
     res = ub.run_method(name, tiny, seed=2, budget=PSO_BUDGET)
     points = check_record_curve(res)
     assert res.stats["anytime_iterations"] == [1, 2, 4, 6]
+    assert res.stats["anytime_scoring_s"] > 0  # the ladder's plans, scored after the run
     assert [p[2] for p in points] == [10 * i * tiny.params.n_slots for i in (1, 2, 4, 6)]
     assert len(built) == len(points)
     np.testing.assert_array_equal(built[-1].positions, res.plan.positions)  # i = I
@@ -94,6 +96,22 @@ def test_pso_ladder_curve_and_unchanged_plan(tiny, monkeypatch, name):
     ref = reference_pso_plan(problem, settings, 2, optimise_power=name == "opso")
     np.testing.assert_array_equal(ref.positions, res.plan.positions)
     np.testing.assert_array_equal(ref.tx_power_w, res.plan.tx_power_w)
+
+
+def test_the_curves_scoring_is_taken_off_the_wall_time(tiny, monkeypatch):
+    """``stats["anytime_scoring_s"]`` (a curve scored after the run) is no part of the
+    method's time: the record's wall times leave it out."""
+    methods = importlib.import_module("uavbench.methods")  # the package's `methods` is a function
+    real = methods.solve_once
+
+    def timed(spec, problem, settings, seed):
+        solution, _ = real(spec, problem, settings, seed)
+        solution.stats["anytime_scoring_s"] = 3.0
+        return solution, 10.0
+
+    monkeypatch.setattr(methods, "solve_once", timed)
+    res = ub.run_method("loiter", tiny, seed=0)
+    assert res.stats["wall_total_s"] == res.stats["wall_online_s"] == 7.0
 
 
 def test_iteration_ladder():
@@ -120,6 +138,7 @@ def test_learner_curve_weights_and_cache(tiny, tmp_path):
     assert len(off.stats["anytime"]["points"]) == 1  # no curve: the record's end point
     again = ub.run_method("matd3", tiny, seed=1, budget="quick", config=cfg)
     assert again.stats["policy_source"] == "cache"
+    assert res.stats["anytime_scoring_s"] > 0 and again.stats["anytime_scoring_s"] == 0
     assert again.stats["anytime"] == res.stats["anytime"]  # the training's own curve
     base = MATD3Config(**SMALL)
     keys = {

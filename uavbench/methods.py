@@ -283,6 +283,9 @@ def run_method(
     )
     check_memory(spec, problem.dims, settings=settings)
     solution, wall = solve_once(spec, problem, settings, seed)
+    wall -= float(
+        solution.stats.get("anytime_scoring_s", 0.0)
+    )  # building the curve: not the method
     online = wall - solution.offline_s if solution.online_s is None else solution.online_s
     dims = problem.dims
     metrics = evaluate(scenario, solution.plan)
