@@ -581,7 +581,9 @@ class ReplanController:
     knows no motion model of its own would not. While a UAV is measured inside a keep-out
     the swarm's cost adds :data:`DEPTH_PENALTY` per metre of keep-out depth (a recovery,
     SPEC 11; docs/model.md), so it flies out. ``last_flops``: the decision's particle
-    evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``."""
+    evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``. ``anytime_points``: one anytime point
+    per decision (:mod:`uavbench.anytime`), as an MPC's per solve: the swarms' wall and CPU
+    s so far, their particle evaluations so far, no finished plan yet."""
 
     scenario: object
     n_uavs: int
@@ -589,8 +591,10 @@ class ReplanController:
     seed: int
     optimise_power: bool
     last_flops: float = 0.0
+    anytime_points: list = field(default_factory=list)
 
     def reset(self, obs) -> None:
+        self.anytime_points = []
         init_seq, self._swarm_seq = np.random.SeedSequence(self.seed).spawn(2)
         self._rng = np.random.default_rng(init_seq)
         self._previous = None
@@ -598,6 +602,7 @@ class ReplanController:
         _global_best_pso()
 
     def act(self, obs) -> Command:
+        t0, cpu0 = time.perf_counter(), time.process_time()
         obj, m = self._objective, self.n_uavs
         n_threats = len(obs.keep_out_m)
         obj.world = SlotWorld(
@@ -622,6 +627,9 @@ class ReplanController:
         self.last_flops = float(links * FLOP_PER_LINK)
         move = new_pos[0] - obs.positions_m  # to the slot's best position, reached over
         hold_s = obs.hold_slots * self.scenario.params.slot_s  # the time it is held
+        wall, cpu = self.anytime_points[-1][:2] if self.anytime_points else (0.0, 0.0)
+        wall += time.perf_counter() - t0
+        self.anytime_points.append([wall, cpu + time.process_time() - cpu0, obj.evals, None])
         return Command(move / hold_s, power[0])
 
 

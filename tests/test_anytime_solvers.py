@@ -143,3 +143,14 @@ def test_the_clairvoyant_curve_has_its_world_sca_before_the_flight(tiny):
     assert all(p[0] <= res.stats["wall_offline_s"] for p in points[:-1])
     assert points[0][2] == len(info["candidates"]) + 2  # candidates, association, warm start
     assert points[-2][3] == points[-1][3]  # the plan flown is the plan solved
+
+
+def test_the_gpso_replanner_has_one_point_per_decision(tiny):
+    res = run_closed_loop("gpso", with_disturbances(tiny, POPUP), 0, "replan", "quick")
+    points = _check_record(res.stats["anytime"], res.metrics, res.stats["wall_total_s"])
+    n_decisions = len(points) - 1  # the controller's points, then the end
+    assert n_decisions >= tiny.params.n_slots
+    assert all(p[3] is None for p in points[:-1])  # no finished plan before the flight ends
+    evals = [p[2] for p in points[:-1]]
+    step = 20 * 15  # the quick swarm: particles x iterations a decision, at least
+    assert evals[0] >= step and (np.diff(evals) >= step).all()
