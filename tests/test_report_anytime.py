@@ -56,7 +56,7 @@ def test_scores_targets_and_the_profile_by_hand():
     assert (row["by 1 s"], row["by 10 s"], row["by 100 s"]) == ("0 %", "0 %", "100 %")
     times = section.profile_times(runs)
     assert times["sca"][0] == 20.0 and math.isinf(times["loiter"][0])
-    named = section.anytime_tables(_records(), {})
+    named = section.anytime_tables(section.anytime_runs(_records(), {}))
     prof = named["anytime-profile"][0].set_index("method")
     assert prof.loc["sca", "tau 1"] == "100 %" and prof.loc["loiter", "tau 100"] == "0 %"
 
@@ -80,7 +80,7 @@ def test_who_leads_when():
 def test_no_curve_no_section():
     old = _rec("sca", "sca", [[1.0, 1.0, 0, 5.0]])
     old.stats = {}
-    assert section.anytime_tables([old], {}) == {}
+    assert section.anytime_tables(section.anytime_runs([old], {})) == {}
     assert section.anytime_lines({}, []) == []
 
 

@@ -203,9 +203,9 @@ def leader_sentences(runs: list[dict]) -> list[str]:
     return out
 
 
-def anytime_tables(records: list[Record], references: dict[str, dict]) -> dict:
-    """The section's named tables (empty when no run has a curve)."""
-    runs = anytime_runs(records, references)
+def anytime_tables(runs: list[dict]) -> dict:
+    """The section's named tables of :func:`anytime_runs`'s ``runs`` (empty when no run
+    has a curve)."""
     if not runs:
         return {}
     ratios = performance_ratios(profile_times(runs))

@@ -72,14 +72,14 @@ def build_report(root: str | Path, pdf: bool = False) -> dict:
     facts = _deployment_facts(root)
     references, labels = problem_references(root)
     scores = comparisons.normalised_scores(records, references)
-    named = _named_tables(records, loop, tuned, facts, references, labels, scores)
+    runs = anytime_report.anytime_runs(records + loop, references)
+    named = _named_tables(records, loop, tuned, facts, references, labels, scores, runs)
     texts = _latex_texts(named, tex_dir)
     figs, captions = _figures(records, facts, fig_dir, pdf)
     figs += _power_sweep_figure(references, labels, fig_dir, pdf, captions)
     figs += _profile_figures(scores, fig_dir, pdf, captions)
     figs += _robustness_figure(loop, fig_dir, pdf, captions)
     findings_md = findings.markdown(records, loop, references, scores)
-    runs = anytime_report.anytime_runs(records + loop, references)
     figs += anytime_report.anytime_figures(runs, fig_dir, pdf, captions)
     parts = (root, every, named, figs, _paper_sweep(references), scores, captions, superseded)
     md = _markdown(*parts, findings_md=findings_md)
@@ -109,8 +109,9 @@ def _gather_records(root: Path) -> tuple[list, list[dict], int]:
     return every, tuned, superseded
 
 
-def _named_tables(records, loop, tuned, facts, references, labels, scores) -> dict:
-    """Table name -> (its data frame, its caption), in the report's order."""
+def _named_tables(records, loop, tuned, facts, references, labels, scores, runs) -> dict:
+    """Table name -> (its data frame, its caption), in the report's order (``runs``: the
+    anytime runs, :func:`~uavbench.report.anytime.anytime_runs`)."""
     named = {
         "ee": (tables.ee_table(records, references), "Energy efficiency by method and scenario"),
         "gap": (
@@ -138,7 +139,7 @@ def _named_tables(records, loop, tuned, facts, references, labels, scores) -> di
         named[f"robustness-{dist}"] = (df, f"Closed loop under {dist}: the method at each level")
     named |= _pool_tables(records + loop, references)
     named |= hard_report.hard_tables(records + loop, references)
-    named |= anytime_report.anytime_tables(records + loop, references)
+    named |= anytime_report.anytime_tables(runs)
     if tuned:
         named["tuning"] = (
             tuning_report.tuning_table(records, tuned),
