@@ -494,6 +494,38 @@ def offer_iteration(recorder: AnytimeRecorder, accepted: bool, ee_eval, new, eva
         recorder.offer(math.nan, False, evals)
 
 
+def trust_region_loop(step, cur: Iterate, settings: SCASettings, recorder, evals: int, label: str):
+    """The SCA's outer loop: ``step(cur, rho)`` (an :func:`sca_iteration`: the Iteration, the
+    new Iterate or None, a failure or None) until an accepted step from a feasible iterate
+    gains less than ``tol`` (relative) with no keep-out depth left to shed (a recovery goes
+    on), a failure, or ``max_iters``; a rejected step halves the trust region ``rho``. One
+    anytime point per iteration (:func:`offer_iteration`; ``evals`` the evaluator calls
+    before). Returns (the last accepted iterate, the log, the status, the evaluator calls)."""
+    log: list[Iteration] = []
+    status, rho = "max_iters", settings.trust_region_m
+    bar = progress_bar(settings.max_iters, label, "iterations")
+    for _ in range(settings.max_iters):
+        rec, new, failure = step(cur, rho)
+        log.append(rec)
+        bar.update()
+        evals += rec.ee_eval is not None
+        offer_iteration(recorder, rec.accepted, rec.ee_eval, new, evals)
+        if failure is not None:
+            status = failure
+            break
+        if not rec.accepted:
+            rho *= 0.5
+            continue
+        gain = (new.ee - cur.ee) / max(cur.ee, 1e-300)
+        out_m = cur.depth_m - new.depth_m  # 0 unless recovering
+        was_feasible, cur = cur.feasible, new
+        if was_feasible and gain < settings.tol and out_m <= DEPTH_TOL_M:  # out: go on
+            status = "converged"
+            break
+    bar.close()
+    return cur, log, status, evals
+
+
 def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     """Warm start from loiter, then :func:`sca_iteration` until converged or out of budget;
     a rejected step (solver inaccuracy) halves the trust region and retries. With
@@ -512,28 +544,11 @@ def _solve_sca(problem: Problem, settings: SCASettings, seed: int) -> Solution:
     t0 = time.perf_counter()
     sub = PositionSubproblem(fleet, mode, soft_threats=recovering)
     build_s = time.perf_counter() - t0
-    log: list[Iteration] = []
-    status, rho = "max_iters", settings.trust_region_m
-    bar = progress_bar(settings.max_iters, "sca", "iterations")
-    for _ in range(settings.max_iters):
-        rec, new, failure = sca_iteration(problem, fleet, sub, cur, rho, settings)
-        log.append(rec)
-        bar.update()
-        evals += rec.ee_eval is not None
-        offer_iteration(recorder, rec.accepted, rec.ee_eval, new, evals)
-        if failure is not None:
-            status = failure
-            break
-        if not rec.accepted:
-            rho *= 0.5
-            continue
-        gain = (new.ee - cur.ee) / cur.ee
-        out_m = cur.depth_m - new.depth_m  # 0 unless recovering
-        was_feasible, cur = cur.feasible, new
-        if was_feasible and gain < settings.tol and out_m <= DEPTH_TOL_M:  # out: go on
-            status = "converged"
-            break
-    bar.close()
+
+    def step(at: Iterate, rho: float):
+        return sca_iteration(problem, fleet, sub, at, rho, settings)
+
+    cur, log, status, _ = trust_region_loop(step, cur, settings, recorder, evals, "sca")
     solution = _solution(fleet, sub, cur, log, status, build_s, warm_metrics)
     solution.stats["anytime"] = recorder.to_dict()
     return solution

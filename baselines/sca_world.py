@@ -55,8 +55,8 @@ from uavbench.baselines.sca import (
     _solution,
     induced_factor,
     keep_out_offset,
-    offer_iteration,
     progresses,
+    trust_region_loop,
 )
 from uavbench.baselines.sca_model import RATE_MARGIN, min_rate_radius, path_loss_curvature
 from uavbench.channel import gain_from_sq_distance, path_loss_derivatives, rate_bps
@@ -66,7 +66,6 @@ from uavbench.evaluator import DIST_TOL_M, unavoidable_threat_pairs
 from uavbench.geometry import hull_vertices
 from uavbench.methods import Problem
 from uavbench.params import SystemParams
-from uavbench.progress import progress_bar
 from uavbench.sim import World
 
 # --- the world's data under a fixed per-slot association ----------------------------------------
@@ -500,28 +499,11 @@ def solve_in_world(problem: Problem, world: World, settings: SCASettings, warm: 
     t0 = time.perf_counter()
     sub = WorldSubproblem(f, mode, soft_threats=recovering)
     build_s = time.perf_counter() - t0
-    log: list[Iteration] = []
-    status, rho = "max_iters", settings.trust_region_m
-    bar = progress_bar(settings.max_iters, "sca (world)", "iterations")
-    for _ in range(settings.max_iters):
-        rec, new, failure = world_iteration(f, sub, cur, rho, settings)
-        log.append(rec)
-        bar.update()
-        evals += rec.ee_eval is not None
-        offer_iteration(recorder, rec.accepted, rec.ee_eval, new, evals)
-        if failure is not None:
-            status = failure
-            break
-        if not rec.accepted:
-            rho *= 0.5
-            continue
-        gain = (new.ee - cur.ee) / max(cur.ee, 1e-300)
-        out_m = cur.depth_m - new.depth_m
-        was_feasible, cur = cur.feasible, new
-        if was_feasible and gain < settings.tol and out_m <= 1e-6:
-            status = "converged"
-            break
-    bar.close()
+
+    def step(at, rho: float):
+        return world_iteration(f, sub, at, rho, settings)
+
+    cur, log, status, evals = trust_region_loop(step, cur, settings, recorder, evals, "sca (world)")
     solution = _solution(f, sub, cur, log, status, build_s, warm_metrics)
     found = ub.evaluate(problem.scenario, solution.plan, world)
     if plan_key(found) < plan_key(warm_metrics):  # never worse than the plan it started from
