@@ -217,3 +217,24 @@ def test_a_bad_shard_is_one_line(tmp_path, capsys, text):
     err = capsys.readouterr().err.strip()
     assert "--shard" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "s").exists()
+
+
+def test_facts_without_bounds_take_the_bound_keys_of_the_merged_store(stores, tmp_path):
+    """A --no-bounds run's facts key no bound; merging a store whose facts do (the same
+    scenario) gives the destination those keys, so the merged bounds are found."""
+    root, _ = stores
+    src, dest = tmp_path / "src", tmp_path / "dest"
+    shutil.copytree(root / "a", src)
+    shutil.copytree(root / "a", dest)
+    (dest_file,) = (dest / store.SCENARIOS).glob("*.json")
+    keyed = json.loads(dest_file.read_text())
+    bare = {k: v for k, v in keyed.items() if not k.startswith("bound_")}
+    assert "bound_key" in keyed and "bound_key" not in bare
+    dest_file.write_text(json.dumps(bare))
+    assert merge_stores(dest, [src]).scenarios == 1
+    assert json.loads(dest_file.read_text()) == keyed
+    assert merge_stores(dest, [src]).scenarios == 0  # keyed now: kept as it is
+    other = {**keyed, "scenario_hash": "another"}
+    dest_file.write_text(json.dumps(bare))
+    (next((src / store.SCENARIOS).glob("*.json"))).write_text(json.dumps(other))
+    assert merge_stores(dest, [src]).scenarios == 0  # another scenario: not adopted

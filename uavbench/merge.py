@@ -11,6 +11,7 @@
   the problems it has none for (under any label); of a world that depends on the seed,
   the bound keys of the world seeds it lacks (facts' ``bound_keys``, where both stores'
   facts are of the same scenario, bound code and settings), so each seed's bound is found;
+  facts that key no bound (a ``--no-bounds`` run's) take the source's that do;
 * the caches it lacks: trained policies (``policies/*.pt``) and solved plans
   (``policies/plans/``), so later jobs in the destination load them;
 * the tuned budget files (``tuned/``) it lacks, so its ``budget: tuned`` jobs resolve as
@@ -141,7 +142,8 @@ def _merge_jobs(src: Path, dest: Path, counts: MergeCounts) -> None:
 
 
 def _copy_missing_facts(src: Path, dest: Path) -> int:
-    """Copy the scenario facts of the problems ``dest`` has no facts for.
+    """Copy the scenario facts of the problems ``dest`` has no facts for, and the bound
+    keys of those it has (:func:`_adopt_bound_keys`, :func:`_merge_world_keys`).
 
     Facts are read by problem (:func:`uavbench.store.problem_key` of their spec), not by
     file name: a problem the destination has under another label (``calm`` and
@@ -155,11 +157,24 @@ def _copy_missing_facts(src: Path, dest: Path) -> int:
         facts = store.read_scenario_facts_file(path)
         key = store.problem_key(facts["spec"])
         if key in known:
-            copied += _merge_world_keys(facts, known[key])
+            copied += _adopt_bound_keys(facts, known[key]) or _merge_world_keys(facts, known[key])
             continue
         copied += _copy_missing(path.parent, dest / store.SCENARIOS, path.name)
         known[key] = dest / store.SCENARIOS / path.name
     return copied
+
+
+def _adopt_bound_keys(facts: dict, dest_path: Path) -> int:
+    """Replace the destination's facts of a problem by ``facts`` when they key no bound
+    (written by a ``--no-bounds`` run) and ``facts`` does, for the same scenario: the
+    merged store then finds the bounds it merged; 1 when the file was rewritten, else 0."""
+    mine = store.read_scenario_facts_file(dest_path)
+    if "bound_version" in mine or "bound_version" not in facts:
+        return 0
+    if mine.get("scenario_hash") != facts.get("scenario_hash"):
+        return 0
+    store.write_scenario_facts(dest_path.parent.parent, dest_path.stem, facts)  # root/scenarios
+    return 1
 
 
 SAME_BOUNDS = ("scenario_hash", "bound_version", "bound_settings")

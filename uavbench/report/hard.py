@@ -253,7 +253,11 @@ HARD_TEXT = (
     "and is one for every seed) or, without one, over the best known feasible EE; an "
     "infeasible run scores 0. Tiers follow the pool's rule on this run's own records and "
     "bounds. Per group: the IQM of each method with its 95 % stratified-bootstrap interval, "
-    "the winner and its family, its margin over the runner-up, and P(winner > runner-up)."
+    "the winner and its family, its margin over the runner-up, and P(winner > runner-up). "
+    "The winner is the highest IQM (a mean over the middle half of the group's runs); "
+    "P(winner > runner-up) is the chance that a run of the winner beats one of the runner-up "
+    "on the same instance, averaged over the instances, so below 0.5 the runner-up wins "
+    "most instances and the winner's lead comes from a few where it wins by more."
 )
 
 
