@@ -14,13 +14,21 @@ from conftest import hover
 import uavbench as ub
 from uavbench import generator as gen
 from uavbench.channel import channel_gain, rate_bps
-from uavbench.closedloop import Command, observe, receding_problem, rollout
+from uavbench.closedloop import (
+    Command,
+    make_controller,
+    observe,
+    receding_problem,
+    rollout,
+    run_closed_loop,
+)
 from uavbench.console import result_words
 from uavbench.energy import propulsion_power_w
 from uavbench.env import BatchedUAVEnv
 from uavbench.evaluator import POWER_TOL_W, metrics_from_steps
 from uavbench.failure import latest_failure_slots, service_radius_m
 from uavbench.methods import make_problem
+from uavbench.registry import get_method
 from uavbench.scenario import ScenarioError, build_scenario, with_disturbances
 from uavbench.sim import make_world, seeded_disturbances, static_world
 
@@ -220,6 +228,48 @@ def test_the_closed_loop_grounds_a_failed_uav_and_tells_the_controllers(tiny):
     alive = {obs.slot: obs.alive_uavs.tolist() for obs in ctrl.seen}
     assert alive[TF - 1] == [True, True] and alive[TF] == [True, False]
     assert ub.evaluate(sc, run.plan, run.world).valid
+
+
+def test_the_receding_problem_is_the_survivors(tiny):
+    sc = two_users(tiny, failure={"uav": 1, "slot": TF})
+    world = make_world(sc, 2, seed=0)
+    pos = np.broadcast_to(np.array([[200.0, 300.0], [600.0, 700.0]]), (21, 2, 2))
+    sub = receding_problem(make_problem(sc), observe(sc, world, pos, TF - 1, None), 5, None)
+    assert sub.n_uavs == 1 and sub.deployment.assignment.tolist() == [0, 0]
+    np.testing.assert_array_equal(sub.start, pos[0, :1])
+
+
+@dataclasses.dataclass
+class Unaware:
+    """A controller shown no failure (``alive_uavs`` None): what an MPC did before it
+    used the failures it is told of."""
+
+    inner: object
+
+    @property
+    def last_flops(self) -> float:
+        return self.inner.last_flops
+
+    def reset(self, obs) -> None:
+        self.inner.reset(dataclasses.replace(obs, alive_uavs=None))
+
+    def act(self, obs) -> Command:
+        return self.inner.act(dataclasses.replace(obs, alive_uavs=None))
+
+
+def test_the_mpc_replans_for_the_survivors_when_a_uav_fails(tiny):
+    """When UAV 1 fails, the SCA MPC solves again for UAV 0 alone, which now serves both
+    users: one solve more than in the same world without the failure, and a higher EE than
+    the same MPC shown no failure (measured 10.015 against 10.000 Mbit/J)."""
+    sc = two_users(tiny, right_m=600.0, failure={"uav": 1, "slot": TF})
+    aware = run_closed_loop("sca", sc, 0, "replan", "quick")
+    calm = run_closed_loop("sca", two_users(tiny, right_m=600.0), 0, "replan", "quick")
+    assert len(aware.stats["mpc_solve_s"]) == len(calm.stats["mpc_solve_s"]) + 1
+    spec = get_method("sca")
+    problem = make_problem(sc)
+    ctrl = make_controller("replan", spec, problem, spec.resolve_budget("quick"), 0)
+    blind = rollout(sc, Unaware(ctrl), problem.start, seed=0)
+    assert aware.metrics.feasible and aware.metrics.ee > ub.evaluate(sc, blind.plan, blind.world).ee
 
 
 def test_the_environment_scores_a_failure_as_the_evaluator_does(tiny):

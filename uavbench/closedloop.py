@@ -209,13 +209,15 @@ class MpcController:
     """Receding-horizon re-solves of a whole-horizon method (NLP, SCA).
 
     Every ``every`` slots, whenever the threats in force change (a pop-up threat; a
-    moving or growing one, SPEC 11, changes centre or radius every slot) and in every
-    slot in which a UAV is measured inside a keep-out (the solvers then recover:
-    docs/model.md, closed-loop track), it solves a ``horizon``-slot problem from the
-    measured positions, with the users and threats of the moment (held fixed over the
-    horizon: no prediction) and the association of the strongest signal at P_max,
-    warm-started from the rest of the previous solution (padded with hovering); between
-    re-solves it flies that solution's moves. Under a decision delay the command is the
+    moving or growing one, SPEC 11, changes centre or radius every slot), whenever a UAV
+    fails (``alive_uavs``, SPEC 11) and in every slot in which a live UAV is measured
+    inside a keep-out (the solvers then recover: docs/model.md, closed-loop track), it
+    solves a ``horizon``-slot problem for the live UAVs from their measured positions,
+    with the users and threats of the moment (held fixed over the horizon: no
+    prediction) and the association of the strongest signal at P_max among them, so the
+    survivors take over a failed UAV's users, warm-started from the rest of the previous
+    solution (padded with hovering); between re-solves it flies that solution's moves,
+    and commands a failed UAV to stay, silent. Under a decision delay the command is the
     solution's mean move over the slots it is held, from the slot it takes effect
     (:class:`Observation`). ``solve_times_s`` records every solve; ``flops_of(op_counts,
     links)`` counts a solve's FLOPs. ``anytime_points`` has one anytime point per solve
@@ -238,25 +240,38 @@ class MpcController:
     _solved_at: int = 0
     _threats: tuple | None = None
     """(centres, keep-out radii) of the threats the last solve knew."""
+    _fleet: np.ndarray | None = None
+    """Indices of the UAVs the last solve planned for (the live ones then)."""
 
     def reset(self, obs: Observation) -> None:
-        self._plan, self._solved_at, self._threats = None, 0, None
+        self._plan, self._solved_at, self._threats, self._fleet = None, 0, None, None
         self.solve_times_s, self.statuses, self.anytime_points = [], [], []
 
     def act(self, obs: Observation) -> Command:
         self.last_flops = 0.0
+        m = len(obs.positions_m)
+        if not len(live_uavs(obs)):  # every UAV down: nothing to plan
+            return Command(np.zeros((m, 2)), np.zeros(m))
         due = self._plan is None or obs.slot - self._solved_at >= self.every
-        if due or self._threats_changed(obs) or self._inside(obs):
+        changed = self._threats_changed(obs) or self._fleet_changed(obs)
+        if due or changed or self._inside(obs):
             self._resolve(obs)
         i = min(obs.flown_from - self._solved_at, self.horizon - 1)
         end = min(i + obs.hold_slots, self.horizon)
-        move = (self._plan.positions[end] - self._plan.positions[i]) / (end - i)
-        power = self._plan.tx_power_w[i:end].mean(axis=0)
+        move, power = np.zeros((m, 2)), np.zeros(m)  # a failed UAV: stay, silent
+        move[self._fleet] = (self._plan.positions[end] - self._plan.positions[i]) / (end - i)
+        power[self._fleet] = self._plan.tx_power_w[i:end].mean(axis=0)
         p = self.problem.scenario.params
         return Command(move / p.slot_s, power)
 
+    def _fleet_changed(self, obs: Observation) -> bool:
+        """A UAV the last solve planned for is down (SPEC 11)."""
+        return self._fleet is not None and not np.array_equal(self._fleet, live_uavs(obs))
+
     def _resolve(self, obs: Observation) -> None:
-        sub = receding_problem(self.problem, obs, self.horizon, self._warm_start(obs))
+        warm = self._warm_start(obs)
+        self._fleet = live_uavs(obs)
+        sub = receding_problem(self.problem, obs, self.horizon, warm)
         t0, cpu0 = time.perf_counter(), time.process_time()
         with quiet():
             solution = self.solve(sub, self.settings, self.seed)
@@ -288,29 +303,39 @@ class MpcController:
 
     @staticmethod
     def _inside(obs: Observation) -> bool:
-        """A UAV is measured inside a keep-out (beyond the evaluator's tolerance)."""
-        depth = keep_out_depth_m(obs.positions_m, obs.threat_centers_m, obs.keep_out_m, DIST_TOL_M)
+        """A live UAV is measured inside a keep-out (beyond the evaluator's tolerance)."""
+        positions = obs.positions_m[live_uavs(obs)]
+        depth = keep_out_depth_m(positions, obs.threat_centers_m, obs.keep_out_m, DIST_TOL_M)
         return bool(depth.any())
 
     def _warm_start(self, obs: Observation) -> Plan | None:
-        """The rest of the last solution from the measured positions, padded by hovering
-        at its last power (all hovering once the solution is used up)."""
+        """The rest of the last solution for the live UAVs from their measured positions,
+        padded by hovering at its last power (all hovering once the solution is used
+        up)."""
         if self._plan is None:
             return None
         used = obs.slot - self._solved_at
-        moves = np.diff(self._plan.positions, axis=0)[used:]
-        power = self._plan.tx_power_w[used:]
+        keep = np.searchsorted(self._fleet, live_uavs(obs))  # the survivors' columns
+        moves = np.diff(self._plan.positions, axis=0)[used:, keep]
+        power = self._plan.tx_power_w[used:, keep]
         pad = self.horizon - len(moves)
         moves = np.concatenate([moves, np.zeros((pad,) + moves.shape[1:])])
-        last_power = self._plan.tx_power_w[-1:]
+        last_power = self._plan.tx_power_w[-1:, keep]
         power = np.concatenate([power, np.repeat(last_power, pad, axis=0)])
-        start = obs.positions_m[None]
+        start = obs.positions_m[live_uavs(obs)][None]
         return Plan(np.concatenate([start, start + np.cumsum(moves, axis=0)]), power)
 
 
+def live_uavs(obs: Observation) -> np.ndarray:
+    """Indices of the UAVs up in the observation's slot (every UAV when none failed)."""
+    alive = obs.alive_uavs
+    return np.arange(len(obs.positions_m)) if alive is None else np.flatnonzero(alive)
+
+
 def receding_problem(problem, obs: Observation, horizon: int, warm_start: Plan | None):
-    """The ``horizon``-slot problem seen from ``obs``: the measured positions as start, the
-    active users and the threats in force, association by strongest signal at P_max."""
+    """The ``horizon``-slot problem seen from ``obs``: the live UAVs (:func:`live_uavs`)
+    from their measured positions, the active users and the threats in force,
+    association by strongest signal at P_max among them; ``warm_start`` is of those UAVs."""
     sc, p = problem.scenario, problem.scenario.params
     users = obs.users_m if obs.active is None else obs.users_m[obs.active]
     if len(users) == 0:
@@ -327,13 +352,18 @@ def receding_problem(problem, obs: Observation, horizon: int, warm_start: Plan |
         params=replace(p, n_slots=horizon),
         disturbances=NO_DISTURBANCES,
     )
-    start = np.asarray(obs.positions_m, dtype=np.float64)
-    d2 = ((start[:, None, :] - users[None]) ** 2).sum(-1)  # (M, K')
+    live = live_uavs(obs)
+    start = np.asarray(obs.positions_m, dtype=np.float64)[live]
+    d2 = ((start[:, None, :] - users[None]) ** 2).sum(-1)  # (M', K')
     assignment = gain_from_sq_distance(d2, p).argmax(axis=0)
+    dep = problem.deployment
     dep = replace(
-        problem.deployment,
+        dep,
+        n_uavs=len(live),
         centroids=start,
         start=start,
+        launch=dep.launch[live],
+        threat_distance_m=dep.threat_distance_m[live],
         assignment=assignment,
         cluster_sizes=np.bincount(assignment, minlength=len(start)),
     )
