@@ -112,6 +112,10 @@ def test_the_curves_scoring_is_taken_off_the_wall_time(tiny, monkeypatch):
     monkeypatch.setattr(methods, "solve_once", timed)
     res = ub.run_method("loiter", tiny, seed=0)
     assert res.stats["wall_total_s"] == res.stats["wall_online_s"] == 7.0
+    closedloop = importlib.import_module("uavbench.closedloop")
+    monkeypatch.setattr(closedloop, "solve_once", timed)
+    loop = closedloop.run_closed_loop("loiter", tiny, 0, "replay")
+    assert 7.0 <= loop.stats["wall_offline_s"] < 10.0  # the offline solve less its scoring
 
 
 def test_iteration_ladder():

@@ -231,8 +231,9 @@ def test_facts_without_bounds_take_the_bound_keys_of_the_merged_store(stores, tm
     bare = {k: v for k, v in keyed.items() if not k.startswith("bound_")}
     assert "bound_key" in keyed and "bound_key" not in bare
     dest_file.write_text(json.dumps(bare))
+    dest_file.write_text(json.dumps({**bare, "label": "mine"}))
     assert merge_stores(dest, [src]).scenarios == 1
-    assert json.loads(dest_file.read_text()) == keyed
+    assert json.loads(dest_file.read_text()) == {**keyed, "label": "mine"}  # its label stays
     assert merge_stores(dest, [src]).scenarios == 0  # keyed now: kept as it is
     other = {**keyed, "scenario_hash": "another"}
     dest_file.write_text(json.dumps(bare))

@@ -519,3 +519,44 @@ def test_a_new_bound_version_recomputes_the_bounds(tmp_path, monkeypatch):
     assert {t.key for t in again}.isdisjoint(t.key for t in first)
     facts = store.read_scenario_facts(tmp_path)
     assert {f["bound_version"] for f in facts if "bound_key" in f} == {bounds.BOUND_VERSION}
+
+
+DRIFT_PROFILE = """
+name: drift
+seeds: [0]
+experiments:
+  - name: calm
+    bounds: true
+    methods: [hover]
+    scenarios: [tiny]
+  - name: drift
+    closed_loop: true
+    bounds: {slot_group: 30, power_points: 4, max_boxes: 100}
+    methods: [{method: loiter, label: loiter-replay, controller: replay}]
+    scenarios:
+      - {scenario: tiny, label: drift, overrides: {disturbances: {drift: [
+          {hotspot: 0, route: [[400, 300]], speed_mps: 5.0}]}}}
+"""
+
+
+def test_a_new_moving_users_version_rekeys_only_the_worlds_whose_users_move(tmp_path, monkeypatch):
+    """The facts of a world whose users move record the moving-user relaxation's version
+    (references.facts_bound_version); a new one gives that problem a bound task under a
+    new key, and leaves every other problem's facts and bound as they were."""
+    from uavbench import realised_bound, runner
+
+    path = tmp_path / "drift.yaml"
+    path.write_text(DRIFT_PROFILE)
+    profile = load_profile(path)
+    jobs, _ = expand_jobs(profile)
+    exps = bound_experiments(profile)
+    root = tmp_path / "store"
+    first = {t.label: t.key for t in runner.record_scenarios(jobs, root, exps)}
+    assert set(first) == {"tiny", "drift"}
+    versions = {f["label"]: f["bound_version"] for f in store.read_scenario_facts(root)}
+    assert versions["drift"] == f"{versions['tiny']}+moving-users-v3"
+    monkeypatch.setattr(store, "read_references", lambda root: {k: {} for k in first.values()})
+    assert runner.record_scenarios(jobs, root, exps) == []
+    monkeypatch.setattr(realised_bound, "MOVING_USERS_VERSION", 99)
+    again = runner.record_scenarios(jobs, root, exps)
+    assert [t.label for t in again] == ["drift"] and again[0].key != first["drift"]

@@ -471,6 +471,8 @@ def test_a_generated_instance_is_tuned_on_its_training_instance_by_default():
         tuning.tuning_seed(GENERATED, 5)
     with pytest.raises(TuneError, match="training range"):
         Protocol("gpso", scenario=GENERATED, train_generator_seed=2**31)
+    with pytest.raises(TuneError, match="generated test instance: tune it on a training"):
+        tuning.objective(Protocol("loiter", scenario=GENERATED), {})
 
 
 def test_only_a_protocol_with_a_training_seed_names_it():

@@ -660,6 +660,7 @@ def run_closed_loop(
         calm = replace(problem, scenario=without_disturbances(scenario))
         solution, solve_s = solve_once(spec, calm, settings, seed)  # once for every level
         offline, curves, method_stats = solution.plan, solution.curves, dict(solution.stats)
+        solve_s -= float(method_stats.get("anytime_scoring_s", 0.0))  # the curve's, not its
     world = sca_settings = None
     if controller == "clairvoyant":  # the rollout's world, handed over before slot 1
         world, sca = make_world(scenario, problem.n_uavs, seed), get_method("sca")
@@ -667,7 +668,8 @@ def run_closed_loop(
         sca_settings = settings if own else sca.resolve_budget(budget)
     t0 = time.perf_counter()
     ctrl = make_controller(controller, spec, problem, settings, seed, offline, world, sca_settings)
-    offline_s = solve_s + time.perf_counter() - t0
+    scoring_s = float(getattr(ctrl, "stats", {}).get("anytime_scoring_s", 0.0))  # a training's
+    offline_s = solve_s + time.perf_counter() - t0 - scoring_s
     t1 = time.perf_counter()
     run = rollout(scenario, ctrl, getattr(ctrl, "start_m", problem.start), seed, world)
     online_s = time.perf_counter() - t1

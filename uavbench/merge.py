@@ -169,11 +169,12 @@ def _adopt_bound_keys(facts: dict, dest_path: Path) -> int:
     (written by a ``--no-bounds`` run) and ``facts`` does, for the same scenario: the
     merged store then finds the bounds it merged; 1 when the file was rewritten, else 0."""
     mine = store.read_scenario_facts_file(dest_path)
-    if "bound_version" in mine or "bound_version" not in facts:
+    if any(k in mine for k in ("bound_version", "bound_key", "bound_keys")):
         return 0
-    if mine.get("scenario_hash") != facts.get("scenario_hash"):
+    if "bound_version" not in facts or mine.get("scenario_hash") != facts.get("scenario_hash"):
         return 0
-    store.write_scenario_facts(dest_path.parent.parent, dest_path.stem, facts)  # root/scenarios
+    adopted = {**facts, "label": mine.get("label", facts.get("label"))}  # its own label stays
+    store.write_scenario_facts(dest_path.parent.parent, dest_path.stem, adopted)  # root/scenarios
     return 1
 
 

@@ -62,6 +62,15 @@ def bound_key(scenario, deployment, settings: BoundSettings, world_seed: int | N
     return h.hexdigest()[:16]
 
 
+def facts_bound_version(scenario) -> int | str:
+    """The ``bound_version`` a problem's scenario facts record beside its bound keys:
+    ``BOUND_VERSION``, with :func:`~uavbench.realised_bound.key_part` for a world whose
+    users move, so that a change of that relaxation alone makes the runner key its bound
+    again (:func:`bound_key` changes with it)."""
+    part = key_part(scenario)
+    return f"{BOUND_VERSION}+{part}" if part else BOUND_VERSION
+
+
 def main_bound(refs: dict) -> dict | None:
     """The bound a problem's runs are compared with: the reachable bound of a static
     world, the realised-world bound of a changing one (None when neither is stored)."""

@@ -19,6 +19,7 @@ import time
 import traceback
 import warnings
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +36,13 @@ from .freshness import current_scenario_hash, finished_or_why
 from .jobs import Job, load_spec, resolved_controller, scenario_spec, seed_rounds
 from .methods import make_problem
 from .plan import plan_identity
-from .references import bound_key, compute_references, main_bound, shipped_references
+from .references import (
+    bound_key,
+    compute_references,
+    facts_bound_version,
+    main_bound,
+    shipped_references,
+)
 from .scenario import ScenarioError
 from .sim import make_world, seeded_disturbances
 
@@ -317,6 +324,7 @@ def record_scenarios(
     shipped = shipped_references() if use_shipped else {}
     hashes = {} if hashes is None else hashes
     wants = wanted_bounds(jobs, bound_experiments or {}, hashes)
+    versions: dict[str, int | str | None] = {}
     tasks: dict[str, BoundTask] = {}
     seen = set()
     for job in jobs:
@@ -326,7 +334,8 @@ def record_scenarios(
             continue
         seen.add(key)
         facts = existing.get(key)
-        if _facts_to_make(facts, key, wants, current_scenario_hash(job, hashes)):
+        now = current_scenario_hash(job, hashes)
+        if _facts_to_make(facts, key, wants, now, partial(_bound_version, job, versions)):
             facts = _problem_facts(job, wants.settings.get(key), _seeds_to_key(facts, key, wants))
             if facts is None:
                 continue
@@ -348,10 +357,25 @@ def record_scenarios(
     return list(tasks.values())
 
 
-def _facts_to_make(facts: dict | None, key: str, wants: WantedBounds, now: str | None) -> bool:
+def _bound_version(job: Job, cache: dict) -> int | str | None:
+    """:func:`~uavbench.references.facts_bound_version` of the job's scenario (None when it
+    does not load); ``cache`` maps problem keys to it."""
+    key = store.problem_key(asdict(job))
+    if key not in cache:
+        try:
+            cache[key] = facts_bound_version(job.load_scenario())
+        except (ValueError, OSError):
+            cache[key] = None
+    return cache[key]
+
+
+def _facts_to_make(
+    facts: dict | None, key: str, wants: WantedBounds, now: str | None, version=None
+) -> bool:
     """Whether a problem's scenario facts are to be made (again): none yet, the scenario
     edited since, or a bound wanted whose key they lack (another world seed too), made by
-    other bound code or under other settings."""
+    other bound code (``version()``: the bound version the facts should record, None when
+    unknown) or under other settings."""
     if facts is None or (now is not None and facts.get("scenario_hash") != now):
         return True
     if key not in wants.settings:
@@ -361,11 +385,10 @@ def _facts_to_make(facts: dict | None, key: str, wants: WantedBounds, now: str |
         has_keys = "bound_key" in facts
     else:
         has_keys = all(str(s) in facts.get("bound_keys", {}) for s in seeds)
-    return (
-        not has_keys
-        or facts.get("bound_version") != bounds.BOUND_VERSION
-        or facts.get("bound_settings", {}) != wants.settings[key]
-    )
+    if not has_keys or facts.get("bound_settings", {}) != wants.settings[key]:
+        return True
+    expected = None if version is None else version()
+    return facts.get("bound_version") != (bounds.BOUND_VERSION if expected is None else expected)
 
 
 def _seeds_to_key(facts: dict | None, key: str, wants: WantedBounds) -> list[int] | None:
@@ -455,7 +478,7 @@ def _problem_facts(
             facts["bound_key"] = bound_key(sc, takm, st)
         else:
             facts["bound_keys"] = {str(s): bound_key(sc, takm, st, s) for s in world_seeds}
-        facts["bound_version"] = bounds.BOUND_VERSION
+        facts["bound_version"] = facts_bound_version(sc)
         facts["bound_settings"] = bound_settings
     return facts
 

@@ -242,9 +242,15 @@ def tuning_seed(scenario: str, given: int | None) -> int | None:
 
 def tuning_scenario(protocol: Protocol) -> Scenario:
     """The scenario the trials run on: the protocol's, or its training instance at
-    ``train_generator_seed`` (:func:`uavbench.generator.training_instance`)."""
+    ``train_generator_seed`` (:func:`uavbench.generator.training_instance`); a generated
+    scenario without one is refused (:class:`TuneError`)."""
     base = load_scenario(protocol.scenario)
     if protocol.train_generator_seed is None:
+        if isinstance(base.config.get("generator"), dict):  # a test instance: never tuned on
+            raise TuneError(
+                f"{protocol.scenario} is a generated test instance: tune it on a training "
+                "instance (train_generator_seed, tuning_seed)"
+            )
         return base
     try:
         return build_scenario(training_instance(base.config, protocol.train_generator_seed))
