@@ -581,9 +581,8 @@ class ReplanController:
     knows no motion model of its own would not. While a UAV is measured inside a keep-out
     the swarm's cost adds :data:`DEPTH_PENALTY` per metre of keep-out depth (a recovery,
     SPEC 11; docs/model.md), so it flies out. ``last_flops``: the decision's particle
-    evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``. ``anytime_points``: one anytime point
-    per decision (:mod:`uavbench.anytime`), as an MPC's per solve: the swarms' wall and CPU
-    s so far, their particle evaluations so far, no finished plan yet."""
+    evaluations x (MK + M^2 + MN) x ``FLOP_PER_LINK``. ``anytime_points``: a point per
+    decision, as an MPC's per solve (swarms' wall, CPU s and evaluations so far, no plan)."""
 
     scenario: object
     n_uavs: int

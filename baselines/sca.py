@@ -1,15 +1,14 @@
 """``sca``: successive convex approximation of the whole-episode EE problem, cvxpy + Clarabel.
 
-Maximises the plan EE of SPEC 4 (paper eq. 16) under the fixed association of
-the deployment, warm-started from ``loiter``, alternating two blocks:
+Maximises the plan EE of SPEC 4 (paper eq. 16) under the fixed association of the
+deployment, warm-started from ``loiter``, alternating two blocks:
 
-* position block: one convex subproblem per iteration in the displacement of
-  every UAV-slot, built once with ``cp.Parameter`` s (DPP) and re-solved by
-  Clarabel. Its objective is a global lower bound of the EE, tight at the
-  iterate (Wu, Zeng & Zhang 2018 rate bound with a curvature term; Zeng, Xu &
-  Zhang 2019 propulsion slack; Shen & Yu 2018 quadratic transform of the mean of
-  T ratios), and its constraints are inner approximations of SPEC 6, so every
-  accepted iterate is feasible and the EE never decreases;
+* position block: one convex subproblem per iteration in the displacement of every
+  UAV-slot, built once with ``cp.Parameter`` s (DPP) and re-solved by Clarabel. Its objective
+  is a global lower bound of the EE, tight at the iterate (Wu, Zeng & Zhang 2018 rate bound
+  with a curvature term; Zeng, Xu & Zhang 2019 propulsion slack; Shen & Yu 2018 quadratic
+  transform of the mean of T ratios), and its constraints are inner approximations of
+  SPEC 6, so every accepted iterate is feasible and the EE never decreases;
 * power block: exact Dinkelbach per slot (numpy bisection).
 
 The exact fixed-association model (:class:`Fleet`, the EE, the bounds' per-iterate terms)
@@ -18,13 +17,13 @@ and the power block are in ``baselines/sca_model.py`` and re-exported here.
 A step is accepted when the evaluator finds the plan valid and safe and its
 fixed-association EE did not drop (else the trust region halves). From a start inside a
 keep-out (a closed-loop re-solve; no plan is safe) the threat rows get slacks under an
-exact penalty and a step is accepted when it leaves the plan less deep in the keep-outs
-(or as deep, with the EE test) (:func:`starts_inside`, docs/model.md). Solver
-failures end the loop and are recorded, never raised; the last accepted
-iterate (or the warm start) is returned. Settings: :class:`SCASettings`. The
-bounds, their proofs and what limits the convergence are in docs/model.md,
-"The SCA baseline"; ``stats["sca"]`` logs one :class:`Iteration` per iteration, and
-``stats["anytime"]`` has a point for the warm start and each iteration (docs/usage.md).
+exact penalty and a step is accepted when it leaves the plan less deep in the keep-outs (or
+as deep, with the EE test) (:func:`starts_inside`, docs/model.md). Solver failures end the
+loop and are recorded, never raised; the last accepted iterate (or the warm start) is
+returned. Settings: :class:`SCASettings`. The bounds, their proofs and what limits the
+convergence are in docs/model.md, "The SCA baseline"; ``stats["sca"]`` logs one
+:class:`Iteration` per iteration, and ``stats["anytime"]`` has a point for the warm start
+and each iteration (docs/usage.md).
 """
 
 from __future__ import annotations
@@ -45,6 +44,8 @@ from uavbench.baselines.sca_model import (
     DIST_MARGIN_M,  # noqa: F401  (the four noqa names: re-exported, as before the split)
     RATE_MARGIN,  # noqa: F401
     Fleet,
+    Iterate,
+    Iteration,
     fixed_association_ee,
     induced_factor,
     keep_out_offset,
@@ -358,44 +359,6 @@ class PositionSubproblem:
 # --- the SCA loop -------------------------------------------------------------------------------
 
 
-@dataclass
-class Iterate:
-    """A point of the SCA: positions (T+1, M, 2) m, tx_power_w (T, M) W, its
-    fixed-association EE, bit/J, and whether the evaluator finds it feasible (the warm
-    start may not be: a receding-horizon solve starts from a measured position). In a
-    recovery (:func:`starts_inside`) feasible leaves the threats out and ``depth_m``, the
-    summed keep-out depth of slots 1..T (m x slots), judges them; else it is 0."""
-
-    positions: np.ndarray
-    tx_power_w: np.ndarray
-    ee: float
-    feasible: bool = True
-    depth_m: float = 0.0
-    eval_feasible: bool = False
-    """The evaluator's ``Metrics.feasible`` of the plan (the anytime curve's test)."""
-
-
-@dataclass
-class Iteration:
-    """One SCA iteration (a position block and a power block), as logged in ``stats["sca"]``."""
-
-    status: str
-    """Clarabel's status of the position subproblem."""
-    solve_wall_s: float
-    solver_s: float | None
-    trust_region_m: float
-    ee_at_iterate: float
-    """Fixed-association EE at the iterate the subproblem linearises, bit/J."""
-    surrogate_ee: float | None
-    """The subproblem's optimum, bit/J (a lower bound of the EE after the position block)."""
-    ee_position_step: float | None = None
-    ee_fixed: float | None = None
-    """Fixed-association EE after the power block, bit/J."""
-    ee_eval: float | None = None
-    """The evaluator's EE of the new plan, bit/J."""
-    accepted: bool | None = None
-
-
 def warm_iterate(
     problem: Problem, fleet: Fleet, warm_start: str, mode: str, recovering: bool = False
 ):
@@ -495,12 +458,10 @@ def offer_iteration(recorder: AnytimeRecorder, accepted: bool, ee_eval, new, eva
 
 
 def trust_region_loop(step, cur: Iterate, settings: SCASettings, recorder, evals: int, label: str):
-    """The SCA's outer loop: ``step(cur, rho)`` (an :func:`sca_iteration`: the Iteration, the
-    new Iterate or None, a failure or None) until an accepted step from a feasible iterate
-    gains less than ``tol`` (relative) with no keep-out depth left to shed (a recovery goes
-    on), a failure, or ``max_iters``; a rejected step halves the trust region ``rho``. One
-    anytime point per iteration (:func:`offer_iteration`; ``evals`` the evaluator calls
-    before). Returns (the last accepted iterate, the log, the status, the evaluator calls)."""
+    """The SCA's outer loop: ``step(cur, rho)`` (as :func:`sca_iteration`) until an accepted
+    step from a feasible iterate gains less than ``tol`` with no keep-out depth left to shed,
+    a failure, or ``max_iters``; a rejected step halves ``rho``. One anytime point per
+    iteration. Returns (last accepted iterate, log, status, evaluator calls so far)."""
     log: list[Iteration] = []
     status, rho = "max_iters", settings.trust_region_m
     bar = progress_bar(settings.max_iters, label, "iterations")

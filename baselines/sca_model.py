@@ -4,8 +4,9 @@ Everything here is exact, not a bound: the fixed-association plan EE (SPEC 3-4, 
 eq. 16) that the SCA maximises (:func:`fixed_association_ee`, on a :class:`Fleet`), the
 per-iterate numbers the position subproblem's bounds are built from (Wu, Zeng & Zhang
 2018 rate-bound terms with the path-loss curvature, Zeng, Xu & Zhang 2019 induced-power
-factor, minimum-rate radii, keep-out offsets), and the power block, exact Dinkelbach per
-slot by numpy bisection. The whole-fleet SCA (``baselines/sca.py``, which re-exports these
+factor, minimum-rate radii, keep-out offsets), the power block, exact Dinkelbach per
+slot by numpy bisection, and the records of the SCA loop (:class:`Iterate`,
+:class:`Iteration`). The whole-fleet SCA (``baselines/sca.py``, which re-exports these
 names), its decomposition (``baselines/sca_blocks.py``) and ``baselines/nlp_blocks.py``
 share them; no cvxpy is imported here. The bounds and their proofs are in docs/model.md,
 "The SCA baseline".
@@ -239,3 +240,44 @@ def power_block(
 
 
 # --- position block: the convex subproblem, built once ------------------------------------------
+
+
+# --- the SCA loop's records -----------------------------------------------------------------
+
+
+@dataclass
+class Iterate:
+    """A point of the SCA: positions (T+1, M, 2) m, tx_power_w (T, M) W, its
+    fixed-association EE, bit/J, and whether the evaluator finds it feasible (the warm
+    start may not be: a receding-horizon solve starts from a measured position). In a
+    recovery (:func:`starts_inside`) feasible leaves the threats out and ``depth_m``, the
+    summed keep-out depth of slots 1..T (m x slots), judges them; else it is 0."""
+
+    positions: np.ndarray
+    tx_power_w: np.ndarray
+    ee: float
+    feasible: bool = True
+    depth_m: float = 0.0
+    eval_feasible: bool = False
+    """The evaluator's ``Metrics.feasible`` of the plan (the anytime curve's test)."""
+
+
+@dataclass
+class Iteration:
+    """One SCA iteration (a position block and a power block), as logged in ``stats["sca"]``."""
+
+    status: str
+    """Clarabel's status of the position subproblem."""
+    solve_wall_s: float
+    solver_s: float | None
+    trust_region_m: float
+    ee_at_iterate: float
+    """Fixed-association EE at the iterate the subproblem linearises, bit/J."""
+    surrogate_ee: float | None
+    """The subproblem's optimum, bit/J (a lower bound of the EE after the position block)."""
+    ee_position_step: float | None = None
+    ee_fixed: float | None = None
+    """Fixed-association EE after the power block, bit/J."""
+    ee_eval: float | None = None
+    """The evaluator's EE of the new plan, bit/J."""
+    accepted: bool | None = None

@@ -1,26 +1,24 @@
 """The training loop shared by MATD3 and MADDPG: logging, checkpoints, rollouts.
 
-* :func:`train` runs Algorithm 3's outer loop on a :class:`~uavbench.env.BatchedUAVEnv`
-  (B = 1, as in the paper), one update per environment step after the warm-up,
-  and logs one row per episode (:data:`CURVE_KEYS`).
-* Checkpoints are written atomically (temp file + ``os.replace``) every
-  ``checkpoint_every`` episodes and at the end, and hold everything a resume
-  needs: the agent (actors, critics, targets, Adam states, its torch
-  generator), the replay buffer, the episode counter (the noise schedule is
-  ``0.4 * 0.995^episode``), the numpy generator of the exploration noise, the
-  environment's generator and the curves so far. They load with
-  ``torch.load(..., weights_only=True)``: only tensors and plain Python types.
-  A run interrupted anywhere resumes from its last checkpoint and ends with
-  the same weights, curves and plan as an uninterrupted run.
-* The checkpoint file name is a cache key: (algorithm, train scenario hash, M,
-  every config field that changes the result, seed). A job whose key has a
-  finished checkpoint loads the policy instead of training it, so a rollout on
-  an unseen user layout (``train_scenario="paper"``) reuses the policy of the
-  ``paper`` job when one exists and trains it otherwise. Two jobs training the
-  same key at once both train and write identical files (last one wins). The
-  checkpoint keeps the training's wall time (``train_wall_s``, summed over resumes);
-  the stats say how much of it came before this call (``train_wall_s_earlier``), so
-  the report charges a job that loaded a policy with the training it cost.
+* :func:`train` runs Algorithm 3's outer loop on a :class:`~uavbench.env.BatchedUAVEnv` (B = 1,
+  as in the paper), one update per environment step after the warm-up, and logs one row per
+  episode (:data:`CURVE_KEYS`).
+* Checkpoints are written atomically (temp file + ``os.replace``) every ``checkpoint_every``
+  episodes and at the end, and hold everything a resume needs: the agent (actors, critics,
+  targets, Adam states, its torch generator), the replay buffer, the episode counter (the
+  noise schedule is ``0.4 * 0.995^episode``), the numpy generator of the exploration noise,
+  the environment's generator and the curves so far. They load with ``torch.load(...,
+  weights_only=True)``: only tensors and plain Python types. A run interrupted anywhere
+  resumes from its last checkpoint and ends with the same weights, curves and plan as an
+  uninterrupted run.
+* The checkpoint file name is a cache key: (algorithm, train scenario hash, M, every config
+  field that changes the result, seed). A job whose key has a finished checkpoint loads the
+  policy instead of training it, so a rollout on an unseen user layout
+  (``train_scenario="paper"``) reuses the ``paper`` job's policy. Two jobs of one key
+  running at once both train and write identical files (last one wins). The checkpoint keeps the
+  training's wall time (``train_wall_s``, summed over resumes); the stats say how much came
+  before this call (``train_wall_s_earlier``), so the report charges a job that loaded a
+  policy with the training it cost.
 * :func:`rollout` runs the trained actors without noise and returns the
   :class:`~uavbench.plan.Plan` that the evaluator scores.
 * Anytime curve (:mod:`uavbench.anytime`; docs/usage.md): every ``anytime_every``
@@ -138,8 +136,7 @@ class AnytimeProbe:
     seed: int
     every: int
     seconds: float = 0.0
-    """Wall s spent in this call's evaluations (on neither of the training's clocks, and
-    taken off the method's wall time: ``anytime_scoring_s``)."""
+    """Wall s of this call's evaluations (``anytime_scoring_s``: on no clock)."""
 
     @property
     def key(self) -> str:
@@ -157,18 +154,16 @@ class AnytimeProbe:
         t0 = time.perf_counter()
         plan = rollout(loop.agent, self.scenario, cfg, self.seed, deployment=self.deployment)
         met = evaluate(self.scenario, plan[0][0])
-        points = loop.anytime["points"]
-        best = points[-1][3] if points else None
-        if met.feasible and np.isfinite(met.ee):
-            best = float(met.ee) if best is None else max(best, float(met.ee))
+        points, ee = loop.anytime["points"], float(met.ee)
+        seen = [points[-1][3]] if points and points[-1][3] is not None else []
+        best = max(seen + ([ee] if met.feasible and np.isfinite(ee) else []), default=None)
         points.append([loop.train_wall_s, loop.train_cpu_s, loop.env_steps, best])
         self.seconds += time.perf_counter() - t0
 
 
 def anytime_probe(problem: Problem, cfg: MATD3Config, seed: int) -> AnytimeProbe | None:
-    """The evaluations of a problem's training: on its undisturbed scenario from its
-    deployment, every ``cfg.anytime_every`` (None: max(1, episodes // 20), about 20
-    points) episodes; None for 0."""
+    """The evaluations of a problem's training, on its undisturbed scenario from its deployment,
+    every ``cfg.anytime_every`` episodes (None: max(1, episodes // 20)); None for 0."""
     every = max(1, cfg.episodes // 20) if cfg.anytime_every is None else cfg.anytime_every
     calm = without_disturbances(problem.scenario)
     return AnytimeProbe(calm, problem.deployment, seed, every) if every else None
@@ -598,10 +593,7 @@ def trained_agent(problem: Problem, cfg: MATD3Config, seed: int, algo: str):
     probe = anytime_probe(problem, cfg, seed)
     t0 = time.perf_counter()
     result = train(train_sc, cfg, seed, m, None, ckpt, algo, None, train_dep, probe)
-    wall_s = (
-        time.perf_counter() - t0 - result.stats["anytime_scoring_s"]
-    )  # the curve's: not training
-    return result, train_sc, wall_s
+    return result, train_sc, time.perf_counter() - t0 - result.stats["anytime_scoring_s"]
 
 
 def _learner_stats(result: TrainResult, cfg: MATD3Config, algo: str, seed: int, train_sc) -> dict:

@@ -238,34 +238,29 @@ class MpcController:
     anytime_points: list = field(default_factory=list)
     _plan: Plan | None = None
     _solved_at: int = 0
-    _threats: tuple | None = None
-    """(centres, keep-out radii) of the threats the last solve knew."""
-    _fleet: np.ndarray | None = None
-    """Indices of the UAVs the last solve planned for (the live ones then)."""
+    _threats: tuple | None = None  # (centres, keep-out radii) the last solve knew
+    _fleet: np.ndarray | None = None  # the UAVs the last solve planned for (live then)
 
     def reset(self, obs: Observation) -> None:
         self._plan, self._solved_at, self._threats, self._fleet = None, 0, None, None
         self.solve_times_s, self.statuses, self.anytime_points = [], [], []
 
     def act(self, obs: Observation) -> Command:
-        self.last_flops = 0.0
-        m = len(obs.positions_m)
+        self.last_flops, m = 0.0, len(obs.positions_m)
+        move, power = np.zeros((m, 2)), np.zeros(m)  # a failed UAV: stay, silent
         if not len(live_uavs(obs)):  # every UAV down: nothing to plan
-            return Command(np.zeros((m, 2)), np.zeros(m))
+            return Command(move, power)
         due = self._plan is None or obs.slot - self._solved_at >= self.every
-        changed = self._threats_changed(obs) or self._fleet_changed(obs)
-        if due or changed or self._inside(obs):
+        if due or self._threats_changed(obs) or self._fleet_changed(obs) or self._inside(obs):
             self._resolve(obs)
         i = min(obs.flown_from - self._solved_at, self.horizon - 1)
         end = min(i + obs.hold_slots, self.horizon)
-        move, power = np.zeros((m, 2)), np.zeros(m)  # a failed UAV: stay, silent
         move[self._fleet] = (self._plan.positions[end] - self._plan.positions[i]) / (end - i)
         power[self._fleet] = self._plan.tx_power_w[i:end].mean(axis=0)
         p = self.problem.scenario.params
         return Command(move / p.slot_s, power)
 
-    def _fleet_changed(self, obs: Observation) -> bool:
-        """A UAV the last solve planned for is down (SPEC 11)."""
+    def _fleet_changed(self, obs: Observation) -> bool:  # a UAV it planned for is down
         return self._fleet is not None and not np.array_equal(self._fleet, live_uavs(obs))
 
     def _resolve(self, obs: Observation) -> None:
@@ -310,8 +305,7 @@ class MpcController:
 
     def _warm_start(self, obs: Observation) -> Plan | None:
         """The rest of the last solution for the live UAVs from their measured positions,
-        padded by hovering at its last power (all hovering once the solution is used
-        up)."""
+        padded by hovering at its last power (all hovering once it is used up)."""
         if self._plan is None:
             return None
         used = obs.slot - self._solved_at
@@ -352,8 +346,7 @@ def receding_problem(problem, obs: Observation, horizon: int, warm_start: Plan |
         params=replace(p, n_slots=horizon),
         disturbances=NO_DISTURBANCES,
     )
-    live = live_uavs(obs)
-    start = np.asarray(obs.positions_m, dtype=np.float64)[live]
+    start = np.asarray(obs.positions_m, dtype=np.float64)[live := live_uavs(obs)]
     d2 = ((start[:, None, :] - users[None]) ** 2).sum(-1)  # (M', K')
     assignment = gain_from_sq_distance(d2, p).argmax(axis=0)
     dep = problem.deployment
