@@ -250,7 +250,7 @@ class Iterate:
     """A point of the SCA: positions (T+1, M, 2) m, tx_power_w (T, M) W, its
     fixed-association EE, bit/J, and whether the evaluator finds it feasible (the warm
     start may not be: a receding-horizon solve starts from a measured position). In a
-    recovery (:func:`starts_inside`) feasible leaves the threats out and ``depth_m``, the
+    recovery (``sca.starts_inside``) feasible leaves the threats out and ``depth_m``, the
     summed keep-out depth of slots 1..T (m x slots), judges them; else it is 0."""
 
     positions: np.ndarray

@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -596,6 +598,8 @@ def _check_seeds(args) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():  # Ctrl+C / SIGINT stops a run
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # even started with it ignored
     try:
         _check_seeds(args)
         return args.func(args)
