@@ -77,6 +77,14 @@ def test_who_leads_when():
     assert "at 100 s whole-horizon solver (sca, 1.000)" in line
 
 
+def test_a_receding_horizon_controller_leads_as_its_own_family():
+    """The SCA flown as an MPC (controller ``replan``) is a receding-horizon solver in the
+    sentences, as in the closed-loop section, not the whole-horizon plan it re-solves."""
+    mpc = _rec("sca", "sca-mpc", [[3.0, 3.0, 1, 9.0]], stats={"controller": "replan"})
+    (line,) = section.leader_sentences(section.anytime_runs([mpc], {}))
+    assert "at 10 s receding-horizon solver (sca-mpc, 1.000)" in line
+
+
 def test_no_curve_no_section():
     old = _rec("sca", "sca", [[1.0, 1.0, 0, 5.0]])
     old.stats = {}

@@ -95,14 +95,24 @@ def job_estimates(jobs: list[Job], done: set[str] = frozenset()) -> list[float]:
     seen = set(done)
     out = []
     for job in jobs:
-        if job.controller is not None and resolved_controller(job) == "replan":
-            if job.method not in SCALES or "episodes" not in SCALES[job.method]:
-                out.append(estimate_job_s(job))  # a re-planning solver shares nothing
-                continue
-        group = shard_group(job)
+        group = shared_work_group(job)
+        if group is None:
+            out.append(estimate_job_s(job))  # a re-planning solver shares nothing
+            continue
         out.append(QUICK_JOB_S if group in seen else estimate_job_s(job))
         seen.add(group)
     return out
+
+
+def shared_work_group(job: Job) -> str | None:
+    """The :func:`shard_group` of a job that shares its work (a trained policy, an offline
+    solve) with the other jobs of that group; None for a re-planning solver in closed
+    loop, which shares nothing. The runner never runs two jobs of one group at once
+    (:class:`uavbench.executors.GroupQueue`)."""
+    if job.controller is not None and resolved_controller(job) == "replan":
+        if job.method not in SCALES or "episodes" not in SCALES[job.method]:
+            return None
+    return shard_group(job)
 
 
 def progress_rows(jobs: list[Job], root: str | Path) -> list[dict]:

@@ -36,6 +36,40 @@ class TaskHooks:
     """The summary of a task whose result was written and verifies, else None."""
     crashed: Callable[[Any, Path, BaseException], dict]
     """Record the task as crashed; returns its summary."""
+    group: Callable[[Any], str | None] = lambda task: None
+    """The task's group (None: none): no two tasks of one group run at once
+    (:class:`GroupQueue`)."""
+
+
+class GroupQueue:
+    """Tasks handed out in order, except that a task waits while another of its group
+    (``group(task)``, None: no group) runs: the jobs that share a trained policy or an
+    offline solve then load the first one's instead of computing it again beside it (or
+    resuming its half-written checkpoint)."""
+
+    def __init__(self, tasks: list, group: Callable[[Any], str | None]):
+        self._queued = [(task, group(task)) for task in tasks]
+        self._running: dict[int, str] = {}  # id(task) -> its group, while it runs
+
+    @property
+    def todo(self) -> list:
+        """The tasks not handed out yet, in order."""
+        return [task for task, _ in self._queued]
+
+    def take(self):
+        """The first task whose group is not running (now marked running), or None."""
+        busy = set(self._running.values())
+        for i, (task, g) in enumerate(self._queued):
+            if g is None or g not in busy:
+                del self._queued[i]
+                if g is not None:
+                    self._running[id(task)] = g
+                return task
+        return None
+
+    def release(self, task) -> None:
+        """``task`` ended: its group may run again."""
+        self._running.pop(id(task), None)
 
 
 def worker_init() -> None:
@@ -67,7 +101,8 @@ def die_with_parent() -> None:
 
 
 def run_local(tasks: list, root: Path, n_workers: int, on_done, hooks: TaskHooks) -> None:
-    """Run the tasks in a pool of spawned workers. Ctrl+C (or any exception here) cancels
+    """Run the tasks in a pool of spawned workers, in order, two tasks of one group never
+    at once (:class:`GroupQueue`). Ctrl+C (or any exception here) cancels
     the tasks not started and stops the workers instead of running every queued task to
     the end. A worker that dies (killed, out of memory) breaks the pool; the tasks not
     done go on in a fresh pool, and a task that was running when a pool broke
@@ -88,14 +123,29 @@ def _run_pool(tasks, root: Path, n_workers: int, on_done, ctx, crashes: dict, ho
     """One pool's run of ``tasks``; returns those to run again after the pool broke."""
     started = time.time()
     pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=worker_init)
-    again, charged = [], False
+    again, charged, broken = [], False, False
+    queue, futures = GroupQueue(tasks, hooks.group), {}
+
+    def fill() -> None:  # a task for every idle worker, in order, groups one at a time
+        nonlocal broken
+        while not broken and len(futures) < n_workers and (task := queue.take()) is not None:
+            try:
+                futures[pool.submit(hooks.run, task, root)] = task
+            except BrokenProcessPool:  # a worker died since the last result came back:
+                broken = True  # its running task's future says so; submit nothing more
+                queue.release(task)
+                again.append(task)
+
     try:
-        futures = {pool.submit(hooks.run, task, root): task for task in tasks}
-        for fut in as_completed(futures):
-            task = futures[fut]
+        fill()
+        while futures:
+            fut = next(as_completed(futures))
+            task = futures.pop(fut)
+            queue.release(task)
             try:
                 result = fut.result()
             except BrokenProcessPool as exc:  # a worker died: this pool runs nothing more
+                broken = True
                 result = hooks.finished(task, root)
                 if result is None and hooks.started_since(task, root, started):
                     charged = True
@@ -109,9 +159,11 @@ def _run_pool(tasks, root: Path, n_workers: int, on_done, ctx, crashes: dict, ho
             except Exception as exc:  # the task raised in its worker
                 result = hooks.finished(task, root) or hooks.crashed(task, root, exc)
             on_done(result)
+            fill()
     except BaseException:
         stop_pool(pool)
         raise
+    again += queue.todo  # never submitted: the pool broke first
     pool.shutdown(wait=True)
     if again and not charged:  # broke with no task running (at start-up, say): count it
         for task in again:  # against every task, so a pool that never runs ends
@@ -157,10 +209,15 @@ def run_ray(
         started = True
     try:
         remote = ray.remote(num_cpus=1)(hooks.run)
-        pending = {remote.remote(task, str(root)): task for task in tasks}
-        while pending:
+        queue, pending = GroupQueue(tasks, hooks.group), {}
+        while True:
+            while (task := queue.take()) is not None:  # Ray queues what has no free CPU
+                pending[remote.remote(task, str(root))] = task
+            if not pending:
+                break
             done, _ = ray.wait(list(pending), num_returns=1)
             job = pending.pop(done[0])
+            queue.release(job)
             try:
                 result = ray.get(done[0])
             except Exception as exc:

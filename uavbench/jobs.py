@@ -482,9 +482,9 @@ def seed_rounds(jobs: list[Job]) -> list[Job]:
 
     Within a round, experiments keep their profile order and each runs scenario by
     scenario (every method on its first scenario, then on its second). Jobs that share
-    a cached artefact, a sweep's levels sharing one policy or offline solve, then sit a
-    whole scenario apart: the first has usually finished, and stored it, before a
-    parallel worker starts the next, instead of both computing it at once."""
+    a cached artefact (a sweep's levels sharing one policy or offline solve) never run at
+    once: the executors hold a job back while another of its group runs
+    (:class:`uavbench.executors.GroupQueue`, :func:`uavbench.costs.shared_work_group`)."""
     seen: dict[tuple, list[int]] = {}
     first: dict[tuple, int] = {}
     keys = []

@@ -28,7 +28,7 @@ from . import bounds, store
 from .bounds import BoundSettings, live_min_tx_power_w
 from .closedloop import run_closed_loop
 from .console import result_words
-from .costs import progress_rows, progress_text  # noqa: F401 (re-exported: the dry run)
+from .costs import progress_rows, progress_text, shared_work_group  # noqa: F401 (dry run)
 from .deploy import DEPLOY_SEED, DeploymentError, deploy
 from .executors import TaskHooks, require_ray, run_local, run_ray
 from .fields import ProfileError
@@ -520,12 +520,18 @@ def run_task(task, root: str | Path) -> dict:
     return run_job(task, root)
 
 
+def _task_group(task) -> str | None:
+    """A job's :func:`~uavbench.costs.shared_work_group`; a bound task has none."""
+    return None if isinstance(task, BoundTask) else shared_work_group(task)
+
+
 HOOKS = TaskHooks(
     run=run_task,
     name=_task_name,
     started_since=_was_running,
     finished=_finished_summary,
     crashed=_record_crash,
+    group=_task_group,
 )
 """The runner's answers to the executors' questions about its jobs and bound tasks."""
 

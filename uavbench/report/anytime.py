@@ -18,7 +18,8 @@ best feasible EE any run of the store found there. From those:
   number of instances a policy must serve before training it pays, infinite when no
   solver is slower per instance;
 * **who leads when**: per scenario, the family whose best method has the highest median
-  score at 1, 10, 100 and 1000 s.
+  score at 1, 10, 100 and 1000 s (the NLP's and the SCA's ``replan`` controllers are
+  the "receding-horizon solver" family, as in the closed-loop section).
 
 Runs without a curve (records written before curves existed) are left out; the section
 appears only when some run has a curve.
@@ -36,6 +37,7 @@ from ..anytime import best_at, performance_ratios, time_to
 from ..store import Record, problem_key, references_of
 from . import figures
 from .comparisons import family
+from .robustness import loop_family
 from .tables import best_known, bound_of, offline_s, ok_records, to_markdown
 
 TARGETS = (0.90, 0.95, 0.98, 0.99)
@@ -185,7 +187,7 @@ def leader_sentences(runs: list[dict]) -> list[str]:
     by_scenario: dict[str, list] = defaultdict(list)
     for run in runs:
         by_scenario[run["scenario"]].append(run)
-    methods = {run["label"]: run["method"] for run in runs}
+    families = {run["label"]: loop_family(run["record"]) for run in runs}  # MPCs apart
     out = []
     for scenario, mine in sorted(by_scenario.items()):
         medians = median_scores(mine, np.asarray(CHECKPOINTS_S))
@@ -196,7 +198,7 @@ def leader_sentences(runs: list[dict]) -> list[str]:
             who = (
                 "no method has a feasible plan"
                 if score <= 0
-                else (f"{family(methods[label])} ({label}, {score:.3f})")
+                else f"{families[label]} ({label}, {score:.3f})"
             )
             parts.append(f"at {t:g} s {who}")
         out.append(f"- **{scenario}**: " + "; ".join(parts) + ".")
