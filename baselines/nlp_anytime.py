@@ -19,7 +19,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from uavbench.anytime import FIELDS
+from uavbench.anytime import FIELDS, best_so_far
 from uavbench.evaluator import evaluate
 from uavbench.methods import Problem
 from uavbench.plan import PlanError
@@ -93,8 +93,7 @@ class NlpCurve:
         t0, points, best = time.perf_counter(), [], None
         for wall, cpu, evals, what in self.marks:
             ee, ok = score_iterate(*what) if isinstance(what[0], Problem) else what
-            if ok and math.isfinite(ee):
-                best = ee if best is None else max(best, ee)
+            best = best_so_far(best, ee, ok)
             points.append([wall, cpu, evals, best])
         curve = {"fields": list(FIELDS), "points": points}
         return {"anytime": curve, "anytime_scoring_s": time.perf_counter() - t0}

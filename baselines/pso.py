@@ -79,7 +79,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from uavbench.anytime import FIELDS
+from uavbench.anytime import FIELDS, best_so_far
 from uavbench.baselines.pso_kernel import swarm_rewards
 from uavbench.closedloop import FLOP_PER_LINK, Command
 from uavbench.evaluator import DIST_TOL_M, POWER_TOL_W, evaluate, score_slots
@@ -545,8 +545,7 @@ def ladder_curve(objective, problem: Problem, marks: list, ladder: tuple, setup,
     points, best = [], None
     for rung, plan in enumerate(ladder_plans(objective, problem.start, marks)):
         metrics = evaluate(problem.scenario, plan)
-        if metrics.feasible and math.isfinite(metrics.ee):
-            best = float(metrics.ee) if best is None else max(best, float(metrics.ee))
+        best = best_so_far(best, float(metrics.ee), bool(metrics.feasible))
         wall = setup[0] + sum(slot[rung][1] for slot in marks)
         cpu = setup[1] + sum(slot[rung][2] for slot in marks)
         points.append([wall, cpu, n_p * ladder[rung] * len(marks), best])

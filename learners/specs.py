@@ -31,7 +31,7 @@ SMOKE = {
 }
 """The size of a smoke run, shared by every learner's ``quick`` budget. Its anytime curve
 has a point every 5 episodes, where the default (episodes // 20) gives one per episode:
-each point is a greedy rollout scored, a tenth of a smoke training's time at that rate."""
+each point is a greedy rollout, scored, which at that rate costs a smoke training much."""
 QUICK = {**SMOKE, "actor_lr": 1e-4, "critic_lr": 1e-3}
 """Smoke runs: 30 episodes, small nets, the ``handtuned`` learning rates so that 30 episodes
 learn something (about 8 s on the paper scenario on one core)."""

@@ -42,7 +42,7 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from uavbench.anytime import FIELDS
+from uavbench.anytime import FIELDS, best_so_far
 from uavbench.atomic import atomic_open
 from uavbench.deploy import Deployment
 from uavbench.env import ACTION_DIM, BatchedUAVEnv
@@ -154,9 +154,8 @@ class AnytimeProbe:
         t0 = time.perf_counter()
         plan = rollout(loop.agent, self.scenario, cfg, self.seed, deployment=self.deployment)
         met = evaluate(self.scenario, plan[0][0])
-        points, ee = loop.anytime["points"], float(met.ee)
-        seen = [points[-1][3]] if points and points[-1][3] is not None else []
-        best = max(seen + ([ee] if met.feasible and np.isfinite(ee) else []), default=None)
+        points = loop.anytime["points"]
+        best = best_so_far(points[-1][3] if points else None, float(met.ee), bool(met.feasible))
         points.append([loop.train_wall_s, loop.train_cpu_s, loop.env_steps, best])
         self.seconds += time.perf_counter() - t0
 

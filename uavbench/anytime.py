@@ -29,6 +29,14 @@ FIELDS = ("wall_s", "cpu_s", "evals", "best_ee_bit_per_j")
 """The columns of a curve's points."""
 
 
+def best_so_far(best: float | None, ee_bit_per_j: float, feasible: bool) -> float | None:
+    """A curve's best feasible EE after a plan of ``ee_bit_per_j``: raised to it when the plan
+    is feasible, finite and higher, else ``best`` (None: no feasible plan yet)."""
+    if not feasible or not math.isfinite(ee_bit_per_j):
+        return best
+    return float(ee_bit_per_j) if best is None else max(best, float(ee_bit_per_j))
+
+
 @dataclass
 class AnytimeRecorder:
     """Points of one run's anytime curve (module doc). ``offer_plan`` scores a plan in
@@ -57,8 +65,7 @@ class AnytimeRecorder:
         """A point now: the best feasible EE so far rises to ``ee_bit_per_j`` when
         ``feasible`` and higher."""
         wall, cpu = self.clock()
-        if feasible and math.isfinite(ee_bit_per_j):
-            self._best = ee_bit_per_j if self._best is None else max(self._best, ee_bit_per_j)
+        self._best = best_so_far(self._best, ee_bit_per_j, feasible)
         self.points.append([wall, cpu, int(evals), self._best])
 
     def offer_plan(self, plan, evals: int) -> None:
@@ -79,7 +86,7 @@ class AnytimeRecorder:
 
 def single_point(wall_s: float, cpu_s: float, evals: int, ee: float, feasible: bool) -> dict:
     """The curve of a run that offered no point (a heuristic): one point at its end."""
-    best = float(ee) if feasible and math.isfinite(ee) else None
+    best = best_so_far(None, ee, feasible)
     return {"fields": list(FIELDS), "points": [[float(wall_s), float(cpu_s), int(evals), best]]}
 
 
